@@ -1,0 +1,315 @@
+//! `voca`: bake voice lines into face motion, and inspect models and heads.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Mutex;
+
+use anyhow::{Context, Result, anyhow, bail};
+use clap::{Parser, Subcommand, ValueEnum};
+use indicatif::{ParallelProgressIterator, ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use voca::audio::{AudioClip, AudioOptions};
+use voca::export::{BakeSettings, check_topology, clip_json, clip_vertices, vertices_npy, write_file};
+use voca::features::encoder_by_name;
+use voca::head::HeadModel;
+use voca::net::{StyleMix, VocaModel};
+use voca::pipeline::Pipeline;
+
+/// Default model, relative to the working directory.
+const DEFAULT_MODEL: &str = "assets/models/voca-default.onnx";
+/// Default head, relative to the working directory.
+const DEFAULT_HEAD: &str = "assets/heads/default.vhead";
+/// Audio file extensions picked up from folders.
+const AUDIO_EXTENSIONS: [&str; 4] = ["wav", "ogg", "mp3", "flac"];
+
+#[derive(Parser)]
+#[command(name = "voca", version, about = "Audio-driven 3D face animation (VOCA)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum Format {
+    /// float32 [frames, N, 3] vertex positions at 60 fps
+    Npy,
+    /// per frame: time, the 8 style codes, the mixed code, expression weights
+    Json,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Bake voice lines (files, folders or globs) into face motion.
+    Bake {
+        /// Audio files, folders (searched recursively for wav/ogg/mp3/flac) or glob patterns.
+        #[arg(required = true)]
+        inputs: Vec<String>,
+        /// Output file (one input; format by extension) or folder (several inputs).
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Model file (.onnx).
+        #[arg(long, default_value = DEFAULT_MODEL)]
+        model: PathBuf,
+        /// Head file.
+        #[arg(long, default_value = DEFAULT_HEAD)]
+        head: PathBuf,
+        /// One speaking style, 0–7.
+        #[arg(long, conflicts_with = "style_mix")]
+        style: Option<usize>,
+        /// A convex mix of the 8 styles: eight comma-separated non-negative weights.
+        #[arg(long, value_delimiter = ',', num_args = 8)]
+        style_mix: Option<Vec<f32>>,
+        /// Speech encoder; default: the one the model names.
+        #[arg(long)]
+        encoder: Option<String>,
+        /// Output format when OUT is a folder.
+        #[arg(long, value_enum, default_value_t = Format::Npy)]
+        format: Format,
+        /// Longest accepted voice line, seconds.
+        #[arg(long, default_value_t = 600.0)]
+        max_seconds: f32,
+        /// Parallel jobs (default: all cores).
+        #[arg(short, long)]
+        jobs: Option<usize>,
+    },
+    /// Describe a model (.onnx) or a head file.
+    Info {
+        /// The file.
+        path: PathBuf,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Bake { inputs, output, model, head, style, style_mix, encoder, format, max_seconds, jobs } => {
+            let style = match (style, style_mix) {
+                (Some(k), _) => StyleMix::one_hot(k).map_err(|e| anyhow!(e)),
+                (None, Some(w)) => StyleMix::new(&w).map_err(|e| anyhow!(e)),
+                (None, None) => Ok(StyleMix::default()),
+            };
+            style.and_then(|style| {
+                bake(BakeArgs { inputs, output, model, head, style, encoder, format, opts: AudioOptions { max_seconds, ..Default::default() }, jobs })
+            })
+        }
+        Command::Info { path, json } => info(&path, json).map(|_| true),
+    };
+    match result {
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::FAILURE,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+struct BakeArgs {
+    inputs: Vec<String>,
+    output: PathBuf,
+    model: PathBuf,
+    head: PathBuf,
+    style: StyleMix,
+    encoder: Option<String>,
+    format: Format,
+    opts: AudioOptions,
+    jobs: Option<usize>,
+}
+
+/// One audio file to bake, with the path of its output relative to the output folder.
+struct Job {
+    input: PathBuf,
+    relative: PathBuf,
+}
+
+fn is_audio(p: &Path) -> bool {
+    p.extension().and_then(|e| e.to_str()).is_some_and(|e| AUDIO_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+}
+
+fn walk(dir: &Path, base: &Path, out: &mut Vec<Job>) -> Result<()> {
+    let mut entries: Vec<_> = std::fs::read_dir(dir).with_context(|| format!("reading folder {}", dir.display()))?.filter_map(|e| e.ok()).map(|e| e.path()).collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            walk(&p, base, out)?;
+        } else if is_audio(&p) {
+            out.push(Job { relative: p.strip_prefix(base).unwrap_or(&p).to_path_buf(), input: p });
+        }
+    }
+    Ok(())
+}
+
+/// Expands files, folders and globs; the bool says whether the output is a folder.
+fn collect_jobs(inputs: &[String]) -> Result<(Vec<Job>, bool)> {
+    let mut jobs = Vec::new();
+    let mut many = inputs.len() > 1;
+    for arg in inputs {
+        let p = PathBuf::from(arg);
+        if p.is_dir() {
+            many = true;
+            walk(&p, &p, &mut jobs)?;
+        } else if p.exists() {
+            jobs.push(Job { relative: PathBuf::from(p.file_name().unwrap_or_default()), input: p });
+        } else if arg.contains(['*', '?', '[']) {
+            many = true;
+            let mut found: Vec<PathBuf> = glob::glob(arg).with_context(|| format!("bad pattern {arg}"))?.filter_map(|r| r.ok()).filter(|p| p.is_file()).collect();
+            found.sort();
+            jobs.extend(found.into_iter().map(|p| Job { relative: PathBuf::from(p.file_name().unwrap_or_default()), input: p }));
+        } else {
+            // a missing file is a failure of that line, reported with the others
+            jobs.push(Job { relative: PathBuf::from(p.file_name().unwrap_or_default()), input: p });
+        }
+    }
+    if jobs.is_empty() {
+        bail!("no audio files found in {}", inputs.join(" "));
+    }
+    Ok((jobs, many))
+}
+
+fn bake(args: BakeArgs) -> Result<bool> {
+    let model = VocaModel::load(&args.model).map_err(|e| {
+        if !args.model.exists() && args.model == Path::new(DEFAULT_MODEL) {
+            anyhow!("{e}\n(the default model is missing; pass --model PATH)")
+        } else {
+            anyhow!(e)
+        }
+    })?;
+    let head = HeadModel::load(&args.head).map_err(|e| anyhow!(e))?;
+    check_topology(&model, &head).map_err(|e| anyhow!(e))?;
+    let pipeline = match &args.encoder {
+        Some(name) => Pipeline::new(encoder_by_name(name)?, model)?,
+        None => Pipeline::for_model(model)?,
+    };
+    let (jobs, many) = collect_jobs(&args.inputs)?;
+    let single_format = if many {
+        std::fs::create_dir_all(&args.output).with_context(|| format!("creating {}", args.output.display()))?;
+        args.format
+    } else {
+        match args.output.extension().and_then(|e| e.to_str()) {
+            Some("npy") => Format::Npy,
+            Some("json") => Format::Json,
+            other => bail!("cannot tell the output format from {:?}: use .npy or .json", other.unwrap_or("")),
+        }
+    };
+    let ext = match single_format {
+        Format::Npy => "npy",
+        Format::Json => "json",
+    };
+    let settings = BakeSettings { style: args.style, ..Default::default() };
+    let failures = Mutex::new(Vec::<(PathBuf, String)>::new());
+    let bar = ProgressBar::new(jobs.len() as u64);
+    bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} {elapsed_precise} eta {eta} {msg}").expect("valid template"));
+    if jobs.len() == 1 {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(args.jobs.unwrap_or(0)).build()?;
+    let run_one = |job: &Job| -> Result<PathBuf> {
+        let out = if many { args.output.join(&job.relative).with_extension(ext) } else { args.output.clone() };
+        let clip = AudioClip::load(&job.input, &args.opts)?;
+        let codes = pipeline.run(&clip)?;
+        let bytes = match single_format {
+            Format::Npy => vertices_npy(&clip_vertices(&codes, &pipeline.model, &head, &settings)?),
+            Format::Json => clip_json(&codes, &pipeline.model, &settings.style)?.into_bytes(),
+        };
+        write_file(&out, &bytes)?;
+        Ok(out)
+    };
+    pool.install(|| {
+        jobs.par_iter().progress_with(bar.clone()).for_each(|job| match run_one(job) {
+            Ok(out) => {
+                if !many {
+                    println!("{} -> {}", job.input.display(), out.display());
+                }
+            }
+            Err(e) => failures.lock().expect("no panics hold the lock").push((job.input.clone(), format!("{e:#}"))),
+        })
+    });
+    bar.finish_and_clear();
+    let mut failures = failures.into_inner().expect("no panics hold the lock");
+    failures.sort();
+    let ok = jobs.len() - failures.len();
+    if many {
+        println!("baked {ok} of {} voice lines into {}", jobs.len(), args.output.display());
+    }
+    if !failures.is_empty() {
+        eprintln!("{} failed:", failures.len());
+        for (p, e) in &failures {
+            eprintln!("  {}: {e}", p.display());
+        }
+    }
+    Ok(failures.is_empty())
+}
+
+fn info(path: &Path, json: bool) -> Result<()> {
+    let is_model = path.extension().is_some_and(|e| e == "onnx");
+    let value = if is_model {
+        let m = VocaModel::load(path)?;
+        let meta = m.meta();
+        serde_json::json!({
+            "kind": "model",
+            "path": path.display().to_string(),
+            "inputs": {"features": ["B", voca::WINDOW, 1, meta.feature_dim], "style": ["B", voca::NUM_STYLES]},
+            "outputs": {
+                "code": ["B", voca::CODE_DIM],
+                "offsets": ["B", meta.vertex_count, 3],
+                "arkit": if meta.arkit_names.is_empty() { serde_json::Value::Null } else { serde_json::json!(["B", meta.arkit_names.len()]) },
+                "jaw": if meta.has_jaw { serde_json::json!(["B", 3]) } else { serde_json::Value::Null },
+            },
+            "encoder": meta.encoder,
+            "feature_dim": meta.feature_dim,
+            "feature_fps": meta.feature_fps,
+            "vertex_count": meta.vertex_count,
+            "styles": meta.styles,
+            "arkit_names": meta.arkit_names,
+            "head": meta.head,
+            "description": meta.description,
+        })
+    } else {
+        let h = HeadModel::load(path)?;
+        serde_json::json!({
+            "kind": "head",
+            "path": path.display().to_string(),
+            "name": h.name,
+            "vertex_count": h.vertex_count(),
+            "original_vertex_count": h.original_vertex_count(),
+            "face_count": h.faces.len(),
+            "has_uv": h.uvs.is_some(),
+            "joints": voca::head::JOINT_NAMES,
+            "joint_parents": voca::head::JOINT_PARENTS,
+            "shape_components": h.shape.names,
+            "expression_shapes": h.expression.names,
+            "pose_correctives": h.pose_correctives.is_some(),
+            "landmarks": h.landmarks,
+            "parts": h.parts.iter().map(|p| serde_json::json!({"name": p.name, "faces": p.face_count})).collect::<Vec<_>>(),
+            "source": h.source,
+            "license": h.license,
+        })
+    };
+    if json {
+        println!("{}", serde_json::to_string_pretty(&value)?);
+    } else {
+        print_human(&value, 0);
+    }
+    Ok(())
+}
+
+fn print_human(v: &serde_json::Value, indent: usize) {
+    let pad = "  ".repeat(indent);
+    if let serde_json::Value::Object(map) = v {
+        for (k, v) in map {
+            match v {
+                serde_json::Value::Object(_) => {
+                    println!("{pad}{k}:");
+                    print_human(v, indent + 1);
+                }
+                serde_json::Value::Array(a) if a.len() > 8 && a.iter().all(|x| x.is_string()) => {
+                    println!("{pad}{k} ({}): {}", a.len(), a.iter().filter_map(|x| x.as_str()).collect::<Vec<_>>().join(", "));
+                }
+                _ => println!("{pad}{k}: {v}"),
+            }
+        }
+    }
+}

@@ -1,0 +1,150 @@
+//! Writing baked clips: `.npy` vertex arrays and per-frame `.json`.
+
+use std::path::Path;
+
+use ndarray::{Array1, Array3};
+use serde::Serialize;
+
+use crate::anim::CodeClip;
+use crate::head::{FaceParams, HeadError, HeadModel, Pose};
+use crate::net::{StyleMix, VocaModel};
+
+/// Errors writing a bake.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// Writing the file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The model's output does not fit the head.
+    #[error("model outputs offsets for {model} vertices but head `{head}` has {head_vertices}")]
+    Topology {
+        /// Vertices the model predicts.
+        model: usize,
+        /// Head name.
+        head: String,
+        /// Vertices of the head.
+        head_vertices: usize,
+    },
+    /// Posing the head failed.
+    #[error(transparent)]
+    Head(#[from] HeadError),
+    /// Serialising failed.
+    #[error("{0}")]
+    Json(String),
+}
+
+/// Identity, pose and style for a bake.
+#[derive(Clone, Debug, Default)]
+pub struct BakeSettings {
+    /// Style mix.
+    pub style: StyleMix,
+    /// Identity coefficients.
+    pub shape: Vec<f32>,
+    /// Pose of every frame.
+    pub pose: Pose,
+}
+
+/// Checks that a model's offsets are for this head's topology.
+pub fn check_topology(model: &VocaModel, head: &HeadModel) -> Result<(), ExportError> {
+    if model.meta().vertex_count != head.vertex_count() {
+        return Err(ExportError::Topology { model: model.meta().vertex_count, head: head.name.clone(), head_vertices: head.vertex_count() });
+    }
+    Ok(())
+}
+
+/// Vertex positions `[T, N, 3]` of every frame, in the head file's vertex order.
+pub fn clip_vertices(clip: &CodeClip, model: &VocaModel, head: &HeadModel, settings: &BakeSettings) -> Result<Array3<f32>, ExportError> {
+    check_topology(model, head)?;
+    let mixed = clip.mixed(&settings.style);
+    let offsets = model.decode_clip(&mixed);
+    let n = head.vertex_count();
+    let mut out = Array3::zeros((clip.frames(), n, 3));
+    for (t, off) in offsets.outer_iter().enumerate() {
+        let v = head.vertices(&FaceParams { shape: &settings.shape, expression: &[], offsets: Some(off), pose: settings.pose })?;
+        out.index_axis_mut(ndarray::Axis(0), t).assign(&v);
+    }
+    Ok(out)
+}
+
+/// `.npy` bytes of float32 `[T, N, 3]` vertex positions.
+pub fn vertices_npy(vertices: &Array3<f32>) -> Vec<u8> {
+    let (t, n, c) = vertices.dim();
+    crate::npy::encode(&[t, n, c], vertices.as_standard_layout().as_slice().expect("standard layout"))
+}
+
+#[derive(Serialize)]
+struct JsonFrame<'a> {
+    time: f32,
+    codes: Vec<Vec<f32>>,
+    code: Vec<f32>,
+    expressions: serde_json::Map<String, serde_json::Value>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    jaw: Option<[f32; 3]>,
+    #[serde(skip)]
+    _p: std::marker::PhantomData<&'a ()>,
+}
+
+#[derive(Serialize)]
+struct JsonClip<'a> {
+    fps: f32,
+    duration: f32,
+    frames: usize,
+    encoder: &'a str,
+    styles: &'a [String],
+    style_weights: &'a [f32],
+    expression_names: &'a [String],
+    data: Vec<JsonFrame<'a>>,
+}
+
+/// Per-frame JSON: time, the codes of the 8 styles, the mixed code, and the model's
+/// expression weights by name (and jaw rotation, when the model has it).
+pub fn clip_json(clip: &CodeClip, model: &VocaModel, style: &StyleMix) -> Result<String, ExportError> {
+    let meta = model.meta();
+    let mixed = clip.mixed(style);
+    let round = |x: f32| (x * 1e5).round() / 1e5;
+    let data = (0..clip.frames())
+        .map(|t| {
+            let code: Array1<f32> = mixed.row(t).to_owned();
+            let weights = model.decode_arkit(code.view());
+            let expressions = meta
+                .arkit_names
+                .iter()
+                .zip(weights.iter())
+                .map(|(n, &w)| (n.clone(), serde_json::Value::from(round(w) as f64)))
+                .collect();
+            JsonFrame {
+                time: t as f32 / clip.fps,
+                codes: clip.frame(t).outer_iter().map(|r| r.iter().map(|&x| round(x)).collect()).collect(),
+                code: code.iter().map(|&x| round(x)).collect(),
+                expressions,
+                jaw: model.decode_jaw(code.view()),
+                _p: std::marker::PhantomData,
+            }
+        })
+        .collect();
+    let out = JsonClip {
+        fps: clip.fps,
+        duration: clip.duration,
+        frames: clip.frames(),
+        encoder: &meta.encoder,
+        styles: &meta.styles,
+        style_weights: style.weights(),
+        expression_names: &meta.arkit_names,
+        data,
+    };
+    serde_json::to_string(&out).map_err(|e| ExportError::Json(e.to_string()))
+}
+
+/// Writes bytes to a file, creating parent folders.
+pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ExportError> {
+    let io = |source| ExportError::Io { path: path.display().to_string(), source };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io)?;
+    }
+    std::fs::write(path, bytes).map_err(io)
+}

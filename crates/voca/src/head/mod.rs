@@ -1,0 +1,476 @@
+//! The head model, in FLAME format: a template in zero pose, shape and expression
+//! blendshapes, optional pose correctives, five joints and linear blend skinning.
+//!
+//! ```text
+//! v_shaped = T + S·β + E·ψ                 joints J = regressor · v_shaped (or fixed)
+//! v_posed  = v_shaped + offsets + P·(R(θ) − I)
+//! v        = Σ_k w_k · A_k(θ, J) · v_posed + t
+//! ```
+//!
+//! One vertex order everywhere: the order of the head file is the order of every array the
+//! project writes (`.npy`, glTF, model outputs).
+
+mod file;
+mod flame;
+pub mod synthetic;
+
+use std::collections::BTreeMap;
+
+use glam::{Mat3, Mat4, Quat, Vec3};
+use ndarray::{Array2, Array3, ArrayView2};
+use thiserror::Error;
+
+pub use file::{HEAD_FORMAT, HEAD_FORMAT_VERSION};
+
+/// Number of joints of a FLAME head.
+pub const NUM_JOINTS: usize = 5;
+/// Joint names, in the order of every joint array.
+pub const JOINT_NAMES: [&str; NUM_JOINTS] = ["global", "neck", "jaw", "eye_L", "eye_R"];
+/// Parent of each joint (the kinematic tree global → neck → {jaw, eye_L, eye_R}).
+pub const JOINT_PARENTS: [Option<usize>; NUM_JOINTS] = [None, Some(0), Some(1), Some(1), Some(1)];
+/// Index of the jaw joint.
+pub const JAW: usize = 2;
+/// Size of FLAME's pose-corrective feature: (R − I) of the four non-root joints, 3×3 each.
+pub const POSE_FEATURES: usize = (NUM_JOINTS - 1) * 9;
+
+/// Landmarks every head file must name, used to measure lip distance and mouth width.
+pub const REQUIRED_LANDMARKS: [&str; 8] = [
+    "lip_upper_inner",
+    "lip_lower_inner",
+    "mouth_corner_left",
+    "mouth_corner_right",
+    "chin",
+    "nose_tip",
+    "eye_left",
+    "eye_right",
+];
+
+/// Errors loading or using a head.
+#[derive(Debug, Error)]
+pub enum HeadError {
+    /// The file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The archive or one of its arrays is malformed.
+    #[error("{path}: {reason}")]
+    Format {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Parameters do not match the head's dimensions.
+    #[error("{what}: expected {expected}, got {got}")]
+    Dimension {
+        /// Which input.
+        what: &'static str,
+        /// The size the head needs.
+        expected: usize,
+        /// The size given.
+        got: usize,
+    },
+    /// A landmark is not in the head file.
+    #[error("head has no landmark `{0}`")]
+    MissingLandmark(String),
+}
+
+/// A named linear basis of per-vertex displacements, `[K, N, 3]`.
+#[derive(Clone, Debug)]
+pub struct Basis {
+    /// One name per component.
+    pub names: Vec<String>,
+    /// Displacements in metres per unit coefficient.
+    pub data: Array3<f32>,
+}
+
+impl Basis {
+    /// An empty basis for `n` vertices.
+    pub fn empty(n: usize) -> Self {
+        Basis { names: Vec::new(), data: Array3::zeros((0, n, 3)) }
+    }
+    /// Number of components.
+    pub fn len(&self) -> usize {
+        self.names.len()
+    }
+    /// Whether there are no components.
+    pub fn is_empty(&self) -> bool {
+        self.names.is_empty()
+    }
+    /// Index of a component by name.
+    pub fn index(&self, name: &str) -> Option<usize> {
+        self.names.iter().position(|n| n == name)
+    }
+    /// Adds `Σ c_k · basis_k` to `out` (coefficients beyond the basis are an error).
+    pub fn apply(&self, coeffs: &[f32], out: &mut Array2<f32>, what: &'static str) -> Result<(), HeadError> {
+        if coeffs.len() > self.len() {
+            return Err(HeadError::Dimension { what, expected: self.len(), got: coeffs.len() });
+        }
+        for (k, &c) in coeffs.iter().enumerate() {
+            if c != 0.0 {
+                out.scaled_add(c, &self.data.index_axis(ndarray::Axis(0), k));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Where the joints are: fixed rest positions, or regressed from the shaped vertices.
+#[derive(Clone, Debug)]
+pub enum Joints {
+    /// Rest positions `[5, 3]` in metres.
+    Fixed(Array2<f32>),
+    /// A joint regressor `[5, N]`: joints = regressor · vertices.
+    Regressor(Array2<f32>),
+}
+
+/// A contiguous run of faces with one material (skin, eyes, teeth …).
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Part {
+    /// Part name, such as `skin`, `teeth_lower`, `eye_left`.
+    pub name: String,
+    /// First face of the part.
+    pub first_face: usize,
+    /// Number of faces.
+    pub face_count: usize,
+}
+
+/// A head in FLAME format.
+#[derive(Clone, Debug)]
+pub struct HeadModel {
+    /// Display name.
+    pub name: String,
+    /// Template vertices `[N, 3]` in zero pose, metres, y up, facing +z.
+    pub template: Array2<f32>,
+    /// Triangles, indices into the vertices.
+    pub faces: Vec<[u32; 3]>,
+    /// Texture coordinates `[N, 2]`, if any.
+    pub uvs: Option<Array2<f32>>,
+    /// Identity shape basis (FLAME's β).
+    pub shape: Basis,
+    /// Expression basis (FLAME's ψ); for the default head, the 52 ARKit shapes.
+    pub expression: Basis,
+    /// Pose correctives `[36, N, 3]`, if any.
+    pub pose_correctives: Option<Array3<f32>>,
+    /// Joint positions.
+    pub joints: Joints,
+    /// Skinning weights `[N, 5]`, each row sums to one.
+    pub weights: Array2<f32>,
+    /// Named vertices.
+    pub landmarks: BTreeMap<String, u32>,
+    /// Material parts as face ranges; empty means one part.
+    pub parts: Vec<Part>,
+    /// Vertices `original_count..N` duplicate vertex `seam_source[i - original_count]`
+    /// (UV seams); empty when there are none.
+    pub seam_source: Vec<u32>,
+    /// Where the head comes from.
+    pub source: String,
+    /// Licence of the head data.
+    pub license: String,
+}
+
+/// Local joint rotations relative to the rest pose, plus a global translation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pose {
+    /// One rotation per joint, in [`JOINT_NAMES`] order.
+    pub rotations: [Quat; NUM_JOINTS],
+    /// Translation applied after skinning, metres.
+    pub translation: Vec3,
+}
+
+impl Default for Pose {
+    fn default() -> Self {
+        Pose { rotations: [Quat::IDENTITY; NUM_JOINTS], translation: Vec3::ZERO }
+    }
+}
+
+impl Pose {
+    /// A pose from FLAME-style axis-angle vectors (radians).
+    pub fn from_axis_angles(aa: [[f32; 3]; NUM_JOINTS]) -> Self {
+        let mut p = Pose::default();
+        for (r, a) in p.rotations.iter_mut().zip(aa) {
+            let v = Vec3::from(a);
+            let angle = v.length();
+            *r = if angle > 1e-12 { Quat::from_axis_angle(v / angle, angle) } else { Quat::IDENTITY };
+        }
+        p
+    }
+
+    /// The rest pose with the jaw opened by `angle` radians about the x axis.
+    pub fn jaw_open(angle: f32) -> Self {
+        let mut p = Pose::default();
+        p.rotations[JAW] = Quat::from_rotation_x(angle);
+        p
+    }
+
+    /// Whether every rotation is the identity (skinning can then be skipped).
+    pub fn is_rest(&self) -> bool {
+        self.rotations.iter().all(|q| q.abs_diff_eq(Quat::IDENTITY, 1e-7)) && self.translation == Vec3::ZERO
+    }
+}
+
+/// Everything that places the vertices of one frame.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FaceParams<'a> {
+    /// Identity coefficients (β); may be shorter than the basis.
+    pub shape: &'a [f32],
+    /// Expression coefficients (ψ); may be shorter than the basis.
+    pub expression: &'a [f32],
+    /// Per-vertex offsets in zero pose `[N, 3]`, such as the network's output.
+    pub offsets: Option<ArrayView2<'a, f32>>,
+    /// Joint rotations.
+    pub pose: Pose,
+}
+
+impl HeadModel {
+    /// Number of vertices.
+    pub fn vertex_count(&self) -> usize {
+        self.template.nrows()
+    }
+
+    /// Number of vertices before UV-seam duplicates.
+    pub fn original_vertex_count(&self) -> usize {
+        self.vertex_count() - self.seam_source.len()
+    }
+
+    /// Vertex index of a landmark.
+    pub fn landmark(&self, name: &str) -> Result<usize, HeadError> {
+        self.landmarks.get(name).map(|&i| i as usize).ok_or_else(|| HeadError::MissingLandmark(name.to_string()))
+    }
+
+    /// Template plus identity and expression blendshapes, in zero pose.
+    pub fn shaped(&self, shape: &[f32], expression: &[f32]) -> Result<Array2<f32>, HeadError> {
+        let mut v = self.template.clone();
+        self.shape.apply(shape, &mut v, "shape coefficients")?;
+        self.expression.apply(expression, &mut v, "expression coefficients")?;
+        Ok(v)
+    }
+
+    /// Joint rest positions for shaped vertices.
+    pub fn joint_positions(&self, shaped: &Array2<f32>) -> [Vec3; NUM_JOINTS] {
+        let j = match &self.joints {
+            Joints::Fixed(j) => j.clone(),
+            Joints::Regressor(r) => r.dot(shaped),
+        };
+        std::array::from_fn(|k| Vec3::new(j[[k, 0]], j[[k, 1]], j[[k, 2]]))
+    }
+
+    /// World transforms that take rest-pose points to posed points, one per joint.
+    pub fn skinning_transforms(&self, joints: &[Vec3; NUM_JOINTS], pose: &Pose) -> [Mat4; NUM_JOINTS] {
+        let mut global = [Mat4::IDENTITY; NUM_JOINTS];
+        for k in 0..NUM_JOINTS {
+            let local_t = match JOINT_PARENTS[k] {
+                None => joints[k],
+                Some(p) => joints[k] - joints[p],
+            };
+            let local = Mat4::from_rotation_translation(pose.rotations[k], local_t);
+            global[k] = match JOINT_PARENTS[k] {
+                None => local,
+                Some(p) => global[p] * local,
+            };
+        }
+        let t = Mat4::from_translation(pose.translation);
+        std::array::from_fn(|k| t * global[k] * Mat4::from_translation(-joints[k]))
+    }
+
+    /// Vertices of one frame: blendshapes, offsets, pose correctives, then skinning.
+    pub fn vertices(&self, params: &FaceParams) -> Result<Array2<f32>, HeadError> {
+        let n = self.vertex_count();
+        let mut v = self.shaped(params.shape, params.expression)?;
+        let joints = self.joint_positions(&v);
+        if let Some(off) = params.offsets {
+            if off.dim() != (n, 3) {
+                return Err(HeadError::Dimension { what: "vertex offsets", expected: n, got: off.nrows() });
+            }
+            v += &off;
+        }
+        if let Some(p) = &self.pose_correctives {
+            let feat = pose_feature(&params.pose);
+            for (i, &f) in feat.iter().enumerate() {
+                if f != 0.0 {
+                    v.scaled_add(f, &p.index_axis(ndarray::Axis(0), i));
+                }
+            }
+        }
+        if params.pose.is_rest() {
+            return Ok(v);
+        }
+        let a = self.skinning_transforms(&joints, &params.pose);
+        for (mut row, w) in v.outer_iter_mut().zip(self.weights.outer_iter()) {
+            let p = Vec3::new(row[0], row[1], row[2]);
+            let mut m = Mat4::ZERO;
+            for k in 0..NUM_JOINTS {
+                if w[k] != 0.0 {
+                    m += a[k] * w[k];
+                }
+            }
+            let q = m.transform_point3(p);
+            row[0] = q.x;
+            row[1] = q.y;
+            row[2] = q.z;
+        }
+        Ok(v)
+    }
+
+    /// Distance between two landmarks in a vertex array.
+    pub fn landmark_distance(&self, vertices: &Array2<f32>, a: &str, b: &str) -> Result<f32, HeadError> {
+        let (i, j) = (self.landmark(a)?, self.landmark(b)?);
+        let d = vertices.row(i).to_owned() - vertices.row(j);
+        Ok(d.dot(&d).sqrt())
+    }
+
+    /// Inner lip gap (`lip_upper_inner` to `lip_lower_inner`), metres.
+    pub fn lip_gap(&self, vertices: &Array2<f32>) -> Result<f32, HeadError> {
+        self.landmark_distance(vertices, "lip_upper_inner", "lip_lower_inner")
+    }
+
+    /// Mouth width (corner to corner), metres.
+    pub fn mouth_width(&self, vertices: &Array2<f32>) -> Result<f32, HeadError> {
+        self.landmark_distance(vertices, "mouth_corner_left", "mouth_corner_right")
+    }
+
+    /// Checks internal consistency: array sizes, face indices, weights, landmarks, parts.
+    pub fn validate(&self) -> Result<(), String> {
+        let n = self.vertex_count();
+        if n == 0 {
+            return Err("head has no vertices".into());
+        }
+        if self.template.ncols() != 3 {
+            return Err(format!("template must be [N, 3], is {:?}", self.template.dim()));
+        }
+        if let Some((fi, f)) = self.faces.iter().enumerate().find(|(_, f)| f.iter().any(|&i| i as usize >= n)) {
+            return Err(format!("face {fi} {f:?} refers to a vertex beyond {n}"));
+        }
+        if let Some(uv) = &self.uvs
+            && uv.dim() != (n, 2)
+        {
+            return Err(format!("uv must be [{n}, 2], is {:?}", uv.dim()));
+        }
+        for (what, b) in [("shape", &self.shape), ("expression", &self.expression)] {
+            if b.data.dim() != (b.names.len(), n, 3) {
+                return Err(format!("{what} basis must be [{}, {n}, 3], is {:?}", b.names.len(), b.data.dim()));
+            }
+        }
+        if let Some(p) = &self.pose_correctives
+            && p.dim() != (POSE_FEATURES, n, 3)
+        {
+            return Err(format!("pose correctives must be [{POSE_FEATURES}, {n}, 3], is {:?}", p.dim()));
+        }
+        match &self.joints {
+            Joints::Fixed(j) if j.dim() != (NUM_JOINTS, 3) => return Err(format!("joints must be [5, 3], are {:?}", j.dim())),
+            Joints::Regressor(r) if r.dim() != (NUM_JOINTS, n) => {
+                return Err(format!("joint regressor must be [5, {n}], is {:?}", r.dim()));
+            }
+            _ => {}
+        }
+        if self.weights.dim() != (n, NUM_JOINTS) {
+            return Err(format!("skinning weights must be [{n}, 5], are {:?}", self.weights.dim()));
+        }
+        if let Some((i, s)) =
+            self.weights.outer_iter().map(|r| r.sum()).enumerate().find(|(_, s)| (s - 1.0).abs() > 1e-3 || !s.is_finite())
+        {
+            return Err(format!("skinning weights of vertex {i} sum to {s}, not 1"));
+        }
+        for (name, &i) in &self.landmarks {
+            if i as usize >= n {
+                return Err(format!("landmark `{name}` = {i} is beyond {n} vertices"));
+            }
+        }
+        if self.seam_source.len() > n || self.seam_source.iter().any(|&s| s as usize >= self.original_vertex_count()) {
+            return Err("seam map refers to vertices that are not originals".into());
+        }
+        let mut next = 0;
+        for p in &self.parts {
+            if p.first_face != next {
+                return Err(format!("part `{}` starts at face {}, expected {next}", p.name, p.first_face));
+            }
+            next += p.face_count;
+        }
+        if !self.parts.is_empty() && next != self.faces.len() {
+            return Err(format!("parts cover {next} faces of {}", self.faces.len()));
+        }
+        Ok(())
+    }
+}
+
+/// FLAME's pose-corrective feature: (R_k − I) for the four non-root joints, row-major.
+pub fn pose_feature(pose: &Pose) -> [f32; POSE_FEATURES] {
+    let mut f = [0.0; POSE_FEATURES];
+    for k in 1..NUM_JOINTS {
+        let m = Mat3::from_quat(pose.rotations[k]) - Mat3::IDENTITY;
+        let rows = m.transpose().to_cols_array(); // row-major
+        f[(k - 1) * 9..k * 9].copy_from_slice(&rows);
+    }
+    f
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rest_pose_is_identity_and_shapes_add_linearly() {
+        let head = synthetic::toy_head();
+        head.validate().unwrap();
+        let rest = head.vertices(&FaceParams::default()).unwrap();
+        assert_eq!(rest, head.template);
+        let e = head.expression.index("jawOpen").unwrap();
+        let mut psi = vec![0.0; head.expression.len()];
+        psi[e] = 0.5;
+        let v = head.vertices(&FaceParams { expression: &psi, ..Default::default() }).unwrap();
+        let expected = &head.template + &(head.expression.data.index_axis(ndarray::Axis(0), e).to_owned() * 0.5);
+        assert!((&v - &expected).iter().all(|d| d.abs() < 1e-6));
+    }
+
+    #[test]
+    fn jaw_rotation_opens_the_mouth_and_leaves_the_skull() {
+        let head = synthetic::toy_head();
+        let rest = head.vertices(&FaceParams::default()).unwrap();
+        let open = head.vertices(&FaceParams { pose: Pose::jaw_open(0.3), ..Default::default() }).unwrap();
+        assert!(head.lip_gap(&open).unwrap() > head.lip_gap(&rest).unwrap() + 0.005);
+        // a vertex skinned only to the neck (the nose tip) does not move
+        let nose = head.landmark("nose_tip").unwrap();
+        assert!((open.row(nose).to_owned() - rest.row(nose)).iter().all(|d| d.abs() < 1e-6));
+    }
+
+    #[test]
+    fn global_rotation_is_rigid() {
+        let head = synthetic::toy_head();
+        let mut pose = Pose::default();
+        pose.rotations[0] = Quat::from_rotation_y(0.7);
+        pose.translation = Vec3::new(0.1, 0.0, 0.0);
+        let v = head.vertices(&FaceParams { pose, ..Default::default() }).unwrap();
+        let d0 = head.lip_gap(&head.template).unwrap();
+        assert!((head.lip_gap(&v).unwrap() - d0).abs() < 1e-5);
+        let w0 = head.mouth_width(&head.template).unwrap();
+        assert!((head.mouth_width(&v).unwrap() - w0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn pose_feature_is_zero_at_rest() {
+        assert!(pose_feature(&Pose::default()).iter().all(|&x| x == 0.0));
+        let f = pose_feature(&Pose::jaw_open(0.2));
+        assert!(f[9..18].iter().any(|&x| x.abs() > 0.01));
+        assert!(f[..9].iter().all(|&x| x == 0.0));
+    }
+
+    #[test]
+    fn wrong_sizes_are_errors() {
+        let head = synthetic::toy_head();
+        let too_many = vec![0.1; head.shape.len() + 1];
+        assert!(matches!(
+            head.vertices(&FaceParams { shape: &too_many, ..Default::default() }),
+            Err(HeadError::Dimension { what: "shape coefficients", .. })
+        ));
+        let off = Array2::<f32>::zeros((3, 3));
+        assert!(matches!(
+            head.vertices(&FaceParams { offsets: Some(off.view()), ..Default::default() }),
+            Err(HeadError::Dimension { what: "vertex offsets", .. })
+        ));
+        assert!(matches!(head.landmark("nope"), Err(HeadError::MissingLandmark(_))));
+    }
+}

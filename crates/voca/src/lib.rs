@@ -1,0 +1,44 @@
+//! # voca — the engine-agnostic core of bevy_voca
+//!
+//! Turns a voice line into 3D face motion, following VOCA (Cudeiro et al., CVPR 2019):
+//!
+//! ```text
+//! audio ─► AudioClip (mono f32, 16 kHz) ─► SpeechEncoder (features, fps × D)
+//!   ─► FrameWindows (60 fps, W = 16, zero padded) ─► VocaModel (codes of the 8 styles)
+//!   ─► StyleMix (convex weights) ─► linear decoder (vertex offsets) ─► HeadModel (shape, LBS)
+//! ```
+//!
+//! No game engine is involved: the same crate serves the `voca` command, the Bevy plugin and
+//! any other engine.
+#![deny(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod anim;
+pub mod audio;
+pub mod export;
+pub mod features;
+pub mod head;
+pub mod net;
+pub mod npy;
+pub mod pipeline;
+
+/// The types most users touch.
+pub mod prelude {
+    pub use crate::anim::CodeClip;
+    pub use crate::audio::{AudioClip, AudioError, AudioOptions};
+    pub use crate::features::{Features, SpeechEncoder};
+    pub use crate::head::{HeadModel, Pose};
+    pub use crate::net::{FrameWindows, StyleMix, VocaModel};
+    pub use crate::pipeline::Pipeline;
+}
+
+/// Sample rate every [`audio::AudioClip`] is converted to.
+pub const SAMPLE_RATE: u32 = 16_000;
+/// Output frame rate of the network, as in VOCA.
+pub const FPS: f32 = 60.0;
+/// Window length in feature frames, as in VOCA.
+pub const WINDOW: usize = 16;
+/// Number of speaking styles (training subjects in the paper).
+pub const NUM_STYLES: usize = 8;
+/// Size of the latent code the encoder produces.
+pub const CODE_DIM: usize = 50;

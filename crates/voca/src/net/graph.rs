@@ -1,0 +1,303 @@
+//! The VOCA network of the paper's Table 1, as weights and as an ONNX graph.
+//!
+//! ```text
+//! features [B,16,1,D] ─ BatchNorm ─┐
+//! style [B,8] ─ tile over time ────┴─ concat ─ Conv 3×1/2 (32) ReLU ─ Conv (32) ReLU
+//!   ─ Conv (64) ReLU ─ Conv (64) ReLU ─ flatten ─ concat style ─ FC 128 tanh ─ FC 50 ─► code
+//! code ─ FC N·3 ─► offsets [B,N,3]      code ─ FC 52 ─► arkit      code ─ FC 3 ─► jaw
+//! ```
+//! Convolutions run over time with TensorFlow's `SAME` padding (one zero row at the end for
+//! stride 2 and kernel 3), as in the reference implementation.
+
+use serde::{Deserialize, Serialize};
+
+use super::onnx::{Attr, Dim, GraphBuilder, Precision};
+use crate::{CODE_DIM, NUM_STYLES, WINDOW};
+
+/// Filters of the four time convolutions.
+pub const CONV_FILTERS: [usize; 4] = [32, 32, 64, 64];
+/// Units of the first fully connected layer.
+pub const FC1_UNITS: usize = 128;
+/// Epsilon of the input batch normalisation.
+pub const BN_EPSILON: f32 = 1e-5;
+
+/// A convolution over time with kernel 3×1 and stride 2: `weight [out, in, 3]`, `bias [out]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConvLayer {
+    /// Output channels.
+    pub out_channels: usize,
+    /// Input channels.
+    pub in_channels: usize,
+    /// `[out, in, 3]`, row-major.
+    pub weight: Vec<f32>,
+    /// `[out]`.
+    pub bias: Vec<f32>,
+}
+
+/// A fully connected layer `y = W x + b`: `weight [out, in]`, `bias [out]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinearLayer {
+    /// Output size.
+    pub out_features: usize,
+    /// Input size.
+    pub in_features: usize,
+    /// `[out, in]`, row-major.
+    pub weight: Vec<f32>,
+    /// `[out]`.
+    pub bias: Vec<f32>,
+}
+
+impl LinearLayer {
+    /// A zero layer.
+    pub fn zeros(out_features: usize, in_features: usize) -> Self {
+        LinearLayer { out_features, in_features, weight: vec![0.0; out_features * in_features], bias: vec![0.0; out_features] }
+    }
+
+    /// `y = W x + b` for one vector.
+    pub fn apply(&self, x: &[f32], y: &mut [f32]) {
+        debug_assert_eq!(x.len(), self.in_features);
+        for (o, yo) in y.iter_mut().enumerate() {
+            let row = &self.weight[o * self.in_features..(o + 1) * self.in_features];
+            *yo = self.bias[o] + row.iter().zip(x).map(|(a, b)| a * b).sum::<f32>();
+        }
+    }
+}
+
+/// What a model file says about itself, stored as JSON in the ONNX `metadata_props` under
+/// the key `voca`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelMeta {
+    /// Name of the speech encoder the network was trained on (see
+    /// [`crate::features::encoder_by_name`]).
+    pub encoder: String,
+    /// Feature dimension D.
+    pub feature_dim: usize,
+    /// Feature frame rate of that encoder.
+    pub feature_fps: f32,
+    /// Number of vertices of the head topology the offsets are for.
+    pub vertex_count: usize,
+    /// Names of the 8 styles.
+    pub styles: Vec<String>,
+    /// Names of the ARKit-style expression weights output (may be empty).
+    pub arkit_names: Vec<String>,
+    /// Whether the model outputs a jaw rotation (axis-angle, radians).
+    pub has_jaw: bool,
+    /// Name of the head the model was trained for.
+    pub head: String,
+    /// Free text: data, training, licence.
+    pub description: String,
+}
+
+/// All parameters of the network, with its batch-norm statistics folded for inference.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VocaWeights {
+    /// Self-description.
+    pub meta: ModelMeta,
+    /// Batch norm on the input features: running mean `[D]`.
+    pub bn_mean: Vec<f32>,
+    /// Running variance `[D]`.
+    pub bn_var: Vec<f32>,
+    /// Scale `[D]`.
+    pub bn_gamma: Vec<f32>,
+    /// Shift `[D]`.
+    pub bn_beta: Vec<f32>,
+    /// The four convolutions.
+    pub conv: [ConvLayer; 4],
+    /// FC 128 (tanh) on `[conv4 flattened (64), style (8)]`.
+    pub fc1: LinearLayer,
+    /// FC 50 (linear): the code.
+    pub fc2: LinearLayer,
+    /// Decoder to vertex offsets: `[N·3, 50]`.
+    pub decoder: LinearLayer,
+    /// ARKit weights head `[K, 50]` (K may be 0).
+    pub arkit: LinearLayer,
+    /// Jaw rotation head `[3, 50]`.
+    pub jaw: LinearLayer,
+}
+
+/// A small deterministic generator (SplitMix64) so initial weights are reproducible.
+#[derive(Clone, Debug)]
+pub struct SplitMix(pub u64);
+
+impl SplitMix {
+    /// Next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [-1, 1).
+    pub fn uniform(&mut self) -> f32 {
+        (self.next_u64() >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+    }
+}
+
+impl VocaWeights {
+    /// Glorot-uniform initial weights (zero biases, identity batch norm, zero decoder), as a
+    /// trainer starts from. Deterministic for a seed.
+    pub fn init(meta: ModelMeta, seed: u64) -> Self {
+        let mut rng = SplitMix(seed);
+        let d = meta.feature_dim;
+        let mut glorot = |fan_in: usize, fan_out: usize, n: usize| -> Vec<f32> {
+            let a = (6.0 / (fan_in + fan_out) as f32).sqrt();
+            (0..n).map(|_| a * rng.uniform()).collect()
+        };
+        let mut in_ch = d + NUM_STYLES;
+        let conv = CONV_FILTERS.map(|out| {
+            let l = ConvLayer { out_channels: out, in_channels: in_ch, weight: glorot(in_ch * 3, out * 3, out * in_ch * 3), bias: vec![0.0; out] };
+            in_ch = out;
+            l
+        });
+        let fc1_in = CONV_FILTERS[3] + NUM_STYLES;
+        let fc1 = LinearLayer { out_features: FC1_UNITS, in_features: fc1_in, weight: glorot(fc1_in, FC1_UNITS, FC1_UNITS * fc1_in), bias: vec![0.0; FC1_UNITS] };
+        let fc2 = LinearLayer { out_features: CODE_DIM, in_features: FC1_UNITS, weight: glorot(FC1_UNITS, CODE_DIM, CODE_DIM * FC1_UNITS), bias: vec![0.0; CODE_DIM] };
+        let n3 = meta.vertex_count * 3;
+        let k = meta.arkit_names.len();
+        VocaWeights {
+            bn_mean: vec![0.0; d],
+            bn_var: vec![1.0; d],
+            bn_gamma: vec![1.0; d],
+            bn_beta: vec![0.0; d],
+            conv,
+            fc1,
+            fc2,
+            decoder: LinearLayer::zeros(n3, CODE_DIM),
+            arkit: LinearLayer::zeros(k, CODE_DIM),
+            jaw: LinearLayer::zeros(3, CODE_DIM),
+            meta,
+        }
+    }
+
+    /// Initial weights with every layer random, decoders and batch-norm statistics included:
+    /// a small untrained network for tests and benchmarks. Deterministic for a seed.
+    pub fn random(meta: ModelMeta, seed: u64) -> Self {
+        let mut w = Self::init(meta, seed);
+        let mut rng = SplitMix(seed ^ 0x5EED);
+        let mut fill = |v: &mut Vec<f32>, scale: f32, offset: f32| v.iter_mut().for_each(|x| *x = offset + scale * rng.uniform());
+        fill(&mut w.bn_mean, 0.5, 0.0);
+        fill(&mut w.bn_var, 0.5, 1.0);
+        fill(&mut w.bn_gamma, 0.2, 1.0);
+        fill(&mut w.bn_beta, 0.2, 0.0);
+        for c in w.conv.iter_mut() {
+            fill(&mut c.bias, 0.1, 0.0);
+        }
+        fill(&mut w.fc1.bias, 0.1, 0.0);
+        fill(&mut w.fc2.bias, 0.1, 0.0);
+        fill(&mut w.decoder.weight, 1e-3, 0.0);
+        fill(&mut w.decoder.bias, 1e-4, 0.0);
+        fill(&mut w.arkit.weight, 0.1, 0.0);
+        fill(&mut w.arkit.bias, 0.1, 0.0);
+        fill(&mut w.jaw.weight, 0.05, 0.0);
+        w
+    }
+
+    /// Checks that every array has the size its layer needs.
+    pub fn validate(&self) -> Result<(), String> {
+        let d = self.meta.feature_dim;
+        for (what, v) in [("bn_mean", &self.bn_mean), ("bn_var", &self.bn_var), ("bn_gamma", &self.bn_gamma), ("bn_beta", &self.bn_beta)] {
+            if v.len() != d {
+                return Err(format!("{what} has {} values, feature dimension is {d}", v.len()));
+            }
+        }
+        let mut in_ch = d + NUM_STYLES;
+        for (i, (c, &f)) in self.conv.iter().zip(&CONV_FILTERS).enumerate() {
+            if c.out_channels != f || c.in_channels != in_ch || c.weight.len() != f * in_ch * 3 || c.bias.len() != f {
+                return Err(format!("conv{} must be {f}×{in_ch}×3", i + 1));
+            }
+            in_ch = f;
+        }
+        let lin = |name: &str, l: &LinearLayer, out: usize, inp: usize| {
+            if l.out_features != out || l.in_features != inp || l.weight.len() != out * inp || l.bias.len() != out {
+                Err(format!("{name} must be {out}×{inp}, is {}×{} with {} weights", l.out_features, l.in_features, l.weight.len()))
+            } else {
+                Ok(())
+            }
+        };
+        lin("fc1", &self.fc1, FC1_UNITS, CONV_FILTERS[3] + NUM_STYLES)?;
+        lin("fc2", &self.fc2, CODE_DIM, FC1_UNITS)?;
+        lin("decoder", &self.decoder, self.meta.vertex_count * 3, CODE_DIM)?;
+        lin("arkit", &self.arkit, self.meta.arkit_names.len(), CODE_DIM)?;
+        lin("jaw", &self.jaw, 3, CODE_DIM)?;
+        if self.meta.styles.len() != NUM_STYLES {
+            return Err(format!("a model has {NUM_STYLES} styles, meta names {}", self.meta.styles.len()));
+        }
+        Ok(())
+    }
+
+    /// The network as an ONNX graph (`features [B,16,1,D]`, `style [B,8]` →
+    /// `code [B,50]`, `offsets [B,N,3]`, `arkit [B,K]`, `jaw [B,3]`).
+    pub fn to_onnx(&self, precision: Precision) -> Result<Vec<u8>, String> {
+        self.validate()?;
+        let d = self.meta.feature_dim;
+        let n = self.meta.vertex_count;
+        let b = Dim::Param("B");
+        let mut g = GraphBuilder::new("voca");
+        g.input("features", &[b, Dim::Fixed(WINDOW), Dim::Fixed(1), Dim::Fixed(d)]);
+        g.input("style", &[b, Dim::Fixed(NUM_STYLES)]);
+
+        // NHWC [B,16,1,D] -> NCHW [B,D,16,1], batch norm over D
+        g.node("Transpose", &["features"], &["x_nchw"], vec![("perm", Attr::Ints(vec![0, 3, 1, 2]))]);
+        let f32w = |g: &mut GraphBuilder, name: &str, v: &[f32]| g.constant_f32(name, &[v.len()], v);
+        let (gm, bt, mn, vr) = (
+            f32w(&mut g, "bn.gamma", &self.bn_gamma),
+            f32w(&mut g, "bn.beta", &self.bn_beta),
+            f32w(&mut g, "bn.mean", &self.bn_mean),
+            f32w(&mut g, "bn.var", &self.bn_var),
+        );
+        g.node("BatchNormalization", &["x_nchw", &gm, &bt, &mn, &vr], &["x_bn"], vec![("epsilon", Attr::Float(BN_EPSILON))]);
+
+        // style [B,8] -> [B,8,1,1] -> tiled over time [B,8,16,1]
+        let shape4 = g.constant_i64("style.shape4", &[-1, NUM_STYLES as i64, 1, 1]);
+        g.node("Reshape", &["style", &shape4], &["style4"], vec![]);
+        let ones = g.constant_f32("style.ones", &[1, 1, WINDOW, 1], &[1.0; WINDOW]);
+        g.node("Mul", &["style4", &ones], &["style_tiled"], vec![]);
+        g.node("Concat", &["x_bn", "style_tiled"], &["conv0"], vec![("axis", Attr::Int(1))]);
+
+        let mut prev = "conv0".to_string();
+        for (i, c) in self.conv.iter().enumerate() {
+            let w = g.weight(&format!("conv{}.weight", i + 1), &[c.out_channels, c.in_channels, 3, 1], &c.weight, precision);
+            let bias = g.constant_f32(&format!("conv{}.bias", i + 1), &[c.out_channels], &c.bias);
+            let pre = format!("conv{}_pre", i + 1);
+            g.node(
+                "Conv",
+                &[&prev, &w, &bias],
+                &[&pre],
+                vec![
+                    ("kernel_shape", Attr::Ints(vec![3, 1])),
+                    ("strides", Attr::Ints(vec![2, 1])),
+                    ("pads", Attr::Ints(vec![0, 0, 1, 0])),
+                ],
+            );
+            let out = format!("conv{}", i + 1);
+            g.node("Relu", &[&pre], &[&out], vec![]);
+            prev = out;
+        }
+        g.node("Flatten", &[&prev], &["conv_flat"], vec![("axis", Attr::Int(1))]);
+        g.node("Concat", &["conv_flat", "style"], &["fc1_in"], vec![("axis", Attr::Int(1))]);
+        let gemm = |g: &mut GraphBuilder, name: &str, l: &LinearLayer, input: &str, output: &str| {
+            let w = g.weight(&format!("{name}.weight"), &[l.out_features, l.in_features], &l.weight, precision);
+            let bias = g.constant_f32(&format!("{name}.bias"), &[l.out_features], &l.bias);
+            g.node("Gemm", &[input, &w, &bias], &[output], vec![("transB", Attr::Int(1))]);
+        };
+        gemm(&mut g, "fc1", &self.fc1, "fc1_in", "fc1_pre");
+        g.node("Tanh", &["fc1_pre"], &["fc1"], vec![]);
+        gemm(&mut g, "fc2", &self.fc2, "fc1", "code");
+        gemm(&mut g, "decoder", &self.decoder, "code", "offsets_flat");
+        let shape3 = g.constant_i64("offsets.shape", &[-1, n as i64, 3]);
+        g.node("Reshape", &["offsets_flat", &shape3], &["offsets"], vec![]);
+        g.output("code", &[b, Dim::Fixed(CODE_DIM)]);
+        g.output("offsets", &[b, Dim::Fixed(n), Dim::Fixed(3)]);
+        if !self.meta.arkit_names.is_empty() {
+            gemm(&mut g, "arkit", &self.arkit, "code", "arkit");
+            g.output("arkit", &[b, Dim::Fixed(self.meta.arkit_names.len())]);
+        }
+        if self.meta.has_jaw {
+            gemm(&mut g, "jaw", &self.jaw, "code", "jaw");
+            g.output("jaw", &[b, Dim::Fixed(3)]);
+        }
+        let meta = serde_json::to_string(&self.meta).map_err(|e| e.to_string())?;
+        Ok(g.to_bytes(&[("voca", &meta)]))
+    }
+}

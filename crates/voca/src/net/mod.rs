@@ -1,0 +1,13 @@
+//! The VOCA network: window building, the ONNX graph of the paper's Table 1, inference
+//! with tract, and style mixing.
+
+mod graph;
+mod model;
+pub mod onnx;
+mod style;
+mod windows;
+
+pub use graph::{BN_EPSILON, CONV_FILTERS, ConvLayer, FC1_UNITS, LinearLayer, ModelMeta, SplitMix, VocaWeights};
+pub use model::{ModelError, VocaModel};
+pub use style::{StyleError, StyleMix};
+pub use windows::{FrameWindows, frame_count, resample_features};

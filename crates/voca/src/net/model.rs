@@ -1,0 +1,217 @@
+//! Running a VOCA model file with tract.
+//!
+//! The encoder part (features → code) runs in tract, all 8 one-hot styles in one batch, so a
+//! clip keeps its codes `[T, 8, 50]`. The decoders (offsets, ARKit weights, jaw) are linear
+//! heads on the code; they are read from the same file and applied to the *mixed* code only,
+//! which is exact because mixing commutes with a linear map.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use ndarray::{Array1, Array2, Array3, ArrayView1, s};
+use prost::Message;
+use thiserror::Error;
+use tract_onnx::pb;
+use tract_onnx::prelude::*;
+
+use super::graph::{LinearLayer, ModelMeta};
+use super::onnx::{initializer_f32, metadata};
+use super::windows::FrameWindows;
+use crate::{CODE_DIM, NUM_STYLES, WINDOW};
+
+/// Frames per tract call; each frame is run for all 8 styles, so a call has 8× this many rows.
+pub const BATCH_FRAMES: usize = 32;
+
+/// Errors loading or running a model.
+#[derive(Debug, Error)]
+pub enum ModelError {
+    /// The file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The file is not a VOCA model this library can run.
+    #[error("{path}: {reason}")]
+    Format {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// tract failed.
+    #[error("{path}: inference failed: {reason}")]
+    Inference {
+        /// The model.
+        path: String,
+        /// tract's message.
+        reason: String,
+    },
+    /// Features of the wrong dimension for this model.
+    #[error("model `{path}` expects {expected}-dimensional `{encoder}` features, got {got}")]
+    FeatureDim {
+        /// The model.
+        path: String,
+        /// Encoder the model was trained with.
+        encoder: String,
+        /// Its dimension.
+        expected: usize,
+        /// Dimension given.
+        got: usize,
+    },
+}
+
+/// A loaded VOCA model.
+pub struct VocaModel {
+    meta: ModelMeta,
+    name: String,
+    plan: Arc<TypedRunnableModel>,
+    decoder: LinearLayer,
+    arkit: LinearLayer,
+    jaw: LinearLayer,
+}
+
+impl std::fmt::Debug for VocaModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VocaModel").field("name", &self.name).field("meta", &self.meta).finish()
+    }
+}
+
+fn linear(proto: &pb::ModelProto, name: &str, out: usize, path: &str) -> Result<LinearLayer, ModelError> {
+    let fmt = |r: String| ModelError::Format { path: path.into(), reason: r };
+    if out == 0 {
+        return Ok(LinearLayer::zeros(0, CODE_DIM));
+    }
+    let (ws, w) = initializer_f32(proto, &format!("{name}.weight")).ok_or_else(|| fmt(format!("no `{name}.weight` initializer")))?;
+    let (_, b) = initializer_f32(proto, &format!("{name}.bias")).ok_or_else(|| fmt(format!("no `{name}.bias` initializer")))?;
+    if ws != [out, CODE_DIM] || b.len() != out {
+        return Err(fmt(format!("`{name}` is {ws:?}, expected [{out}, {CODE_DIM}]")));
+    }
+    Ok(LinearLayer { out_features: out, in_features: CODE_DIM, weight: w, bias: b })
+}
+
+impl VocaModel {
+    /// Loads a model file.
+    pub fn load(path: impl AsRef<Path>) -> Result<VocaModel, ModelError> {
+        let path = path.as_ref();
+        let shown = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|source| ModelError::Io { path: shown.clone(), source })?;
+        Self::from_bytes(&bytes, &shown)
+    }
+
+    /// Loads a model from the bytes of an `.onnx` file; `name` appears in errors.
+    pub fn from_bytes(bytes: &[u8], name: &str) -> Result<VocaModel, ModelError> {
+        let fmt = |r: String| ModelError::Format { path: name.into(), reason: r };
+        if bytes.is_empty() {
+            return Err(fmt("file is empty".into()));
+        }
+        let proto = pb::ModelProto::decode(bytes).map_err(|e| fmt(format!("not an ONNX model: {e}")))?;
+        let meta_json = metadata(&proto)
+            .find(|(k, _)| *k == "voca")
+            .map(|(_, v)| v.to_string())
+            .ok_or_else(|| fmt("ONNX model without `voca` metadata: not a VOCA model".into()))?;
+        let meta: ModelMeta = serde_json::from_str(&meta_json).map_err(|e| fmt(format!("bad `voca` metadata: {e}")))?;
+        if meta.styles.len() != NUM_STYLES {
+            return Err(fmt(format!("model has {} styles, {NUM_STYLES} expected", meta.styles.len())));
+        }
+        let decoder = linear(&proto, "decoder", meta.vertex_count * 3, name)?;
+        let arkit = linear(&proto, "arkit", meta.arkit_names.len(), name)?;
+        let jaw = if meta.has_jaw { linear(&proto, "jaw", 3, name)? } else { LinearLayer::zeros(0, CODE_DIM) };
+        let tract_err = |e: TractError| fmt(format!("{e:#}"));
+        let rows = BATCH_FRAMES * NUM_STYLES;
+        let mut model = tract_onnx::onnx().model_for_proto_model(&proto).map_err(tract_err)?;
+        model.select_outputs_by_name(["code"]).map_err(tract_err)?;
+        let plan = model
+            .with_input_fact(0, f32::fact([rows, WINDOW, 1, meta.feature_dim]).into())
+            .and_then(|m| m.with_input_fact(1, f32::fact([rows, NUM_STYLES]).into()))
+            .and_then(|m| m.into_optimized())
+            .and_then(|m| m.into_runnable())
+            .map_err(tract_err)?;
+        Ok(VocaModel { meta, name: name.into(), plan, decoder, arkit, jaw })
+    }
+
+    /// What the model says about itself.
+    pub fn meta(&self) -> &ModelMeta {
+        &self.meta
+    }
+
+    /// Runs the encoder on all windows for all 8 styles: codes `[T, 8, 50]`.
+    pub fn codes(&self, windows: &FrameWindows) -> Result<Array3<f32>, ModelError> {
+        let d = self.meta.feature_dim;
+        if windows.dim() != d {
+            return Err(ModelError::FeatureDim { path: self.name.clone(), encoder: self.meta.encoder.clone(), expected: d, got: windows.dim() });
+        }
+        let t = windows.len();
+        let mut codes = Array3::zeros((t, NUM_STYLES, CODE_DIM));
+        let rows = BATCH_FRAMES * NUM_STYLES;
+        let mut style = Array2::<f32>::zeros((rows, NUM_STYLES));
+        for r in 0..rows {
+            style[[r, r % NUM_STYLES]] = 1.0;
+        }
+        let style = Tensor::from(style).into_tvalue();
+        let mut feats = ndarray::Array4::<f32>::zeros((rows, WINDOW, 1, d));
+        let mut window = Array2::<f32>::zeros((WINDOW, d));
+        for start in (0..t).step_by(BATCH_FRAMES) {
+            let count = BATCH_FRAMES.min(t - start);
+            for f in 0..count {
+                windows.window_into(start + f, window.view_mut());
+                for k in 0..NUM_STYLES {
+                    feats.slice_mut(s![f * NUM_STYLES + k, .., 0, ..]).assign(&window);
+                }
+            }
+            let out = self
+                .plan
+                .run(tvec![Tensor::from(feats.clone()).into_tvalue(), style.clone()])
+                .map_err(|e| ModelError::Inference { path: self.name.clone(), reason: format!("{e:#}") })?;
+            let view = out[0]
+                .to_plain_array_view::<f32>()
+                .map_err(|e| ModelError::Inference { path: self.name.clone(), reason: format!("{e:#}") })?;
+            let view = view.into_shape_with_order((BATCH_FRAMES, NUM_STYLES, CODE_DIM)).map_err(|e| ModelError::Inference {
+                path: self.name.clone(),
+                reason: format!("code output has an unexpected shape: {e}"),
+            })?;
+            codes.slice_mut(s![start..start + count, .., ..]).assign(&view.slice(s![..count, .., ..]));
+        }
+        Ok(codes)
+    }
+
+    /// Vertex offsets `[N, 3]` for one (mixed) code.
+    pub fn decode_offsets(&self, code: ArrayView1<f32>) -> Array2<f32> {
+        let mut out = vec![0.0; self.decoder.out_features];
+        self.decoder.apply(code.as_slice().expect("contiguous code"), &mut out);
+        Array2::from_shape_vec((self.meta.vertex_count, 3), out).expect("decoder size checked at load")
+    }
+
+    /// Vertex offsets `[T, N, 3]` for a clip of mixed codes `[T, 50]`.
+    pub fn decode_clip(&self, codes: &Array2<f32>) -> Array3<f32> {
+        let n = self.meta.vertex_count;
+        let w = ndarray::ArrayView2::from_shape((n * 3, CODE_DIM), &self.decoder.weight).expect("decoder size checked at load");
+        let b = ArrayView1::from(&self.decoder.bias);
+        let flat = codes.dot(&w.t()) + &b;
+        flat.into_shape_with_order((codes.nrows(), n, 3)).expect("size is T × N·3")
+    }
+
+    /// ARKit-style expression weights for one code (empty when the model has none).
+    pub fn decode_arkit(&self, code: ArrayView1<f32>) -> Array1<f32> {
+        let mut out = vec![0.0; self.arkit.out_features];
+        self.arkit.apply(code.as_slice().expect("contiguous code"), &mut out);
+        Array1::from(out)
+    }
+
+    /// Jaw rotation (axis-angle, radians) for one code, when the model has that head.
+    pub fn decode_jaw(&self, code: ArrayView1<f32>) -> Option<[f32; 3]> {
+        if self.jaw.out_features != 3 {
+            return None;
+        }
+        let mut out = [0.0; 3];
+        self.jaw.apply(code.as_slice().expect("contiguous code"), &mut out);
+        Some(out)
+    }
+
+    /// The decoder as `[N·3, 50]` weights and `[N·3]` bias, for baking morph targets.
+    pub fn decoder(&self) -> &LinearLayer {
+        &self.decoder
+    }
+}

@@ -1,0 +1,309 @@
+//! The VOCA network: a pure-ndarray reference forward pass against tract, window building,
+//! style mixing through the decoder, encoders and model files.
+
+use ndarray::{Array1, Array2, Array3, Axis, s};
+use proptest::prelude::*;
+use tract_onnx::prelude::*;
+use voca::audio::AudioClip;
+use voca::features::{Features, LogMel, LogMelConfig, OnnxEncoder, OnnxEncoderConfig, SpeechEncoder};
+use voca::head::synthetic::{TOY_EXPRESSIONS, toy_head};
+use voca::net::onnx::{Attr, Dim, GraphBuilder, Precision};
+use voca::net::{FrameWindows, ModelError, ModelMeta, StyleMix, VocaModel, VocaWeights, frame_count, resample_features};
+use voca::pipeline::{Pipeline, PipelineError};
+use voca::{CODE_DIM, NUM_STYLES, WINDOW};
+
+fn meta(dim: usize, vertices: usize) -> ModelMeta {
+    ModelMeta {
+        encoder: LogMel::NAME.into(),
+        feature_dim: dim,
+        feature_fps: 50.0,
+        vertex_count: vertices,
+        styles: (0..NUM_STYLES).map(|i| format!("style{i}")).collect(),
+        arkit_names: TOY_EXPRESSIONS.iter().map(|s| s.to_string()).collect(),
+        has_jaw: true,
+        head: "toy".into(),
+        description: "test network".into(),
+    }
+}
+
+/// The paper's network written out by hand in ndarray, one window at a time.
+fn reference_forward(w: &VocaWeights, window: &Array2<f32>, style: &[f32]) -> (Array1<f32>, Array1<f32>, Array1<f32>, Array1<f32>) {
+    let d = w.meta.feature_dim;
+    let eps = 1e-5;
+    // batch norm, then style concatenated to every time step
+    let mut x = Array2::<f32>::zeros((WINDOW, d + NUM_STYLES));
+    for t in 0..WINDOW {
+        for c in 0..d {
+            x[[t, c]] = w.bn_gamma[c] * (window[[t, c]] - w.bn_mean[c]) / (w.bn_var[c] + eps).sqrt() + w.bn_beta[c];
+        }
+        for k in 0..NUM_STYLES {
+            x[[t, d + k]] = style[k];
+        }
+    }
+    // four convolutions, kernel 3 over time, stride 2, SAME padding (one zero row at the end)
+    for conv in &w.conv {
+        let len = x.nrows();
+        let out_len = len.div_ceil(2);
+        let mut y = Array2::<f32>::zeros((out_len, conv.out_channels));
+        for p in 0..out_len {
+            for o in 0..conv.out_channels {
+                let mut acc = conv.bias[o];
+                for k in 0..3 {
+                    let t = 2 * p + k;
+                    if t >= len {
+                        continue;
+                    }
+                    for c in 0..conv.in_channels {
+                        acc += conv.weight[(o * conv.in_channels + c) * 3 + k] * x[[t, c]];
+                    }
+                }
+                y[[p, o]] = acc.max(0.0);
+            }
+        }
+        x = y;
+    }
+    assert_eq!(x.nrows(), 1);
+    let mut h: Vec<f32> = x.row(0).to_vec();
+    h.extend_from_slice(style);
+    let dense = |l: &voca::net::LinearLayer, v: &[f32]| -> Vec<f32> {
+        (0..l.out_features).map(|o| l.bias[o] + (0..l.in_features).map(|i| l.weight[o * l.in_features + i] * v[i]).sum::<f32>()).collect()
+    };
+    let fc1: Vec<f32> = dense(&w.fc1, &h).into_iter().map(f32::tanh).collect();
+    let code = dense(&w.fc2, &fc1);
+    let offsets = dense(&w.decoder, &code);
+    let arkit = dense(&w.arkit, &code);
+    let jaw = dense(&w.jaw, &code);
+    (Array1::from(code), Array1::from(offsets), Array1::from(arkit), Array1::from(jaw))
+}
+
+fn random_windows(frames: usize, dim: usize, seed: u64) -> FrameWindows {
+    let mut rng = voca::net::SplitMix(seed);
+    FrameWindows { frames: Array2::from_shape_fn((frames, dim), |_| 2.0 * rng.uniform()) }
+}
+
+fn max_rel_err(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).map(|(x, y)| (x - y).abs() / y.abs().max(1.0)).fold(0.0, f32::max)
+}
+
+#[test]
+fn tract_matches_the_reference_forward_pass() {
+    let head = toy_head();
+    let w = VocaWeights::random(meta(29, head.vertex_count()), 7);
+    let bytes = w.to_onnx(Precision::F32).unwrap();
+    // the whole graph, all four outputs, for a batch of windows with mixed one-hots
+    let batch = 12;
+    let windows = random_windows(batch, 29, 3).windows();
+    let mut style = Array2::<f32>::zeros((batch, NUM_STYLES));
+    for b in 0..batch {
+        style[[b, b % NUM_STYLES]] = 1.0;
+    }
+    let model = tract_onnx::onnx()
+        .model_for_read(&mut bytes.as_slice())
+        .unwrap()
+        .with_input_fact(0, f32::fact([batch, WINDOW, 1, 29]).into())
+        .unwrap()
+        .with_input_fact(1, f32::fact([batch, NUM_STYLES]).into())
+        .unwrap()
+        .into_optimized()
+        .unwrap()
+        .into_runnable()
+        .unwrap();
+    let feats = windows.clone().insert_axis(Axis(2));
+    let out = model.run(tvec![Tensor::from(feats).into_tvalue(), Tensor::from(style.clone()).into_tvalue()]).unwrap();
+    assert_eq!(out.len(), 4, "code, offsets, arkit, jaw");
+    assert_eq!(out[1].shape(), &[batch, head.vertex_count(), 3]);
+    let view = |i: usize| out[i].to_plain_array_view::<f32>().unwrap().iter().copied().collect::<Vec<f32>>();
+    let (code, offsets, arkit, jaw) = (view(0), view(1), view(2), view(3));
+    let mut worst = 0f32;
+    for b in 0..batch {
+        let win = windows.index_axis(Axis(0), b).to_owned();
+        let (rc, ro, ra, rj) = reference_forward(&w, &win, style.row(b).as_slice().unwrap());
+        worst = worst.max(max_rel_err(&code[b * CODE_DIM..(b + 1) * CODE_DIM], rc.as_slice().unwrap()));
+        let n3 = head.vertex_count() * 3;
+        worst = worst.max(max_rel_err(&offsets[b * n3..(b + 1) * n3], ro.as_slice().unwrap()));
+        let k = TOY_EXPRESSIONS.len();
+        worst = worst.max(max_rel_err(&arkit[b * k..(b + 1) * k], ra.as_slice().unwrap()));
+        worst = worst.max(max_rel_err(&jaw[b * 3..(b + 1) * 3], rj.as_slice().unwrap()));
+    }
+    assert!(worst <= 1e-5, "tract and the reference differ by {worst}");
+}
+
+#[test]
+fn voca_model_codes_match_reference_for_all_styles() {
+    let head = toy_head();
+    let w = VocaWeights::random(meta(16, head.vertex_count()), 11);
+    let model = VocaModel::from_bytes(&w.to_onnx(Precision::F32).unwrap(), "test.onnx").unwrap();
+    // more frames than one batch, not a multiple of it
+    let windows = random_windows(45, 16, 5);
+    let codes = model.codes(&windows).unwrap();
+    assert_eq!(codes.dim(), (45, NUM_STYLES, CODE_DIM));
+    let all = windows.windows();
+    let mut worst = 0f32;
+    for t in [0usize, 1, 7, 31, 32, 44] {
+        for k in 0..NUM_STYLES {
+            let mut style = [0.0; NUM_STYLES];
+            style[k] = 1.0;
+            let (rc, ro, ra, rj) = reference_forward(&w, &all.index_axis(Axis(0), t).to_owned(), &style);
+            worst = worst.max(max_rel_err(codes.slice(s![t, k, ..]).as_slice().unwrap(), rc.as_slice().unwrap()));
+            // the CPU decoders read from the same file agree with the graph's heads
+            let c = codes.slice(s![t, k, ..]).to_owned();
+            worst = worst.max(max_rel_err(model.decode_offsets(c.view()).as_slice().unwrap(), ro.as_slice().unwrap()));
+            worst = worst.max(max_rel_err(model.decode_arkit(c.view()).as_slice().unwrap(), ra.as_slice().unwrap()));
+            worst = worst.max(max_rel_err(&model.decode_jaw(c.view()).unwrap(), rj.as_slice().unwrap()));
+        }
+    }
+    assert!(worst <= 1e-5, "VocaModel and the reference differ by {worst}");
+}
+
+#[test]
+fn f16_weights_halve_the_file_and_stay_close() {
+    let head = toy_head();
+    let w = VocaWeights::random(meta(16, head.vertex_count()), 13);
+    let b32 = w.to_onnx(Precision::F32).unwrap();
+    let b16 = w.to_onnx(Precision::F16).unwrap();
+    assert!((b16.len() as f32) < 0.6 * b32.len() as f32, "{} vs {}", b16.len(), b32.len());
+    let m32 = VocaModel::from_bytes(&b32, "f32").unwrap();
+    let m16 = VocaModel::from_bytes(&b16, "f16").unwrap();
+    let win = random_windows(10, 16, 1);
+    let (c32, c16) = (m32.codes(&win).unwrap(), m16.codes(&win).unwrap());
+    let err = (&c32 - &c16).iter().fold(0f32, |m, x| m.max(x.abs()));
+    let scale = c32.iter().fold(0f32, |m, x| m.max(x.abs()));
+    assert!(err < 1e-2 * scale.max(1.0), "f16 error {err} at scale {scale}");
+}
+
+#[test]
+fn a_style_mix_of_codes_is_the_same_mix_of_vertices() {
+    let head = toy_head();
+    let w = VocaWeights::random(meta(16, head.vertex_count()), 17);
+    let model = VocaModel::from_bytes(&w.to_onnx(Precision::F32).unwrap(), "m").unwrap();
+    let codes = model.codes(&random_windows(20, 16, 9)).unwrap();
+    let mix = StyleMix::new(&[0.2, 0.0, 0.5, 0.0, 0.0, 0.3, 0.0, 0.0]).unwrap();
+    let via_codes = model.decode_clip(&mix.mix(codes.view()));
+    let mut via_vertices = Array3::<f32>::zeros(via_codes.dim());
+    for (k, &wk) in mix.weights().iter().enumerate() {
+        if wk > 0.0 {
+            via_vertices.scaled_add(wk, &model.decode_clip(&StyleMix::one_hot(k).unwrap().mix(codes.view())));
+        }
+    }
+    let err = (&via_codes - &via_vertices).iter().fold(0f32, |m, x| m.max(x.abs()));
+    assert!(err < 1e-6, "mixing codes and mixing vertices differ by {err}");
+}
+
+#[test]
+fn model_errors_are_clear() {
+    assert!(matches!(VocaModel::from_bytes(b"", "empty.onnx"), Err(ModelError::Format { .. })));
+    let e = VocaModel::from_bytes(b"\x08\x01garbage that is not protobuf \xff\xff\xff", "bad.onnx").unwrap_err().to_string();
+    assert!(e.contains("bad.onnx"), "{e}");
+    // a valid ONNX graph that is not a VOCA model
+    let mut g = GraphBuilder::new("other");
+    g.input("x", &[Dim::Fixed(2)]);
+    g.node("Relu", &["x"], &["y"], vec![]);
+    g.output("y", &[Dim::Fixed(2)]);
+    let e = VocaModel::from_bytes(&g.to_bytes(&[]), "other.onnx").unwrap_err().to_string();
+    assert!(e.contains("not a VOCA model"), "{e}");
+    assert!(matches!(VocaModel::load("/no/such/model.onnx"), Err(ModelError::Io { .. })));
+    // features of the wrong dimension
+    let w = VocaWeights::random(meta(16, 10), 1);
+    let m = VocaModel::from_bytes(&w.to_onnx(Precision::F32).unwrap(), "m16.onnx").unwrap();
+    assert!(matches!(m.codes(&random_windows(3, 29, 0)), Err(ModelError::FeatureDim { expected: 16, got: 29, .. })));
+    // an encoder the model was not trained on
+    let w = VocaWeights::random(meta(80, 10), 1);
+    let m = VocaModel::from_bytes(&w.to_onnx(Precision::F32).unwrap(), "m80.onnx").unwrap();
+    let other = LogMel::new(LogMelConfig { n_mels: 40, ..Default::default() });
+    assert!(matches!(Pipeline::new(Box::new(other), m), Err(PipelineError::Mismatch { .. })));
+}
+
+#[test]
+fn pipeline_runs_logmel_and_network_end_to_end() {
+    let head = toy_head();
+    let w = VocaWeights::random(meta(80, head.vertex_count()), 21);
+    let model = VocaModel::from_bytes(&w.to_onnx(Precision::F16).unwrap(), "m").unwrap();
+    let p = Pipeline::for_model(model).unwrap();
+    let samples: Vec<f32> = (0..16000 * 2 + 123).map(|i| (i as f32 * 0.05).sin() * (i as f32 * 0.0003).sin()).collect();
+    let clip = p.run(&AudioClip::new(samples, 16000)).unwrap();
+    assert_eq!(clip.frames(), frame_count(2.0 + 123.0 / 16000.0));
+    assert_eq!(clip.frames(), 120);
+    assert!(clip.codes.iter().all(|x| x.is_finite()));
+}
+
+/// A waveform encoder written with the project's ONNX writer: frames of 320 samples
+/// (50 fps) projected to 8 dimensions.
+fn framing_encoder(path: &std::path::Path, dim: usize) {
+    let mut g = GraphBuilder::new("framing");
+    g.input("wave", &[Dim::Fixed(1), Dim::Param("samples")]);
+    let shape = g.constant_i64("shape", &[1, 1, -1]);
+    g.node("Reshape", &["wave", &shape], &["w3"], vec![]);
+    let kernel: Vec<f32> = (0..dim * 320).map(|i| ((i * 37 % 101) as f32 / 101.0 - 0.5) * 0.1).collect();
+    let k = g.constant_f32("kernel", &[dim, 1, 320], &kernel);
+    g.node("Conv", &["w3", &k], &["frames"], vec![("kernel_shape", Attr::Ints(vec![320])), ("strides", Attr::Ints(vec![320]))]);
+    g.node("Transpose", &["frames"], &["feat"], vec![("perm", Attr::Ints(vec![0, 2, 1]))]);
+    g.output("feat", &[Dim::Fixed(1), Dim::Param("frames"), Dim::Fixed(dim)]);
+    std::fs::write(path, g.to_bytes(&[])).unwrap();
+}
+
+#[test]
+fn user_onnx_encoder_runs_and_checks_its_declaration() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("framing.onnx");
+    framing_encoder(&path, 8);
+    let enc = OnnxEncoder::load(OnnxEncoderConfig { path: path.clone(), fps: 50.0, dim: 8, name: None }).unwrap();
+    assert_eq!(enc.name(), "onnx:framing");
+    for secs in [0.5f32, 1.3] {
+        let n = (secs * 16000.0) as usize;
+        let f = enc.encode(&AudioClip::new(vec![0.1; n], 16000)).unwrap();
+        assert_eq!(f.dim(), 8);
+        assert_eq!(f.frames(), n / 320);
+    }
+    // a declaration that does not match the output
+    let wrong = OnnxEncoder::load(OnnxEncoderConfig { path: path.clone(), fps: 50.0, dim: 16, name: None }).unwrap();
+    assert!(wrong.encode(&AudioClip::new(vec![0.1; 16000], 16000)).is_err());
+    let wrong_rate = OnnxEncoder::load(OnnxEncoderConfig { path, fps: 100.0, dim: 8, name: None }).unwrap();
+    assert!(wrong_rate.encode(&AudioClip::new(vec![0.1; 16000], 16000)).is_err());
+    assert!(OnnxEncoder::load(OnnxEncoderConfig { path: dir.path().join("missing.onnx"), fps: 50.0, dim: 8, name: None }).is_err());
+    // selectable by name
+    let spec = format!("onnx:{}@50x8", dir.path().join("framing.onnx").display());
+    assert_eq!(voca::features::encoder_by_name(&spec).unwrap().dim(), 8);
+    assert!(voca::features::encoder_by_name("deepspeech").is_err());
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// round(60 T) frames, whatever the encoder rate and clip length.
+    #[test]
+    fn window_frame_count(secs in 0.01f32..20.0, fps in prop::sample::select(vec![50.0f32, 100.0, 31.25, 60.0])) {
+        let frames_in = ((secs * fps).floor() as usize).max(1);
+        let f = Features { data: Array2::zeros((frames_in, 3)), fps, duration: secs };
+        let w = FrameWindows::from_features(&f);
+        prop_assert_eq!(w.len(), ((60.0 * secs).round() as usize).max(1));
+        prop_assert_eq!(w.windows().dim(), (w.len(), WINDOW, 3));
+    }
+
+    /// Windows hold exactly frames j−8 … j+7 and zeros outside the clip.
+    #[test]
+    fn window_padding(frames in 1usize..80, j_frac in 0.0f64..1.0) {
+        let w = FrameWindows { frames: Array2::from_shape_fn((frames, 2), |(i, c)| 1.0 + i as f32 + 1000.0 * c as f32) };
+        let j = ((frames - 1) as f64 * j_frac) as usize;
+        let all = w.windows();
+        for k in 0..WINDOW {
+            let src = j as isize - 8 + k as isize;
+            let expect = if src < 0 || src >= frames as isize { [0.0, 0.0] } else { [1.0 + src as f32, 1001.0 + src as f32] };
+            prop_assert_eq!([all[[j, k, 0]], all[[j, k, 1]]], expect);
+        }
+    }
+
+    /// Linear resampling of increasing features keeps them increasing (time is monotone).
+    #[test]
+    fn resampling_is_monotone(n in 2usize..200, fps_in in 10.0f32..120.0, fps_out in 10.0f32..120.0) {
+        let data = Array2::from_shape_fn((n, 1), |(i, _)| (i as f32).powf(1.3));
+        let frames_out = ((n as f32 / fps_in) * fps_out).round() as usize;
+        let r = resample_features(&data, fps_in, fps_out, frames_out);
+        for j in 1..frames_out {
+            prop_assert!(r[[j, 0]] >= r[[j - 1, 0]] - 1e-4);
+        }
+        if frames_out > 0 {
+            prop_assert!((r[[0, 0]] - data[[0, 0]]).abs() < 1e-6);
+        }
+    }
+}
