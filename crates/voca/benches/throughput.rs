@@ -1,1 +1,112 @@
-fn main(){}
+//! Throughput of the core, as multiples of real time on one core.
+//!
+//! `cargo bench -p voca --bench throughput` prints, side by side in one run:
+//! features alone, features + network to the codes of all 8 styles, and decoding codes to
+//! vertices (style mix, linear decoder, head in zero pose, and with skinning).
+//! The network is an untrained one of the paper's exact shape; speed does not depend on
+//! the weights.
+
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use voca::audio::AudioClip;
+use voca::export::{BakeSettings, clip_vertices};
+use voca::features::{LogMel, LogMelConfig, SpeechEncoder as _};
+use voca::head::{Pose, synthetic};
+use voca::net::onnx::Precision;
+use voca::net::{FrameWindows, ModelMeta, StyleMix, VocaModel, VocaWeights};
+use voca::pipeline::Pipeline;
+
+fn speechlike(secs: f32) -> AudioClip {
+    let n = (secs * 16000.0) as usize;
+    let mut seed = 7u32;
+    let samples = (0..n)
+        .map(|i| {
+            let t = i as f32 / 16000.0;
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            let noise = (seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5;
+            let env = (0.5 + 0.5 * (std::f32::consts::TAU * 4.0 * t).sin()).powi(2);
+            env * (0.3 * (std::f32::consts::TAU * 140.0 * t).sin() + 0.2 * (std::f32::consts::TAU * 900.0 * t).sin() + 0.1 * noise)
+        })
+        .collect();
+    AudioClip::new(samples, 16000)
+}
+
+/// Median wall time of `f` over enough repetitions to fill about `budget`.
+fn time<F: FnMut()>(budget: Duration, mut f: F) -> Duration {
+    f(); // warm-up
+    let mut times = Vec::new();
+    let start = Instant::now();
+    while times.len() < 5 || (start.elapsed() < budget && times.len() < 200) {
+        let t = Instant::now();
+        f();
+        times.push(t.elapsed());
+    }
+    times.sort();
+    times[times.len() / 2]
+}
+
+fn main() {
+    // `cargo bench` passes --bench; `cargo test --benches` passes nothing: run a short version
+    let quick = !std::env::args().any(|a| a == "--bench");
+    let budget = if quick { Duration::from_millis(200) } else { Duration::from_secs(3) };
+    let head = synthetic::generate(70, 72); // 5124 vertices, about FLAME's 5023
+    let n = head.vertex_count();
+    let meta = ModelMeta {
+        encoder: LogMel::NAME.into(),
+        feature_dim: 80,
+        feature_fps: 50.0,
+        vertex_count: n,
+        styles: (0..8).map(|i| format!("style{i}")).collect(),
+        arkit_names: (0..52).map(|i| format!("shape{i}")).collect(),
+        has_jaw: true,
+        head: "bench".into(),
+        description: String::new(),
+    };
+    let bytes = VocaWeights::random(meta, 1).to_onnx(Precision::F16).expect("valid network");
+    let model = VocaModel::from_bytes(&bytes, "bench.onnx").expect("model loads");
+    let pipeline = Pipeline::new(Box::new(LogMel::new(LogMelConfig::default())), model).expect("encoder matches");
+
+    println!("voca core throughput, one thread, head of {n} vertices, log-mel 80 features");
+    println!("{:<44} {:>8} {:>12} {:>14}", "stage", "clip s", "median ms", "× real time");
+    let row = |name: &str, secs: f32, d: Duration| {
+        let ms = d.as_secs_f64() * 1e3;
+        println!("{name:<44} {secs:>8.1} {ms:>12.3} {:>14.0}", secs as f64 / d.as_secs_f64());
+    };
+    for secs in [1.0f32, 5.0, 30.0] {
+        let clip = speechlike(secs);
+        let d = time(budget, || {
+            black_box(pipeline.encoder.encode(&clip).unwrap());
+        });
+        row("features (log-mel)", secs, d);
+        let features = pipeline.encoder.encode(&clip).unwrap();
+        let windows = FrameWindows::from_features(&features);
+        let d = time(budget, || {
+            black_box(pipeline.model.codes(&windows).unwrap());
+        });
+        row("network, 8 styles in one batch", secs, d);
+        let d = time(budget, || {
+            black_box(pipeline.run(&clip).unwrap());
+        });
+        row("features + network → codes [T, 8, 50]", secs, d);
+        let codes = pipeline.run(&clip).unwrap();
+        let style = StyleMix::new(&[0.5, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
+        let d = time(budget, || {
+            black_box(pipeline.model.decode_clip(&codes.mixed(&style)));
+        });
+        row("decode: mix + decoder → offsets [T, N, 3]", secs, d);
+        let rest = BakeSettings { style, ..Default::default() };
+        let d = time(budget, || {
+            black_box(clip_vertices(&codes, &pipeline.model, &head, &rest).unwrap());
+        });
+        row("decode → vertices, zero pose", secs, d);
+        let posed = BakeSettings { style, pose: Pose::jaw_open(0.1), ..Default::default() };
+        let d = time(budget, || {
+            black_box(clip_vertices(&codes, &pipeline.model, &head, &posed).unwrap());
+        });
+        row("decode → vertices, skinned (LBS)", secs, d);
+        if quick {
+            break;
+        }
+    }
+}
