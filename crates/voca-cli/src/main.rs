@@ -57,7 +57,7 @@ enum Command {
         #[arg(long, conflicts_with = "style_mix")]
         style: Option<usize>,
         /// A convex mix of the 8 styles: eight comma-separated non-negative weights.
-        #[arg(long, value_delimiter = ',', num_args = 8)]
+        #[arg(long, value_delimiter = ',')]
         style_mix: Option<Vec<f32>>,
         /// Speech encoder; default: the one the model names.
         #[arg(long)]

@@ -11,7 +11,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::onnx::{Attr, Dim, GraphBuilder, Precision};
+use super::onnx::{Attr, Dim, GraphBuilder, Precision, initializer_f32, metadata};
 use crate::{CODE_DIM, NUM_STYLES, WINDOW};
 
 /// Filters of the four time convolutions.
@@ -224,6 +224,127 @@ impl VocaWeights {
             return Err(format!("a model has {NUM_STYLES} styles, meta names {}", self.meta.styles.len()));
         }
         Ok(())
+    }
+
+    /// Reads the weights back from a model file written by [`VocaWeights::to_onnx`].
+    pub fn from_onnx(proto: &tract_onnx::pb::ModelProto) -> Result<Self, String> {
+        let meta_json = metadata(proto).find(|(k, _)| *k == "voca").map(|(_, v)| v.to_string()).ok_or("ONNX model without `voca` metadata: not a VOCA model")?;
+        let meta: ModelMeta = serde_json::from_str(&meta_json).map_err(|e| format!("bad `voca` metadata: {e}"))?;
+        let get = |name: &str| initializer_f32(proto, name).map(|(_, v)| v).ok_or_else(|| format!("no `{name}` initializer"));
+        let d = meta.feature_dim;
+        let mut in_ch = d + NUM_STYLES;
+        let mut conv = Vec::new();
+        for (i, &out) in CONV_FILTERS.iter().enumerate() {
+            conv.push(ConvLayer { out_channels: out, in_channels: in_ch, weight: get(&format!("conv{}.weight", i + 1))?, bias: get(&format!("conv{}.bias", i + 1))? });
+            in_ch = out;
+        }
+        let lin = |name: &str, out: usize, inp: usize| -> Result<LinearLayer, String> {
+            if out == 0 {
+                return Ok(LinearLayer::zeros(0, inp));
+            }
+            Ok(LinearLayer { out_features: out, in_features: inp, weight: get(&format!("{name}.weight"))?, bias: get(&format!("{name}.bias"))? })
+        };
+        let w = VocaWeights {
+            bn_mean: get("bn.mean")?,
+            bn_var: get("bn.var")?,
+            bn_gamma: get("bn.gamma")?,
+            bn_beta: get("bn.beta")?,
+            conv: conv.try_into().expect("four layers"),
+            fc1: lin("fc1", FC1_UNITS, CONV_FILTERS[3] + NUM_STYLES)?,
+            fc2: lin("fc2", CODE_DIM, FC1_UNITS)?,
+            decoder: lin("decoder", meta.vertex_count * 3, CODE_DIM)?,
+            arkit: lin("arkit", meta.arkit_names.len(), CODE_DIM)?,
+            jaw: if meta.has_jaw { lin("jaw", 3, CODE_DIM)? } else { LinearLayer::zeros(3, CODE_DIM) },
+            meta,
+        };
+        w.validate()?;
+        Ok(w)
+    }
+
+    /// The encoder factorised for running the 8 one-hot styles on shared features, exactly
+    /// equal to the paper's graph: `features [F,16,1,D]` → `code [F,8,50]`.
+    ///
+    /// The style one-hot enters the network only through linear maps (the first convolution and
+    /// the first fully connected layer), so its contribution is a per-style bias: the first
+    /// convolution over the features runs once per frame instead of once per style, and no
+    /// style input is needed.
+    pub fn to_styles_onnx(&self) -> Result<Vec<u8>, String> {
+        self.validate()?;
+        let d = self.meta.feature_dim;
+        let f = Dim::Param("F");
+        let c1 = &self.conv[0];
+        let (o1, cin) = (c1.out_channels, c1.in_channels);
+        let l1 = WINDOW / 2; // positions after the first convolution
+        let mut g = GraphBuilder::new("voca_styles");
+        g.input("features", &[f, Dim::Fixed(WINDOW), Dim::Fixed(1), Dim::Fixed(d)]);
+        g.node("Transpose", &["features"], &["x_nchw"], vec![("perm", Attr::Ints(vec![0, 3, 1, 2]))]);
+        let f32w = |g: &mut GraphBuilder, name: &str, v: &[f32]| g.constant_f32(name, &[v.len()], v);
+        let (gm, bt, mn, vr) = (
+            f32w(&mut g, "bn.gamma", &self.bn_gamma),
+            f32w(&mut g, "bn.beta", &self.bn_beta),
+            f32w(&mut g, "bn.mean", &self.bn_mean),
+            f32w(&mut g, "bn.var", &self.bn_var),
+        );
+        g.node("BatchNormalization", &["x_nchw", &gm, &bt, &mn, &vr], &["x_bn"], vec![("epsilon", Attr::Float(BN_EPSILON))]);
+        // first convolution, feature channels only
+        let mut wx = Vec::with_capacity(o1 * d * 3);
+        for o in 0..o1 {
+            wx.extend_from_slice(&c1.weight[o * cin * 3..(o * cin + d) * 3]);
+        }
+        let wx = g.constant_f32("conv1x.weight", &[o1, d, 3, 1], &wx);
+        let conv_attrs = || vec![("kernel_shape", Attr::Ints(vec![3, 1])), ("strides", Attr::Ints(vec![2, 1])), ("pads", Attr::Ints(vec![0, 0, 1, 0]))];
+        g.node("Conv", &["x_bn", &wx], &["c1x"], conv_attrs());
+        // per style and position: bias plus the style channel's taps that fall inside the window
+        let mut table = vec![0.0f32; NUM_STYLES * o1 * l1];
+        for k in 0..NUM_STYLES {
+            for o in 0..o1 {
+                for p in 0..l1 {
+                    let mut v = c1.bias[o];
+                    for tap in 0..3 {
+                        if 2 * p + tap < WINDOW {
+                            v += c1.weight[(o * cin + d + k) * 3 + tap];
+                        }
+                    }
+                    table[(k * o1 + o) * l1 + p] = v;
+                }
+            }
+        }
+        let table = g.constant_f32("conv1.style_table", &[1, NUM_STYLES, o1, l1, 1], &table);
+        let shape5 = g.constant_i64("c1x.shape5", &[-1, 1, o1 as i64, l1 as i64, 1]);
+        g.node("Reshape", &["c1x", &shape5], &["c1x5"], vec![]);
+        g.node("Add", &["c1x5", &table], &["c1s"], vec![]);
+        let shape4 = g.constant_i64("c1.shape4", &[-1, o1 as i64, l1 as i64, 1]);
+        g.node("Reshape", &["c1s", &shape4], &["conv1_pre"], vec![]);
+        g.node("Relu", &["conv1_pre"], &["conv1"], vec![]);
+        let mut prev = "conv1".to_string();
+        for (i, c) in self.conv.iter().enumerate().skip(1) {
+            let w = g.constant_f32(&format!("conv{}.weight", i + 1), &[c.out_channels, c.in_channels, 3, 1], &c.weight);
+            let bias = g.constant_f32(&format!("conv{}.bias", i + 1), &[c.out_channels], &c.bias);
+            let pre = format!("conv{}_pre", i + 1);
+            g.node("Conv", &[&prev, &w, &bias], &[&pre], conv_attrs());
+            let out = format!("conv{}", i + 1);
+            g.node("Relu", &[&pre], &[&out], vec![]);
+            prev = out;
+        }
+        // FC 128 on [conv4, style]: the style part is a per-style bias
+        let c4 = CONV_FILTERS[3];
+        let shape3 = g.constant_i64("conv4.shape3", &[-1, NUM_STYLES as i64, c4 as i64]);
+        g.node("Reshape", &[&prev, &shape3], &["h"], vec![]);
+        let fin = self.fc1.in_features;
+        let w1t: Vec<f32> = (0..c4).flat_map(|i| (0..FC1_UNITS).map(move |o| (o, i))).map(|(o, i)| self.fc1.weight[o * fin + i]).collect();
+        let w1t = g.constant_f32("fc1h.weight_t", &[c4, FC1_UNITS], &w1t);
+        g.node("MatMul", &["h", &w1t], &["fc1h"], vec![]);
+        let t1: Vec<f32> = (0..NUM_STYLES).flat_map(|k| (0..FC1_UNITS).map(move |o| (k, o))).map(|(k, o)| self.fc1.bias[o] + self.fc1.weight[o * fin + c4 + k]).collect();
+        let t1 = g.constant_f32("fc1.style_table", &[1, NUM_STYLES, FC1_UNITS], &t1);
+        g.node("Add", &["fc1h", &t1], &["fc1_pre"], vec![]);
+        g.node("Tanh", &["fc1_pre"], &["fc1"], vec![]);
+        let w2t: Vec<f32> = (0..FC1_UNITS).flat_map(|i| (0..CODE_DIM).map(move |o| (o, i))).map(|(o, i)| self.fc2.weight[o * FC1_UNITS + i]).collect();
+        let w2t = g.constant_f32("fc2.weight_t", &[FC1_UNITS, CODE_DIM], &w2t);
+        g.node("MatMul", &["fc1", &w2t], &["fc2"], vec![]);
+        let b2 = g.constant_f32("fc2.bias", &[CODE_DIM], &self.fc2.bias);
+        g.node("Add", &["fc2", &b2], &["code"], vec![]);
+        g.output("code", &[f, Dim::Fixed(NUM_STYLES), Dim::Fixed(CODE_DIM)]);
+        Ok(g.to_bytes(&[]))
     }
 
     /// The network as an ONNX graph (`features [B,16,1,D]`, `style [B,8]` →

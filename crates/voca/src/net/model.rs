@@ -1,7 +1,7 @@
 //! Running a VOCA model file with tract.
 //!
-//! The encoder part (features → code) runs in tract, all 8 one-hot styles in one batch, so a
-//! clip keeps its codes `[T, 8, 50]`. The decoders (offsets, ARKit weights, jaw) are linear
+//! The encoder part (features → code) runs in tract, all 8 one-hot styles at once on shared
+//! features (see [`VocaWeights::to_styles_onnx`]), so a clip keeps its codes `[T, 8, 50]`. The decoders (offsets, ARKit weights, jaw) are linear
 //! heads on the code; they are read from the same file and applied to the *mixed* code only,
 //! which is exact because mixing commutes with a linear map.
 
@@ -14,13 +14,12 @@ use thiserror::Error;
 use tract_onnx::pb;
 use tract_onnx::prelude::*;
 
-use super::graph::{LinearLayer, ModelMeta};
-use super::onnx::{initializer_f32, metadata};
+use super::graph::{LinearLayer, ModelMeta, VocaWeights};
 use super::windows::FrameWindows;
 use crate::{CODE_DIM, NUM_STYLES, WINDOW};
 
-/// Frames per tract call; each frame is run for all 8 styles, so a call has 8× this many rows.
-pub const BATCH_FRAMES: usize = 32;
+/// Frames per tract call; each frame is run for all 8 styles.
+pub const BATCH_FRAMES: usize = 256;
 
 /// Errors loading or running a model.
 #[derive(Debug, Error)]
@@ -79,19 +78,6 @@ impl std::fmt::Debug for VocaModel {
     }
 }
 
-fn linear(proto: &pb::ModelProto, name: &str, out: usize, path: &str) -> Result<LinearLayer, ModelError> {
-    let fmt = |r: String| ModelError::Format { path: path.into(), reason: r };
-    if out == 0 {
-        return Ok(LinearLayer::zeros(0, CODE_DIM));
-    }
-    let (ws, w) = initializer_f32(proto, &format!("{name}.weight")).ok_or_else(|| fmt(format!("no `{name}.weight` initializer")))?;
-    let (_, b) = initializer_f32(proto, &format!("{name}.bias")).ok_or_else(|| fmt(format!("no `{name}.bias` initializer")))?;
-    if ws != [out, CODE_DIM] || b.len() != out {
-        return Err(fmt(format!("`{name}` is {ws:?}, expected [{out}, {CODE_DIM}]")));
-    }
-    Ok(LinearLayer { out_features: out, in_features: CODE_DIM, weight: w, bias: b })
-}
-
 impl VocaModel {
     /// Loads a model file.
     pub fn load(path: impl AsRef<Path>) -> Result<VocaModel, ModelError> {
@@ -108,27 +94,21 @@ impl VocaModel {
             return Err(fmt("file is empty".into()));
         }
         let proto = pb::ModelProto::decode(bytes).map_err(|e| fmt(format!("not an ONNX model: {e}")))?;
-        let meta_json = metadata(&proto)
-            .find(|(k, _)| *k == "voca")
-            .map(|(_, v)| v.to_string())
-            .ok_or_else(|| fmt("ONNX model without `voca` metadata: not a VOCA model".into()))?;
-        let meta: ModelMeta = serde_json::from_str(&meta_json).map_err(|e| fmt(format!("bad `voca` metadata: {e}")))?;
-        if meta.styles.len() != NUM_STYLES {
-            return Err(fmt(format!("model has {} styles, {NUM_STYLES} expected", meta.styles.len())));
-        }
-        let decoder = linear(&proto, "decoder", meta.vertex_count * 3, name)?;
-        let arkit = linear(&proto, "arkit", meta.arkit_names.len(), name)?;
-        let jaw = if meta.has_jaw { linear(&proto, "jaw", 3, name)? } else { LinearLayer::zeros(0, CODE_DIM) };
+        let w = VocaWeights::from_onnx(&proto).map_err(fmt)?;
+        let runtime = w.to_styles_onnx().map_err(fmt)?;
         let tract_err = |e: TractError| fmt(format!("{e:#}"));
-        let rows = BATCH_FRAMES * NUM_STYLES;
-        let mut model = tract_onnx::onnx().model_for_proto_model(&proto).map_err(tract_err)?;
-        model.select_outputs_by_name(["code"]).map_err(tract_err)?;
-        let plan = model
-            .with_input_fact(0, f32::fact([rows, WINDOW, 1, meta.feature_dim]).into())
-            .and_then(|m| m.with_input_fact(1, f32::fact([rows, NUM_STYLES]).into()))
+        let plan = tract_onnx::onnx()
+            .model_for_read(&mut runtime.as_slice())
+            .and_then(|m| {
+                let frames = m.symbols.sym("F");
+                let d = w.meta.feature_dim as i64;
+                m.with_input_fact(0, f32::fact(ShapeFact::from(&[TDim::from(frames), TDim::from(WINDOW as i64), TDim::from(1), TDim::from(d)])).into())
+            })
             .and_then(|m| m.into_optimized())
             .and_then(|m| m.into_runnable())
             .map_err(tract_err)?;
+        let VocaWeights { meta, decoder, arkit, jaw, .. } = w;
+        let jaw = if meta.has_jaw { jaw } else { LinearLayer::zeros(0, CODE_DIM) };
         Ok(VocaModel { meta, name: name.into(), plan, decoder, arkit, jaw })
     }
 
@@ -145,30 +125,20 @@ impl VocaModel {
         }
         let t = windows.len();
         let mut codes = Array3::zeros((t, NUM_STYLES, CODE_DIM));
-        let rows = BATCH_FRAMES * NUM_STYLES;
-        let mut style = Array2::<f32>::zeros((rows, NUM_STYLES));
-        for r in 0..rows {
-            style[[r, r % NUM_STYLES]] = 1.0;
-        }
-        let style = Tensor::from(style).into_tvalue();
-        let mut feats = ndarray::Array4::<f32>::zeros((rows, WINDOW, 1, d));
-        let mut window = Array2::<f32>::zeros((WINDOW, d));
         for start in (0..t).step_by(BATCH_FRAMES) {
             let count = BATCH_FRAMES.min(t - start);
+            let mut feats = ndarray::Array4::<f32>::zeros((count, WINDOW, 1, d));
             for f in 0..count {
-                windows.window_into(start + f, window.view_mut());
-                for k in 0..NUM_STYLES {
-                    feats.slice_mut(s![f * NUM_STYLES + k, .., 0, ..]).assign(&window);
-                }
+                windows.window_into(start + f, feats.slice_mut(s![f, .., 0, ..]));
             }
             let out = self
                 .plan
-                .run(tvec![Tensor::from(feats.clone()).into_tvalue(), style.clone()])
+                .run(tvec![Tensor::from(feats).into_tvalue()])
                 .map_err(|e| ModelError::Inference { path: self.name.clone(), reason: format!("{e:#}") })?;
             let view = out[0]
                 .to_plain_array_view::<f32>()
                 .map_err(|e| ModelError::Inference { path: self.name.clone(), reason: format!("{e:#}") })?;
-            let view = view.into_shape_with_order((BATCH_FRAMES, NUM_STYLES, CODE_DIM)).map_err(|e| ModelError::Inference {
+            let view = view.into_shape_with_order((count, NUM_STYLES, CODE_DIM)).map_err(|e| ModelError::Inference {
                 path: self.name.clone(),
                 reason: format!("code output has an unexpected shape: {e}"),
             })?;

@@ -1,0 +1,203 @@
+//! The `voca` command end to end: single and batch bakes, failures, `info`.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use voca::features::LogMel;
+use voca::head::synthetic::{TOY_EXPRESSIONS, toy_head};
+use voca::net::onnx::Precision;
+use voca::net::{ModelMeta, VocaWeights};
+
+const REAL_SPEECH: &str = "/usr/share/pocketsphinx/test/data/librivox/sense_and_sensibility_01_austen_64kb-0880.wav";
+
+struct Fixture {
+    dir: tempfile::TempDir,
+    model: PathBuf,
+    head: PathBuf,
+}
+
+fn fixture() -> Fixture {
+    let dir = tempfile::tempdir().unwrap();
+    let head = toy_head();
+    let head_path = dir.path().join("toy.vhead");
+    head.save(&head_path).unwrap();
+    let meta = ModelMeta {
+        encoder: LogMel::NAME.into(),
+        feature_dim: 80,
+        feature_fps: 50.0,
+        vertex_count: head.vertex_count(),
+        styles: (0..8).map(|i| format!("style{i}")).collect(),
+        arkit_names: TOY_EXPRESSIONS.iter().map(|s| s.to_string()).collect(),
+        has_jaw: false,
+        head: "toy".into(),
+        description: "untrained test network".into(),
+    };
+    let model = dir.path().join("test.onnx");
+    std::fs::write(&model, VocaWeights::random(meta, 3).to_onnx(Precision::F16).unwrap()).unwrap();
+    Fixture { dir, model, head: head_path }
+}
+
+fn write_wav(path: &Path, secs: f32, rate: u32, channels: u16) {
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    let spec = hound::WavSpec { channels, sample_rate: rate, bits_per_sample: 16, sample_format: hound::SampleFormat::Int };
+    let mut w = hound::WavWriter::create(path, spec).unwrap();
+    for i in 0..(secs * rate as f32) as usize {
+        let t = i as f32 / rate as f32;
+        let v = (0.3 * (std::f32::consts::TAU * 180.0 * t).sin() * (std::f32::consts::TAU * 3.0 * t).sin().abs() * 32767.0) as i16;
+        for _ in 0..channels {
+            w.write_sample(v).unwrap();
+        }
+    }
+    w.finalize().unwrap();
+}
+
+fn voca(f: &Fixture, args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_voca"))
+        .args(args)
+        .args(["--model", f.model.to_str().unwrap(), "--head", f.head.to_str().unwrap()])
+        .output()
+        .unwrap()
+}
+
+fn npy_shape(path: &Path) -> Vec<usize> {
+    let raw = voca::npy::decode(&std::fs::read(path).unwrap()).unwrap();
+    assert_eq!(raw.dtype, voca::npy::Dtype::F32);
+    assert!(raw.to_f32().iter().all(|x| x.is_finite()));
+    raw.shape
+}
+
+#[test]
+fn bakes_one_line_to_npy_and_json() {
+    let f = fixture();
+    let wav = f.dir.path().join("line.wav");
+    write_wav(&wav, 1.5, 44100, 2);
+    let out = f.dir.path().join("line.npy");
+    let o = voca(&f, &["bake", wav.to_str().unwrap(), "-o", out.to_str().unwrap(), "--style", "3"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(npy_shape(&out), vec![90, toy_head().vertex_count(), 3]);
+
+    let json = f.dir.path().join("line.json");
+    let o = voca(&f, &["bake", wav.to_str().unwrap(), "-o", json.to_str().unwrap(), "--style-mix", "1,1,0,0,0,0,0,2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(v["frames"], 90);
+    let frame = &v["data"][10];
+    assert!((frame["time"].as_f64().unwrap() - 10.0 / 60.0).abs() < 1e-6);
+    assert_eq!(frame["codes"].as_array().unwrap().len(), 8);
+    assert_eq!(frame["codes"][0].as_array().unwrap().len(), 50);
+    assert_eq!(frame["code"].as_array().unwrap().len(), 50);
+    assert!(frame["expressions"]["jawOpen"].is_number());
+    assert_eq!(v["style_weights"][7], 0.5);
+    // the mixed code is the convex combination of the style codes
+    let c = |k: usize, d: usize| frame["codes"][k][d].as_f64().unwrap();
+    let mixed = 0.25 * c(0, 0) + 0.25 * c(1, 0) + 0.5 * c(7, 0);
+    assert!((frame["code"][0].as_f64().unwrap() - mixed).abs() < 1e-4);
+}
+
+#[test]
+fn batch_bake_lists_failures_and_writes_the_rest() {
+    let f = fixture();
+    let src = f.dir.path().join("lines");
+    write_wav(&src.join("a.wav"), 0.8, 16000, 1);
+    write_wav(&src.join("act2/b.wav"), 1.2, 48000, 1);
+    write_wav(&src.join("c.wav"), 0.5, 22050, 2);
+    std::fs::write(src.join("broken.wav"), b"RIFF\x10\x00\x00\x00WAVEfmt this is not audio").unwrap();
+    std::fs::write(src.join("notes.txt"), b"not picked up").unwrap();
+    let out = f.dir.path().join("baked");
+    let o = voca(&f, &["bake", src.to_str().unwrap(), "-o", out.to_str().unwrap(), "--jobs", "2"]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(!o.status.success(), "a failed line must make the exit code non-zero");
+    assert!(stderr.contains("1 failed") && stderr.contains("broken.wav"), "{stderr}");
+    assert!(stdout.contains("baked 3 of 4"), "{stdout}");
+    assert_eq!(npy_shape(&out.join("a.npy"))[0], 48);
+    assert_eq!(npy_shape(&out.join("act2/b.npy"))[0], 72);
+    assert_eq!(npy_shape(&out.join("c.npy"))[0], 30);
+    assert!(!out.join("broken.npy").exists());
+}
+
+#[test]
+fn bakes_are_reproducible() {
+    let f = fixture();
+    let wav = f.dir.path().join("r.wav");
+    write_wav(&wav, 0.7, 16000, 1);
+    let (a, b) = (f.dir.path().join("a.npy"), f.dir.path().join("b.npy"));
+    for out in [&a, &b] {
+        assert!(voca(&f, &["bake", wav.to_str().unwrap(), "-o", out.to_str().unwrap()]).status.success());
+    }
+    assert_eq!(std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
+}
+
+#[test]
+fn real_speech_recording_bakes() {
+    if !Path::new(REAL_SPEECH).exists() {
+        eprintln!("skipping: {REAL_SPEECH} not installed (Debian package pocketsphinx-testdata)");
+        return;
+    }
+    let f = fixture();
+    let out = f.dir.path().join("real.npy");
+    let o = voca(&f, &["bake", REAL_SPEECH, "-o", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let clip = voca::audio::AudioClip::load(REAL_SPEECH, &Default::default()).unwrap();
+    assert_eq!(npy_shape(&out)[0], (60.0 * clip.duration()).round() as usize);
+}
+
+#[test]
+fn clear_errors_for_bad_setups() {
+    let f = fixture();
+    let wav = f.dir.path().join("x.wav");
+    write_wav(&wav, 0.3, 16000, 1);
+    let out = f.dir.path().join("x.npy");
+    // a model for another topology
+    let other = f.dir.path().join("other.vhead");
+    voca::head::synthetic::generate(10, 12).save(&other).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_voca"))
+        .args(["bake", wav.to_str().unwrap(), "-o", out.to_str().unwrap(), "--model", f.model.to_str().unwrap(), "--head", other.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("vertices"), "{e}");
+    // a missing model
+    let o = Command::new(env!("CARGO_BIN_EXE_voca"))
+        .args(["bake", wav.to_str().unwrap(), "-o", out.to_str().unwrap(), "--model", "/no/model.onnx", "--head", f.head.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("/no/model.onnx"), "{e}");
+    // bad style weights, unknown output format
+    let o = voca(&f, &["bake", wav.to_str().unwrap(), "-o", out.to_str().unwrap(), "--style-mix", "0,0,0,0,0,0,0,0"]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("sum to zero"));
+    let o = voca(&f, &["bake", wav.to_str().unwrap(), "-o", f.dir.path().join("x.mp4").to_str().unwrap()]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains(".npy or .json"));
+    // a single missing input is a listed failure
+    let o = voca(&f, &["bake", "/no/such/line.wav", "-o", out.to_str().unwrap()]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("/no/such/line.wav"));
+}
+
+#[test]
+fn info_describes_heads_and_models() {
+    let f = fixture();
+    let o = Command::new(env!("CARGO_BIN_EXE_voca")).args(["info", f.head.to_str().unwrap(), "--json"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let head = toy_head();
+    assert_eq!(v["kind"], "head");
+    assert_eq!(v["vertex_count"], head.vertex_count());
+    assert_eq!(v["joints"], serde_json::json!(["global", "neck", "jaw", "eye_L", "eye_R"]));
+    for l in voca::head::REQUIRED_LANDMARKS {
+        assert_eq!(v["landmarks"][l], head.landmarks[l], "landmark {l}");
+    }
+    assert_eq!(v["expression_shapes"][0], "jawOpen");
+
+    let o = Command::new(env!("CARGO_BIN_EXE_voca")).args(["info", f.model.to_str().unwrap(), "--json"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["kind"], "model");
+    assert_eq!(v["inputs"]["features"], serde_json::json!(["B", 16, 1, 80]));
+    assert_eq!(v["outputs"]["offsets"][1], head.vertex_count());
+    assert_eq!(v["styles"].as_array().unwrap().len(), 8);
+    assert_eq!(v["encoder"], "logmel80");
+    // human-readable output works too
+    let o = Command::new(env!("CARGO_BIN_EXE_voca")).args(["info", f.head.to_str().unwrap()]).output().unwrap();
+    assert!(String::from_utf8_lossy(&o.stdout).contains("lip_upper_inner"));
+}
