@@ -8,7 +8,7 @@ use voca::head::synthetic::{TOY_EXPRESSIONS, toy_head};
 use voca::net::onnx::Precision;
 use voca::net::{ModelMeta, VocaWeights};
 
-const REAL_SPEECH: &str = "/usr/share/pocketsphinx/test/data/librivox/sense_and_sensibility_01_austen_64kb-0880.wav";
+const REAL_SPEECH: &str = "/usr/share/pocketsphinx/test/data/librivox/sense_and_sensibility_01_austen_64kb-0890.wav";
 
 struct Fixture {
     dir: tempfile::TempDir,
