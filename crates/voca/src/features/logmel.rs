@@ -101,6 +101,8 @@ pub struct LogMel {
     name: String,
     window: Vec<f32>,
     filters: MelFilterbank,
+    /// Non-zero bin range of each band (the filters are triangles).
+    ranges: Vec<(usize, usize)>,
     fft: Arc<dyn RealToComplex<f32>>,
 }
 
@@ -129,8 +131,17 @@ impl LogMel {
             window[off + i] = 0.5 - 0.5 * (std::f32::consts::TAU * i as f32 / config.win_length as f32).cos();
         }
         let filters = mel_filterbank(crate::SAMPLE_RATE, config.n_fft, config.n_mels, config.f_min, config.f_max);
+        let ranges = filters
+            .rows()
+            .into_iter()
+            .map(|r| {
+                let first = r.iter().position(|&x| x > 0.0).unwrap_or(0);
+                let last = r.iter().rposition(|&x| x > 0.0).map_or(first, |l| l + 1);
+                (first, last)
+            })
+            .collect();
         let fft = RealFftPlanner::<f32>::new().plan_fft_forward(config.n_fft);
-        LogMel { config, name, window, filters, fft }
+        LogMel { config, name, window, filters, ranges, fft }
     }
 
     /// The configuration.
@@ -181,7 +192,9 @@ impl LogMel {
             }
             let mut row = out.row_mut(t);
             for (m, r) in row.iter_mut().enumerate() {
-                *r = self.filters.row(m).iter().zip(&power).map(|(a, b)| a * b).sum();
+                let (a, b) = self.ranges[m];
+                let band = self.filters.row(m);
+                *r = (a..b).map(|k| band[k] * power[k]).sum();
             }
         }
         out

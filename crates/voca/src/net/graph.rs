@@ -267,7 +267,10 @@ impl VocaWeights {
     /// The style one-hot enters the network only through linear maps (the first convolution and
     /// the first fully connected layer), so its contribution is a per-style bias: the first
     /// convolution over the features runs once per frame instead of once per style, and no
-    /// style input is needed.
+    /// style input is needed. Convolutions are written as matrix products over time-major
+    /// data (taps 0 and 1 of output `p` are input rows `2p, 2p+1`, a reshape; tap 2 is row
+    /// `2p+2`, the `SAME` padding row for the last output), which tract runs faster than
+    /// its convolution path for these 1-pixel-wide images.
     pub fn to_styles_onnx(&self) -> Result<Vec<u8>, String> {
         self.validate()?;
         let d = self.meta.feature_dim;
@@ -277,54 +280,54 @@ impl VocaWeights {
         let l1 = WINDOW / 2; // positions after the first convolution
         let mut g = GraphBuilder::new("voca_styles");
         g.input("features", &[f, Dim::Fixed(WINDOW), Dim::Fixed(1), Dim::Fixed(d)]);
-        g.node("Transpose", &["features"], &["x_nchw"], vec![("perm", Attr::Ints(vec![0, 3, 1, 2]))]);
-        let f32w = |g: &mut GraphBuilder, name: &str, v: &[f32]| g.constant_f32(name, &[v.len()], v);
-        let (gm, bt, mn, vr) = (
-            f32w(&mut g, "bn.gamma", &self.bn_gamma),
-            f32w(&mut g, "bn.beta", &self.bn_beta),
-            f32w(&mut g, "bn.mean", &self.bn_mean),
-            f32w(&mut g, "bn.var", &self.bn_var),
-        );
-        g.node("BatchNormalization", &["x_nchw", &gm, &bt, &mn, &vr], &["x_bn"], vec![("epsilon", Attr::Float(BN_EPSILON))]);
-        // first convolution, feature channels only
-        let mut wx = Vec::with_capacity(o1 * d * 3);
-        for o in 0..o1 {
-            wx.extend_from_slice(&c1.weight[o * cin * 3..(o * cin + d) * 3]);
-        }
-        let wx = g.constant_f32("conv1x.weight", &[o1, d, 3, 1], &wx);
-        let conv_attrs = || vec![("kernel_shape", Attr::Ints(vec![3, 1])), ("strides", Attr::Ints(vec![2, 1])), ("pads", Attr::Ints(vec![0, 0, 1, 0]))];
-        g.node("Conv", &["x_bn", &wx], &["c1x"], conv_attrs());
+        let shape3 = g.constant_i64("features.shape3", &[-1, WINDOW as i64, d as i64]);
+        g.node("Reshape", &["features", &shape3], &["x"], vec![]);
+        // batch norm as a per-feature affine map
+        let scale: Vec<f32> = (0..d).map(|i| self.bn_gamma[i] / (self.bn_var[i] + BN_EPSILON).sqrt()).collect();
+        let shift: Vec<f32> = (0..d).map(|i| self.bn_beta[i] - self.bn_mean[i] * scale[i]).collect();
+        let sc = g.constant_f32("bn.scale", &[d], &scale);
+        let sh = g.constant_f32("bn.shift", &[d], &shift);
+        g.node("Mul", &["x", &sc], &["x_scaled"], vec![]);
+        g.node("Add", &["x_scaled", &sh], &["x_bn"], vec![]);
+        // first convolution over the feature channels only
+        let conv_x = ConvLayer {
+            out_channels: o1,
+            in_channels: d,
+            weight: (0..o1).flat_map(|o| c1.weight[o * cin * 3..(o * cin + d) * 3].iter().copied()).collect(),
+            bias: vec![0.0; o1],
+        };
+        time_conv(&mut g, "conv1x", &conv_x, "x_bn", WINDOW, "c1x");
         // per style and position: bias plus the style channel's taps that fall inside the window
-        let mut table = vec![0.0f32; NUM_STYLES * o1 * l1];
+        let mut table = vec![0.0f32; NUM_STYLES * l1 * o1];
         for k in 0..NUM_STYLES {
-            for o in 0..o1 {
-                for p in 0..l1 {
+            for p in 0..l1 {
+                for o in 0..o1 {
                     let mut v = c1.bias[o];
                     for tap in 0..3 {
                         if 2 * p + tap < WINDOW {
                             v += c1.weight[(o * cin + d + k) * 3 + tap];
                         }
                     }
-                    table[(k * o1 + o) * l1 + p] = v;
+                    table[(k * l1 + p) * o1 + o] = v;
                 }
             }
         }
-        let table = g.constant_f32("conv1.style_table", &[1, NUM_STYLES, o1, l1, 1], &table);
-        let shape5 = g.constant_i64("c1x.shape5", &[-1, 1, o1 as i64, l1 as i64, 1]);
-        g.node("Reshape", &["c1x", &shape5], &["c1x5"], vec![]);
-        g.node("Add", &["c1x5", &table], &["c1s"], vec![]);
-        let shape4 = g.constant_i64("c1.shape4", &[-1, o1 as i64, l1 as i64, 1]);
-        g.node("Reshape", &["c1s", &shape4], &["conv1_pre"], vec![]);
+        let table = g.constant_f32("conv1.style_table", &[1, NUM_STYLES, l1, o1], &table);
+        let shape4 = g.constant_i64("c1x.shape4", &[-1, 1, l1 as i64, o1 as i64]);
+        g.node("Reshape", &["c1x", &shape4], &["c1x4"], vec![]);
+        g.node("Add", &["c1x4", &table], &["c1s"], vec![]);
+        let rows = g.constant_i64("c1.rows", &[-1, l1 as i64, o1 as i64]);
+        g.node("Reshape", &["c1s", &rows], &["conv1_pre"], vec![]);
         g.node("Relu", &["conv1_pre"], &["conv1"], vec![]);
         let mut prev = "conv1".to_string();
+        let mut len = l1;
         for (i, c) in self.conv.iter().enumerate().skip(1) {
-            let w = g.constant_f32(&format!("conv{}.weight", i + 1), &[c.out_channels, c.in_channels, 3, 1], &c.weight);
-            let bias = g.constant_f32(&format!("conv{}.bias", i + 1), &[c.out_channels], &c.bias);
             let pre = format!("conv{}_pre", i + 1);
-            g.node("Conv", &[&prev, &w, &bias], &[&pre], conv_attrs());
+            time_conv(&mut g, &format!("conv{}", i + 1), c, &prev, len, &pre);
             let out = format!("conv{}", i + 1);
             g.node("Relu", &[&pre], &[&out], vec![]);
             prev = out;
+            len = len.div_ceil(2);
         }
         // FC 128 on [conv4, style]: the style part is a per-style bias
         let c4 = CONV_FILTERS[3];
@@ -421,4 +424,43 @@ impl VocaWeights {
         let meta = serde_json::to_string(&self.meta).map_err(|e| e.to_string())?;
         Ok(g.to_bytes(&[("voca", &meta)]))
     }
+}
+
+/// A kernel-3, stride-2 convolution over time with `SAME` padding, as matrix products:
+/// `input [R, len, C]` → `output [R, ceil(len/2), O]`. `len` must be even.
+fn time_conv(g: &mut GraphBuilder, name: &str, c: &ConvLayer, input: &str, len: usize, output: &str) {
+    let (o, ci) = (c.out_channels, c.in_channels);
+    let half = len / 2;
+    debug_assert_eq!(len % 2, 0);
+    // taps 0 and 1: rows (2p, 2p+1) side by side, [R, half, 2C] · [2C, O]
+    let w01: Vec<f32> = (0..2).flat_map(|tap| (0..ci).map(move |i| (tap, i))).flat_map(|(tap, i)| (0..o).map(move |oo| c.weight[(oo * ci + i) * 3 + tap])).collect();
+    let pairs_shape = g.constant_i64(&format!("{name}.pairs"), &[-1, half as i64, 2 * ci as i64]);
+    let pairs = g.fresh(&format!("{name}_pairs"));
+    g.node("Reshape", &[input, &pairs_shape], &[&pairs], vec![]);
+    let w01 = g.constant_f32(&format!("{name}.w01"), &[2 * ci, o], &w01);
+    let y01 = g.fresh(&format!("{name}_y01"));
+    g.node("MatMul", &[&pairs, &w01], &[&y01], vec![]);
+    let bias = g.constant_f32(&format!("{name}.bias"), &[o], &c.bias);
+    if half == 1 {
+        // the only output's third tap is the padding row
+        g.node("Add", &[&y01, &bias], &[output], vec![]);
+        return;
+    }
+    // tap 2: rows 2, 4, …, len−2, then the zero padding row
+    let starts = g.constant_i64(&format!("{name}.starts"), &[2]);
+    let ends = g.constant_i64(&format!("{name}.ends"), &[len as i64]);
+    let axes = g.constant_i64(&format!("{name}.axes"), &[1]);
+    let steps = g.constant_i64(&format!("{name}.steps"), &[2]);
+    let next = g.fresh(&format!("{name}_next"));
+    g.node("Slice", &[input, &starts, &ends, &axes, &steps], &[&next], vec![]);
+    let pads = g.constant_i64(&format!("{name}.pads"), &[0, 0, 0, 0, 1, 0]);
+    let padded = g.fresh(&format!("{name}_next_padded"));
+    g.node("Pad", &[&next, &pads], &[&padded], vec![]);
+    let w2: Vec<f32> = (0..ci).flat_map(|i| (0..o).map(move |oo| c.weight[(oo * ci + i) * 3 + 2])).collect();
+    let w2 = g.constant_f32(&format!("{name}.w2"), &[ci, o], &w2);
+    let y2 = g.fresh(&format!("{name}_y2"));
+    g.node("MatMul", &[&padded, &w2], &[&y2], vec![]);
+    let sum = g.fresh(&format!("{name}_sum"));
+    g.node("Add", &[&y01, &y2], &[&sum], vec![]);
+    g.node("Add", &[&sum, &bias], &[output], vec![]);
 }

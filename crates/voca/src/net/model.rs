@@ -159,7 +159,7 @@ impl VocaModel {
         let n = self.meta.vertex_count;
         let w = ndarray::ArrayView2::from_shape((n * 3, CODE_DIM), &self.decoder.weight).expect("decoder size checked at load");
         let b = ArrayView1::from(&self.decoder.bias);
-        let flat = codes.dot(&w.t()) + &b;
+        let flat = codes.dot(&w.t()) + b;
         flat.into_shape_with_order((codes.nrows(), n, 3)).expect("size is T × N·3")
     }
 
