@@ -1,0 +1,560 @@
+//! Assembling the head: cut, parts, vertex order, UV seams, skinning, joints, bases, landmarks.
+//!
+//! Vertex order: the skin's vertices (in base-mesh order), then each further part's vertices
+//! (base-mesh order, a generated pupil vertex last in its eye), then the UV-seam duplicates.
+//! Faces are grouped by part in the same order. All loops run over sorted data, so the same
+//! input gives the same head, bit for bit.
+
+use std::collections::BTreeMap;
+
+use anyhow::{Context, Result, bail};
+use glam::DVec3;
+use ndarray::{Array2, Array3};
+use voca::head::{Basis, HeadModel, Joints, NUM_JOINTS, Part};
+
+use crate::config::{Config, PartSpec, Skinning, joint};
+use crate::cut::{Cut, cut_head};
+use crate::landmarks;
+use crate::source::Source;
+use crate::target::Target;
+use crate::topo::Topology;
+
+/// A built head and what was measured on the way.
+pub struct Built {
+    /// The head.
+    pub head: HeadModel,
+    /// Facts about the build, for the log and the tests.
+    pub report: Report,
+}
+
+/// Facts about a build.
+#[derive(Clone, Debug, Default)]
+pub struct Report {
+    /// Vertices (before seam duplicates) and faces of each part.
+    pub parts: Vec<(String, usize, usize)>,
+    /// Number of UV-seam duplicates.
+    pub seam_duplicates: usize,
+    /// The neck ring the skin was cut along (base-mesh vertices), and its mean head weight.
+    pub ring: Vec<u32>,
+    /// Mean head/neck weight on the ring.
+    pub ring_weight: f64,
+    /// Closed rings considered for the cut.
+    pub ring_candidates: usize,
+    /// Heads of the rig bones the joints come from, metres.
+    pub bone_heads: [[f64; 3]; NUM_JOINTS],
+    /// Joint rest positions given by the regressor, metres.
+    pub joints: [[f64; 3]; NUM_JOINTS],
+    /// Largest constraint residual of the joint regressor fit.
+    pub regressor_residual: f64,
+    /// The base-mesh vertex of each head vertex before seam duplicates (`None` for generated
+    /// pupil vertices).
+    pub base_vertex: Vec<Option<u32>>,
+    /// Largest expression displacement dropped by the one-owner rule, metres, and its shape.
+    pub dropped_owner: (f64, String),
+    /// Parts the jaw motion was transferred to, per shape.
+    pub jaw_transfers: Vec<(String, String)>,
+    /// Largest displacement of the neck ring removed from an identity component, metres.
+    pub identity_anchor: f64,
+}
+
+/// One output vertex before seam duplication: a weighted mean of base-mesh vertices.
+#[derive(Clone, Debug)]
+struct OutVertex {
+    stencil: Vec<(u32, f64)>,
+    part: usize,
+}
+
+/// A polygon corner: output vertex and texture coordinate (glTF convention: v down).
+#[derive(Clone, Copy, Debug)]
+struct Corner {
+    v: u32,
+    uv: Option<[f32; 2]>,
+}
+
+/// Builds the head.
+pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
+    let obj = &src.obj;
+    let n_obj = obj.positions.len();
+    let mut report = Report::default();
+
+    // expression fields on the base mesh, and which body vertices they move
+    let mut expr_fields = Vec::new();
+    for name in &cfg.expressions {
+        let t = src.faceunits.get(name).with_context(|| format!("the face units have no `{name}`"))?;
+        expr_fields.push(t.dense(n_obj).with_context(|| format!("face unit `{name}`"))?);
+    }
+    let moved: Vec<bool> = (0..n_obj).map(|v| expr_fields.iter().any(|f| f[v] != [0.0; 3])).collect();
+
+    // the skin: cut along the neck ring
+    let skin_group = obj.group(&cfg.skin_group).with_context(|| format!("the mesh has no group `{}`", cfg.skin_group))?;
+    let skin_polys: Vec<usize> = (0..obj.polygons.len()).filter(|&i| obj.polygons[i].group == skin_group).collect();
+    let topo = Topology::new(n_obj, skin_polys.iter().map(|&i| obj.polygons[i].verts.clone()).collect());
+    let w_head = src.weights.sum_where(n_obj, |b| src.rig.descends_from(b, &cfg.bones.neck_base));
+    let on_skin: Vec<bool> = (0..n_obj).map(|v| !topo.neighbours[v].is_empty()).collect();
+    let inside: Vec<bool> = (0..n_obj).map(|v| moved[v] && on_skin[v]).collect();
+    let cut: Cut = cut_head(&topo, &w_head, &inside)?;
+    report.ring = cut.ring.clone();
+    report.ring_weight = cut.ring_weight;
+    report.ring_candidates = cut.candidates;
+
+    // parts: base-mesh polygons and vertices of each
+    let mut part_specs: Vec<PartSpec> = vec![PartSpec {
+        name: "skin".into(),
+        groups: vec![cfg.skin_group.clone()],
+        skinning: Skinning::Fold { fallback: joint::NECK },
+        moved_by: None,
+        follows_jaw: false,
+        pupil: false,
+    }];
+    let mut part_polys: Vec<Vec<usize>> = vec![cut.faces.iter().map(|&f| skin_polys[f as usize]).collect()];
+    for p in &cfg.parts {
+        let groups: Vec<usize> = p
+            .groups
+            .iter()
+            .map(|g| obj.group(g).with_context(|| format!("part `{}`: the mesh has no group `{g}`", p.name)))
+            .collect::<Result<_>>()?;
+        part_polys.push((0..obj.polygons.len()).filter(|&i| groups.contains(&obj.polygons[i].group)).collect());
+        part_specs.push(p.clone());
+    }
+    let mut out: Vec<OutVertex> = Vec::new();
+    let mut obj_to_out: Vec<Option<u32>> = vec![None; n_obj];
+    let mut pupils: Vec<(usize, u32)> = Vec::new();
+    let mut polys: Vec<Vec<Vec<Corner>>> = Vec::new();
+    for (pi, list) in part_polys.iter().enumerate() {
+        let mut verts: Vec<u32> = list.iter().flat_map(|&i| obj.polygons[i].verts.iter().copied()).collect();
+        verts.sort_unstable();
+        verts.dedup();
+        for &v in &verts {
+            if obj_to_out[v as usize].is_some() {
+                bail!("vertex {v} belongs to two parts");
+            }
+            obj_to_out[v as usize] = Some(out.len() as u32);
+            out.push(OutVertex { stencil: vec![(v, 1.0)], part: pi });
+        }
+        let corner = |poly: usize, k: usize| -> Corner {
+            let p = &obj.polygons[poly];
+            let uv = p.uvs.as_ref().map(|u| {
+                let t = obj.uvs[u[k] as usize];
+                [t[0] as f32, (1.0 - t[1]) as f32]
+            });
+            Corner { v: obj_to_out[p.verts[k] as usize].expect("vertex of this part"), uv }
+        };
+        let mut part: Vec<Vec<Corner>> = list.iter().map(|&i| (0..obj.polygons[i].verts.len()).map(|k| corner(i, k)).collect()).collect();
+        if part_specs[pi].pupil {
+            let pupil = add_pupil(&mut out, &mut part, pi, obj)?;
+            pupils.push((pi, pupil));
+        }
+        polys.push(part);
+    }
+    let n_orig = out.len();
+    report.base_vertex = out.iter().map(|o| (o.stencil.len() == 1).then(|| o.stencil[0].0)).collect();
+    let pos_obj = |v: u32| DVec3::from_array(obj.positions[v as usize]);
+    let positions: Vec<DVec3> = out.iter().map(|o| o.stencil.iter().map(|&(v, w)| pos_obj(v) * w).sum::<DVec3>() * cfg.scale).collect();
+
+    // triangles, grouped by part
+    let mut tris: Vec<[Corner; 3]> = Vec::new();
+    let mut parts = Vec::new();
+    for (pi, part) in polys.iter().enumerate() {
+        let first = tris.len();
+        for poly in part {
+            triangulate(poly, &positions, &mut tris);
+        }
+        let verts = out.iter().filter(|o| o.part == pi).count();
+        report.parts.push((part_specs[pi].name.clone(), verts, tris.len() - first));
+        parts.push(Part { name: part_specs[pi].name.clone(), first_face: first, face_count: tris.len() - first });
+    }
+
+    // texture coordinates; a vertex with several becomes several vertices
+    let has_uv = tris.iter().flatten().any(|c| c.uv.is_some());
+    if has_uv && tris.iter().flatten().any(|c| c.uv.is_none()) {
+        bail!("some faces of the head have texture coordinates and some do not");
+    }
+    let mut uv_of: Vec<Vec<[f32; 2]>> = vec![Vec::new(); n_orig];
+    let mut dup_index: Vec<Vec<u32>> = (0..n_orig as u32).map(|v| vec![v]).collect();
+    let mut faces: Vec<[u32; 3]> = Vec::with_capacity(tris.len());
+    let mut seam_source: Vec<u32> = Vec::new();
+    let same = |a: [f32; 2], b: [f32; 2]| a[0].to_bits() == b[0].to_bits() && a[1].to_bits() == b[1].to_bits();
+    if has_uv {
+        for c in tris.iter().flatten() {
+            let list = &mut uv_of[c.v as usize];
+            let uv = c.uv.expect("checked");
+            if !list.iter().any(|&u| same(u, uv)) {
+                list.push(uv);
+            }
+        }
+        let mut next = n_orig as u32;
+        for v in 0..n_orig {
+            for _ in 1..uv_of[v].len() {
+                dup_index[v].push(next);
+                seam_source.push(v as u32);
+                next += 1;
+            }
+        }
+        for t in &tris {
+            faces.push(t.map(|c| {
+                let k = uv_of[c.v as usize].iter().position(|&u| same(u, c.uv.expect("checked"))).expect("collected");
+                dup_index[c.v as usize][k]
+            }));
+        }
+    } else {
+        faces.extend(tris.iter().map(|t| t.map(|c| c.v)));
+    }
+    report.seam_duplicates = seam_source.len();
+    let n = n_orig + seam_source.len();
+    let src_of = |i: usize| if i < n_orig { i } else { seam_source[i - n_orig] as usize };
+    let template = Array2::from_shape_fn((n, 3), |(i, c)| positions[src_of(i)][c] as f32);
+    let uvs = has_uv.then(|| {
+        let mut uv = Array2::<f32>::zeros((n, 2));
+        for v in 0..n_orig {
+            for (k, u) in uv_of[v].iter().enumerate() {
+                let row = dup_index[v][k] as usize;
+                uv[[row, 0]] = u[0];
+                uv[[row, 1]] = u[1];
+            }
+        }
+        uv
+    });
+
+    // skinning: the rig's bones folded onto the five joints
+    let fold = fold_weights(src, cfg, n_obj)?;
+    let mut w_orig = vec![[0.0f64; NUM_JOINTS]; n_orig];
+    for (i, o) in out.iter().enumerate() {
+        let row = match part_specs[o.part].skinning {
+            Skinning::Rigid(j) => one_hot(j),
+            Skinning::Fold { fallback } => {
+                let mut r = [0.0; NUM_JOINTS];
+                for &(v, w) in &o.stencil {
+                    for (k, x) in fold[v as usize].iter().enumerate() {
+                        r[k] += w * x;
+                    }
+                }
+                // the eyeball joints carry only the eyeballs: gaze does not pull the lids
+                r[joint::NECK] += r[joint::EYE_L] + r[joint::EYE_R];
+                r[joint::EYE_L] = 0.0;
+                r[joint::EYE_R] = 0.0;
+                let s: f64 = r.iter().sum();
+                if s > 1e-9 { r.map(|x| x / s) } else { one_hot(fallback) }
+            }
+        };
+        w_orig[i] = row;
+    }
+    let weights = Array2::from_shape_fn((n, NUM_JOINTS), |(i, k)| w_orig[src_of(i)][k] as f32);
+
+    // joints: the heads of the chosen bones (their rest positions, and the vertices they sit on)
+    let b = &cfg.bones;
+    let mut bone_heads = [[0.0; 3]; NUM_JOINTS];
+    let mut bone_verts: Vec<Vec<u32>> = Vec::new();
+    for (k, bone) in [&b.neck_base, &b.head, &b.jaw, &b.eye_left, &b.eye_right].into_iter().enumerate() {
+        bone_heads[k] = src.rig.head_position(bone, obj)?.map(|x| x * cfg.scale);
+        bone_verts.push(src.rig.head_vertices(bone, obj)?);
+    }
+    report.bone_heads = bone_heads;
+
+    // expression basis
+    let map_field = |field: &[[f64; 3]], what: &str| -> Result<Vec<DVec3>> {
+        for (v, d) in field.iter().enumerate() {
+            if obj_to_out[v].is_none() && *d != [0.0; 3] {
+                bail!("{what} moves vertex {v}, which is not part of the head");
+            }
+        }
+        Ok(out
+            .iter()
+            .map(|o| o.stencil.iter().map(|&(v, w)| DVec3::from_array(field[v as usize]) * w).sum::<DVec3>() * cfg.scale)
+            .collect())
+    };
+    let mut expr: Vec<Vec<DVec3>> = Vec::new();
+    let jaw_rows: Vec<usize> = (0..n_orig).filter(|&i| out[i].part == 0 && w_orig[i][joint::JAW] >= 0.8).collect();
+    for (name, field) in cfg.expressions.iter().zip(&expr_fields) {
+        let mut d = map_field(field, &format!("face unit `{name}`"))?;
+        for (pi, spec) in part_specs.iter().enumerate() {
+            let rows: Vec<usize> = (0..n_orig).filter(|&i| out[i].part == pi).collect();
+            if spec.follows_jaw && crate::config::JAW_SHAPES.contains(&name.as_str()) && rows.iter().all(|&i| d[i] == DVec3::ZERO) {
+                // (a shape that does not move the jaw's skin leaves the teeth still as well)
+                if let Some(motion) = fit_jaw_motion(name, &jaw_rows, &positions, &d, DVec3::from_array(bone_heads[joint::JAW])) {
+                    for &i in &rows {
+                        d[i] = motion(positions[i]) - positions[i];
+                    }
+                    report.jaw_transfers.push((name.clone(), spec.name.clone()));
+                }
+            }
+            if let Some(allowed) = &spec.moved_by
+                && !allowed.contains(name)
+            {
+                for &i in &rows {
+                    let m = d[i].length();
+                    if m > report.dropped_owner.0 {
+                        report.dropped_owner = (m, name.clone());
+                    }
+                    d[i] = DVec3::ZERO;
+                }
+            }
+        }
+        expr.push(d);
+    }
+
+    // identity basis, each component anchored at the neck ring
+    let mut shape: Vec<Vec<DVec3>> = Vec::new();
+    let mut cache: BTreeMap<String, Target> = BTreeMap::new();
+    let mut joint_shift: Vec<Vec<DVec3>> = Vec::new();
+    for spec in &cfg.identity {
+        let mut field = vec![[0.0f64; 3]; n_obj];
+        for (path, w) in &spec.terms {
+            if !cache.contains_key(path) {
+                cache.insert(path.clone(), src.modifier(path)?);
+            }
+            for (v, d) in cache[path].dense(n_obj).with_context(|| format!("target {path}"))?.into_iter().enumerate() {
+                for c in 0..3 {
+                    field[v][c] += w * d[c];
+                }
+            }
+        }
+        let anchor = cut.ring.iter().map(|&v| DVec3::from_array(field[v as usize])).sum::<DVec3>() / cut.ring.len() as f64 * cfg.scale;
+        report.identity_anchor = report.identity_anchor.max(anchor.length());
+        let d: Vec<DVec3> = out
+            .iter()
+            .map(|o| o.stencil.iter().map(|&(v, w)| DVec3::from_array(field[v as usize]) * w).sum::<DVec3>() * cfg.scale - anchor)
+            .collect();
+        shape.push(d);
+        joint_shift.push(
+            bone_verts
+                .iter()
+                .map(|vs| vs.iter().map(|&v| DVec3::from_array(field[v as usize])).sum::<DVec3>() / vs.len() as f64 * cfg.scale - anchor)
+                .collect(),
+        );
+    }
+    let basis = |names: Vec<String>, fields: &[Vec<DVec3>]| Basis {
+        data: Array3::from_shape_fn((fields.len(), n, 3), |(k, i, c)| fields[k][src_of(i)][c] as f32),
+        names,
+    };
+    let expression = basis(cfg.expressions.clone(), &expr);
+    let shape_basis = basis(cfg.identity.iter().map(|s| s.name.clone()).collect(), &shape);
+
+    // joint regressor: eyes at the mean of their eyeball; global, neck and jaw from the skin and
+    // skull that no expression moves, fitted so that every identity component moves them as it
+    // moves the rig's bones (fitted to the stored, f16-rounded basis)
+    let still: Vec<bool> = (0..n_orig).map(|i| expr.iter().all(|d| d[i] == DVec3::ZERO)).collect();
+    let mut regressor = Array2::<f32>::zeros((NUM_JOINTS, n));
+    for k in 0..NUM_JOINTS {
+        let eye_part = match k {
+            joint::EYE_L => Some("eye_left"),
+            joint::EYE_R => Some("eye_right"),
+            _ => None,
+        };
+        if let Some(pn) = eye_part {
+            let rows: Vec<usize> = (0..n_orig).filter(|&i| part_specs[out[i].part].name == pn && out[i].stencil.len() == 1).collect();
+            for &i in &rows {
+                regressor[[k, i]] = 1.0 / rows.len() as f32;
+            }
+            continue;
+        }
+        let support: Vec<usize> =
+            (0..n_orig).filter(|&i| still[i] && matches!(part_specs[out[i].part].name.as_str(), "skin" | "teeth_upper")).collect();
+        if support.len() < 4 + 3 * shape.len() {
+            bail!("only {} still vertices to place joint {k} on", support.len());
+        }
+        let mut a: Vec<Vec<f64>> = vec![vec![1.0; support.len()]];
+        let mut rhs = vec![1.0];
+        for c in 0..3 {
+            a.push(support.iter().map(|&i| template[[i, c]] as f64).collect());
+            rhs.push(bone_heads[k][c]);
+        }
+        for (ci, shift) in joint_shift.iter().enumerate() {
+            for (c, &target) in shift[k].to_array().iter().enumerate() {
+                a.push(support.iter().map(|&i| half::f16::from_f32(shape_basis.data[[ci, i, c]]).to_f64()).collect());
+                rhs.push(target);
+            }
+        }
+        let (r, residual) = crate::regress::min_norm(&a, &rhs, 1e-12)?;
+        report.regressor_residual = report.regressor_residual.max(residual);
+        for (&i, &x) in support.iter().zip(&r) {
+            regressor[[k, i]] = x as f32;
+        }
+    }
+    let mut joints = [[0.0; 3]; NUM_JOINTS];
+    for k in 0..NUM_JOINTS {
+        for c in 0..3 {
+            joints[k][c] = (0..n).map(|i| regressor[[k, i]] as f64 * template[[i, c]] as f64).sum();
+        }
+    }
+    report.joints = joints;
+    let shape = shape_basis;
+
+    // landmarks on the skin
+    let skin_topo = Topology::new(n_orig, polys[0].iter().map(|p| p.iter().map(|c| c.v).collect()).collect());
+    let pos_arr: Vec<[f64; 3]> = positions.iter().map(|p| p.to_array()).collect();
+    let is_skin: Vec<bool> = out.iter().map(|o| o.part == 0).collect();
+    let jaw_weight: Vec<f64> = w_orig.iter().map(|r| r[joint::JAW]).collect();
+    let pupil_of = |name: &str| pupils.iter().find(|(pi, _)| part_specs[*pi].name == name).map(|&(_, v)| v);
+    let (Some(pl), Some(pr)) = (pupil_of("eye_left"), pupil_of("eye_right")) else {
+        bail!("the head needs eyeball parts named `eye_left` and `eye_right`");
+    };
+    let landmarks = landmarks::find(&landmarks::Input {
+        positions: &pos_arr,
+        skin: &skin_topo,
+        is_skin: &is_skin,
+        jaw_weight: &jaw_weight,
+        pupils: [pl, pr],
+    })?;
+
+    let head = HeadModel {
+        name: cfg.name.clone(),
+        template,
+        faces,
+        uvs,
+        shape,
+        expression,
+        pose_correctives: None,
+        joints: Joints::Regressor(regressor),
+        weights,
+        landmarks,
+        parts,
+        seam_source,
+        source: cfg.source.clone(),
+        license: cfg.license.clone(),
+    };
+    head.validate().map_err(|e| anyhow::anyhow!("the built head is inconsistent: {e}"))?;
+    Ok(Built { head, report })
+}
+
+fn one_hot(j: usize) -> [f64; NUM_JOINTS] {
+    let mut r = [0.0; NUM_JOINTS];
+    r[j] = 1.0;
+    r
+}
+
+/// The rig's skin weights of every base-mesh vertex summed onto the five joints: bones at or
+/// below the jaw bone (jaw, lower lip, tongue) → `jaw`; the eye bones → `eye_L` / `eye_R`; the
+/// rest of the head bone's tree (skull, face, upper lip, lids) → `neck`; everything else (neck
+/// bones and the body below, which the head bone's pivot does not move) → `global`.
+pub fn fold_weights(src: &Source, cfg: &Config, n_obj: usize) -> Result<Vec<[f64; NUM_JOINTS]>> {
+    let b = &cfg.bones;
+    for bone in [&b.neck_base, &b.head, &b.jaw, &b.eye_left, &b.eye_right] {
+        if !src.rig.bones.contains_key(bone.as_str()) {
+            bail!("the rig has no bone `{bone}`");
+        }
+    }
+    let mut out = vec![[0.0; NUM_JOINTS]; n_obj];
+    for (bone, list) in &src.weights.bones {
+        let rig = &src.rig;
+        let j = if rig.descends_from(bone, &b.jaw) {
+            joint::JAW
+        } else if rig.descends_from(bone, &b.eye_left) {
+            joint::EYE_L
+        } else if rig.descends_from(bone, &b.eye_right) {
+            joint::EYE_R
+        } else if rig.descends_from(bone, &b.head) {
+            joint::NECK
+        } else {
+            joint::GLOBAL
+        };
+        for &(v, w) in list {
+            if let Some(r) = out.get_mut(v as usize) {
+                r[j] += w;
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Adds a vertex at the pupil centre of an eyeball part. The front of an eyeball is either a
+/// flat cap of polygons (all their corners in the plane of the eye's largest z) or a single
+/// front-most vertex. A cap is replaced by a fan of triangles round a new centre vertex, which
+/// follows every displacement as the mean of the cap's corners; a front vertex is used as is.
+fn add_pupil(out: &mut Vec<OutVertex>, part: &mut Vec<Vec<Corner>>, pi: usize, obj: &crate::obj::ObjMesh) -> Result<u32> {
+    let z = |c: &Corner| {
+        let s = &out[c.v as usize].stencil;
+        obj.positions[s[0].0 as usize][2]
+    };
+    let corners: Vec<&Corner> = part.iter().flatten().collect();
+    if corners.is_empty() {
+        bail!("an eyeball part has no faces");
+    }
+    let zmax = corners.iter().map(|c| z(c)).fold(f64::MIN, f64::max);
+    let zmin = corners.iter().map(|c| z(c)).fold(f64::MAX, f64::min);
+    let tol = (zmax - zmin) * 1e-4;
+    let cap: Vec<usize> = (0..part.len()).filter(|&f| part[f].iter().all(|c| z(c) >= zmax - tol)).collect();
+    if cap.is_empty() {
+        let front = corners.iter().filter(|c| z(c) >= zmax - tol).map(|c| c.v).min().expect("a corner at zmax");
+        return Ok(front);
+    }
+    let cap_polys: Vec<Vec<u32>> = cap.iter().map(|&f| part[f].iter().map(|c| c.v).collect()).collect();
+    let loops = crate::topo::boundary_loops(cap_polys.iter().map(Vec::as_slice));
+    if loops.len() != 1 {
+        bail!("the front cap of an eyeball has {} boundary loops", loops.len());
+    }
+    let ring = &loops[0];
+    let mut cap_verts: Vec<u32> = cap.iter().flat_map(|&f| part[f].iter().map(|c| c.v)).collect();
+    cap_verts.sort_unstable();
+    cap_verts.dedup();
+    // corner texture coordinates of each cap vertex (from the cap's faces)
+    let uv_at = |v: u32| cap.iter().flat_map(|&f| part[f].iter()).find(|c| c.v == v).and_then(|c| c.uv);
+    let w = 1.0 / cap_verts.len() as f64;
+    let stencil: Vec<(u32, f64)> = cap_verts.iter().map(|&v| (out[v as usize].stencil[0].0, w)).collect();
+    let uv = if cap_verts.iter().all(|&v| uv_at(v).is_some()) {
+        let mut s = [0.0f64; 2];
+        for &v in &cap_verts {
+            let u = uv_at(v).expect("checked");
+            s[0] += u[0] as f64 * w;
+            s[1] += u[1] as f64 * w;
+        }
+        Some([s[0] as f32, s[1] as f32])
+    } else {
+        None
+    };
+    let centre = out.len() as u32;
+    out.push(OutVertex { stencil, part: pi });
+    let corner_of = |v: u32| *cap.iter().flat_map(|&f| part[f].iter()).find(|c| c.v == v).expect("cap corner");
+    let fan: Vec<Vec<Corner>> =
+        (0..ring.len()).map(|k| vec![corner_of(ring[k]), corner_of(ring[(k + 1) % ring.len()]), Corner { v: centre, uv }]).collect();
+    let mut kept: Vec<Vec<Corner>> = (0..part.len()).filter(|f| !cap.contains(f)).map(|f| part[f].clone()).collect();
+    kept.extend(fan);
+    *part = kept;
+    Ok(centre)
+}
+
+/// Splits a polygon into triangles: a quad along its shorter diagonal, larger polygons as a fan.
+fn triangulate(poly: &[Corner], pos: &[DVec3], out: &mut Vec<[Corner; 3]>) {
+    let p = |k: usize| pos[poly[k].v as usize];
+    match poly.len() {
+        3 => out.push([poly[0], poly[1], poly[2]]),
+        4 => {
+            if p(0).distance(p(2)) <= p(1).distance(p(3)) {
+                out.push([poly[0], poly[1], poly[2]]);
+                out.push([poly[0], poly[2], poly[3]]);
+            } else {
+                out.push([poly[0], poly[1], poly[3]]);
+                out.push([poly[1], poly[2], poly[3]]);
+            }
+        }
+        _ => {
+            for k in 1..poly.len() - 1 {
+                out.push([poly[0], poly[k], poly[k + 1]]);
+            }
+        }
+    }
+}
+
+/// The rigid jaw motion of a jaw shape, fitted to the displacement of the skin the jaw carries
+/// (jaw weight ≥ 0.8: chin and lower lip): for `jawOpen` a rotation about the jaw joint's x axis,
+/// for the others a translation. `None` when the shape does not move that skin.
+fn fit_jaw_motion(name: &str, rows: &[usize], pos: &[DVec3], d: &[DVec3], pivot: DVec3) -> Option<Box<dyn Fn(DVec3) -> DVec3>> {
+    let moving: Vec<usize> = rows.iter().copied().filter(|&i| d[i] != DVec3::ZERO).collect();
+    if moving.is_empty() {
+        return None;
+    }
+    if name == "jawOpen" {
+        // least-squares angle in the y-z plane about the pivot
+        let (mut sin, mut cos) = (0.0, 0.0);
+        for &i in &moving {
+            let a = pos[i] - pivot;
+            let b = pos[i] + d[i] - pivot;
+            sin += a.y * b.z - a.z * b.y;
+            cos += a.y * b.y + a.z * b.z;
+        }
+        let rot = glam::DQuat::from_rotation_x(sin.atan2(cos));
+        Some(Box::new(move |p| rot * (p - pivot) + pivot))
+    } else {
+        let t = moving.iter().map(|&i| d[i]).sum::<DVec3>() / moving.len() as f64;
+        Some(Box::new(move |p| p + t))
+    }
+}

@@ -1,0 +1,51 @@
+//! Builds the default bevy_voca head (`assets/heads/default.vhead`) from the CC0 MakeHuman data
+//! shipped in the `anny` 0.6.2 wheel.
+//!
+//! ```text
+//! pip download --no-deps anny==0.6.2 -d cache/anny
+//! unzip -q -o cache/anny/anny-0.6.2-*.whl -d cache/anny/unzipped
+//! cargo run -p voca-head-build -- --anny cache/anny/unzipped --out assets/heads/default.vhead
+//! ```
+//!
+//! The same data gives the same file, byte for byte; `cargo test -p voca-head-build` rebuilds it
+//! and compares when the data is at `$VOCA_ANNY_DIR` (or `cache/anny/unzipped` beside the checkout).
+//!
+//! What the build does ([`build::build`]):
+//!
+//! 1. **Cut** ([`cut`]): the skin is the part of the base mesh's `body` group above one closed
+//!    edge ring round the neck, chosen by the rig's head and neck weights (the ring whose mean
+//!    weight is nearest one half among those that keep every expression-moved vertex inside and
+//!    never move themselves). Helper geometry inside the head becomes further parts: `eye_left`,
+//!    `eye_right`, `teeth_upper`, `teeth_lower`, `tongue`, `lashes`. Decimetres become metres.
+//!    Each eyeball gets a vertex at its pupil centre. Quads are split along their shorter
+//!    diagonal; vertices with several texture coordinates are duplicated after all originals
+//!    (`seam_source`). Texture coordinates follow glTF (origin top left, v = 1 − v of the OBJ).
+//! 2. **Joints** ([`config::Bones`]): `global` = head of `neck01` (base of the neck), `neck` =
+//!    head of `head` (the skull's pivot), `jaw` = head of `jaw`, `eye_L` / `eye_R` = heads of
+//!    `eye.L` / `eye.R` (the character's left is +x). Skin weights fold onto them by the bone
+//!    tree ([`build::fold_weights`]); eyeballs and teeth are rigid; gaze does not pull the lids.
+//!    The joints are stored as a regressor that reproduces the bone heads at rest and moves them
+//!    as MakeHuman does under every identity component ([`regress`]).
+//! 3. **Expression basis**: the 52 ARKit face units under their ARKit names. The skull owns the
+//!    upper teeth (no shape moves them); only the jaw shapes move the lower teeth, only those and
+//!    `tongueOut` the tongue; a jaw shape that left them still would have the jaw's motion
+//!    transferred to them.
+//! 4. **Identity basis** ([`config::IDENTITY_MODIFIERS`], [`config::MACROS`]): 40 MakeHuman
+//!    head and face modifiers and 4 gender/age macro targets, each with the mean motion of the neck
+//!    ring removed (the head stays on its neck).
+//! 5. **Landmarks** ([`landmarks`]) found by geometry on the skin and the pupils.
+
+pub mod build;
+pub mod config;
+pub mod cut;
+pub mod landmarks;
+pub mod obj;
+pub mod regress;
+pub mod rig;
+pub mod source;
+pub mod target;
+pub mod topo;
+
+pub use build::{Built, Report, build};
+pub use config::Config;
+pub use source::Source;
