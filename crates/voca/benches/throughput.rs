@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use voca::audio::AudioClip;
 use voca::export::{BakeSettings, clip_vertices};
-use voca::features::{LogMel, LogMelConfig, SpeechEncoder as _};
+use voca::features::{LogMel, LogMelConfig};
 use voca::head::{Pose, synthetic};
 use voca::net::onnx::Precision;
 use voca::net::{FrameWindows, ModelMeta, StyleMix, VocaModel, VocaWeights};

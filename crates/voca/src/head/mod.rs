@@ -45,6 +45,63 @@ pub const REQUIRED_LANDMARKS: [&str; 8] = [
     "eye_right",
 ];
 
+/// The 52 ARKit face blendshape names, in Apple's order: the expression basis of the default
+/// head and the names by which other characters' morph targets are matched.
+pub const ARKIT_52: [&str; 52] = [
+    "eyeBlinkLeft",
+    "eyeLookDownLeft",
+    "eyeLookInLeft",
+    "eyeLookOutLeft",
+    "eyeLookUpLeft",
+    "eyeSquintLeft",
+    "eyeWideLeft",
+    "eyeBlinkRight",
+    "eyeLookDownRight",
+    "eyeLookInRight",
+    "eyeLookOutRight",
+    "eyeLookUpRight",
+    "eyeSquintRight",
+    "eyeWideRight",
+    "jawForward",
+    "jawLeft",
+    "jawRight",
+    "jawOpen",
+    "mouthClose",
+    "mouthFunnel",
+    "mouthPucker",
+    "mouthLeft",
+    "mouthRight",
+    "mouthSmileLeft",
+    "mouthSmileRight",
+    "mouthFrownLeft",
+    "mouthFrownRight",
+    "mouthDimpleLeft",
+    "mouthDimpleRight",
+    "mouthStretchLeft",
+    "mouthStretchRight",
+    "mouthRollLower",
+    "mouthRollUpper",
+    "mouthShrugLower",
+    "mouthShrugUpper",
+    "mouthPressLeft",
+    "mouthPressRight",
+    "mouthLowerDownLeft",
+    "mouthLowerDownRight",
+    "mouthUpperUpLeft",
+    "mouthUpperUpRight",
+    "browDownLeft",
+    "browDownRight",
+    "browInnerUp",
+    "browOuterUpLeft",
+    "browOuterUpRight",
+    "cheekPuff",
+    "cheekSquintLeft",
+    "cheekSquintRight",
+    "noseSneerLeft",
+    "noseSneerRight",
+    "tongueOut",
+];
+
 /// Errors loading or using a head.
 #[derive(Debug, Error)]
 pub enum HeadError {
@@ -148,7 +205,7 @@ pub struct HeadModel {
     pub template: Array2<f32>,
     /// Triangles, indices into the vertices.
     pub faces: Vec<[u32; 3]>,
-    /// Texture coordinates `[N, 2]`, if any.
+    /// Texture coordinates `[N, 2]`, if any, in glTF's convention (origin at the top left).
     pub uvs: Option<Array2<f32>>,
     /// Identity shape basis (FLAME's β).
     pub shape: Basis,
@@ -456,6 +513,24 @@ mod tests {
         let f = pose_feature(&Pose::jaw_open(0.2));
         assert!(f[9..18].iter().any(|&x| x.abs() > 0.01));
         assert!(f[..9].iter().all(|&x| x == 0.0));
+    }
+
+    #[test]
+    fn shipped_default_head_meets_the_contract() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../assets/heads/default.vhead");
+        let head = HeadModel::load(path).unwrap();
+        for l in REQUIRED_LANDMARKS {
+            head.landmark(l).unwrap();
+        }
+        assert_eq!(head.expression.names, ARKIT_52);
+        assert!(head.shape.len() >= 20);
+        let gap = head.lip_gap(&head.template).unwrap();
+        let width = head.mouth_width(&head.template).unwrap();
+        assert!(gap < 0.01 && width > 0.03 && width < 0.08, "gap {gap} m, width {width} m: not a human mouth in metres");
+        let mut psi = vec![0.0; 52];
+        psi[head.expression.index("jawOpen").unwrap()] = 1.0;
+        let open = head.vertices(&FaceParams { expression: &psi, ..Default::default() }).unwrap();
+        assert!(head.lip_gap(&open).unwrap() > gap + 0.02);
     }
 
     #[test]
