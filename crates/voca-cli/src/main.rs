@@ -237,7 +237,9 @@ fn bake(args: BakeArgs) -> Result<bool> {
     if !failures.is_empty() {
         eprintln!("{} failed:", failures.len());
         for (p, e) in &failures {
-            eprintln!("  {}: {e}", p.display());
+            // most errors already start with the file's name
+            let shown = p.display().to_string();
+            if e.starts_with(&shown) { eprintln!("  {e}") } else { eprintln!("  {shown}: {e}") }
         }
     }
     Ok(failures.is_empty())
