@@ -92,7 +92,17 @@ fn main() -> ExitCode {
                 (None, None) => Ok(StyleMix::default()),
             };
             style.and_then(|style| {
-                bake(BakeArgs { inputs, output, model, head, style, encoder, format, opts: AudioOptions { max_seconds, ..Default::default() }, jobs })
+                bake(BakeArgs {
+                    inputs,
+                    output,
+                    model,
+                    head,
+                    style,
+                    encoder,
+                    format,
+                    opts: AudioOptions { max_seconds, ..Default::default() },
+                    jobs,
+                })
             })
         }
         Command::Info { path, json } => info(&path, json).map(|_| true),
@@ -130,7 +140,11 @@ fn is_audio(p: &Path) -> bool {
 }
 
 fn walk(dir: &Path, base: &Path, out: &mut Vec<Job>) -> Result<()> {
-    let mut entries: Vec<_> = std::fs::read_dir(dir).with_context(|| format!("reading folder {}", dir.display()))?.filter_map(|e| e.ok()).map(|e| e.path()).collect();
+    let mut entries: Vec<_> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading folder {}", dir.display()))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .collect();
     entries.sort();
     for p in entries {
         if p.is_dir() {
@@ -155,7 +169,8 @@ fn collect_jobs(inputs: &[String]) -> Result<(Vec<Job>, bool)> {
             jobs.push(Job { relative: PathBuf::from(p.file_name().unwrap_or_default()), input: p });
         } else if arg.contains(['*', '?', '[']) {
             many = true;
-            let mut found: Vec<PathBuf> = glob::glob(arg).with_context(|| format!("bad pattern {arg}"))?.filter_map(|r| r.ok()).filter(|p| p.is_file()).collect();
+            let mut found: Vec<PathBuf> =
+                glob::glob(arg).with_context(|| format!("bad pattern {arg}"))?.filter_map(|r| r.ok()).filter(|p| p.is_file()).collect();
             found.sort();
             jobs.extend(found.into_iter().map(|p| Job { relative: PathBuf::from(p.file_name().unwrap_or_default()), input: p }));
         } else {

@@ -152,7 +152,16 @@ fn clear_errors_for_bad_setups() {
     let other = f.dir.path().join("other.vhead");
     voca::head::synthetic::generate(10, 12).save(&other).unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_voca"))
-        .args(["bake", wav.to_str().unwrap(), "-o", out.to_str().unwrap(), "--model", f.model.to_str().unwrap(), "--head", other.to_str().unwrap()])
+        .args([
+            "bake",
+            wav.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--model",
+            f.model.to_str().unwrap(),
+            "--head",
+            other.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     let e = String::from_utf8_lossy(&o.stderr);

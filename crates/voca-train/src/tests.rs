@@ -283,4 +283,3 @@ fn adam_reduces_the_position_velocity_loss_and_exports() {
     println!("trained model, burn vs exported ONNX: codes {worst:e}");
     assert!(worst <= 1e-4, "the exported model differs from burn by {worst}");
 }
-

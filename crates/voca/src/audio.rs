@@ -21,14 +21,9 @@ use std::io::{self, BufReader, Cursor, Read};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::Path;
 
-use rubato::{
-    Resampler, SincFixedIn, SincInterpolationParameters, SincInterpolationType, WindowFunction,
-    calculate_cutoff,
-};
+use rubato::{Resampler, SincFixedIn, SincInterpolationParameters, SincInterpolationType, WindowFunction, calculate_cutoff};
 use symphonia::core::codecs::audio::AudioDecoderOptions;
-use symphonia::core::codecs::audio::well_known::{
-    CODEC_ID_MP1, CODEC_ID_MP2, CODEC_ID_MP3, CODEC_ID_VORBIS,
-};
+use symphonia::core::codecs::audio::well_known::{CODEC_ID_MP1, CODEC_ID_MP2, CODEC_ID_MP3, CODEC_ID_VORBIS};
 use symphonia::core::errors::Error as SymphoniaError;
 use symphonia::core::formats::probe::Hint;
 use symphonia::core::formats::{FormatOptions, TrackType};
@@ -68,10 +63,7 @@ pub struct AudioOptions {
 
 impl Default for AudioOptions {
     fn default() -> Self {
-        Self {
-            max_seconds: 600.0,
-            target_rate: crate::SAMPLE_RATE,
-        }
+        Self { max_seconds: 600.0, target_rate: crate::SAMPLE_RATE }
     }
 }
 
@@ -182,25 +174,15 @@ impl fmt::Display for AudioError {
             AudioError::Unsupported { source, reason } => {
                 write!(f, "{source}: unsupported audio: {reason}")
             }
-            AudioError::NonFinite {
-                source,
-                index,
-                value,
-            } => write!(
-                f,
-                "{source}: sample {index} is not a finite number ({value}); the audio is corrupt"
-            ),
+            AudioError::NonFinite { source, index, value } => {
+                write!(f, "{source}: sample {index} is not a finite number ({value}); the audio is corrupt")
+            }
             AudioError::ZeroLength { source } => {
                 write!(f, "{source}: the audio contains no samples")
             }
-            AudioError::TooLong {
-                source,
-                seconds,
-                max,
-            } => write!(
-                f,
-                "{source}: audio is {seconds:.1} s long, longer than the maximum of {max:.1} s"
-            ),
+            AudioError::TooLong { source, seconds, max } => {
+                write!(f, "{source}: audio is {seconds:.1} s long, longer than the maximum of {max:.1} s")
+            }
             AudioError::BadRate { source, rate } => write!(
                 f,
                 "{source}: sample rate of {rate} Hz is outside the supported range of \
@@ -226,20 +208,13 @@ impl AudioClip {
     /// Wraps mono samples at `sample_rate` Hz, unchanged.
     #[must_use]
     pub fn new(samples: Vec<f32>, sample_rate: u32) -> Self {
-        Self {
-            samples,
-            sample_rate,
-        }
+        Self { samples, sample_rate }
     }
 
     /// Length in seconds (0 when the sample rate is 0).
     #[must_use]
     pub fn duration(&self) -> f32 {
-        if self.sample_rate == 0 {
-            0.0
-        } else {
-            (self.samples.len() as f64 / f64::from(self.sample_rate)) as f32
-        }
+        if self.sample_rate == 0 { 0.0 } else { (self.samples.len() as f64 / f64::from(self.sample_rate)) as f32 }
     }
 
     /// Number of samples.
@@ -265,16 +240,10 @@ impl AudioClip {
     pub fn load(path: impl AsRef<Path>, opts: &AudioOptions) -> Result<AudioClip, AudioError> {
         let path = path.as_ref();
         let source = path.display().to_string();
-        let io_err = |error| AudioError::Io {
-            source: source.clone(),
-            error,
-        };
+        let io_err = |error| AudioError::Io { source: source.clone(), error };
         let meta = std::fs::metadata(path).map_err(io_err)?;
         if meta.is_dir() {
-            return Err(io_err(io::Error::new(
-                io::ErrorKind::InvalidInput,
-                "this is a directory, not a file",
-            )));
+            return Err(io_err(io::Error::new(io::ErrorKind::InvalidInput, "this is a directory, not a file")));
         }
         let mut file = File::open(path).map_err(io_err)?;
         let mut head = [0u8; HEAD_LEN];
@@ -283,13 +252,8 @@ impl AudioClip {
             return Err(AudioError::Empty { source });
         }
         let hint = path.extension().and_then(|e| e.to_str());
-        let input = Input::File {
-            path,
-            len: meta.len(),
-        };
-        guarded(&source, || {
-            decode(&input, &head[..head_len], hint, &source, opts)
-        })
+        let input = Input::File { path, len: meta.len() };
+        guarded(&source, || decode(&input, &head[..head_len], hint, &source, opts))
     }
 
     /// Decodes an audio file held in memory. `hint` is the file extension if known (`"wav"`,
@@ -298,11 +262,7 @@ impl AudioClip {
     /// # Errors
     ///
     /// As for [`AudioClip::load`]; errors name the source `"<memory>"`.
-    pub fn from_bytes(
-        bytes: &[u8],
-        hint: Option<&str>,
-        opts: &AudioOptions,
-    ) -> Result<AudioClip, AudioError> {
+    pub fn from_bytes(bytes: &[u8], hint: Option<&str>, opts: &AudioOptions) -> Result<AudioClip, AudioError> {
         let source = MEMORY_SOURCE.to_string();
         if bytes.is_empty() {
             return Err(AudioError::Empty { source });
@@ -320,26 +280,15 @@ impl AudioClip {
     /// [`AudioError::Unsupported`] for 0 channels, [`AudioError::Decode`] when the length is not
     /// a multiple of `channels`, and otherwise `BadRate`, `NonFinite`, `TooLong` or `ZeroLength`
     /// as for [`AudioClip::load`].
-    pub fn from_interleaved(
-        samples: &[f32],
-        channels: usize,
-        sample_rate: u32,
-        opts: &AudioOptions,
-    ) -> Result<AudioClip, AudioError> {
+    pub fn from_interleaved(samples: &[f32], channels: usize, sample_rate: u32, opts: &AudioOptions) -> Result<AudioClip, AudioError> {
         let source = MEMORY_SOURCE.to_string();
         if channels == 0 {
-            return Err(AudioError::Unsupported {
-                source,
-                reason: "audio with 0 channels".into(),
-            });
+            return Err(AudioError::Unsupported { source, reason: "audio with 0 channels".into() });
         }
         if !samples.len().is_multiple_of(channels) {
             return Err(AudioError::Decode {
                 source,
-                reason: format!(
-                    "{} interleaved samples do not make whole frames of {channels} channels",
-                    samples.len()
-                ),
+                reason: format!("{} interleaved samples do not make whole frames of {channels} channels", samples.len()),
             });
         }
         check_rate(&source, sample_rate)?;
@@ -397,8 +346,7 @@ pub fn resample(samples: &[f32], from: u32, to: u32) -> Vec<f32> {
     if expected == 0 {
         return Vec::new();
     }
-    sinc_resample(samples, from, to, expected)
-        .unwrap_or_else(|| linear_resample(samples, from, to, expected))
+    sinc_resample(samples, from, to, expected).unwrap_or_else(|| linear_resample(samples, from, to, expected))
 }
 
 /// Rubato's `SincFixedIn`, with the time offset removed and the tail flushed.
@@ -429,11 +377,7 @@ fn sinc_resample(samples: &[f32], from: u32, to: u32, expected: usize) -> Option
     // pairs with huge terms a rounded skip (error ≤ half an output sample) is used instead.
     let g = gcd(u64::from(from), u64::from(to));
     let (f_red, t_red) = (u64::from(from) / g, u64::from(to) / g);
-    let pad = if f_red <= EXACT_ALIGN_LIMIT && t_red <= EXACT_ALIGN_LIMIT {
-        (f_red - 1) as usize
-    } else {
-        step_in
-    };
+    let pad = if f_red <= EXACT_ALIGN_LIMIT && t_red <= EXACT_ALIGN_LIMIT { (f_red - 1) as usize } else { step_in };
     // skip = round((pad + 1)·to/from − 1), in integers.
     let num = (pad as u128 + 1) * u128::from(to);
     let skip = ((2 * num + u128::from(from)) / (2 * u128::from(from))).saturating_sub(1) as usize;
@@ -457,9 +401,7 @@ fn sinc_resample(samples: &[f32], from: u32, to: u32, expected: usize) -> Option
             input[lo - pos..hi - pos].copy_from_slice(&samples[lo - pad..hi - pad]);
         }
         pos += chunk;
-        let (_, n) = resampler
-            .process_into_buffer(&[&input[..]], &mut output, None)
-            .ok()?;
+        let (_, n) = resampler.process_into_buffer(&[&input[..]], &mut output, None).ok()?;
         out.extend_from_slice(&output[0][..n]);
     }
     if out.len() < needed {
@@ -490,25 +432,12 @@ fn linear_resample(samples: &[f32], from: u32, to: u32, expected: usize) -> Vec<
 // Shared checks
 
 fn check_rate(source: &str, rate: u32) -> Result<(), AudioError> {
-    if (MIN_SAMPLE_RATE..=MAX_SAMPLE_RATE).contains(&rate) {
-        Ok(())
-    } else {
-        Err(AudioError::BadRate {
-            source: source.to_string(),
-            rate,
-        })
-    }
+    if (MIN_SAMPLE_RATE..=MAX_SAMPLE_RATE).contains(&rate) { Ok(()) } else { Err(AudioError::BadRate { source: source.to_string(), rate }) }
 }
 
 /// Refuses `frames` at `rate` when longer than `opts.max_seconds`; `declared` is the length the
 /// file announces, reported instead when it is longer.
-fn check_length(
-    source: &str,
-    frames: u64,
-    rate: u32,
-    declared: Option<u64>,
-    opts: &AudioOptions,
-) -> Result<(), AudioError> {
+fn check_length(source: &str, frames: u64, rate: u32, declared: Option<u64>, opts: &AudioOptions) -> Result<(), AudioError> {
     if frames > max_frames(opts, rate) {
         let frames = frames.max(declared.unwrap_or(0));
         Err(AudioError::TooLong {
@@ -548,32 +477,17 @@ fn push_downmixed(out: &mut Vec<f32>, interleaved: &[f32], channels: usize) {
 }
 
 /// Final checks on decoded mono audio, then resampling to the target rate.
-fn finish(
-    source: &str,
-    mono: Vec<f32>,
-    rate: u32,
-    opts: &AudioOptions,
-) -> Result<AudioClip, AudioError> {
+fn finish(source: &str, mono: Vec<f32>, rate: u32, opts: &AudioOptions) -> Result<AudioClip, AudioError> {
     check_rate(source, rate)?;
     check_rate(source, opts.target_rate)?;
     if let Some(index) = mono.iter().position(|s| !s.is_finite()) {
-        return Err(AudioError::NonFinite {
-            source: source.to_string(),
-            index,
-            value: mono[index],
-        });
+        return Err(AudioError::NonFinite { source: source.to_string(), index, value: mono[index] });
     }
     check_length(source, mono.len() as u64, rate, None, opts)?;
     if mono.is_empty() {
-        return Err(AudioError::ZeroLength {
-            source: source.to_string(),
-        });
+        return Err(AudioError::ZeroLength { source: source.to_string() });
     }
-    let samples = if rate == opts.target_rate {
-        mono
-    } else {
-        resample(&mono, rate, opts.target_rate)
-    };
+    let samples = if rate == opts.target_rate { mono } else { resample(&mono, rate, opts.target_rate) };
     Ok(AudioClip::new(samples, opts.target_rate))
 }
 
@@ -599,9 +513,7 @@ impl<'a> Input<'a> {
 
     fn reader(&self) -> io::Result<Box<dyn Read + 'a>> {
         Ok(match self {
-            Input::File { path, .. } => {
-                Box::new(BufReader::with_capacity(1 << 16, File::open(path)?))
-            }
+            Input::File { path, .. } => Box::new(BufReader::with_capacity(1 << 16, File::open(path)?)),
             Input::Memory(bytes) => Box::new(Cursor::new(*bytes)),
         })
     }
@@ -628,16 +540,9 @@ fn read_head(file: &mut File, head: &mut [u8]) -> io::Result<usize> {
 }
 
 /// Runs a decoder, turning a panic inside a third-party decoder into [`AudioError::Decode`].
-fn guarded(
-    source: &str,
-    run: impl FnOnce() -> Result<AudioClip, AudioError>,
-) -> Result<AudioClip, AudioError> {
-    catch_unwind(AssertUnwindSafe(run)).unwrap_or_else(|_| {
-        Err(AudioError::Decode {
-            source: source.to_string(),
-            reason: "the decoder failed on malformed data".into(),
-        })
-    })
+fn guarded(source: &str, run: impl FnOnce() -> Result<AudioClip, AudioError>) -> Result<AudioClip, AudioError> {
+    catch_unwind(AssertUnwindSafe(run))
+        .unwrap_or_else(|_| Err(AudioError::Decode { source: source.to_string(), reason: "the decoder failed on malformed data".into() }))
 }
 
 /// Container recognised from the first bytes.
@@ -714,38 +619,24 @@ struct Decoded {
     rate: u32,
 }
 
-fn decode(
-    input: &Input<'_>,
-    head: &[u8],
-    hint: Option<&str>,
-    source: &str,
-    opts: &AudioOptions,
-) -> Result<AudioClip, AudioError> {
+fn decode(input: &Input<'_>, head: &[u8], hint: Option<&str>, source: &str, opts: &AudioOptions) -> Result<AudioClip, AudioError> {
     let hint = hint.map(|h| h.trim_start_matches('.').to_ascii_lowercase());
     let decoded = match sniff(head) {
         Sniff::Known(Container::Wav) => match decode_wav_hound(input, source, opts)? {
             WavAttempt::Done(decoded) => decoded,
-            WavAttempt::Declined(why) => decode_symphonia(input, Container::Wav, source, opts)
-                .map_err(|e| match e {
-                    AudioError::Unsupported { source, reason } => AudioError::Unsupported {
-                        reason: format!("{}: {why}; {reason}", describe_wav_format(input)),
-                        source,
-                    },
-                    other => other,
-                })?,
-        },
-        Sniff::Known(container) => {
-            decode_symphonia(input, container, source, opts).map_err(|e| match e {
-                AudioError::Unsupported { source, reason } => AudioError::Unsupported {
-                    reason: format!(
-                        "{} data that cannot be decoded: {reason}",
-                        container_name(container)
-                    ),
-                    source,
-                },
+            WavAttempt::Declined(why) => decode_symphonia(input, Container::Wav, source, opts).map_err(|e| match e {
+                AudioError::Unsupported { source, reason } => {
+                    AudioError::Unsupported { reason: format!("{}: {why}; {reason}", describe_wav_format(input)), source }
+                }
                 other => other,
-            })?
-        }
+            })?,
+        },
+        Sniff::Known(container) => decode_symphonia(input, container, source, opts).map_err(|e| match e {
+            AudioError::Unsupported { source, reason } => {
+                AudioError::Unsupported { reason: format!("{} data that cannot be decoded: {reason}", container_name(container)), source }
+            }
+            other => other,
+        })?,
         Sniff::ShortWav => {
             return Err(AudioError::Truncated {
                 source: source.to_string(),
@@ -759,9 +650,7 @@ fn decode(
             };
             return Err(AudioError::Unsupported {
                 source: source.to_string(),
-                reason: format!(
-                    "not a recognised audio file{named}; expected WAV, OGG Vorbis, MP3 or FLAC"
-                ),
+                reason: format!("not a recognised audio file{named}; expected WAV, OGG Vorbis, MP3 or FLAC"),
             });
         }
     };
@@ -784,23 +673,13 @@ enum WavAttempt {
 }
 
 /// Reads a WAV file with hound (integer PCM of 8/16/24/32 bits, 32-bit float).
-fn decode_wav_hound(
-    input: &Input<'_>,
-    source: &str,
-    opts: &AudioOptions,
-) -> Result<WavAttempt, AudioError> {
-    let io_err = |error| AudioError::Io {
-        source: source.to_string(),
-        error,
-    };
+fn decode_wav_hound(input: &Input<'_>, source: &str, opts: &AudioOptions) -> Result<WavAttempt, AudioError> {
+    let io_err = |error| AudioError::Io { source: source.to_string(), error };
     let reader = input.reader().map_err(io_err)?;
     let mut wav = match hound::WavReader::new(reader) {
         Ok(wav) => wav,
         Err(hound::Error::IoError(e)) if is_eof(&e, input) => {
-            return Err(AudioError::Truncated {
-                source: source.to_string(),
-                reason: "the file ends inside the WAV header".into(),
-            });
+            return Err(AudioError::Truncated { source: source.to_string(), reason: "the file ends inside the WAV header".into() });
         }
         Err(hound::Error::IoError(e)) => return Err(io_err(e)),
         Err(e) => return Ok(WavAttempt::Declined(format!("{e}"))),
@@ -820,17 +699,11 @@ fn decode_wav_hound(
             let convert = |s: i32| (f64::from(s) * scale) as f32;
             read_hound(wav.samples::<i32>(), channels, limit, &mut mono, convert)
         }
-        (hound::SampleFormat::Float, 32) => {
-            read_hound(wav.samples::<f32>(), channels, limit, &mut mono, |s| s)
-        }
+        (hound::SampleFormat::Float, 32) => read_hound(wav.samples::<f32>(), channels, limit, &mut mono, |s| s),
         (format, bits) => {
             return Ok(WavAttempt::Declined(format!(
                 "{bits}-bit {} samples",
-                if format == hound::SampleFormat::Float {
-                    "float"
-                } else {
-                    "integer"
-                }
+                if format == hound::SampleFormat::Float { "float" } else { "integer" }
             )));
         }
     };
@@ -838,45 +711,23 @@ fn decode_wav_hound(
         Ok(()) => {}
         Err(_) if mono.len() as u64 > limit => {
             // Stopped at the length limit (see `read_hound`).
-            check_length(
-                source,
-                mono.len() as u64,
-                spec.sample_rate,
-                Some(declared),
-                opts,
-            )?;
+            check_length(source, mono.len() as u64, spec.sample_rate, Some(declared), opts)?;
         }
         Err(hound::Error::IoError(e)) if is_eof(&e, input) => {
-            return Err(truncated_frames(
-                source,
-                declared,
-                mono.len() as u64,
-                spec.sample_rate,
-            ));
+            return Err(truncated_frames(source, declared, mono.len() as u64, spec.sample_rate));
         }
         Err(hound::Error::IoError(e)) => return Err(io_err(e)),
         Err(e @ (hound::Error::Unsupported | hound::Error::TooWide)) if mono.is_empty() => {
             return Ok(WavAttempt::Declined(format!("{e}")));
         }
         Err(e) => {
-            return Err(AudioError::Decode {
-                source: source.to_string(),
-                reason: e.to_string(),
-            });
+            return Err(AudioError::Decode { source: source.to_string(), reason: e.to_string() });
         }
     }
     if (mono.len() as u64) < declared {
-        return Err(truncated_frames(
-            source,
-            declared,
-            mono.len() as u64,
-            spec.sample_rate,
-        ));
+        return Err(truncated_frames(source, declared, mono.len() as u64, spec.sample_rate));
     }
-    Ok(WavAttempt::Done(Decoded {
-        mono,
-        rate: spec.sample_rate,
-    }))
+    Ok(WavAttempt::Done(Decoded { mono, rate: spec.sample_rate }))
 }
 
 /// Whether an I/O error from hound means "the data ended". hound reports a short read as
@@ -891,11 +742,7 @@ fn truncated_frames(source: &str, declared: u64, got: u64, rate: u32) -> AudioEr
     let secs = |n: u64| n as f64 / f64::from(rate.max(1));
     AudioError::Truncated {
         source: source.to_string(),
-        reason: format!(
-            "the header promises {declared} samples ({:.3} s) but only {got} ({:.3} s) are there",
-            secs(declared),
-            secs(got)
-        ),
+        reason: format!("the header promises {declared} samples ({:.3} s) but only {got} ({:.3} s) are there", secs(declared), secs(got)),
     }
 }
 
@@ -946,10 +793,7 @@ fn wav_fmt_chunk(input: &Input<'_>) -> Option<Vec<u8>> {
             b"data" => return None,
             _ => {}
         }
-        pos = pos
-            .saturating_add(8)
-            .saturating_add(len as usize)
-            .saturating_add(len as usize & 1);
+        pos = pos.saturating_add(8).saturating_add(len as usize).saturating_add(len as usize & 1);
     }
     None
 }
@@ -983,60 +827,31 @@ fn symphonia_error(source: &str, err: SymphoniaError, what: &str) -> AudioError 
     let source = source.to_string();
     match err {
         SymphoniaError::IoError(e) if e.kind() == io::ErrorKind::UnexpectedEof => {
-            AudioError::Truncated {
-                source,
-                reason: format!("the data ends unexpectedly in {what}"),
-            }
+            AudioError::Truncated { source, reason: format!("the data ends unexpectedly in {what}") }
         }
         SymphoniaError::IoError(error) => AudioError::Io { source, error },
-        SymphoniaError::Unsupported(feature) => AudioError::Unsupported {
-            source,
-            reason: feature.to_string(),
-        },
-        other => AudioError::Decode {
-            source,
-            reason: format!("{what}: {other}"),
-        },
+        SymphoniaError::Unsupported(feature) => AudioError::Unsupported { source, reason: feature.to_string() },
+        other => AudioError::Decode { source, reason: format!("{what}: {other}") },
     }
 }
 
 /// Decodes the first audio track with symphonia.
-fn decode_symphonia(
-    input: &Input<'_>,
-    container: Container,
-    source: &str,
-    opts: &AudioOptions,
-) -> Result<Decoded, AudioError> {
-    let media = input.media_source().map_err(|error| AudioError::Io {
-        source: source.to_string(),
-        error,
-    })?;
+fn decode_symphonia(input: &Input<'_>, container: Container, source: &str, opts: &AudioOptions) -> Result<Decoded, AudioError> {
+    let media = input.media_source().map_err(|error| AudioError::Io { source: source.to_string(), error })?;
     let mss = MediaSourceStream::new(media, Default::default());
     let mut hint = Hint::new();
     hint.with_extension(container.extension());
     let mut format = symphonia::default::get_probe()
-        .probe(
-            &hint,
-            mss,
-            FormatOptions::default(),
-            MetadataOptions::default(),
-        )
+        .probe(&hint, mss, FormatOptions::default(), MetadataOptions::default())
         .map_err(|e| symphonia_error(source, e, "the stream headers"))?;
 
     let track = format
         .default_track(TrackType::Audio)
-        .ok_or_else(|| AudioError::Unsupported {
-            source: source.to_string(),
-            reason: "no audio track".into(),
-        })?;
+        .ok_or_else(|| AudioError::Unsupported { source: source.to_string(), reason: "no audio track".into() })?;
     let track_id = track.id;
     let mut declared = track.num_frames;
-    let params = track
-        .codec_params
-        .as_ref()
-        .and_then(|p| p.audio())
-        .cloned()
-        .ok_or_else(|| AudioError::Unsupported {
+    let params =
+        track.codec_params.as_ref().and_then(|p| p.audio()).cloned().ok_or_else(|| AudioError::Unsupported {
             source: source.to_string(),
             reason: "the audio track has no codec parameters".into(),
         })?;
@@ -1049,13 +864,11 @@ fn decode_symphonia(
     if let Some(rate) = params.sample_rate {
         check_rate(source, rate)?;
     }
-    let mut decoder = symphonia::default::get_codecs()
-        .make_audio_decoder(&params, &AudioDecoderOptions::default())
-        .map_err(|e| match e {
-            SymphoniaError::Unsupported(feature) => AudioError::Unsupported {
-                source: source.to_string(),
-                reason: format!("codec not supported ({feature})"),
-            },
+    let mut decoder =
+        symphonia::default::get_codecs().make_audio_decoder(&params, &AudioDecoderOptions::default()).map_err(|e| match e {
+            SymphoniaError::Unsupported(feature) => {
+                AudioError::Unsupported { source: source.to_string(), reason: format!("codec not supported ({feature})") }
+            }
             other => symphonia_error(source, other, "the codec setup"),
         })?;
 
@@ -1072,10 +885,7 @@ fn decode_symphonia(
             Err(e) => {
                 let err = symphonia_error(source, e, "a packet");
                 return Err(match (err, bad_packet) {
-                    (AudioError::Decode { .. }, Some(reason)) => AudioError::Decode {
-                        source: source.to_string(),
-                        reason,
-                    },
+                    (AudioError::Decode { .. }, Some(reason)) => AudioError::Decode { source: source.to_string(), reason },
                     (err, _) => err,
                 });
             }
@@ -1084,10 +894,7 @@ fn decode_symphonia(
             continue;
         }
         if let Some(reason) = bad_packet.take() {
-            return Err(AudioError::Decode {
-                source: source.to_string(),
-                reason,
-            });
+            return Err(AudioError::Decode { source: source.to_string(), reason });
         }
         match decoder.decode(&packet) {
             Ok(buf) => {
@@ -1098,9 +905,7 @@ fn decode_symphonia(
                     Some(r) if r != buf_rate && !mono.is_empty() => {
                         return Err(AudioError::Unsupported {
                             source: source.to_string(),
-                            reason: format!(
-                                "the sample rate changes from {r} Hz to {buf_rate} Hz mid-stream"
-                            ),
+                            reason: format!("the sample rate changes from {r} Hz to {buf_rate} Hz mid-stream"),
                         });
                     }
                     _ => rate = Some(buf_rate),
@@ -1128,20 +933,13 @@ fn decode_symphonia(
     let rate = rate.unwrap_or(0);
     if bad_packet.is_some() {
         // The last packet was damaged: the stream was cut inside it.
-        return Err(AudioError::Truncated {
-            source: source.to_string(),
-            reason: "the data ends unexpectedly in the last packet".into(),
-        });
+        return Err(AudioError::Truncated { source: source.to_string(), reason: "the data ends unexpectedly in the last packet".into() });
     }
     if let Some(declared) = declared {
         let got = mono.len() as u64;
         // Lossless streams must deliver exactly what the header says. Lossy headers may only
         // estimate the length (e.g. MP3 without a Xing tag), so allow some slack there.
-        let slack = if lossy {
-            (declared / 10).max(4 * max_packet_frames.max(1152))
-        } else {
-            0
-        };
+        let slack = if lossy { (declared / 10).max(4 * max_packet_frames.max(1152)) } else { 0 };
         if got.saturating_add(slack) < declared {
             return Err(truncated_frames(source, declared, got, rate));
         }
@@ -1165,20 +963,11 @@ mod tests {
 
     #[test]
     fn sniff_recognises_containers() {
-        assert_eq!(
-            sniff(b"RIFF\x24\0\0\0WAVEfmt "),
-            Sniff::Known(Container::Wav)
-        );
-        assert_eq!(
-            sniff(b"OggS\0\x02\0\0\0\0\0\0\0\0\0\0"),
-            Sniff::Known(Container::Ogg)
-        );
+        assert_eq!(sniff(b"RIFF\x24\0\0\0WAVEfmt "), Sniff::Known(Container::Wav));
+        assert_eq!(sniff(b"OggS\0\x02\0\0\0\0\0\0\0\0\0\0"), Sniff::Known(Container::Ogg));
         assert_eq!(sniff(b"fLaC\0\0\0\x22"), Sniff::Known(Container::Flac));
         assert_eq!(sniff(b"ID3\x04\0\0\0\0\0\0"), Sniff::Known(Container::Mp3));
-        assert_eq!(
-            sniff(&[0xFF, 0xFB, 0x90, 0x64]),
-            Sniff::Known(Container::Mp3)
-        );
+        assert_eq!(sniff(&[0xFF, 0xFB, 0x90, 0x64]), Sniff::Known(Container::Mp3));
         assert_eq!(sniff(&[0xFF, 0xFB, 0xF0, 0x64]), Sniff::Unknown); // bitrate index 15
         assert_eq!(sniff(b"RIF"), Sniff::ShortWav);
         assert_eq!(sniff(b"RIFF\0\0\0\0WA"), Sniff::ShortWav);
@@ -1196,49 +985,24 @@ mod tests {
 
     #[test]
     fn error_messages_name_the_file() {
-        let e = AudioError::TooLong {
-            source: "voice.wav".into(),
-            seconds: 712.0,
-            max: 600.0,
-        };
-        assert_eq!(
-            e.to_string(),
-            "voice.wav: audio is 712.0 s long, longer than the maximum of 600.0 s"
-        );
+        let e = AudioError::TooLong { source: "voice.wav".into(), seconds: 712.0, max: 600.0 };
+        assert_eq!(e.to_string(), "voice.wav: audio is 712.0 s long, longer than the maximum of 600.0 s");
         assert_eq!(e.file(), "voice.wav");
-        let e = AudioError::BadRate {
-            source: MEMORY_SOURCE.into(),
-            rate: 4000,
-        };
-        assert_eq!(
-            e.to_string(),
-            "<memory>: sample rate of 4000 Hz is outside the supported range of 8000 to 192000 Hz"
-        );
+        let e = AudioError::BadRate { source: MEMORY_SOURCE.into(), rate: 4000 };
+        assert_eq!(e.to_string(), "<memory>: sample rate of 4000 Hz is outside the supported range of 8000 to 192000 Hz");
     }
 
     #[test]
     fn exact_alignment_for_common_rates() {
         // An impulse at input sample k must come out at k·to/from.
-        for (from, to) in [
-            (44_100, 16_000),
-            (48_000, 16_000),
-            (8_000, 16_000),
-            (11_025, 16_000),
-        ] {
+        for (from, to) in [(44_100, 16_000), (48_000, 16_000), (8_000, 16_000), (11_025, 16_000)] {
             let mut x = vec![0f32; 4000];
             x[1234] = 1.0;
             let y = resample(&x, from, to);
-            let peak = y
-                .iter()
-                .enumerate()
-                .max_by(|a, b| a.1.total_cmp(b.1))
-                .map(|p| p.0);
+            let peak = y.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|p| p.0);
             let want = (1234.0 * f64::from(to) / f64::from(from)).round() as usize;
             let got = peak.unwrap();
-            assert!(
-                got.abs_diff(want) <= 1,
-                "{from}->{to}: peak at {got}, want {want}"
-            );
+            assert!(got.abs_diff(want) <= 1, "{from}->{to}: peak at {got}, want {want}");
         }
     }
 }

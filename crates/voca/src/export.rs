@@ -52,7 +52,11 @@ pub struct BakeSettings {
 /// Checks that a model's offsets are for this head's topology.
 pub fn check_topology(model: &VocaModel, head: &HeadModel) -> Result<(), ExportError> {
     if model.meta().vertex_count != head.vertex_count() {
-        return Err(ExportError::Topology { model: model.meta().vertex_count, head: head.name.clone(), head_vertices: head.vertex_count() });
+        return Err(ExportError::Topology {
+            model: model.meta().vertex_count,
+            head: head.name.clone(),
+            head_vertices: head.vertex_count(),
+        });
     }
     Ok(())
 }
@@ -111,12 +115,8 @@ pub fn clip_json(clip: &CodeClip, model: &VocaModel, style: &StyleMix) -> Result
         .map(|t| {
             let code: Array1<f32> = mixed.row(t).to_owned();
             let weights = model.decode_arkit(code.view());
-            let expressions = meta
-                .arkit_names
-                .iter()
-                .zip(weights.iter())
-                .map(|(n, &w)| (n.clone(), serde_json::Value::from(round(w) as f64)))
-                .collect();
+            let expressions =
+                meta.arkit_names.iter().zip(weights.iter()).map(|(n, &w)| (n.clone(), serde_json::Value::from(round(w) as f64))).collect();
             JsonFrame {
                 time: t as f32 / clip.fps,
                 codes: clip.frame(t).outer_iter().map(|r| r.iter().map(|&x| round(x)).collect()).collect(),

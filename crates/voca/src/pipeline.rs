@@ -44,7 +44,12 @@ impl Pipeline {
     pub fn new(encoder: Box<dyn SpeechEncoder>, model: VocaModel) -> Result<Self, PipelineError> {
         let m = model.meta();
         if encoder.name() != m.encoder || encoder.dim() != m.feature_dim {
-            return Err(PipelineError::Mismatch { model: m.encoder.clone(), model_dim: m.feature_dim, encoder: encoder.name().into(), encoder_dim: encoder.dim() });
+            return Err(PipelineError::Mismatch {
+                model: m.encoder.clone(),
+                model_dim: m.feature_dim,
+                encoder: encoder.name().into(),
+                encoder_dim: encoder.dim(),
+            });
         }
         Ok(Pipeline { encoder, model })
     }

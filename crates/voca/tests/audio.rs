@@ -14,9 +14,7 @@ const TONE_HZ: f32 = 1000.0;
 const TONE_AMP: f32 = 0.5;
 
 fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures/audio")
-        .join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/audio").join(name)
 }
 
 fn fixture_bytes(name: &str) -> Vec<u8> {
@@ -50,21 +48,14 @@ fn dominant_frequency(samples: &[f32], rate: u32) -> f32 {
         s1 * s1 + s2 * s2 - coeff * s1 * s2
     };
     let top = (f64::from(rate) / 2.0 * 0.95) as u32;
-    (100..top)
-        .step_by(2)
-        .map(|f| (f, power(f64::from(f))))
-        .max_by(|a, b| a.1.total_cmp(&b.1))
-        .map_or(0.0, |(f, _)| f as f32)
+    (100..top).step_by(2).map(|f| (f, power(f64::from(f)))).max_by(|a, b| a.1.total_cmp(&b.1)).map_or(0.0, |(f, _)| f as f32)
 }
 
 /// RMS over the middle 80 % of the clip (away from onset transients).
 fn interior_rms(samples: &[f32]) -> f32 {
     let lo = samples.len() / 10;
     let hi = samples.len() - lo;
-    let sum: f64 = samples[lo..hi]
-        .iter()
-        .map(|&s| f64::from(s) * f64::from(s))
-        .sum();
+    let sum: f64 = samples[lo..hi].iter().map(|&s| f64::from(s) * f64::from(s)).sum();
     (sum / (hi - lo) as f64).sqrt() as f32
 }
 
@@ -74,22 +65,12 @@ fn check_tone(clip: &AudioClip, seconds: f32, tolerance: f32, amp: f32, amp_tole
     assert_eq!(clip.sample_rate, voca::SAMPLE_RATE);
     assert_eq!(clip.len(), clip.samples.len());
     assert!(!clip.is_empty());
-    assert!(
-        (clip.duration() - seconds).abs() <= tolerance,
-        "duration {} s, expected {seconds} s ± {tolerance}",
-        clip.duration()
-    );
+    assert!((clip.duration() - seconds).abs() <= tolerance, "duration {} s, expected {seconds} s ± {tolerance}", clip.duration());
     let f = dominant_frequency(&clip.samples, clip.sample_rate);
-    assert!(
-        (f - TONE_HZ).abs() <= 10.0,
-        "dominant frequency {f} Hz, expected {TONE_HZ} Hz"
-    );
+    assert!((f - TONE_HZ).abs() <= 10.0, "dominant frequency {f} Hz, expected {TONE_HZ} Hz");
     let rms = interior_rms(&clip.samples);
     let want = amp / std::f32::consts::SQRT_2;
-    assert!(
-        (rms - want).abs() <= want * amp_tolerance,
-        "rms {rms}, expected {want} (amplitude {amp})"
-    );
+    assert!((rms - want).abs() <= want * amp_tolerance, "rms {rms}, expected {want} (amplitude {amp})");
     assert!(clip.samples.iter().all(|s| s.is_finite() && s.abs() <= 1.0));
 }
 
@@ -105,10 +86,7 @@ fn check_fixture_with(name: &str, seconds: f32, tolerance: f32, amp: f32, amp_to
     let from_bytes = AudioClip::from_bytes(&fixture_bytes(name), ext, &opts()).unwrap();
     assert_eq!(clip, from_bytes, "{name}: load and from_bytes differ");
     let no_hint = AudioClip::from_bytes(&fixture_bytes(name), None, &opts()).unwrap();
-    assert_eq!(
-        clip, no_hint,
-        "{name}: the format must be recognised without a hint"
-    );
+    assert_eq!(clip, no_hint, "{name}: the format must be recognised without a hint");
 }
 
 /// A WAV file in memory, written by hound.
@@ -127,19 +105,13 @@ fn spec(channels: u16, sample_rate: u32, bits: u16, float: bool) -> hound::WavSp
         channels,
         sample_rate,
         bits_per_sample: bits,
-        sample_format: if float {
-            hound::SampleFormat::Float
-        } else {
-            hound::SampleFormat::Int
-        },
+        sample_format: if float { hound::SampleFormat::Float } else { hound::SampleFormat::Int },
     }
 }
 
 fn sine(rate: u32, seconds: f32, amp: f32) -> Vec<f32> {
     let n = (rate as f32 * seconds).round() as usize;
-    (0..n)
-        .map(|i| amp * (2.0 * std::f32::consts::PI * TONE_HZ * i as f32 / rate as f32).sin())
-        .collect()
+    (0..n).map(|i| amp * (2.0 * std::f32::consts::PI * TONE_HZ * i as f32 / rate as f32).sin()).collect()
 }
 
 /// Writes `bytes` to a temporary file called `name` and loads it.
@@ -150,10 +122,7 @@ fn load_temp(name: &str, bytes: &[u8], opts: &AudioOptions) -> Result<AudioClip,
     let result = AudioClip::load(&path, opts);
     if let Err(e) = &result {
         assert_eq!(e.file(), path.display().to_string());
-        assert!(
-            e.to_string().starts_with(&path.display().to_string()),
-            "{e}"
-        );
+        assert!(e.to_string().starts_with(&path.display().to_string()), "{e}");
     }
     result
 }
@@ -280,19 +249,13 @@ fn format_is_recognised_from_content_not_name() {
 
 #[test]
 fn hound_written_sample_rates() {
-    for rate in [
-        8_000, 11_025, 16_000, 22_050, 24_000, 32_000, 48_000, 96_000,
-    ] {
+    for rate in [8_000, 11_025, 16_000, 22_050, 24_000, 32_000, 48_000, 96_000] {
         let tone = sine(rate, 0.3, TONE_AMP);
         let pcm: Vec<i16> = tone.iter().map(|&s| (s * 32767.0).round() as i16).collect();
         let bytes = wav_bytes(spec(1, rate, 16, false), &pcm);
         let clip = AudioClip::from_bytes(&bytes, Some("wav"), &opts()).unwrap();
         check_tone(&clip, 0.3, 0.001, TONE_AMP, 0.03);
-        assert_eq!(
-            clip.len(),
-            expected_len(tone.len(), rate, 16_000),
-            "{rate} Hz"
-        );
+        assert_eq!(clip.len(), expected_len(tone.len(), rate, 16_000), "{rate} Hz");
     }
 }
 
@@ -306,20 +269,12 @@ fn hound_written_bit_depths() {
         let bytes = wav_bytes(spec(1, rate, bits, false), &pcm);
         let clip = AudioClip::from_bytes(&bytes, None, &opts()).unwrap();
         check_tone(&clip, 0.25, 0.001, TONE_AMP, 0.03);
-        let max_err = clip
-            .samples
-            .iter()
-            .zip(&tone)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f32::max);
+        let max_err = clip.samples.iter().zip(&tone).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
         assert!(max_err <= 2.0 / full + 1e-6, "{bits} bits: error {max_err}");
     }
     let bytes = wav_bytes(spec(1, rate, 32, true), &tone);
     let clip = AudioClip::from_bytes(&bytes, None, &opts()).unwrap();
-    assert_eq!(
-        clip.samples, tone,
-        "32-bit float at the target rate is copied exactly"
-    );
+    assert_eq!(clip.samples, tone, "32-bit float at the target rate is copied exactly");
 }
 
 #[test]
@@ -327,10 +282,7 @@ fn hound_written_channels_are_averaged() {
     let tone = sine(16_000, 0.25, TONE_AMP);
     for channels in [2u16, 3, 4, 6, 8] {
         // Channel c holds the tone scaled by c (0, 1, 2, ...): the average is tone · (C − 1) / 2.
-        let interleaved: Vec<f32> = tone
-            .iter()
-            .flat_map(|&s| (0..channels).map(move |c| s * f32::from(c) / f32::from(channels)))
-            .collect();
+        let interleaved: Vec<f32> = tone.iter().flat_map(|&s| (0..channels).map(move |c| s * f32::from(c) / f32::from(channels))).collect();
         let bytes = wav_bytes(spec(channels, 16_000, 32, true), &interleaved);
         let clip = AudioClip::from_bytes(&bytes, None, &opts()).unwrap();
         let gain = (f32::from(channels) - 1.0) / 2.0 / f32::from(channels);
@@ -349,10 +301,7 @@ fn from_interleaved_mixes_and_resamples() {
     check_tone(&clip, 0.5, 0.001, TONE_AMP, 0.03);
     assert_eq!(clip.len(), 8000);
 
-    let custom = AudioOptions {
-        target_rate: 22_050,
-        ..opts()
-    };
+    let custom = AudioOptions { target_rate: 22_050, ..opts() };
     let clip = AudioClip::from_interleaved(&tone, 1, 48_000, &custom).unwrap();
     assert_eq!(clip.sample_rate, 22_050);
     assert_eq!(clip.len(), 11_025);
@@ -401,10 +350,7 @@ fn truncated_symphonia_wav_is_truncated() {
     for name in ["pcm_f64_8k.wav", "mulaw_8k.wav"] {
         let bytes = fixture_bytes(name);
         let err = AudioClip::from_bytes(&bytes[..bytes.len() / 2], None, &opts()).unwrap_err();
-        assert!(
-            matches!(err, AudioError::Truncated { .. }),
-            "{name}: {err:?}"
-        );
+        assert!(matches!(err, AudioError::Truncated { .. }), "{name}: {err:?}");
     }
 }
 
@@ -413,10 +359,7 @@ fn truncated_ogg_is_truncated() {
     let bytes = fixture_bytes("tone_vorbis_44k.ogg");
     for cut in [bytes.len() / 2, bytes.len() * 9 / 10] {
         let err = load_temp("cut.ogg", &bytes[..cut], &opts()).unwrap_err();
-        assert!(
-            matches!(err, AudioError::Truncated { .. }),
-            "cut at {cut}: {err:?}"
-        );
+        assert!(matches!(err, AudioError::Truncated { .. }), "cut at {cut}: {err:?}");
     }
 }
 
@@ -426,10 +369,7 @@ fn truncated_flac_is_truncated() {
         let bytes = fixture_bytes(name);
         for cut in [bytes.len() / 2, bytes.len() * 9 / 10] {
             let err = AudioClip::from_bytes(&bytes[..cut], Some("flac"), &opts()).unwrap_err();
-            assert!(
-                matches!(err, AudioError::Truncated { .. }),
-                "{name} cut at {cut}: {err:?}"
-            );
+            assert!(matches!(err, AudioError::Truncated { .. }), "{name} cut at {cut}: {err:?}");
         }
     }
 }
@@ -495,23 +435,14 @@ fn nan_sample_is_non_finite() {
 #[test]
 fn infinite_sample_is_non_finite() {
     // Stereo: the infinity in the right channel of frame 77 makes mono sample 77 infinite.
-    let mut samples: Vec<f32> = sine(44_100, 0.1, TONE_AMP)
-        .iter()
-        .flat_map(|&s| [s, s])
-        .collect();
+    let mut samples: Vec<f32> = sine(44_100, 0.1, TONE_AMP).iter().flat_map(|&s| [s, s]).collect();
     samples[2 * 77 + 1] = f32::INFINITY;
     samples[2 * 500] = f32::NEG_INFINITY;
     let bytes = wav_bytes(spec(2, 44_100, 32, true), &samples);
     let err = AudioClip::from_bytes(&bytes, Some("wav"), &opts()).unwrap_err();
-    assert!(
-        matches!(err, AudioError::NonFinite { index: 77, .. }),
-        "{err:?}"
-    );
+    assert!(matches!(err, AudioError::NonFinite { index: 77, .. }), "{err:?}");
     let err = AudioClip::from_interleaved(&samples, 2, 44_100, &opts()).unwrap_err();
-    assert!(
-        matches!(err, AudioError::NonFinite { index: 77, .. }),
-        "{err:?}"
-    );
+    assert!(matches!(err, AudioError::NonFinite { index: 77, .. }), "{err:?}");
 }
 
 #[test]
@@ -526,45 +457,24 @@ fn header_only_wav_is_zero_length() {
 
 #[test]
 fn long_audio_is_too_long() {
-    let short = AudioOptions {
-        max_seconds: 0.1,
-        ..opts()
-    };
-    for name in [
-        "pcm_s16_16k.wav",
-        "mulaw_8k.wav",
-        "tone_vorbis_44k.ogg",
-        "tone_16k.flac",
-    ] {
+    let short = AudioOptions { max_seconds: 0.1, ..opts() };
+    for name in ["pcm_s16_16k.wav", "mulaw_8k.wav", "tone_vorbis_44k.ogg", "tone_16k.flac"] {
         match AudioClip::load(fixture(name), &short) {
             Err(AudioError::TooLong { seconds, max, .. }) => {
                 assert_eq!(max, 0.1);
-                assert!(
-                    seconds > 0.1 && seconds <= 0.5 + 1e-3,
-                    "{name}: {seconds} s"
-                );
+                assert!(seconds > 0.1 && seconds <= 0.5 + 1e-3, "{name}: {seconds} s");
             }
             other => panic!("{name}: expected TooLong, got {other:?}"),
         }
     }
     // The length that exactly meets the limit is accepted.
-    let exact = AudioOptions {
-        max_seconds: 0.5,
-        ..opts()
-    };
+    let exact = AudioOptions { max_seconds: 0.5, ..opts() };
     assert!(AudioClip::load(fixture("pcm_s16_16k.wav"), &exact).is_ok());
 
     let err = AudioClip::from_interleaved(&vec![0.0; 32_000], 1, 16_000, &short).unwrap_err();
     assert!(matches!(err, AudioError::TooLong { .. }), "{err:?}");
-    let message = AudioError::TooLong {
-        source: "voice.wav".into(),
-        seconds: 712.0,
-        max: 600.0,
-    };
-    assert_eq!(
-        message.to_string(),
-        "voice.wav: audio is 712.0 s long, longer than the maximum of 600.0 s"
-    );
+    let message = AudioError::TooLong { source: "voice.wav".into(), seconds: 712.0, max: 600.0 };
+    assert_eq!(message.to_string(), "voice.wav: audio is 712.0 s long, longer than the maximum of 600.0 s");
 }
 
 #[test]
@@ -572,10 +482,7 @@ fn long_wav_header_stops_early() {
     // A 20 s WAV with a 1 s limit: refused with the length the header declares.
     let samples = vec![0i16; 20 * 8_000];
     let bytes = wav_bytes(spec(1, 8_000, 16, false), &samples);
-    let limit = AudioOptions {
-        max_seconds: 1.0,
-        ..opts()
-    };
+    let limit = AudioOptions { max_seconds: 1.0, ..opts() };
     match AudioClip::from_bytes(&bytes, None, &limit) {
         Err(AudioError::TooLong { seconds, .. }) => assert_eq!(seconds, 20.0),
         other => panic!("expected TooLong, got {other:?}"),
@@ -587,34 +494,19 @@ fn bad_sample_rates_are_refused() {
     for rate in [4_000, 7_999, 192_001, 384_000] {
         let bytes = wav_bytes(spec(1, rate, 16, false), &[0i16; 64]);
         let err = AudioClip::from_bytes(&bytes, None, &opts()).unwrap_err();
-        assert!(
-            matches!(err, AudioError::BadRate { rate: r, .. } if r == rate),
-            "{err:?}"
-        );
+        assert!(matches!(err, AudioError::BadRate { rate: r, .. } if r == rate), "{err:?}");
     }
     // A header with a sample rate (and byte rate) of 0.
     let mut bytes = wav_bytes(spec(1, 16_000, 16, false), &[0i16; 64]);
     bytes[24..32].fill(0);
     let err = AudioClip::from_bytes(&bytes, None, &opts()).unwrap_err();
-    assert!(
-        matches!(err, AudioError::BadRate { rate: 0, .. }),
-        "{err:?}"
-    );
+    assert!(matches!(err, AudioError::BadRate { rate: 0, .. }), "{err:?}");
 
     let err = AudioClip::from_interleaved(&[0.0; 64], 1, 0, &opts()).unwrap_err();
-    assert!(
-        matches!(err, AudioError::BadRate { rate: 0, .. }),
-        "{err:?}"
-    );
-    let bad_target = AudioOptions {
-        target_rate: 1_000,
-        ..opts()
-    };
+    assert!(matches!(err, AudioError::BadRate { rate: 0, .. }), "{err:?}");
+    let bad_target = AudioOptions { target_rate: 1_000, ..opts() };
     let err = AudioClip::from_interleaved(&[0.0; 64], 1, 16_000, &bad_target).unwrap_err();
-    assert!(
-        matches!(err, AudioError::BadRate { rate: 1_000, .. }),
-        "{err:?}"
-    );
+    assert!(matches!(err, AudioError::BadRate { rate: 1_000, .. }), "{err:?}");
     // The limits themselves are fine.
     for rate in [8_000, 192_000] {
         assert!(AudioClip::from_interleaved(&[0.0; 64], 1, rate, &opts()).is_ok());
@@ -627,10 +519,7 @@ fn missing_file_is_io() {
     let path = dir.path().join("does-not-exist.wav");
     let err = AudioClip::load(&path, &opts()).unwrap_err();
     assert!(matches!(err, AudioError::Io { .. }), "{err:?}");
-    assert!(
-        err.to_string().starts_with(&path.display().to_string()),
-        "{err}"
-    );
+    assert!(err.to_string().starts_with(&path.display().to_string()), "{err}");
     assert!(std::error::Error::source(&err).is_some());
     let err = AudioClip::load(dir.path(), &opts()).unwrap_err();
     assert!(matches!(err, AudioError::Io { .. }), "{err:?}");
@@ -703,17 +592,8 @@ fn every_prefix_of_a_wav_is_an_error_not_a_panic() {
 
 #[test]
 fn prefixes_of_compressed_files_do_not_panic() {
-    let fast = AudioOptions {
-        target_rate: 44_100,
-        ..opts()
-    };
-    for name in [
-        "tone_vorbis_44k.ogg",
-        "tone_44k.mp3",
-        "tone_16k.flac",
-        "ima_adpcm_16k.wav",
-        "alaw_8k.wav",
-    ] {
+    let fast = AudioOptions { target_rate: 44_100, ..opts() };
+    for name in ["tone_vorbis_44k.ogg", "tone_44k.mp3", "tone_16k.flac", "ima_adpcm_16k.wav", "alaw_8k.wav"] {
         let bytes = fixture_bytes(name);
         let rate_opts = if name.contains("44k") { &fast } else { &opts() };
         for len in (0..bytes.len()).step_by(61) {
@@ -725,14 +605,7 @@ fn prefixes_of_compressed_files_do_not_panic() {
 #[test]
 fn random_bytes_do_not_panic() {
     let mut rng = XorShift(0x0123_4567_89AB_CDEF);
-    let magics: [&[u8]; 6] = [
-        b"",
-        b"RIFF\x00\x10\x00\x00WAVEfmt ",
-        b"OggS\x00\x02",
-        b"fLaC",
-        b"ID3\x03\x00",
-        &[0xFF, 0xFB, 0x90],
-    ];
+    let magics: [&[u8]; 6] = [b"", b"RIFF\x00\x10\x00\x00WAVEfmt ", b"OggS\x00\x02", b"fLaC", b"ID3\x03\x00", &[0xFF, 0xFB, 0x90]];
     for i in 0..400 {
         let magic = magics[i % magics.len()];
         let len = rng.below(3000);
@@ -751,19 +624,10 @@ fn random_bytes_do_not_panic() {
 #[test]
 fn damaged_files_do_not_panic() {
     let mut rng = XorShift(0xDEAD_BEEF_CAFE_F00D);
-    let names = [
-        "pcm_s16_16k.wav",
-        "tone_16k.flac",
-        "tone_vorbis_44k.ogg",
-        "tone_44k.mp3",
-        "mulaw_8k.wav",
-    ];
+    let names = ["pcm_s16_16k.wav", "tone_16k.flac", "tone_vorbis_44k.ogg", "tone_44k.mp3", "mulaw_8k.wav"];
     for name in names {
         let original = fixture_bytes(name);
-        let native = AudioOptions {
-            target_rate: if name.contains("44k") { 44_100 } else { 16_000 },
-            ..opts()
-        };
+        let native = AudioOptions { target_rate: if name.contains("44k") { 44_100 } else { 16_000 }, ..opts() };
         for _ in 0..40 {
             let mut bytes = original.clone();
             for _ in 0..1 + rng.below(8) {
@@ -783,9 +647,7 @@ fn damaged_files_do_not_panic() {
 // ---------------------------------------------------------------------------------------------
 // Resampler
 
-const RATES: [u32; 10] = [
-    8_000, 11_025, 16_000, 22_050, 24_000, 32_000, 44_100, 48_000, 96_000, 192_000,
-];
+const RATES: [u32; 10] = [8_000, 11_025, 16_000, 22_050, 24_000, 32_000, 44_100, 48_000, 96_000, 192_000];
 
 fn expected_len(n: usize, from: u32, to: u32) -> usize {
     ((n as f64) * f64::from(to) / f64::from(from)).round() as usize

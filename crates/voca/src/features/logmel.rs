@@ -252,7 +252,8 @@ mod tests {
         let fb = mel_filterbank(16000, 512, 80, 0.0, 8000.0);
         assert_eq!(fb.dim(), (80, 257));
         // every band has some weight and bands are ordered by centre frequency
-        let centres: Vec<usize> = fb.rows().into_iter().map(|r| r.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap().0).collect();
+        let centres: Vec<usize> =
+            fb.rows().into_iter().map(|r| r.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap().0).collect();
         assert!(fb.rows().into_iter().all(|r| r.sum() > 0.0));
         assert!(centres.windows(2).all(|w| w[0] <= w[1]));
         // Slaney mel scale: 1 kHz is mel 15

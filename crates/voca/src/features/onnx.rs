@@ -81,11 +81,19 @@ impl SpeechEncoder for OnnxEncoder {
         let (frames, dim) = match shape.as_slice() {
             [1, t, d] | [t, d] => (*t, *d),
             _ => {
-                return Err(FeatureError::Shape { encoder: self.name.clone(), expected: format!("[1, frames, {}]", self.config.dim), got: format!("{shape:?}") });
+                return Err(FeatureError::Shape {
+                    encoder: self.name.clone(),
+                    expected: format!("[1, frames, {}]", self.config.dim),
+                    got: format!("{shape:?}"),
+                });
             }
         };
         if dim != self.config.dim {
-            return Err(FeatureError::Shape { encoder: self.name.clone(), expected: format!("dimension {}", self.config.dim), got: format!("dimension {dim}") });
+            return Err(FeatureError::Shape {
+                encoder: self.name.clone(),
+                expected: format!("dimension {}", self.config.dim),
+                got: format!("dimension {dim}"),
+            });
         }
         // the declared rate must match the output length to within two frames
         let expected = clip.duration() * self.config.fps;

@@ -63,7 +63,10 @@ pub(super) fn array2(npz: &Npz, name: &str, path: &str, cols: Option<usize>) -> 
 
 pub(super) fn to2(raw: &RawArray, name: &str, path: &str, cols: Option<usize>) -> Result<Array2<f32>, HeadError> {
     if raw.shape.len() != 2 || cols.is_some_and(|c| raw.shape[1] != c) {
-        return Err(fmt_err(path, format!("`{name}` must be 2-D{}, is {:?}", cols.map(|c| format!(" with {c} columns")).unwrap_or_default(), raw.shape)));
+        return Err(fmt_err(
+            path,
+            format!("`{name}` must be 2-D{}, is {:?}", cols.map(|c| format!(" with {c} columns")).unwrap_or_default(), raw.shape),
+        ));
     }
     Ok(raw.to_f32().into_dimensionality().expect("rank checked"))
 }

@@ -105,7 +105,11 @@ mod tests {
         for (k, j) in joints.iter().enumerate() {
             let nearest = (0..n)
                 .min_by(|&a, &b| {
-                    let d = |i: usize| (head.template[[i, 0]] - j.x).powi(2) + (head.template[[i, 1]] - j.y).powi(2) + (head.template[[i, 2]] - j.z).powi(2);
+                    let d = |i: usize| {
+                        (head.template[[i, 0]] - j.x).powi(2)
+                            + (head.template[[i, 1]] - j.y).powi(2)
+                            + (head.template[[i, 2]] - j.z).powi(2)
+                    };
                     d(a).total_cmp(&d(b))
                 })
                 .unwrap();

@@ -34,16 +34,8 @@ pub const JAW: usize = 2;
 pub const POSE_FEATURES: usize = (NUM_JOINTS - 1) * 9;
 
 /// Landmarks every head file must name, used to measure lip distance and mouth width.
-pub const REQUIRED_LANDMARKS: [&str; 8] = [
-    "lip_upper_inner",
-    "lip_lower_inner",
-    "mouth_corner_left",
-    "mouth_corner_right",
-    "chin",
-    "nose_tip",
-    "eye_left",
-    "eye_right",
-];
+pub const REQUIRED_LANDMARKS: [&str; 8] =
+    ["lip_upper_inner", "lip_lower_inner", "mouth_corner_left", "mouth_corner_right", "chin", "nose_tip", "eye_left", "eye_right"];
 
 /// The 52 ARKit face blendshape names, in Apple's order: the expression basis of the default
 /// head and the names by which other characters' morph targets are matched.
@@ -427,8 +419,7 @@ impl HeadModel {
         if self.weights.dim() != (n, NUM_JOINTS) {
             return Err(format!("skinning weights must be [{n}, 5], are {:?}", self.weights.dim()));
         }
-        if let Some((i, s)) =
-            self.weights.outer_iter().map(|r| r.sum()).enumerate().find(|(_, s)| (s - 1.0).abs() > 1e-3 || !s.is_finite())
+        if let Some((i, s)) = self.weights.outer_iter().map(|r| r.sum()).enumerate().find(|(_, s)| (s - 1.0).abs() > 1e-3 || !s.is_finite())
         {
             return Err(format!("skinning weights of vertex {i} sum to {s}, not 1"));
         }

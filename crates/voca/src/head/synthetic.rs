@@ -116,7 +116,9 @@ pub fn generate(rings: usize, segments: usize) -> HeadModel {
 
     // expression shapes as displacement fields
     let jaw_rot = Quat::from_rotation_x(0.35);
-    let field = |f: &dyn Fn(usize, Vec3) -> Vec3| -> Vec<Vec3> { (0..n).map(|i| if i < skin_verts { f(i, verts[i]) } else { Vec3::ZERO }).collect() };
+    let field = |f: &dyn Fn(usize, Vec3) -> Vec3| -> Vec<Vec3> {
+        (0..n).map(|i| if i < skin_verts { f(i, verts[i]) } else { Vec3::ZERO }).collect()
+    };
     let shapes: Vec<Vec<Vec3>> = vec![
         // jawOpen: the jaw region rotates about the jaw joint
         field(&|_, p| if is_jaw(p) { jaw_rot * (p - joints[JAW]) + joints[JAW] - p } else { Vec3::ZERO }),
@@ -134,7 +136,9 @@ pub fn generate(rings: usize, segments: usize) -> HeadModel {
         field(&|_, p| if (p.y - MOUTH_Y).abs() < 0.012 && p.z > 0.04 { Vec3::new(-0.2 * p.x, 0.0, 0.01) } else { Vec3::ZERO }),
         // mouthSmileLeft / Right: corners up and out
         field(&|_, p| if (p.y - MOUTH_Y).abs() < 0.012 && p.x > 0.01 && p.z > 0.04 { Vec3::new(0.006, 0.006, -0.002) } else { Vec3::ZERO }),
-        field(&|_, p| if (p.y - MOUTH_Y).abs() < 0.012 && p.x < -0.01 && p.z > 0.04 { Vec3::new(-0.006, 0.006, -0.002) } else { Vec3::ZERO }),
+        field(&|_, p| {
+            if (p.y - MOUTH_Y).abs() < 0.012 && p.x < -0.01 && p.z > 0.04 { Vec3::new(-0.006, 0.006, -0.002) } else { Vec3::ZERO }
+        }),
         // eyeBlinkLeft: skin around the left eye down
         field(&|_, p| if (p - joints[3]).length() < 0.02 && p.y > joints[3].y { Vec3::new(0.0, -0.008, 0.0) } else { Vec3::ZERO }),
     ];

@@ -146,13 +146,28 @@ impl VocaWeights {
         };
         let mut in_ch = d + NUM_STYLES;
         let conv = CONV_FILTERS.map(|out| {
-            let l = ConvLayer { out_channels: out, in_channels: in_ch, weight: glorot(in_ch * 3, out * 3, out * in_ch * 3), bias: vec![0.0; out] };
+            let l = ConvLayer {
+                out_channels: out,
+                in_channels: in_ch,
+                weight: glorot(in_ch * 3, out * 3, out * in_ch * 3),
+                bias: vec![0.0; out],
+            };
             in_ch = out;
             l
         });
         let fc1_in = CONV_FILTERS[3] + NUM_STYLES;
-        let fc1 = LinearLayer { out_features: FC1_UNITS, in_features: fc1_in, weight: glorot(fc1_in, FC1_UNITS, FC1_UNITS * fc1_in), bias: vec![0.0; FC1_UNITS] };
-        let fc2 = LinearLayer { out_features: CODE_DIM, in_features: FC1_UNITS, weight: glorot(FC1_UNITS, CODE_DIM, CODE_DIM * FC1_UNITS), bias: vec![0.0; CODE_DIM] };
+        let fc1 = LinearLayer {
+            out_features: FC1_UNITS,
+            in_features: fc1_in,
+            weight: glorot(fc1_in, FC1_UNITS, FC1_UNITS * fc1_in),
+            bias: vec![0.0; FC1_UNITS],
+        };
+        let fc2 = LinearLayer {
+            out_features: CODE_DIM,
+            in_features: FC1_UNITS,
+            weight: glorot(FC1_UNITS, CODE_DIM, CODE_DIM * FC1_UNITS),
+            bias: vec![0.0; CODE_DIM],
+        };
         let n3 = meta.vertex_count * 3;
         let k = meta.arkit_names.len();
         VocaWeights {
@@ -228,21 +243,34 @@ impl VocaWeights {
 
     /// Reads the weights back from a model file written by [`VocaWeights::to_onnx`].
     pub fn from_onnx(proto: &tract_onnx::pb::ModelProto) -> Result<Self, String> {
-        let meta_json = metadata(proto).find(|(k, _)| *k == "voca").map(|(_, v)| v.to_string()).ok_or("ONNX model without `voca` metadata: not a VOCA model")?;
+        let meta_json = metadata(proto)
+            .find(|(k, _)| *k == "voca")
+            .map(|(_, v)| v.to_string())
+            .ok_or("ONNX model without `voca` metadata: not a VOCA model")?;
         let meta: ModelMeta = serde_json::from_str(&meta_json).map_err(|e| format!("bad `voca` metadata: {e}"))?;
         let get = |name: &str| initializer_f32(proto, name).map(|(_, v)| v).ok_or_else(|| format!("no `{name}` initializer"));
         let d = meta.feature_dim;
         let mut in_ch = d + NUM_STYLES;
         let mut conv = Vec::new();
         for (i, &out) in CONV_FILTERS.iter().enumerate() {
-            conv.push(ConvLayer { out_channels: out, in_channels: in_ch, weight: get(&format!("conv{}.weight", i + 1))?, bias: get(&format!("conv{}.bias", i + 1))? });
+            conv.push(ConvLayer {
+                out_channels: out,
+                in_channels: in_ch,
+                weight: get(&format!("conv{}.weight", i + 1))?,
+                bias: get(&format!("conv{}.bias", i + 1))?,
+            });
             in_ch = out;
         }
         let lin = |name: &str, out: usize, inp: usize| -> Result<LinearLayer, String> {
             if out == 0 {
                 return Ok(LinearLayer::zeros(0, inp));
             }
-            Ok(LinearLayer { out_features: out, in_features: inp, weight: get(&format!("{name}.weight"))?, bias: get(&format!("{name}.bias"))? })
+            Ok(LinearLayer {
+                out_features: out,
+                in_features: inp,
+                weight: get(&format!("{name}.weight"))?,
+                bias: get(&format!("{name}.bias"))?,
+            })
         };
         let w = VocaWeights {
             bn_mean: get("bn.mean")?,
@@ -337,11 +365,15 @@ impl VocaWeights {
         let w1t: Vec<f32> = (0..c4).flat_map(|i| (0..FC1_UNITS).map(move |o| (o, i))).map(|(o, i)| self.fc1.weight[o * fin + i]).collect();
         let w1t = g.constant_f32("fc1h.weight_t", &[c4, FC1_UNITS], &w1t);
         g.node("MatMul", &["h", &w1t], &["fc1h"], vec![]);
-        let t1: Vec<f32> = (0..NUM_STYLES).flat_map(|k| (0..FC1_UNITS).map(move |o| (k, o))).map(|(k, o)| self.fc1.bias[o] + self.fc1.weight[o * fin + c4 + k]).collect();
+        let t1: Vec<f32> = (0..NUM_STYLES)
+            .flat_map(|k| (0..FC1_UNITS).map(move |o| (k, o)))
+            .map(|(k, o)| self.fc1.bias[o] + self.fc1.weight[o * fin + c4 + k])
+            .collect();
         let t1 = g.constant_f32("fc1.style_table", &[1, NUM_STYLES, FC1_UNITS], &t1);
         g.node("Add", &["fc1h", &t1], &["fc1_pre"], vec![]);
         g.node("Tanh", &["fc1_pre"], &["fc1"], vec![]);
-        let w2t: Vec<f32> = (0..FC1_UNITS).flat_map(|i| (0..CODE_DIM).map(move |o| (o, i))).map(|(o, i)| self.fc2.weight[o * FC1_UNITS + i]).collect();
+        let w2t: Vec<f32> =
+            (0..FC1_UNITS).flat_map(|i| (0..CODE_DIM).map(move |o| (o, i))).map(|(o, i)| self.fc2.weight[o * FC1_UNITS + i]).collect();
         let w2t = g.constant_f32("fc2.weight_t", &[FC1_UNITS, CODE_DIM], &w2t);
         g.node("MatMul", &["fc1", &w2t], &["fc2"], vec![]);
         let b2 = g.constant_f32("fc2.bias", &[CODE_DIM], &self.fc2.bias);
@@ -388,11 +420,7 @@ impl VocaWeights {
                 "Conv",
                 &[&prev, &w, &bias],
                 &[&pre],
-                vec![
-                    ("kernel_shape", Attr::Ints(vec![3, 1])),
-                    ("strides", Attr::Ints(vec![2, 1])),
-                    ("pads", Attr::Ints(vec![0, 0, 1, 0])),
-                ],
+                vec![("kernel_shape", Attr::Ints(vec![3, 1])), ("strides", Attr::Ints(vec![2, 1])), ("pads", Attr::Ints(vec![0, 0, 1, 0]))],
             );
             let out = format!("conv{}", i + 1);
             g.node("Relu", &[&pre], &[&out], vec![]);
@@ -433,7 +461,10 @@ fn time_conv(g: &mut GraphBuilder, name: &str, c: &ConvLayer, input: &str, len: 
     let half = len / 2;
     debug_assert_eq!(len % 2, 0);
     // taps 0 and 1: rows (2p, 2p+1) side by side, [R, half, 2C] · [2C, O]
-    let w01: Vec<f32> = (0..2).flat_map(|tap| (0..ci).map(move |i| (tap, i))).flat_map(|(tap, i)| (0..o).map(move |oo| c.weight[(oo * ci + i) * 3 + tap])).collect();
+    let w01: Vec<f32> = (0..2)
+        .flat_map(|tap| (0..ci).map(move |i| (tap, i)))
+        .flat_map(|(tap, i)| (0..o).map(move |oo| c.weight[(oo * ci + i) * 3 + tap]))
+        .collect();
     let pairs_shape = g.constant_i64(&format!("{name}.pairs"), &[-1, half as i64, 2 * ci as i64]);
     let pairs = g.fresh(&format!("{name}_pairs"));
     g.node("Reshape", &[input, &pairs_shape], &[&pairs], vec![]);

@@ -102,7 +102,10 @@ impl VocaModel {
             .and_then(|m| {
                 let frames = m.symbols.sym("F");
                 let d = w.meta.feature_dim as i64;
-                m.with_input_fact(0, f32::fact(ShapeFact::from(&[TDim::from(frames), TDim::from(WINDOW as i64), TDim::from(1), TDim::from(d)])).into())
+                m.with_input_fact(
+                    0,
+                    f32::fact(ShapeFact::from(&[TDim::from(frames), TDim::from(WINDOW as i64), TDim::from(1), TDim::from(d)])).into(),
+                )
             })
             .and_then(|m| m.into_optimized())
             .and_then(|m| m.into_runnable())
@@ -121,7 +124,12 @@ impl VocaModel {
     pub fn codes(&self, windows: &FrameWindows) -> Result<Array3<f32>, ModelError> {
         let d = self.meta.feature_dim;
         if windows.dim() != d {
-            return Err(ModelError::FeatureDim { path: self.name.clone(), encoder: self.meta.encoder.clone(), expected: d, got: windows.dim() });
+            return Err(ModelError::FeatureDim {
+                path: self.name.clone(),
+                encoder: self.meta.encoder.clone(),
+                expected: d,
+                got: windows.dim(),
+            });
         }
         let t = windows.len();
         let mut codes = Array3::zeros((t, NUM_STYLES, CODE_DIM));

@@ -193,10 +193,7 @@ impl GraphBuilder {
             producer_name: "voca".into(),
             producer_version: env!("CARGO_PKG_VERSION").into(),
             graph: Some(self.graph),
-            metadata_props: metadata
-                .iter()
-                .map(|(k, v)| pb::StringStringEntryProto { key: k.to_string(), value: v.to_string() })
-                .collect(),
+            metadata_props: metadata.iter().map(|(k, v)| pb::StringStringEntryProto { key: k.to_string(), value: v.to_string() }).collect(),
             ..Default::default()
         }
     }
