@@ -341,9 +341,8 @@ fn temp_dir(name: &str) -> PathBuf {
     d
 }
 
-fn built(name: &str) -> (Data, Source, Built) {
-    let data = generate(&temp_dir(name));
-    let src = Source::load(&data.root).unwrap();
+/// The base configuration with the two generated identity modifiers.
+fn config(src: &Source) -> Config {
     let mut cfg = Config::base();
     for (group, cat) in [("nose", "nose-hump-decr-incr"), ("head", "head-oval")] {
         let t = src.category(group, cat).unwrap();
@@ -351,6 +350,13 @@ fn built(name: &str) -> (Data, Source, Built) {
         cfg.identity
             .push(IdentitySpec { name: cat.into(), terms: t.into_iter().map(|(p, s)| (p, if two { s * 0.5 } else { s })).collect() });
     }
+    cfg
+}
+
+fn built(name: &str) -> (Data, Source, Built) {
+    let data = generate(&temp_dir(name));
+    let src = Source::load(&data.root).unwrap();
+    let cfg = config(&src);
     let b = build(&src, &cfg).unwrap();
     (data, src, b)
 }
@@ -568,13 +574,7 @@ fn posing_the_jaw_and_the_eyes() {
 fn output_is_deterministic_and_loads() {
     let (_d, src, b) = built("bytes");
     let a = b.head.to_bytes().unwrap();
-    let mut cfg = Config::base();
-    for (group, cat) in [("nose", "nose-hump-decr-incr"), ("head", "head-oval")] {
-        let t = src.category(group, cat).unwrap();
-        let two = t.iter().any(|x| x.1 < 0.0);
-        cfg.identity
-            .push(IdentitySpec { name: cat.into(), terms: t.into_iter().map(|(p, s)| (p, if two { s * 0.5 } else { s })).collect() });
-    }
+    let cfg = config(&src);
     let again = build(&src, &cfg).unwrap().head.to_bytes().unwrap();
     assert!(a == again, "two builds differ");
     let back = HeadModel::from_bytes(&a, "synthetic").unwrap();
