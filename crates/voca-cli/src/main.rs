@@ -15,6 +15,8 @@ use voca::head::HeadModel;
 use voca::net::{StyleMix, VocaModel};
 use voca::pipeline::Pipeline;
 
+mod whisper_cmd;
+
 /// Default model, relative to the working directory.
 const DEFAULT_MODEL: &str = "assets/models/voca-default.onnx";
 /// Default head, relative to the working directory.
@@ -72,6 +74,22 @@ enum Command {
         #[arg(short, long)]
         jobs: Option<usize>,
     },
+    /// Convert Whisper's encoder from a CTranslate2 model (directory or model.bin) to ONNX.
+    WhisperConvert {
+        /// CTranslate2 Whisper model directory or its model.bin.
+        ct2: PathBuf,
+        /// Output .onnx file.
+        #[arg(short, long, default_value = "assets/encoders/whisper-tiny.en.onnx")]
+        output: PathBuf,
+        /// Store weights as f32 instead of f16.
+        #[arg(long)]
+        f32: bool,
+    },
+    /// Check the converted Whisper encoder against reference features (tools/whisper/check.sh).
+    WhisperCheck {
+        #[command(subcommand)]
+        step: WhisperCheckStep,
+    },
     /// Describe a model (.onnx) or a head file.
     Info {
         /// The file.
@@ -79,6 +97,30 @@ enum Command {
         /// Print JSON.
         #[arg(long)]
         json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum WhisperCheckStep {
+    /// Cut audio files into encoder chunks (the shipped chunk policy) as chunk_NNN.audio.npy.
+    Chunks {
+        /// Audio files.
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        /// Folder to write the chunks to.
+        #[arg(short, long)]
+        out: PathBuf,
+    },
+    /// Compare log-mel and features of every chunk with the reference files next to it.
+    Compare {
+        /// Folder with chunks and reference files.
+        dir: PathBuf,
+        /// Converted encoder.
+        #[arg(long, default_value = "assets/encoders/whisper-tiny.en.onnx")]
+        encoder: PathBuf,
+        /// Largest accepted relative error.
+        #[arg(long, default_value_t = 1e-3)]
+        tolerance: f64,
     },
 }
 
@@ -106,6 +148,11 @@ fn main() -> ExitCode {
             })
         }
         Command::Info { path, json } => info(&path, json).map(|_| true),
+        Command::WhisperConvert { ct2, output, f32 } => whisper_cmd::convert(&ct2, &output, f32).map(|_| true),
+        Command::WhisperCheck { step: WhisperCheckStep::Chunks { inputs, out } } => whisper_cmd::write_chunks(&inputs, &out).map(|_| true),
+        Command::WhisperCheck { step: WhisperCheckStep::Compare { dir, encoder, tolerance } } => {
+            whisper_cmd::compare(&dir, &encoder, tolerance).map(|_| true)
+        }
     };
     match result {
         Ok(true) => ExitCode::SUCCESS,

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use voca::audio::AudioClip;
 use voca::export::{BakeSettings, clip_vertices};
-use voca::features::{LogMel, LogMelConfig};
+use voca::features::{ChunkPolicy, LogMel, LogMelConfig, WHISPER_TINY_EN, WHISPER_TINY_EN_FILE, WhisperEncoder, default_whisper_path};
 use voca::head::{Pose, synthetic};
 use voca::net::onnx::Precision;
 use voca::net::{FrameWindows, ModelMeta, StyleMix, VocaModel, VocaWeights};
@@ -69,10 +69,6 @@ fn main() {
 
     println!("voca core throughput, one thread, head of {n} vertices, log-mel 80 features");
     println!("{:<44} {:>8} {:>12} {:>14}", "stage", "clip s", "median ms", "× real time");
-    let row = |name: &str, secs: f32, d: Duration| {
-        let ms = d.as_secs_f64() * 1e3;
-        println!("{name:<44} {secs:>8.1} {ms:>12.3} {:>14.0}", secs as f64 / d.as_secs_f64());
-    };
     for secs in [1.0f32, 5.0, 30.0] {
         let clip = speechlike(secs);
         let d = time(budget, || {
@@ -109,4 +105,52 @@ fn main() {
             break;
         }
     }
+    whisper(budget, quick, &head);
+}
+
+/// The Whisper encoder (shipped file) on clips of 1, 5 and 30 s, and with a 384-d network.
+fn whisper(budget: Duration, quick: bool, head: &voca::head::HeadModel) {
+    let Some(path) = default_whisper_path() else {
+        println!("whisper-tiny.en: encoder file not found (assets/encoders/{WHISPER_TINY_EN_FILE}); skipped");
+        return;
+    };
+    let enc = WhisperEncoder::load(&path).expect("shipped encoder loads");
+    let meta = ModelMeta {
+        encoder: WHISPER_TINY_EN.into(),
+        feature_dim: 384,
+        feature_fps: 50.0,
+        vertex_count: head.vertex_count(),
+        styles: (0..8).map(|i| format!("style{i}")).collect(),
+        arkit_names: (0..52).map(|i| format!("shape{i}")).collect(),
+        has_jaw: true,
+        head: "bench".into(),
+        description: String::new(),
+    };
+    let bytes = VocaWeights::random(meta, 1).to_onnx(Precision::F16).expect("valid network");
+    let model = VocaModel::from_bytes(&bytes, "bench-whisper.onnx").expect("model loads");
+    let pipeline = Pipeline::new(Box::new(enc), model).expect("encoder matches");
+    println!(
+        "whisper-tiny.en encoder (chunks of {} frames, overlap {})",
+        ChunkPolicy::default().chunk_frames,
+        ChunkPolicy::default().overlap_frames
+    );
+    for secs in [1.0f32, 5.0, 30.0] {
+        let clip = speechlike(secs);
+        let d = time(budget, || {
+            black_box(pipeline.encoder.encode(&clip).unwrap());
+        });
+        row("features (whisper-tiny.en: log-mel + encoder)", secs, d);
+        let d = time(budget, || {
+            black_box(pipeline.run(&clip).unwrap());
+        });
+        row("whisper features + network → codes", secs, d);
+        if quick {
+            break;
+        }
+    }
+}
+
+fn row(name: &str, secs: f32, d: Duration) {
+    let ms = d.as_secs_f64() * 1e3;
+    println!("{name:<44} {secs:>8.1} {ms:>12.3} {:>14.0}", secs as f64 / d.as_secs_f64());
 }

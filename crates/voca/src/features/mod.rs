@@ -6,6 +6,8 @@
 
 mod logmel;
 mod onnx;
+mod whisper;
+pub mod whisper_convert;
 
 use std::fmt;
 
@@ -15,6 +17,10 @@ use thiserror::Error;
 use crate::audio::AudioClip;
 pub use logmel::{LogMel, LogMelConfig, MelFilterbank, Normalization, mel_filterbank};
 pub use onnx::{OnnxEncoder, OnnxEncoderConfig};
+pub use whisper::{
+    Chunk, ChunkPolicy, SAMPLES_PER_FRAME, WHISPER_FPS, WHISPER_TINY_EN, WHISPER_TINY_EN_FILE, WhisperEncoder, default_whisper_path,
+    whisper_log_mel,
+};
 
 /// Errors of feature extraction.
 #[derive(Debug, Error)]
@@ -51,7 +57,7 @@ pub enum FeatureError {
         reason: String,
     },
     /// No encoder of that name exists.
-    #[error("unknown speech encoder `{0}` (known: logmel80, or onnx:PATH@FPSxDIM)")]
+    #[error("unknown speech encoder `{0}` (known: logmel80, whisper-tiny.en, whisper:PATH, or onnx:PATH@FPSxDIM)")]
     Unknown(String),
 }
 
@@ -90,11 +96,19 @@ pub trait SpeechEncoder: Send + Sync + fmt::Debug {
     fn encode(&self, clip: &AudioClip) -> Result<Features, FeatureError>;
 }
 
-/// Builds an encoder from its name: `logmel80` (the built-in filterbank), or
-/// `onnx:PATH@FPSxDIM` for a user-supplied ONNX encoder taking a `[1, samples]` waveform.
+/// Builds an encoder from its name: `logmel80` (the built-in filterbank), `whisper-tiny.en`
+/// (the shipped Whisper encoder, found by [`default_whisper_path`]), `whisper:PATH` (a
+/// converted Whisper encoder file), or `onnx:PATH@FPSxDIM` for a user-supplied ONNX encoder
+/// taking a `[1, samples]` waveform.
 pub fn encoder_by_name(name: &str) -> Result<Box<dyn SpeechEncoder>, FeatureError> {
     if name == LogMel::NAME {
         return Ok(Box::new(LogMel::new(LogMelConfig::default())));
+    }
+    if name == WHISPER_TINY_EN {
+        return Ok(Box::new(WhisperEncoder::load_default()?));
+    }
+    if let Some(path) = name.strip_prefix("whisper:") {
+        return Ok(Box::new(WhisperEncoder::load(path)?));
     }
     if let Some(spec) = name.strip_prefix("onnx:") {
         let (path, decl) = spec.rsplit_once('@').ok_or_else(|| FeatureError::Unknown(name.into()))?;
