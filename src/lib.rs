@@ -15,18 +15,28 @@
 //!     .run();
 //! ```
 //!
-//! The plugin currently provides its settings and the speaking-style component; the
-//! talking-head systems (inference tasks, audio sync, morph targets, pose) build on them.
+//! A head talks when it has a [`TalkingHead`](talk::TalkingHead) (model and head assets) and a
+//! [`VoiceLine`](talk::VoiceLine) (a bevy_kira_audio sound, and optionally its playing
+//! instance): the plugin reads the sound's samples, computes features and the network for all
+//! 8 styles on the [`AsyncComputeTaskPool`](bevy::tasks::AsyncComputeTaskPool), caches the clip
+//! per sound and model, and drives the face from the playback position.
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 
 use bevy::prelude::*;
 use serde::{Deserialize, Serialize};
 
+pub mod assets;
+pub mod talk;
+
 pub use voca;
 
 /// The types most users touch.
 pub mod prelude {
+    pub use crate::assets::{HeadAsset, VocaModelAsset};
+    pub use crate::talk::{
+        ClipCache, FaceCode, FaceShape, SpeechClock, SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted, TalkingHead, VoiceLine,
+    };
     pub use crate::{SpeakingStyle, VocaPlugin, VocaSettings};
 }
 
@@ -99,9 +109,28 @@ impl Plugin for VocaPlugin {
         if !app.world().contains_resource::<VocaSettings>() {
             app.insert_resource(self.settings.clone());
         }
-        app.register_type::<VocaSettings>().register_type::<SpeakingStyle>();
+        app.register_type::<VocaSettings>()
+            .register_type::<SpeakingStyle>()
+            .register_type::<talk::TalkingHead>()
+            .register_type::<talk::FaceShape>()
+            .register_type::<talk::VoiceLine>()
+            .register_type::<talk::SpeechClock>()
+            .register_type::<talk::FaceCode>()
+            .init_asset::<assets::VocaModelAsset>()
+            .init_asset::<assets::HeadAsset>()
+            .init_asset_loader::<assets::VocaModelLoader>()
+            .init_asset_loader::<assets::HeadLoader>()
+            .init_resource::<talk::ClipCache>()
+            .add_systems(
+                Update,
+                (talk::reset_lines, talk::run_lines, talk::advance_clocks, talk::sample_faces, talk::build_faces, talk::write_weights)
+                    .chain(),
+            );
     }
 }
+
+#[cfg(test)]
+mod tests_talk;
 
 #[cfg(test)]
 mod tests {
@@ -110,7 +139,7 @@ mod tests {
     #[test]
     fn plugin_builds_headless_and_keeps_user_settings() {
         let mut app = App::new();
-        app.add_plugins(MinimalPlugins);
+        app.add_plugins((MinimalPlugins, AssetPlugin::default()));
         let custom = VocaSettings { model: "models/mine.onnx".into(), ..Default::default() };
         app.insert_resource(custom.clone());
         app.add_plugins(VocaPlugin::default());

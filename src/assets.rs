@@ -1,0 +1,75 @@
+//! Asset types and loaders for the core's model (`.onnx`) and head (`.vhead`) files.
+
+use std::sync::Arc;
+
+use bevy::asset::io::Reader;
+use bevy::asset::{AssetLoader, LoadContext};
+use bevy::prelude::*;
+
+/// A VOCA network, loaded from its `.onnx` file and run by tract.
+#[derive(Asset, TypePath, Clone, Debug)]
+pub struct VocaModelAsset(pub Arc<voca::net::VocaModel>);
+
+/// A FLAME-format head, loaded from a `.vhead` file.
+#[derive(Asset, TypePath, Clone, Debug)]
+pub struct HeadAsset(pub Arc<voca::head::HeadModel>);
+
+/// Why a model or head asset failed to load.
+#[derive(Debug, thiserror::Error)]
+pub enum VocaAssetError {
+    /// Reading the bytes failed.
+    #[error("reading {path}: {source}")]
+    Io {
+        /// Asset path.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The file is not a valid model or head; the message says why.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Loads [`VocaModelAsset`] from `.onnx` files written by the project (`voca.onnx` also accepted).
+#[derive(Default, TypePath)]
+pub struct VocaModelLoader;
+
+impl AssetLoader for VocaModelLoader {
+    type Asset = VocaModelAsset;
+    type Settings = ();
+    type Error = VocaAssetError;
+
+    async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<VocaModelAsset, VocaAssetError> {
+        let path = ctx.path().to_string();
+        let mut bytes = Vec::new();
+        reader.read_to_end(&mut bytes).await.map_err(|source| VocaAssetError::Io { path: path.clone(), source })?;
+        let model = voca::net::VocaModel::from_bytes(&bytes, &path).map_err(|e| VocaAssetError::Invalid(e.to_string()))?;
+        Ok(VocaModelAsset(Arc::new(model)))
+    }
+
+    fn extensions(&self) -> &[&str] {
+        &["onnx", "voca.onnx"]
+    }
+}
+
+/// Loads [`HeadAsset`] from `.vhead` files.
+#[derive(Default, TypePath)]
+pub struct HeadLoader;
+
+impl AssetLoader for HeadLoader {
+    type Asset = HeadAsset;
+    type Settings = ();
+    type Error = VocaAssetError;
+
+    async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<HeadAsset, VocaAssetError> {
+        let path = ctx.path().to_string();
+        let mut bytes = Vec::new();
+        reader.read_to_end(&mut bytes).await.map_err(|source| VocaAssetError::Io { path: path.clone(), source })?;
+        let head = voca::head::HeadModel::from_bytes(&bytes, &path).map_err(|e| VocaAssetError::Invalid(e.to_string()))?;
+        Ok(HeadAsset(Arc::new(head)))
+    }
+
+    fn extensions(&self) -> &[&str] {
+        &["vhead"]
+    }
+}

@@ -1,0 +1,506 @@
+//! Talking heads: voice lines become codes on the async compute pool, a clock follows the
+//! audio, and the face is written as morph-target weights.
+//!
+//! The face of a head in the model's topology is built from the head file: one mesh per part
+//! (skin, eyes, teeth…) with the model's 50 decoder columns as morph targets, then the
+//! decoder's bias and the head's identity shapes, all driven by one shared [`MorphWeights`]
+//! on the [`TalkingHead`] entity. The base mesh is the template, so all-zero weights are the
+//! neutral face.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use bevy::asset::{RenderAssetUsages, UntypedAssetId};
+use bevy::mesh::morph::{MeshMorphWeights, MorphAttributes, MorphWeights};
+use bevy::mesh::{Indices, PrimitiveTopology};
+use bevy::prelude::*;
+use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
+use bevy_kira_audio::{AudioInstance, AudioSource};
+use voca::anim::CodeClip;
+use voca::audio::{AudioClip, AudioOptions};
+use voca::features::{SpeechEncoder, encoder_by_name};
+use voca::net::FrameWindows;
+
+use crate::SpeakingStyle;
+use crate::assets::{HeadAsset, VocaModelAsset};
+
+/// How fast a face blends to and from neutral, seconds.
+pub const BLEND_SECONDS: f32 = 0.15;
+
+/// A head that talks: which model and head to use. Spawning it alone is enough; the other
+/// components are filled in.
+#[derive(Component, Reflect, Clone, Debug, Default)]
+#[reflect(Component)]
+#[require(SpeakingStyle, FaceShape, SpeechClock, FaceCode, Transform, Visibility)]
+pub struct TalkingHead {
+    /// The network.
+    pub model: Handle<VocaModelAsset>,
+    /// The head (must be in the model's topology).
+    pub head: Handle<HeadAsset>,
+}
+
+/// Identity coefficients of the head's shape basis (missing ones are zero).
+#[derive(Component, Reflect, Clone, Debug, Default, PartialEq)]
+#[reflect(Component)]
+pub struct FaceShape {
+    /// One coefficient per identity component.
+    pub coefficients: Vec<f32>,
+}
+
+/// The voice line a head speaks. Insert or replace it to start a line; remove it to stop.
+#[derive(Component, Reflect, Clone, Debug)]
+#[reflect(Component)]
+pub struct VoiceLine {
+    /// The sound (WAV, OGG, MP3 or FLAC through bevy_kira_audio).
+    pub audio: Handle<AudioSource>,
+    /// The playing instance whose position drives the face; without one the clock runs on
+    /// game time (or is set by hand).
+    pub instance: Option<Handle<AudioInstance>>,
+}
+
+/// Where a head is in its voice line, seconds. Follows the audio instance when there is one.
+#[derive(Component, Reflect, Clone, Debug, Default, PartialEq)]
+#[reflect(Component)]
+pub struct SpeechClock {
+    /// Position in the line, seconds.
+    pub time: f32,
+    /// Whether the clock advances with game time (when no audio instance drives it).
+    pub running: bool,
+}
+
+/// The code written to the face this frame: the style mix of the clip at the clock time,
+/// blended with neutral.
+#[derive(Component, Reflect, Clone, Debug, Default)]
+#[reflect(Component)]
+pub struct FaceCode {
+    /// The 50-d code (empty until a line is ready).
+    pub code: Vec<f32>,
+    /// 0 (neutral) to 1 (speaking).
+    pub activity: f32,
+}
+
+/// State of a head's current line.
+#[derive(Component, Clone, Debug, Default)]
+pub enum LineState {
+    /// Waiting for assets or inference.
+    #[default]
+    Waiting,
+    /// Codes of all 8 styles are ready.
+    Ready {
+        /// The clip.
+        clip: Arc<CodeClip>,
+        /// Whether `SpeechStarted` was sent.
+        started: bool,
+        /// Whether `SpeechFinished` was sent.
+        finished: bool,
+    },
+    /// The line cannot be spoken; the face stays neutral.
+    Failed(String),
+}
+
+/// A line's codes are computed and it can be spoken.
+#[derive(EntityEvent, Clone, Debug)]
+pub struct SpeechReady {
+    /// The talking head.
+    pub entity: Entity,
+    /// Length of the line, seconds.
+    pub duration: f32,
+}
+
+/// A head started speaking a line.
+#[derive(EntityEvent, Clone, Debug)]
+pub struct SpeechStarted {
+    /// The talking head.
+    pub entity: Entity,
+}
+
+/// A head finished a line.
+#[derive(EntityEvent, Clone, Debug)]
+pub struct SpeechFinished {
+    /// The talking head.
+    pub entity: Entity,
+}
+
+/// A line or head could not be used; the face stays neutral and the game goes on.
+#[derive(EntityEvent, Clone, Debug)]
+pub struct SpeechFailed {
+    /// The talking head.
+    pub entity: Entity,
+    /// Why.
+    pub reason: String,
+}
+
+type ClipKey = (AssetId<AudioSource>, AssetId<VocaModelAsset>);
+
+/// Computed clips per (sound, model), shared by every head speaking the same line, and the
+/// inference tasks still running.
+#[derive(Resource, Default)]
+pub struct ClipCache {
+    ready: HashMap<ClipKey, Result<Arc<CodeClip>, String>>,
+    pending: HashMap<ClipKey, Task<Result<CodeClip, String>>>,
+    encoders: Arc<Mutex<HashMap<String, Arc<dyn SpeechEncoder>>>>,
+    /// Seconds from request to ready, of the clips computed so far.
+    pub ready_seconds: Vec<f32>,
+    started: HashMap<ClipKey, Instant>,
+}
+
+impl ClipCache {
+    /// Number of clips computed (or failed).
+    pub fn len(&self) -> usize {
+        self.ready.len()
+    }
+    /// Whether nothing has been computed.
+    pub fn is_empty(&self) -> bool {
+        self.ready.is_empty()
+    }
+    /// Number of inference tasks running.
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+}
+
+/// Marks a head whose face meshes have been built (or could not be).
+#[derive(Component, Clone, Debug)]
+pub struct FaceBuilt {
+    /// Morph targets per mesh: 50 code columns, the decoder bias, identity shapes.
+    pub targets: usize,
+    /// Identity components that are morph targets.
+    pub identity: usize,
+}
+
+/// Mono samples of a kira sound, with its rate.
+fn sound_samples(source: &AudioSource) -> (Vec<f32>, u32) {
+    let data = &source.sound;
+    let frames: &[bevy_kira_audio::prelude::Frame] = match data.slice {
+        Some((a, b)) => &data.frames[a.min(data.frames.len())..b.min(data.frames.len())],
+        None => &data.frames,
+    };
+    let mut inter = Vec::with_capacity(frames.len() * 2);
+    for f in frames {
+        inter.push(f.left);
+        inter.push(f.right);
+    }
+    (inter, data.sample_rate)
+}
+
+fn compute_clip(
+    interleaved: Vec<f32>,
+    rate: u32,
+    max_seconds: f32,
+    model: Arc<voca::net::VocaModel>,
+    encoders: Arc<Mutex<HashMap<String, Arc<dyn SpeechEncoder>>>>,
+) -> Result<CodeClip, String> {
+    let opts = AudioOptions { max_seconds, ..Default::default() };
+    let clip = AudioClip::from_interleaved(&interleaved, 2, rate, &opts).map_err(|e| e.to_string())?;
+    let name = model.meta().encoder.clone();
+    let encoder = {
+        let cached = encoders.lock().map_err(|_| "encoder cache poisoned".to_string())?.get(&name).cloned();
+        match cached {
+            Some(e) => e,
+            None => {
+                let e: Arc<dyn SpeechEncoder> = Arc::from(encoder_by_name(&name).map_err(|e| e.to_string())?);
+                encoders.lock().map_err(|_| "encoder cache poisoned".to_string())?.insert(name, e.clone());
+                e
+            }
+        }
+    };
+    let features = encoder.encode(&clip).map_err(|e| e.to_string())?;
+    let windows = FrameWindows::from_features(&features);
+    let codes = model.codes(&windows).map_err(|e| e.to_string())?;
+    Ok(CodeClip::new(codes, clip.duration()))
+}
+
+/// Starts inference for new lines and hands finished clips to the heads waiting for them.
+#[allow(clippy::type_complexity)]
+pub(crate) fn run_lines(
+    mut commands: Commands,
+    mut cache: ResMut<ClipCache>,
+    settings: Res<crate::VocaSettings>,
+    models: Res<Assets<VocaModelAsset>>,
+    sounds: Option<Res<Assets<AudioSource>>>,
+    assets: Res<AssetServer>,
+    mut heads: Query<(Entity, &TalkingHead, &VoiceLine, &mut LineState)>,
+) {
+    // finished tasks
+    let done: Vec<ClipKey> = cache.pending.keys().copied().collect();
+    for key in done {
+        let task = cache.pending.get_mut(&key).expect("key from the map");
+        if let Some(result) = check_ready(task) {
+            cache.pending.remove(&key);
+            if let Some(t0) = cache.started.remove(&key) {
+                cache.ready_seconds.push(t0.elapsed().as_secs_f32());
+            }
+            cache.ready.insert(key, result.map(Arc::new));
+        }
+    }
+    for (entity, head, line, mut state) in &mut heads {
+        if !matches!(*state, LineState::Waiting) {
+            continue;
+        }
+        let fail = |state: &mut LineState, commands: &mut Commands, reason: String| {
+            warn!("talking head {entity}: {reason}; the face stays neutral");
+            *state = LineState::Failed(reason.clone());
+            commands.trigger(SpeechFailed { entity, reason });
+        };
+        let failed_load = |id: UntypedAssetId| matches!(assets.get_load_state(id), Some(bevy::asset::LoadState::Failed(_)));
+        if failed_load(line.audio.id().untyped()) {
+            fail(&mut state, &mut commands, format!("voice line {:?} could not be loaded", line.audio.path()));
+            continue;
+        }
+        if failed_load(head.model.id().untyped()) {
+            fail(&mut state, &mut commands, format!("model {:?} could not be loaded", head.model.path()));
+            continue;
+        }
+        let key = (line.audio.id(), head.model.id());
+        if let Some(result) = cache.ready.get(&key) {
+            match result {
+                Ok(clip) => {
+                    commands.trigger(SpeechReady { entity, duration: clip.duration });
+                    *state = LineState::Ready { clip: clip.clone(), started: false, finished: false };
+                }
+                Err(reason) => fail(&mut state, &mut commands, reason.clone()),
+            }
+            continue;
+        }
+        if cache.pending.contains_key(&key) {
+            continue;
+        }
+        let (Some(model), Some(sound)) = (models.get(&head.model), sounds.as_ref().and_then(|s| s.get(&line.audio))) else {
+            continue; // still loading
+        };
+        let (interleaved, rate) = sound_samples(sound);
+        let model = model.0.clone();
+        let encoders = cache.encoders.clone();
+        let max = settings.max_line_seconds;
+        let task = AsyncComputeTaskPool::get().spawn(async move { compute_clip(interleaved, rate, max, model, encoders) });
+        cache.pending.insert(key, task);
+        cache.started.insert(key, Instant::now());
+    }
+}
+
+/// A new or replaced voice line starts from the beginning.
+pub(crate) fn reset_lines(mut commands: Commands, mut lines: Query<(Entity, &mut SpeechClock), Changed<VoiceLine>>) {
+    for (entity, mut clock) in &mut lines {
+        clock.time = 0.0;
+        commands.entity(entity).insert(LineState::Waiting);
+    }
+}
+
+/// Advances the clocks: from the audio instance's playback position where there is one
+/// (so pause, seek and frame drops keep lips and sound together), else with game time.
+pub(crate) fn advance_clocks(
+    time: Res<Time>,
+    instances: Option<Res<Assets<AudioInstance>>>,
+    mut heads: Query<(&mut SpeechClock, Option<&VoiceLine>)>,
+) {
+    for (mut clock, line) in &mut heads {
+        let instance = line.and_then(|l| l.instance.as_ref());
+        match (instance, instances.as_ref()) {
+            (Some(h), Some(instances)) => {
+                if let Some(pos) = instances.get(h).and_then(|i| i.state().position()) {
+                    clock.time = pos as f32;
+                }
+            }
+            _ => {
+                if clock.running {
+                    clock.time += time.delta_secs();
+                }
+            }
+        }
+    }
+}
+
+/// Samples each head's clip at its clock in its style, blending to and from neutral, and
+/// sends started/finished events.
+pub(crate) fn sample_faces(
+    mut commands: Commands,
+    time: Res<Time>,
+    mut heads: Query<(Entity, &SpeechClock, &SpeakingStyle, &mut FaceCode, Option<&mut LineState>)>,
+) {
+    let step = (time.delta_secs() / BLEND_SECONDS).min(1.0);
+    for (entity, clock, style, mut face, state) in &mut heads {
+        let mut speaking = false;
+        if let Some(mut state) = state
+            && let LineState::Ready { clip, started, finished } = &mut *state
+        {
+            let t = clock.time;
+            if t > 0.0 && !*started {
+                *started = true;
+                commands.trigger(SpeechStarted { entity });
+            }
+            if t >= clip.duration && *started && !*finished {
+                *finished = true;
+                commands.trigger(SpeechFinished { entity });
+            }
+            if t <= clip.duration {
+                speaking = *started;
+                let code = clip.sample(t.max(0.0), &style.mix());
+                face.code.clear();
+                face.code.extend(code.iter().copied());
+            }
+        }
+        let target = if speaking { 1.0 } else { 0.0 };
+        face.activity += (target - face.activity).clamp(-step, step);
+        if face.activity <= 0.0 && !speaking {
+            face.code.iter_mut().for_each(|c| *c = 0.0);
+        }
+    }
+}
+
+/// Copies each head's code, bias weight and identity into its shared [`MorphWeights`].
+pub(crate) fn write_weights(mut heads: Query<(&FaceCode, &FaceShape, &FaceBuilt, &mut MorphWeights)>) {
+    for (face, shape, built, mut weights) in &mut heads {
+        let w = weights.weights_mut();
+        let n = voca::CODE_DIM.min(w.len());
+        for (i, x) in w[..n].iter_mut().enumerate() {
+            *x = face.code.get(i).copied().unwrap_or(0.0) * face.activity;
+        }
+        if w.len() > voca::CODE_DIM {
+            w[voca::CODE_DIM] = face.activity;
+        }
+        for k in 0..built.identity {
+            if let Some(x) = w.get_mut(voca::CODE_DIM + 1 + k) {
+                *x = shape.coefficients.get(k).copied().unwrap_or(0.0);
+            }
+        }
+    }
+}
+
+fn part_color(name: &str) -> Color {
+    let n = name.to_ascii_lowercase();
+    if n.contains("eye") {
+        Color::srgb(0.93, 0.92, 0.9)
+    } else if n.contains("teeth") || n.contains("tooth") {
+        Color::srgb(0.92, 0.9, 0.82)
+    } else if n.contains("tongue") {
+        Color::srgb(0.75, 0.35, 0.38)
+    } else if n.contains("mouth") || n.contains("interior") {
+        Color::srgb(0.25, 0.06, 0.07)
+    } else if n.contains("brow") || n.contains("lash") {
+        Color::srgb(0.18, 0.12, 0.08)
+    } else {
+        Color::srgb(0.86, 0.67, 0.56)
+    }
+}
+
+/// Builds the face meshes of heads whose model and head have loaded; refuses a model whose
+/// output does not fit the head.
+#[allow(clippy::type_complexity)]
+pub(crate) fn build_faces(
+    mut commands: Commands,
+    models: Res<Assets<VocaModelAsset>>,
+    heads_assets: Res<Assets<HeadAsset>>,
+    assets: Res<AssetServer>,
+    mut meshes: Option<ResMut<Assets<Mesh>>>,
+    mut materials: Option<ResMut<Assets<StandardMaterial>>>,
+    heads: Query<(Entity, &TalkingHead), Without<FaceBuilt>>,
+) {
+    for (entity, th) in &heads {
+        let failed = |id: UntypedAssetId| matches!(assets.get_load_state(id), Some(bevy::asset::LoadState::Failed(_)));
+        if failed(th.head.id().untyped()) || failed(th.model.id().untyped()) {
+            let reason = format!("head {:?} or model {:?} could not be loaded", th.head.path(), th.model.path());
+            warn!("talking head {entity}: {reason}");
+            commands.entity(entity).insert(FaceBuilt { targets: 0, identity: 0 });
+            commands.trigger(SpeechFailed { entity, reason });
+            continue;
+        }
+        let (Some(model), Some(head)) = (models.get(&th.model), heads_assets.get(&th.head)) else { continue };
+        let (model, head) = (&model.0, &head.0);
+        if model.meta().vertex_count != head.vertex_count() {
+            let reason = format!(
+                "model `{}` moves {} vertices but head `{}` has {}",
+                model.meta().head,
+                model.meta().vertex_count,
+                head.name,
+                head.vertex_count()
+            );
+            warn!("talking head {entity}: {reason}; the face stays neutral");
+            commands.entity(entity).insert(FaceBuilt { targets: 0, identity: 0 });
+            commands.trigger(SpeechFailed { entity, reason });
+            continue;
+        }
+        let n = head.vertex_count();
+        let dec = model.decoder();
+        // morph targets: code columns, bias, identity shapes, within Bevy's texture limit per mesh
+        let largest_part = head.parts.iter().map(|p| p.face_count * 3).max().unwrap_or(n).min(n);
+        let budget = (2048 * 2048) / (MorphAttributes::COMPONENT_COUNT * largest_part.max(1));
+        let identity = head.shape.len().min(budget.saturating_sub(voca::CODE_DIM + 1)).min(bevy::mesh::morph::MAX_MORPH_WEIGHTS - 51);
+        let targets = voca::CODE_DIM + 1 + identity;
+        let delta = |t: usize, v: usize| -> Vec3 {
+            if t < voca::CODE_DIM {
+                let c = |k: usize| dec.weight[(v * 3 + k) * voca::CODE_DIM + t];
+                Vec3::new(c(0), c(1), c(2))
+            } else if t == voca::CODE_DIM {
+                Vec3::new(dec.bias[v * 3], dec.bias[v * 3 + 1], dec.bias[v * 3 + 2])
+            } else {
+                let k = t - voca::CODE_DIM - 1;
+                Vec3::new(head.shape.data[[k, v, 0]], head.shape.data[[k, v, 1]], head.shape.data[[k, v, 2]])
+            }
+        };
+        let (Some(meshes), Some(materials)) = (meshes.as_mut(), materials.as_mut()) else {
+            // no renderer (a headless app): weights are still computed
+            commands.entity(entity).insert((FaceBuilt { targets, identity }, MorphWeights::new(vec![0.0; targets], None).expect("≤ 256")));
+            continue;
+        };
+        let parts: Vec<(String, std::ops::Range<usize>)> = if head.parts.is_empty() {
+            vec![("skin".into(), 0..head.faces.len())]
+        } else {
+            head.parts.iter().map(|p| (p.name.clone(), p.first_face..p.first_face + p.face_count)).collect()
+        };
+        let mut first_mesh = None;
+        let mut children = Vec::new();
+        for (name, faces) in parts {
+            let mut local = HashMap::new();
+            let mut order = Vec::new();
+            let mut indices = Vec::new();
+            for f in &head.faces[faces] {
+                for &v in f {
+                    let next = order.len() as u32;
+                    let i = *local.entry(v).or_insert_with(|| {
+                        order.push(v as usize);
+                        next
+                    });
+                    indices.push(i);
+                }
+            }
+            let positions: Vec<[f32; 3]> =
+                order.iter().map(|&v| [head.template[[v, 0]], head.template[[v, 1]], head.template[[v, 2]]]).collect();
+            let mut mesh = Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::default())
+                .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions)
+                .with_inserted_indices(Indices::U32(indices));
+            if let Some(uv) = &head.uvs {
+                let uvs: Vec<[f32; 2]> = order.iter().map(|&v| [uv[[v, 0]], uv[[v, 1]]]).collect();
+                mesh.insert_attribute(Mesh::ATTRIBUTE_UV_0, uvs);
+            }
+            mesh.compute_smooth_normals();
+            let mut attrs = Vec::with_capacity(targets * order.len());
+            for t in 0..targets {
+                attrs.extend(order.iter().map(|&v| MorphAttributes::new(delta(t, v), Vec3::ZERO, Vec3::ZERO)));
+            }
+            mesh.set_morph_targets(attrs);
+            let mut names: Vec<String> = (0..voca::CODE_DIM).map(|i| format!("voca_code_{i:02}")).collect();
+            names.push("voca_bias".into());
+            names.extend(head.shape.names.iter().take(identity).cloned());
+            mesh.set_morph_target_names(names);
+            let handle = meshes.add(mesh);
+            first_mesh.get_or_insert_with(|| handle.clone());
+            let material =
+                materials.add(StandardMaterial { base_color: part_color(&name), perceptual_roughness: 0.6, ..Default::default() });
+            children.push(
+                commands
+                    .spawn((
+                        Name::new(format!("face:{name}")),
+                        Mesh3d(handle),
+                        MeshMaterial3d(material),
+                        MeshMorphWeights::Reference(entity),
+                    ))
+                    .id(),
+            );
+        }
+        commands
+            .entity(entity)
+            .add_children(&children)
+            .insert((FaceBuilt { targets, identity }, MorphWeights::new(vec![0.0; targets], first_mesh).expect("at most 256 targets")));
+    }
+}

@@ -1,0 +1,256 @@
+//! Headless ECS tests of the talking-head systems: no window, no sound card, a clock the test
+//! controls, a small head and an untrained network of the paper's shape.
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use bevy::mesh::morph::MorphWeights;
+use bevy::prelude::*;
+use bevy::time::TimeUpdateStrategy;
+use bevy_kira_audio::AudioSource;
+use bevy_kira_audio::prelude::{Frame, StaticSoundData, StaticSoundSettings};
+use voca::head::synthetic;
+use voca::net::onnx::Precision;
+use voca::net::{ModelMeta, StyleMix, VocaModel, VocaWeights};
+
+use crate::assets::{HeadAsset, VocaModelAsset};
+use crate::talk::*;
+use crate::{SpeakingStyle, VocaPlugin};
+
+fn model_for(vertices: usize) -> VocaModel {
+    let meta = ModelMeta {
+        encoder: voca::features::LogMel::NAME.into(),
+        feature_dim: 80,
+        feature_fps: 50.0,
+        vertex_count: vertices,
+        styles: (0..8).map(|i| format!("style{i}")).collect(),
+        arkit_names: (0..52).map(|i| format!("shape{i}")).collect(),
+        has_jaw: false,
+        head: "test".into(),
+        description: String::new(),
+    };
+    let bytes = VocaWeights::random(meta, 3).to_onnx(Precision::F32).unwrap();
+    VocaModel::from_bytes(&bytes, "test.onnx").unwrap()
+}
+
+fn sound(samples: &[f32]) -> AudioSource {
+    let frames: Arc<[Frame]> = samples.iter().map(|&s| Frame { left: s, right: s }).collect();
+    AudioSource { sound: StaticSoundData { sample_rate: 16000, frames, settings: StaticSoundSettings::default(), slice: None } }
+}
+
+fn speech(secs: f32) -> Vec<f32> {
+    (0..(secs * 16000.0) as usize)
+        .map(|i| {
+            let t = i as f32 / 16000.0;
+            let env = (0.5 + 0.5 * (std::f32::consts::TAU * 4.0 * t).sin()).powi(2);
+            env * 0.3 * ((std::f32::consts::TAU * 150.0 * t).sin() + 0.4 * (std::f32::consts::TAU * 1100.0 * t).sin())
+        })
+        .collect()
+}
+
+#[derive(Resource, Default, Clone)]
+struct Seen(Arc<Mutex<Vec<String>>>);
+
+struct Setup {
+    app: App,
+    model: Handle<VocaModelAsset>,
+    head: Handle<HeadAsset>,
+}
+
+fn setup(with_meshes: bool, model_vertices: Option<usize>) -> Setup {
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, AssetPlugin::default(), VocaPlugin::default()));
+    app.init_asset::<AudioSource>();
+    if with_meshes {
+        app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
+    }
+    app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f32(1.0 / 60.0)));
+    let seen = Seen::default();
+    app.insert_resource(seen.clone());
+    let log = |s: &Seen, msg: String| s.0.lock().unwrap().push(msg);
+    let s1 = seen.clone();
+    app.add_observer(move |e: On<SpeechReady>| log(&s1, format!("ready {}", e.duration)));
+    let s2 = seen.clone();
+    app.add_observer(move |_: On<SpeechStarted>| log(&s2, "started".into()));
+    let s3 = seen.clone();
+    app.add_observer(move |_: On<SpeechFinished>| log(&s3, "finished".into()));
+    let s4 = seen.clone();
+    app.add_observer(move |e: On<SpeechFailed>| log(&s4, format!("failed: {}", e.reason)));
+    let head = synthetic::generate(10, 12);
+    let n = head.vertex_count();
+    let model =
+        app.world_mut().resource_mut::<Assets<VocaModelAsset>>().add(VocaModelAsset(Arc::new(model_for(model_vertices.unwrap_or(n)))));
+    let head = app.world_mut().resource_mut::<Assets<HeadAsset>>().add(HeadAsset(Arc::new(head)));
+    Setup { app, model, head }
+}
+
+fn seen(app: &App) -> Vec<String> {
+    app.world().resource::<Seen>().0.lock().unwrap().clone()
+}
+
+/// Updates until `done` or about 20 s of wall time.
+fn update_until(app: &mut App, mut done: impl FnMut(&mut App) -> bool) -> bool {
+    for _ in 0..4000 {
+        app.update();
+        if done(app) {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    false
+}
+
+fn is_ready(app: &App, e: Entity) -> bool {
+    matches!(app.world().get::<LineState>(e), Some(LineState::Ready { .. }))
+}
+
+#[test]
+fn a_line_is_computed_off_thread_cached_and_drives_the_face() {
+    let Setup { mut app, model, head } = setup(true, None);
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.5)));
+    let e = app.world_mut().spawn((TalkingHead { model, head }, VoiceLine { audio: audio.clone(), instance: None })).id();
+    // required components are filled in
+    assert!(app.world().get::<SpeakingStyle>(e).is_some() && app.world().get::<SpeechClock>(e).is_some());
+    app.update();
+    assert_eq!(app.world().resource::<ClipCache>().pending(), 1, "inference runs as a task, not in the frame");
+    assert!(update_until(&mut app, |a| is_ready(a, e)), "the clip becomes ready");
+    assert!(seen(&app).iter().any(|s| s.starts_with("ready 1.5")), "{:?}", seen(&app));
+    // the face meshes carry the 50 code columns, the bias and identity shapes as morph targets
+    let built = app.world().get::<FaceBuilt>(e).unwrap().clone();
+    assert!(built.targets >= 51);
+    let children = app.world().get::<Children>(e).expect("face meshes are children").to_vec();
+    let mesh = app.world().get::<Mesh3d>(children[0]).unwrap().0.clone();
+    assert!(app.world().resource::<Assets<Mesh>>().get(&mesh).unwrap().has_morph_targets());
+    // neutral before the line starts
+    assert!(app.world().get::<MorphWeights>(e).unwrap().weights().iter().all(|w| *w == 0.0));
+
+    // play: the clock runs on game time (1/60 s a frame here)
+    app.world_mut().get_mut::<SpeechClock>(e).unwrap().running = true;
+    for _ in 0..30 {
+        app.update();
+    }
+    assert!(seen(&app).contains(&"started".to_string()));
+    let clock = app.world().get::<SpeechClock>(e).unwrap().time;
+    assert!((clock - 0.5).abs() < 0.05, "clock {clock}");
+    let face = app.world().get::<FaceCode>(e).unwrap().clone();
+    assert_eq!(face.activity, 1.0, "fully blended in after 0.15 s");
+    let LineState::Ready { clip, .. } = app.world().get::<LineState>(e).unwrap().clone() else { panic!() };
+    let expected = clip.sample(clock, &StyleMix::default());
+    let w = app.world().get::<MorphWeights>(e).unwrap().weights().to_vec();
+    for i in 0..voca::CODE_DIM {
+        assert!((w[i] - expected[i]).abs() < 1e-5, "weight {i}: {} vs {}", w[i], expected[i]);
+    }
+    assert_eq!(w[voca::CODE_DIM], 1.0, "the decoder bias is on while speaking");
+
+    // a style change needs no new inference
+    app.world_mut().entity_mut(e).insert(SpeakingStyle::one_hot(5));
+    app.update();
+    let clock = app.world().get::<SpeechClock>(e).unwrap().time;
+    let w = app.world().get::<MorphWeights>(e).unwrap().weights().to_vec();
+    let expected = clip.sample(clock, &StyleMix::one_hot(5).unwrap());
+    assert!((w[0] - expected[0]).abs() < 1e-5);
+    assert_eq!(app.world().resource::<ClipCache>().len(), 1);
+    assert_eq!(app.world().resource::<ClipCache>().pending(), 0);
+
+    // the end of the line: finished, and the face blends back to neutral
+    for _ in 0..120 {
+        app.update();
+    }
+    assert!(seen(&app).contains(&"finished".to_string()));
+    let w = app.world().get::<MorphWeights>(e).unwrap().weights().to_vec();
+    assert!(w.iter().take(voca::CODE_DIM + 1).all(|x| *x == 0.0), "neutral after the line");
+
+    // a second head speaking the same line uses the cached clip
+    let (model, head) = {
+        let th = app.world().get::<TalkingHead>(e).unwrap();
+        (th.model.clone(), th.head.clone())
+    };
+    let e2 = app.world_mut().spawn((TalkingHead { model, head }, VoiceLine { audio, instance: None })).id();
+    app.update();
+    assert!(is_ready(&app, e2));
+    assert_eq!(app.world().resource::<ClipCache>().len(), 1);
+    assert_eq!(app.world().resource::<ClipCache>().ready_seconds.len(), 1);
+}
+
+#[test]
+fn seeking_the_clock_moves_the_face_to_that_moment() {
+    let Setup { mut app, model, head } = setup(false, None);
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(2.0)));
+    let e = app.world_mut().spawn((TalkingHead { model, head }, VoiceLine { audio, instance: None })).id();
+    assert!(update_until(&mut app, |a| is_ready(a, e)));
+    let LineState::Ready { clip, .. } = app.world().get::<LineState>(e).unwrap().clone() else { panic!() };
+    for t in [1.2f32, 0.3, 1.7] {
+        app.world_mut().get_mut::<SpeechClock>(e).unwrap().time = t;
+        for _ in 0..12 {
+            app.update(); // clock stopped (paused): the face holds that moment
+        }
+        let face = app.world().get::<FaceCode>(e).unwrap();
+        let expected = clip.sample(t, &StyleMix::default());
+        assert!((face.code[3] - expected[3]).abs() < 1e-5, "t = {t}");
+    }
+}
+
+#[test]
+fn bad_lines_and_mismatched_models_fail_cleanly_with_a_neutral_face() {
+    // non-finite samples
+    let Setup { mut app, model, head } = setup(false, None);
+    let mut bad = speech(0.5);
+    bad[100] = f32::NAN;
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&bad));
+    let e = app.world_mut().spawn((TalkingHead { model: model.clone(), head: head.clone() }, VoiceLine { audio, instance: None })).id();
+    assert!(update_until(&mut app, |a| matches!(a.world().get::<LineState>(e), Some(LineState::Failed(_)))));
+    let failures: Vec<String> = seen(&app).into_iter().filter(|s| s.starts_with("failed")).collect();
+    assert_eq!(failures.len(), 1, "{failures:?}");
+    assert!(failures[0].to_lowercase().contains("nan") || failures[0].contains("finite"), "{failures:?}");
+    app.world_mut().get_mut::<SpeechClock>(e).unwrap().running = true;
+    for _ in 0..20 {
+        app.update();
+    }
+    assert!(app.world().get::<MorphWeights>(e).unwrap().weights().iter().all(|w| *w == 0.0));
+
+    // empty sound
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&[]));
+    let e = app.world_mut().spawn((TalkingHead { model, head }, VoiceLine { audio, instance: None })).id();
+    assert!(update_until(&mut app, |a| matches!(a.world().get::<LineState>(e), Some(LineState::Failed(_)))));
+
+    // a model for another topology
+    let Setup { mut app, model, head } = setup(false, Some(17));
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(0.5)));
+    let e = app.world_mut().spawn((TalkingHead { model, head }, VoiceLine { audio, instance: None })).id();
+    app.update();
+    app.update();
+    let failures: Vec<String> = seen(&app).into_iter().filter(|s| s.starts_with("failed")).collect();
+    assert!(failures.iter().any(|f| f.contains("moves 17 vertices")), "{failures:?}");
+    assert_eq!(app.world().get::<FaceBuilt>(e).unwrap().targets, 0);
+    // a missing asset file
+    let Setup { mut app, model, head } = setup(false, None);
+    let audio: Handle<AudioSource> = app.world().resource::<AssetServer>().load("no/such/line.wav");
+    let e = app.world_mut().spawn((TalkingHead { model, head }, VoiceLine { audio, instance: None })).id();
+    assert!(update_until(&mut app, |a| matches!(a.world().get::<LineState>(e), Some(LineState::Failed(_)))));
+}
+
+#[test]
+fn despawning_mid_inference_and_replacing_lines_is_safe() {
+    let Setup { mut app, model, head } = setup(false, None);
+    let long = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(3.0)));
+    let short = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.0)));
+    let e = app
+        .world_mut()
+        .spawn((TalkingHead { model: model.clone(), head: head.clone() }, VoiceLine { audio: long.clone(), instance: None }))
+        .id();
+    app.update();
+    app.world_mut().despawn(e);
+    // the task finishes into the cache with nobody waiting
+    assert!(update_until(&mut app, |a| a.world().resource::<ClipCache>().pending() == 0));
+    assert_eq!(app.world().resource::<ClipCache>().len(), 1);
+    // interrupt one line with another: the clock restarts and the new clip is used
+    let e = app.world_mut().spawn((TalkingHead { model, head }, VoiceLine { audio: long, instance: None })).id();
+    assert!(update_until(&mut app, |a| is_ready(a, e)));
+    app.world_mut().get_mut::<SpeechClock>(e).unwrap().time = 2.0;
+    app.world_mut().entity_mut(e).insert(VoiceLine { audio: short, instance: None });
+    app.update();
+    assert_eq!(app.world().get::<SpeechClock>(e).unwrap().time, 0.0);
+    assert!(update_until(&mut app, |a| is_ready(a, e)));
+    let LineState::Ready { clip, .. } = app.world().get::<LineState>(e).unwrap().clone() else { panic!() };
+    assert!((clip.duration - 1.0).abs() < 1e-3);
+}
