@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ParallelProgressIterator, ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use voca::audio::{AudioClip, AudioOptions};
+use voca::export::glb::{GlbOptions, MorphTargets, clip_glb};
 use voca::export::{BakeSettings, check_topology, clip_json, clip_vertices, vertices_npy, write_file};
 use voca::features::encoder_by_name;
 use voca::head::HeadModel;
@@ -35,6 +36,26 @@ enum Format {
     Npy,
     /// per frame: time, the 8 style codes, the mixed code, expression weights
     Json,
+    /// glTF 2.0 binary: the head with morph targets, a 60 fps `speech` animation and a skin
+    Glb,
+}
+
+impl Format {
+    fn extension(self) -> &'static str {
+        match self {
+            Format::Npy => "npy",
+            Format::Json => "json",
+            Format::Glb => "glb",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum Targets {
+    /// the model's 50 decoder columns `voca_code_00`…, animated by the mixed code (exact)
+    Code,
+    /// the head's ARKit-named expression shapes, animated by the model's ARKit weights
+    Arkit,
 }
 
 #[derive(Subcommand)]
@@ -44,7 +65,8 @@ enum Command {
         /// Audio files, folders (searched recursively for wav/ogg/mp3/flac) or glob patterns.
         #[arg(required = true)]
         inputs: Vec<String>,
-        /// Output file (one input; format by extension) or folder (several inputs).
+        /// Output file (one input; format by extension: .npy, .json, .glb) or folder (several
+        /// inputs).
         #[arg(short, long)]
         output: PathBuf,
         /// Model file (.onnx).
@@ -65,6 +87,9 @@ enum Command {
         /// Output format when OUT is a folder.
         #[arg(long, value_enum, default_value_t = Format::Npy)]
         format: Format,
+        /// Morph targets of .glb output [default: code].
+        #[arg(long, value_enum)]
+        targets: Option<Targets>,
         /// Longest accepted voice line, seconds.
         #[arg(long, default_value_t = 600.0)]
         max_seconds: f32,
@@ -85,7 +110,7 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Bake { inputs, output, model, head, style, style_mix, encoder, format, max_seconds, jobs } => {
+        Command::Bake { inputs, output, model, head, style, style_mix, encoder, format, targets, max_seconds, jobs } => {
             let style = match (style, style_mix) {
                 (Some(k), _) => StyleMix::one_hot(k).map_err(|e| anyhow!(e)),
                 (None, Some(w)) => StyleMix::new(&w).map_err(|e| anyhow!(e)),
@@ -100,6 +125,7 @@ fn main() -> ExitCode {
                     style,
                     encoder,
                     format,
+                    targets,
                     opts: AudioOptions { max_seconds, ..Default::default() },
                     jobs,
                 })
@@ -125,6 +151,7 @@ struct BakeArgs {
     style: StyleMix,
     encoder: Option<String>,
     format: Format,
+    targets: Option<Targets>,
     opts: AudioOptions,
     jobs: Option<usize>,
 }
@@ -206,13 +233,24 @@ fn bake(args: BakeArgs) -> Result<bool> {
         match args.output.extension().and_then(|e| e.to_str()) {
             Some("npy") => Format::Npy,
             Some("json") => Format::Json,
-            other => bail!("cannot tell the output format from {:?}: use .npy or .json", other.unwrap_or("")),
+            Some("glb") => Format::Glb,
+            other => bail!("cannot tell the output format from {:?}: use .npy, .json or .glb", other.unwrap_or("")),
         }
     };
-    let ext = match single_format {
-        Format::Npy => "npy",
-        Format::Json => "json",
+    let ext = single_format.extension();
+    if args.targets.is_some() && single_format != Format::Glb {
+        bail!("--targets applies to .glb output, not .{ext}");
+    }
+    let glb = GlbOptions {
+        targets: match args.targets {
+            Some(Targets::Arkit) => MorphTargets::Arkit,
+            Some(Targets::Code) | None => MorphTargets::Code,
+        },
+        ..Default::default()
     };
+    if glb.targets == MorphTargets::Arkit && pipeline.model.meta().arkit_names.is_empty() {
+        bail!("--targets arkit needs a model with ARKit expression output; {} has none", args.model.display());
+    }
     let settings = BakeSettings { style: args.style, ..Default::default() };
     let failures = Mutex::new(Vec::<(PathBuf, String)>::new());
     let bar = ProgressBar::new(jobs.len() as u64);
@@ -228,6 +266,7 @@ fn bake(args: BakeArgs) -> Result<bool> {
         let bytes = match single_format {
             Format::Npy => vertices_npy(&clip_vertices(&codes, &pipeline.model, &head, &settings)?),
             Format::Json => clip_json(&codes, &pipeline.model, &settings.style)?.into_bytes(),
+            Format::Glb => clip_glb(&codes, &pipeline.model, &head, &settings, &glb)?,
         };
         write_file(&out, &bytes)?;
         Ok(out)

@@ -94,6 +94,53 @@ fn bakes_one_line_to_npy_and_json() {
     assert!((frame["code"][0].as_f64().unwrap() - mixed).abs() < 1e-4);
 }
 
+/// The JSON chunk of a `.glb`.
+fn glb_json(path: &Path) -> serde_json::Value {
+    let bytes = std::fs::read(path).unwrap();
+    assert_eq!(&bytes[..4], b"glTF");
+    assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize, bytes.len());
+    let len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    assert_eq!(&bytes[16..20], b"JSON");
+    serde_json::from_slice(&bytes[20..20 + len]).unwrap()
+}
+
+#[test]
+fn bakes_to_glb_with_code_or_arkit_targets() {
+    let f = fixture();
+    let wav = f.dir.path().join("line.wav");
+    write_wav(&wav, 1.0, 16000, 1);
+    let out = f.dir.path().join("line.glb");
+    let o = voca(&f, &["bake", wav.to_str().unwrap(), "-o", out.to_str().unwrap(), "--style", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v = glb_json(&out);
+    let names = v["meshes"][0]["extras"]["targetNames"].as_array().unwrap();
+    assert_eq!(names.len(), 50);
+    assert_eq!(names[0], "voca_code_00");
+    assert_eq!(v["meshes"][0]["primitives"].as_array().unwrap().len(), toy_head().parts.len());
+    assert_eq!(v["animations"][0]["name"], "speech");
+    let input = v["animations"][0]["samplers"][0]["input"].as_u64().unwrap() as usize;
+    assert_eq!(v["accessors"][input]["count"], 60);
+    let position = v["meshes"][0]["primitives"][0]["attributes"]["POSITION"].as_u64().unwrap() as usize;
+    assert_eq!(v["accessors"][position]["count"], toy_head().vertex_count());
+    assert_eq!(v["skins"][0]["joints"].as_array().unwrap().len(), 5);
+
+    // a batch in glb with ARKit targets
+    let src = f.dir.path().join("lines");
+    write_wav(&src.join("a.wav"), 0.5, 16000, 1);
+    write_wav(&src.join("b/c.wav"), 0.25, 16000, 1);
+    let baked = f.dir.path().join("baked");
+    let o = voca(&f, &["bake", src.to_str().unwrap(), "-o", baked.to_str().unwrap(), "--format", "glb", "--targets", "arkit"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v = glb_json(&baked.join("b/c.glb"));
+    assert_eq!(v["meshes"][0]["extras"]["targetNames"], serde_json::json!(TOY_EXPRESSIONS));
+    assert_eq!(v["asset"]["extras"]["voca"]["targets"], "arkit");
+    assert!(baked.join("a.glb").exists());
+
+    // --targets only means something for .glb
+    let o = voca(&f, &["bake", wav.to_str().unwrap(), "-o", f.dir.path().join("x.npy").to_str().unwrap(), "--targets", "arkit"]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--targets applies to .glb"));
+}
+
 #[test]
 fn batch_bake_lists_failures_and_writes_the_rest() {
     let f = fixture();
@@ -177,7 +224,7 @@ fn clear_errors_for_bad_setups() {
     let o = voca(&f, &["bake", wav.to_str().unwrap(), "-o", out.to_str().unwrap(), "--style-mix", "0,0,0,0,0,0,0,0"]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("sum to zero"));
     let o = voca(&f, &["bake", wav.to_str().unwrap(), "-o", f.dir.path().join("x.mp4").to_str().unwrap()]);
-    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains(".npy or .json"));
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains(".npy, .json or .glb"));
     // a single missing input is a listed failure
     let o = voca(&f, &["bake", "/no/such/line.wav", "-o", out.to_str().unwrap()]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("/no/such/line.wav"));

@@ -1,4 +1,7 @@
-//! Writing baked clips: `.npy` vertex arrays and per-frame `.json`.
+//! Writing baked clips: `.npy` vertex arrays, per-frame `.json` and glTF binary `.glb`
+//! ([`glb`]).
+
+pub mod glb;
 
 use std::path::Path;
 
@@ -8,6 +11,8 @@ use serde::Serialize;
 use crate::anim::CodeClip;
 use crate::head::{FaceParams, HeadError, HeadModel, Pose};
 use crate::net::{StyleMix, VocaModel};
+
+pub use glb::{GlbOptions, MorphTargets, clip_glb};
 
 /// Errors writing a bake.
 #[derive(Debug, thiserror::Error)]
@@ -36,6 +41,15 @@ pub enum ExportError {
     /// Serialising failed.
     #[error("{0}")]
     Json(String),
+    /// The clip has no frames to write.
+    #[error("the clip has no frames")]
+    EmptyClip,
+    /// ARKit morph targets were asked for, but the model or the head has none to give.
+    #[error("cannot write ARKit morph targets: {0}")]
+    NoExpressions(String),
+    /// The data cannot be written as glTF.
+    #[error("cannot write glTF: {0}")]
+    Gltf(String),
 }
 
 /// Identity, pose and style for a bake.

@@ -1,0 +1,623 @@
+//! glTF 2.0 binary (`.glb`) export of a baked clip.
+//!
+//! The file holds one mesh, the head, with one primitive per head part (skin, eyes, teeth …),
+//! each with its own material named after the part. All primitives share one set of vertex
+//! attributes in the head file's vertex order: accessor vertex `i` is head vertex `i`, as in
+//! every array the project writes.
+//!
+//! - `POSITION`: the template shaped by the bake's identity coefficients, in zero pose. In
+//!   [`MorphTargets::Code`] mode the decoder's bias (the offsets of the zero code) is added,
+//!   so that `POSITION + Σ w_k · target_k` is exactly the baked frame.
+//! - `NORMAL` (area-weighted, shared across UV seams), `TEXCOORD_0` when the head has UVs.
+//! - Morph targets (position deltas only) named in `mesh.extras.targetNames`, the
+//!   convention Bevy and Blender read: the model's 50 decoder columns `voca_code_00` …
+//!   `voca_code_49`, or the head's ARKit-named expression shapes ([`MorphTargets`]).
+//! - An animation `speech` with one `weights` channel: one key per 60 fps frame.
+//! - A skin over the five joints `global → neck → {jaw, eye_L, eye_R}` (nodes named after
+//!   [`JOINT_NAMES`]), with `JOINTS_0`/`WEIGHTS_0` from the head's skinning weights (the 4
+//!   largest of 5, renormalised), so an engine can turn the head and the eyes. The joints
+//!   rest where the bake's pose puts them; a rest pose leaves the skin an identity, and the
+//!   morph animation alone moves the face (engines apply morph targets before skinning, in
+//!   the order of [`HeadModel::vertices`]).
+//!
+//! The mesh node is a root node without a transform (as the glTF spec asks of skinned
+//! meshes), named after the head; the joint hierarchy is the other root of the scene.
+
+use glam::{Mat4, Quat, Vec3};
+use gltf_json as json;
+use json::validation::{Checked::Valid, USize64};
+use ndarray::{Array2, Array3, ArrayView2, Axis};
+
+use super::{BakeSettings, ExportError, check_topology};
+use crate::anim::CodeClip;
+use crate::head::{HeadModel, JOINT_NAMES, JOINT_PARENTS, NUM_JOINTS, pose_feature};
+use crate::net::VocaModel;
+
+/// Name of the animation a `.glb` bake carries.
+pub const ANIMATION_NAME: &str = "speech";
+
+/// Which morph targets a `.glb` carries, and what weights animate them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum MorphTargets {
+    /// The model's 50 decoder columns (`voca_code_00` …), weighted by the mixed code of each
+    /// frame: exactly the baked motion.
+    #[default]
+    Code,
+    /// The head's expression shapes under their ARKit names, weighted by the model's ARKit
+    /// output per frame: for retargeting to characters rigged with ARKit blendshapes. The
+    /// motion is the model's ARKit approximation, not the decoder's offsets.
+    Arkit,
+}
+
+impl MorphTargets {
+    /// `code` or `arkit`.
+    pub fn name(self) -> &'static str {
+        match self {
+            MorphTargets::Code => "code",
+            MorphTargets::Arkit => "arkit",
+        }
+    }
+}
+
+/// How the weights change between two frames.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Interpolation {
+    /// Linear between frames (right for 60 fps samples of smooth motion).
+    #[default]
+    Linear,
+    /// Held until the next frame.
+    Step,
+}
+
+/// Options of a `.glb` bake.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct GlbOptions {
+    /// Which morph targets to write.
+    pub targets: MorphTargets,
+    /// Interpolation of the weights channel.
+    pub interpolation: Interpolation,
+}
+
+/// The animated geometry of a bake before it is written: base positions in zero pose,
+/// morph target deltas and their weights per frame.
+#[derive(Clone, Debug)]
+pub struct MorphClip {
+    /// Target names, one per target.
+    pub names: Vec<String>,
+    /// Base positions `[N, 3]` (zero pose).
+    pub base: Array2<f32>,
+    /// Position deltas `[K, N, 3]`.
+    pub deltas: Array3<f32>,
+    /// Weights `[T, K]`, one row per frame.
+    pub weights: Array2<f32>,
+    /// Frames per second.
+    pub fps: f32,
+}
+
+impl MorphClip {
+    /// Zero-pose vertices `[N, 3]` of frame `t`: `base + Σ_k w_tk · delta_k`.
+    pub fn frame_vertices(&self, t: usize) -> Array2<f32> {
+        let mut v = self.base.clone();
+        for (k, &w) in self.weights.row(t).iter().enumerate() {
+            if w != 0.0 {
+                v.scaled_add(w, &self.deltas.index_axis(Axis(0), k));
+            }
+        }
+        v
+    }
+}
+
+/// The morph targets and weights of a bake, in the head's vertex order.
+pub fn morph_clip(
+    clip: &CodeClip,
+    model: &VocaModel,
+    head: &HeadModel,
+    settings: &BakeSettings,
+    targets: MorphTargets,
+) -> Result<MorphClip, ExportError> {
+    check_topology(model, head)?;
+    let n = head.vertex_count();
+    let mut base = head.shaped(&settings.shape, &[])?;
+    let mixed = clip.mixed(&settings.style);
+    let (names, deltas, weights) = match targets {
+        MorphTargets::Code => {
+            let dec = model.decoder();
+            let k = dec.in_features;
+            // decoder weight is [N·3, K] row-major: column k holds the deltas of target k
+            let deltas = Array3::from_shape_fn((k, n, 3), |(j, i, c)| dec.weight[(i * 3 + c) * k + j]);
+            let bias = ArrayView2::from_shape((n, 3), &dec.bias).map_err(|e| ExportError::Gltf(format!("decoder bias: {e}")))?;
+            base += &bias;
+            ((0..k).map(|j| format!("voca_code_{j:02}")).collect(), deltas, mixed)
+        }
+        MorphTargets::Arkit => {
+            let model_names = &model.meta().arkit_names;
+            if model_names.is_empty() {
+                return Err(ExportError::NoExpressions("the model has no ARKit expression output".into()));
+            }
+            if head.expression.is_empty() {
+                return Err(ExportError::NoExpressions(format!("head `{}` has no expression shapes", head.name)));
+            }
+            let source: Vec<Option<usize>> = head.expression.names.iter().map(|h| model_names.iter().position(|m| m == h)).collect();
+            if source.iter().all(Option::is_none) {
+                return Err(ExportError::NoExpressions(format!(
+                    "none of the model's {} ARKit names is an expression shape of head `{}`",
+                    model_names.len(),
+                    head.name
+                )));
+            }
+            let mut weights = Array2::zeros((clip.frames(), source.len()));
+            for (t, code) in mixed.outer_iter().enumerate() {
+                let w = model.decode_arkit(code.as_standard_layout().view());
+                for (j, s) in source.iter().enumerate() {
+                    if let Some(s) = s {
+                        weights[[t, j]] = w[*s];
+                    }
+                }
+            }
+            (head.expression.names.clone(), head.expression.data.clone(), weights)
+        }
+    };
+    // the pose is the same for every frame: its correctives belong to the base
+    if let Some(p) = &head.pose_correctives {
+        for (i, &f) in pose_feature(&settings.pose).iter().enumerate() {
+            if f != 0.0 {
+                base.scaled_add(f, &p.index_axis(Axis(0), i));
+            }
+        }
+    }
+    Ok(MorphClip { names, base, deltas, weights, fps: clip.fps })
+}
+
+/// `.glb` bytes of a baked clip: the head, its morph targets, the `speech` animation and the
+/// skin (see the module documentation).
+pub fn clip_glb(
+    clip: &CodeClip,
+    model: &VocaModel,
+    head: &HeadModel,
+    settings: &BakeSettings,
+    options: &GlbOptions,
+) -> Result<Vec<u8>, ExportError> {
+    let morph = morph_clip(clip, model, head, settings, options.targets)?;
+    let meta = model.meta();
+    let extras = serde_json::json!({
+        "voca": {
+            "targets": options.targets.name(),
+            "fps": clip.fps,
+            "frames": clip.frames(),
+            "duration": clip.duration,
+            "encoder": meta.encoder,
+            "styles": meta.styles,
+            "style_weights": settings.style.weights(),
+            "shape": settings.shape,
+            "head": head.name,
+            "head_source": head.source,
+            "head_license": head.license,
+            "model": meta.description,
+        }
+    });
+    write_glb(head, &morph, settings, options.interpolation, Some(extras))
+}
+
+/// Writes a [`MorphClip`] of `head` as `.glb` bytes, the joints placed by `settings.pose` on
+/// the head shaped by `settings.shape`; `extras` goes to `asset.extras`.
+pub fn write_glb(
+    head: &HeadModel,
+    morph: &MorphClip,
+    settings: &BakeSettings,
+    interpolation: Interpolation,
+    extras: Option<serde_json::Value>,
+) -> Result<Vec<u8>, ExportError> {
+    let n = head.vertex_count();
+    let (frames, k) = morph.weights.dim();
+    if n == 0 || head.faces.is_empty() {
+        return Err(ExportError::Gltf(format!("head `{}` has no geometry", head.name)));
+    }
+    if frames == 0 {
+        return Err(ExportError::EmptyClip);
+    }
+    if morph.base.dim() != (n, 3) || morph.deltas.dim() != (k, n, 3) || morph.names.len() != k {
+        return Err(ExportError::Gltf(format!(
+            "morph data does not fit the head: base {:?}, deltas {:?}, {} names, {k} weights per frame, {n} vertices",
+            morph.base.dim(),
+            morph.deltas.dim(),
+            morph.names.len()
+        )));
+    }
+    if !(morph.fps.is_finite() && morph.fps > 0.0) {
+        return Err(ExportError::Gltf(format!("frame rate {} is not positive", morph.fps)));
+    }
+    for (what, ok) in [
+        ("base positions", morph.base.iter().all(|x| x.is_finite())),
+        ("morph target deltas", morph.deltas.iter().all(|x| x.is_finite())),
+        ("morph target weights", morph.weights.iter().all(|x| x.is_finite())),
+    ] {
+        if !ok {
+            return Err(ExportError::Gltf(format!("{what} are not all finite")));
+        }
+    }
+    if head.faces.iter().flatten().any(|&i| i as usize >= n) {
+        return Err(ExportError::Gltf(format!("head `{}` has faces beyond its {n} vertices", head.name)));
+    }
+
+    let mut doc = Doc::default();
+    let vertex = Some(json::buffer::Target::ArrayBuffer);
+
+    // shared vertex attributes
+    let base = morph.base.as_standard_layout();
+    let position = doc.vec3("POSITION", base.as_slice().expect("standard layout"), vertex, true);
+    let normals = vertex_normals(head, &morph.base);
+    let normal = doc.vec3("NORMAL", &normals, vertex, false);
+    let uv = match &head.uvs {
+        Some(uv) if uv.dim() == (n, 2) => {
+            let uv = uv.as_standard_layout();
+            let v = doc.view(f32_bytes(uv.as_slice().expect("standard layout")), vertex);
+            Some(doc.accessor(v, n, json::accessor::ComponentType::F32, json::accessor::Type::Vec2, None, None, "TEXCOORD_0"))
+        }
+        _ => None,
+    };
+    let (joint_idx, joint_w) = top4_weights(&head.weights);
+    let v = doc.view(joint_idx, vertex);
+    let joints0 = doc.accessor(v, n, json::accessor::ComponentType::U8, json::accessor::Type::Vec4, None, None, "JOINTS_0");
+    let v = doc.view(f32_bytes(&joint_w), vertex);
+    let weights0 = doc.accessor(v, n, json::accessor::ComponentType::F32, json::accessor::Type::Vec4, None, None, "WEIGHTS_0");
+
+    let targets: Vec<json::mesh::MorphTarget> = morph
+        .deltas
+        .outer_iter()
+        .zip(&morph.names)
+        .map(|(d, name)| {
+            let d = d.as_standard_layout();
+            let positions = doc.vec3(name, d.as_slice().expect("standard layout"), vertex, true);
+            json::mesh::MorphTarget { positions: Some(positions), normals: None, tangents: None }
+        })
+        .collect();
+
+    let mut attributes = std::collections::BTreeMap::new();
+    attributes.insert(Valid(json::mesh::Semantic::Positions), position);
+    attributes.insert(Valid(json::mesh::Semantic::Normals), normal);
+    if let Some(uv) = uv {
+        attributes.insert(Valid(json::mesh::Semantic::TexCoords(0)), uv);
+    }
+    attributes.insert(Valid(json::mesh::Semantic::Joints(0)), joints0);
+    attributes.insert(Valid(json::mesh::Semantic::Weights(0)), weights0);
+
+    // one primitive and material per part
+    let parts: Vec<(String, std::ops::Range<usize>)> = if head.parts.is_empty() {
+        vec![("skin".to_string(), 0..head.faces.len())]
+    } else {
+        head.parts.iter().map(|p| (p.name.clone(), p.first_face..p.first_face + p.face_count)).collect()
+    };
+    let mut primitives = Vec::new();
+    for (name, range) in parts {
+        let faces = head.faces.get(range.clone()).ok_or_else(|| {
+            ExportError::Gltf(format!("part `{name}` covers faces {range:?} of {} in head `{}`", head.faces.len(), head.name))
+        })?;
+        if faces.is_empty() {
+            continue;
+        }
+        let flat: Vec<u32> = faces.iter().flatten().copied().collect();
+        let (bytes, ct) = if n <= u16::MAX as usize + 1 {
+            (flat.iter().flat_map(|&i| (i as u16).to_le_bytes()).collect(), json::accessor::ComponentType::U16)
+        } else {
+            (flat.iter().flat_map(|&i| i.to_le_bytes()).collect(), json::accessor::ComponentType::U32)
+        };
+        let v = doc.view(bytes, Some(json::buffer::Target::ElementArrayBuffer));
+        let indices = doc.accessor(v, flat.len(), ct, json::accessor::Type::Scalar, None, None, &format!("{name} indices"));
+        let material = doc.root.push(material(&name));
+        primitives.push(json::mesh::Primitive {
+            attributes: attributes.clone(),
+            extensions: None,
+            extras: None,
+            indices: Some(indices),
+            material: Some(material),
+            mode: Valid(json::mesh::Mode::Triangles),
+            targets: if targets.is_empty() { None } else { Some(targets.clone()) },
+        });
+    }
+
+    let target_names = serde_json::json!({ "targetNames": morph.names }).to_string();
+    let mesh_name = if head.name.is_empty() { "head".to_string() } else { head.name.clone() };
+    let mesh = doc.root.push(json::Mesh {
+        extensions: None,
+        extras: if k > 0 { Some(raw(target_names)?) } else { None },
+        name: Some(mesh_name.clone()),
+        primitives,
+        weights: if k > 0 { Some(vec![0.0; k]) } else { None },
+    });
+
+    // skeleton: joints at their rest positions on the shaped head, posed by the bake's pose
+    let shaped = head.shaped(&settings.shape, &[])?;
+    let joints = head.joint_positions(&shaped);
+    let pose = settings.pose;
+    let joint_nodes: Vec<json::Index<json::Node>> = (0..NUM_JOINTS)
+        .map(|j| {
+            let translation = match JOINT_PARENTS[j] {
+                None => joints[j] + pose.translation,
+                Some(p) => joints[j] - joints[p],
+            };
+            let rotation = pose.rotations[j].normalize();
+            doc.root.push(json::Node {
+                name: Some(JOINT_NAMES[j].to_string()),
+                translation: (translation != Vec3::ZERO).then(|| translation.to_array()),
+                rotation: (!rotation.abs_diff_eq(Quat::IDENTITY, 1e-7)).then(|| json::scene::UnitQuaternion(rotation.to_array())),
+                ..Default::default()
+            })
+        })
+        .collect();
+    for (j, &node) in joint_nodes.iter().enumerate() {
+        let children: Vec<_> = (0..NUM_JOINTS).filter(|&c| JOINT_PARENTS[c] == Some(j)).map(|c| joint_nodes[c]).collect();
+        if !children.is_empty() {
+            doc.root.nodes[node.value()].children = Some(children);
+        }
+    }
+    let ibm: Vec<f32> = joints.iter().flat_map(|&j| Mat4::from_translation(-j).to_cols_array()).collect();
+    let v = doc.view(f32_bytes(&ibm), None);
+    let ibm =
+        doc.accessor(v, NUM_JOINTS, json::accessor::ComponentType::F32, json::accessor::Type::Mat4, None, None, "inverse bind matrices");
+    let root_joint = joint_nodes[JOINT_PARENTS.iter().position(Option::is_none).unwrap_or(0)];
+    let skin = doc.root.push(json::Skin {
+        extensions: None,
+        extras: None,
+        inverse_bind_matrices: Some(ibm),
+        joints: joint_nodes.clone(),
+        name: Some("head_skeleton".into()),
+        skeleton: Some(root_joint),
+    });
+    let head_node = doc.root.push(json::Node { name: Some(mesh_name), mesh: Some(mesh), skin: Some(skin), ..Default::default() });
+
+    // the speech animation
+    if k > 0 {
+        let times: Vec<f32> = (0..frames).map(|t| t as f32 / morph.fps).collect();
+        let v = doc.view(f32_bytes(&times), None);
+        let input = doc.accessor(
+            v,
+            frames,
+            json::accessor::ComponentType::F32,
+            json::accessor::Type::Scalar,
+            Some(serde_json::json!([times[0]])),
+            Some(serde_json::json!([times[frames - 1]])),
+            "speech times",
+        );
+        let w = morph.weights.as_standard_layout();
+        let v = doc.view(f32_bytes(w.as_slice().expect("standard layout")), None);
+        let output =
+            doc.accessor(v, frames * k, json::accessor::ComponentType::F32, json::accessor::Type::Scalar, None, None, "speech weights");
+        let sampler = json::animation::Sampler {
+            extensions: None,
+            extras: None,
+            input,
+            interpolation: Valid(match interpolation {
+                Interpolation::Linear => json::animation::Interpolation::Linear,
+                Interpolation::Step => json::animation::Interpolation::Step,
+            }),
+            output,
+        };
+        doc.root.push(json::Animation {
+            extensions: None,
+            extras: None,
+            channels: vec![json::animation::Channel {
+                sampler: json::Index::new(0),
+                target: json::animation::Target {
+                    extensions: None,
+                    extras: None,
+                    node: head_node,
+                    path: Valid(json::animation::Property::MorphTargetWeights),
+                },
+                extensions: None,
+                extras: None,
+            }],
+            name: Some(ANIMATION_NAME.into()),
+            samplers: vec![sampler],
+        });
+    }
+
+    let scene =
+        doc.root.push(json::Scene { extensions: None, extras: None, name: Some(head.name.clone()), nodes: vec![head_node, root_joint] });
+    doc.root.scene = Some(scene);
+    doc.root.asset = json::Asset {
+        generator: Some(concat!("bevy_voca ", env!("CARGO_PKG_VERSION")).into()),
+        extras: extras.map(|e| raw(e.to_string())).transpose()?,
+        ..Default::default()
+    };
+    doc.finish()
+}
+
+fn raw(text: String) -> Result<Box<json::extras::RawValue>, ExportError> {
+    json::extras::RawValue::from_string(text).map_err(|e| ExportError::Json(e.to_string()))
+}
+
+/// Base colour (linear RGB), metallic and roughness for a part, chosen by its name.
+fn part_look(name: &str) -> ([f32; 3], f32) {
+    let n = name.to_ascii_lowercase();
+    let has = |words: &[&str]| words.iter().any(|w| n.contains(w));
+    if has(&["iris", "pupil"]) {
+        ([0.05, 0.03, 0.02], 0.2)
+    } else if has(&["eye"]) && !has(&["lash", "brow", "lid"]) {
+        ([0.80, 0.78, 0.74], 0.1)
+    } else if has(&["teeth", "tooth"]) {
+        ([0.78, 0.74, 0.64], 0.3)
+    } else if has(&["tongue"]) {
+        ([0.55, 0.16, 0.16], 0.5)
+    } else if has(&["gum"]) {
+        ([0.60, 0.20, 0.22], 0.5)
+    } else if has(&["mouth", "interior", "cavity", "throat"]) {
+        ([0.12, 0.02, 0.02], 0.8)
+    } else if has(&["lash", "brow", "hair", "beard"]) {
+        ([0.03, 0.02, 0.015], 0.7)
+    } else {
+        // skin: a light skin tone (sRGB ≈ 224, 172, 140), in linear RGB
+        ([0.75, 0.41, 0.26], 0.6)
+    }
+}
+
+fn material(name: &str) -> json::Material {
+    let ([r, g, b], roughness) = part_look(name);
+    json::Material {
+        name: Some(name.to_string()),
+        pbr_metallic_roughness: json::material::PbrMetallicRoughness {
+            base_color_factor: json::material::PbrBaseColorFactor([r, g, b, 1.0]),
+            metallic_factor: json::material::StrengthFactor(0.0),
+            roughness_factor: json::material::StrengthFactor(roughness),
+            ..Default::default()
+        },
+        ..Default::default()
+    }
+}
+
+/// Area-weighted vertex normals, summed over the copies of a vertex split at UV seams so
+/// that shading does not break along them.
+fn vertex_normals(head: &HeadModel, positions: &Array2<f32>) -> Vec<f32> {
+    let n = head.vertex_count();
+    let original = head.original_vertex_count();
+    let root = |i: usize| if i >= original { head.seam_source.get(i - original).map_or(i, |&s| s as usize) } else { i };
+    let p = |i: u32| Vec3::new(positions[[i as usize, 0]], positions[[i as usize, 1]], positions[[i as usize, 2]]);
+    let mut acc = vec![glam::DVec3::ZERO; n];
+    for f in &head.faces {
+        let face = (p(f[1]) - p(f[0])).cross(p(f[2]) - p(f[0])).as_dvec3();
+        for &i in f {
+            acc[root(i as usize)] += face;
+        }
+    }
+    (0..n)
+        .flat_map(|i| {
+            let v = acc[root(i)];
+            let len = v.length();
+            let v = if len > 1e-20 { (v / len).as_vec3() } else { Vec3::Z };
+            v.to_array()
+        })
+        .collect()
+}
+
+/// `JOINTS_0` (u8 × 4) and `WEIGHTS_0` (f32 × 4): the four largest skinning weights of each
+/// vertex, renormalised; unused slots are joint 0 with weight 0.
+fn top4_weights(weights: &Array2<f32>) -> (Vec<u8>, Vec<f32>) {
+    let mut idx = Vec::with_capacity(weights.nrows() * 4);
+    let mut out = Vec::with_capacity(weights.nrows() * 4);
+    for row in weights.outer_iter() {
+        let mut order: Vec<usize> = (0..row.len()).collect();
+        order.sort_by(|&a, &b| row[b].total_cmp(&row[a]).then(a.cmp(&b)));
+        let top: Vec<(usize, f64)> = order.into_iter().take(4).map(|j| (j, row[j].max(0.0) as f64)).filter(|&(_, w)| w > 0.0).collect();
+        let sum: f64 = top.iter().map(|(_, w)| w).sum();
+        let mut slot = [(0u8, 0f32); 4];
+        if sum > 0.0 {
+            for (s, &(j, w)) in slot.iter_mut().zip(&top) {
+                *s = (j as u8, (w / sum) as f32);
+            }
+            // the first (largest) weight absorbs the f32 rounding so that the sum is 1
+            let rest: f32 = slot[1..].iter().map(|s| s.1).sum();
+            slot[0].1 = 1.0 - rest;
+        } else {
+            slot[0] = (0, 1.0);
+        }
+        for (j, w) in slot {
+            idx.push(j);
+            out.push(w);
+        }
+    }
+    (idx, out)
+}
+
+fn f32_bytes(values: &[f32]) -> Vec<u8> {
+    values.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// The document being built and its binary buffer.
+#[derive(Default)]
+struct Doc {
+    root: json::Root,
+    bin: Vec<u8>,
+}
+
+impl Doc {
+    /// Appends a buffer view at a 4-byte aligned offset.
+    fn view(&mut self, bytes: Vec<u8>, target: Option<json::buffer::Target>) -> json::Index<json::buffer::View> {
+        while !self.bin.len().is_multiple_of(4) {
+            self.bin.push(0);
+        }
+        let offset = self.bin.len();
+        self.bin.extend_from_slice(&bytes);
+        self.root.push(json::buffer::View {
+            buffer: json::Index::new(0),
+            byte_length: USize64(bytes.len() as u64),
+            byte_offset: Some(USize64(offset as u64)),
+            byte_stride: None,
+            name: None,
+            target: target.map(Valid),
+            extensions: None,
+            extras: None,
+        })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn accessor(
+        &mut self,
+        view: json::Index<json::buffer::View>,
+        count: usize,
+        component: json::accessor::ComponentType,
+        type_: json::accessor::Type,
+        min: Option<serde_json::Value>,
+        max: Option<serde_json::Value>,
+        name: &str,
+    ) -> json::Index<json::Accessor> {
+        self.root.push(json::Accessor {
+            buffer_view: Some(view),
+            byte_offset: None,
+            count: USize64(count as u64),
+            component_type: Valid(json::accessor::GenericComponentType(component)),
+            extensions: None,
+            extras: None,
+            type_: Valid(type_),
+            min,
+            max,
+            name: Some(name.to_string()),
+            normalized: false,
+            sparse: None,
+        })
+    }
+
+    /// A float VEC3 accessor, with its bounds when `bounds` (required for positions and
+    /// position deltas).
+    fn vec3(&mut self, name: &str, values: &[f32], target: Option<json::buffer::Target>, bounds: bool) -> json::Index<json::Accessor> {
+        let count = values.len() / 3;
+        let (min, max) = if bounds {
+            let mut lo = [f32::INFINITY; 3];
+            let mut hi = [f32::NEG_INFINITY; 3];
+            for v in values.chunks_exact(3) {
+                for c in 0..3 {
+                    lo[c] = lo[c].min(v[c]);
+                    hi[c] = hi[c].max(v[c]);
+                }
+            }
+            (Some(serde_json::json!(lo)), Some(serde_json::json!(hi)))
+        } else {
+            (None, None)
+        };
+        let v = self.view(f32_bytes(values), target);
+        self.accessor(v, count, json::accessor::ComponentType::F32, json::accessor::Type::Vec3, min, max, name)
+    }
+
+    /// The GLB container: header, JSON chunk (space padded), BIN chunk (zero padded).
+    fn finish(mut self) -> Result<Vec<u8>, ExportError> {
+        while !self.bin.len().is_multiple_of(4) {
+            self.bin.push(0);
+        }
+        self.root.push(json::Buffer { byte_length: USize64(self.bin.len() as u64), name: None, uri: None, extensions: None, extras: None });
+        let mut text = self.root.to_vec().map_err(|e| ExportError::Json(e.to_string()))?;
+        while !text.len().is_multiple_of(4) {
+            text.push(b' ');
+        }
+        let total = 12 + 8 + text.len() + 8 + self.bin.len();
+        let total32 = u32::try_from(total).map_err(|_| ExportError::Gltf(format!("{total} bytes is over the 4 GiB a .glb can hold")))?;
+        let mut out = Vec::with_capacity(total);
+        out.extend_from_slice(b"glTF");
+        out.extend_from_slice(&2u32.to_le_bytes());
+        out.extend_from_slice(&total32.to_le_bytes());
+        out.extend_from_slice(&(text.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"JSON");
+        out.extend_from_slice(&text);
+        out.extend_from_slice(&(self.bin.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"BIN\0");
+        out.extend_from_slice(&self.bin);
+        Ok(out)
+    }
+}
