@@ -121,6 +121,147 @@ mod tests {
         assert_eq!(app.world().get::<SpeakingStyle>(e).unwrap().mix().weights()[3], 1.0);
     }
 
+    /// A `.glb` bake of the toy head loads with Bevy's own glTF loader (headless: no window,
+    /// no GPU) and its `speech` clip, played by an `AnimationPlayer`, drives the mesh node's
+    /// `MorphWeights` to the baked codes.
+    #[test]
+    fn baked_glb_loads_and_plays_with_bevys_gltf_loader() {
+        use std::path::Path;
+        use std::time::Duration;
+
+        use bevy::animation::{AnimationPlayer, AnimationPlugin};
+        use bevy::asset::io::memory::{Dir, MemoryAssetReader};
+        use bevy::asset::io::{AssetSourceBuilder, AssetSourceId};
+        use bevy::gltf::{Gltf, GltfMesh, GltfPlugin};
+        use bevy::mesh::MeshPlugin;
+        use bevy::mesh::morph::MorphWeights;
+        use bevy::time::TimeUpdateStrategy;
+        use bevy::world_serialization::{WorldAssetRoot, WorldSerializationPlugin};
+        use voca::anim::CodeClip;
+        use voca::export::BakeSettings;
+        use voca::export::glb::{ANIMATION_NAME, GlbOptions, clip_glb};
+        use voca::net::onnx::Precision;
+        use voca::net::{ModelMeta, SplitMix, StyleMix, VocaModel, VocaWeights};
+
+        // bake 2 s of random codes on the toy head with an untrained network
+        let head = voca::head::synthetic::toy_head();
+        let meta = ModelMeta {
+            encoder: "logmel80".into(),
+            feature_dim: 80,
+            feature_fps: 50.0,
+            vertex_count: head.vertex_count(),
+            styles: (0..voca::NUM_STYLES).map(|i| format!("style{i}")).collect(),
+            arkit_names: Vec::new(),
+            has_jaw: false,
+            head: head.name.clone(),
+            description: "untrained test network".into(),
+        };
+        let model = VocaModel::from_bytes(&VocaWeights::random(meta, 11).to_onnx(Precision::F32).unwrap(), "test.onnx").unwrap();
+        let frames = 120;
+        let mut rng = SplitMix(3);
+        let codes = ndarray::Array3::from_shape_fn((frames, voca::NUM_STYLES, voca::CODE_DIM), |_| rng.uniform());
+        let clip = CodeClip::new(codes, frames as f32 / 60.0);
+        let style = StyleMix::one_hot(2).unwrap();
+        let settings = BakeSettings { style: style.clone(), ..Default::default() };
+        let bytes = clip_glb(&clip, &model, &head, &settings, &GlbOptions::default()).unwrap();
+
+        let dir = Dir::default();
+        dir.insert_asset(Path::new("toy.glb"), bytes);
+        let mut app = App::new();
+        app.register_asset_source(
+            AssetSourceId::Default,
+            AssetSourceBuilder::new(move || Box::new(MemoryAssetReader { root: dir.clone() })),
+        );
+        app.add_plugins((
+            MinimalPlugins,
+            AssetPlugin::default(),
+            TransformPlugin,
+            WorldSerializationPlugin,
+            MeshPlugin,
+            AnimationPlugin,
+            GltfPlugin::default(),
+        ));
+        app.insert_resource(bevy::image::CompressedImageFormatSupport(bevy::image::CompressedImageFormats::NONE));
+        // 90 updates a second: most of them fall between two 60 fps keys
+        app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 90.0)));
+        app.finish();
+        app.cleanup();
+
+        let handle: Handle<Gltf> = app.world().resource::<AssetServer>().load("toy.glb");
+        let mut loaded = false;
+        for _ in 0..1000 {
+            app.update();
+            match app.world().resource::<AssetServer>().get_load_state(handle.id()) {
+                Some(bevy::asset::LoadState::Loaded) => {
+                    loaded = true;
+                    break;
+                }
+                Some(bevy::asset::LoadState::Failed(e)) => panic!("loading the .glb failed: {e}"),
+                _ => std::thread::sleep(Duration::from_millis(2)),
+            }
+        }
+        assert!(loaded, "the .glb did not load");
+
+        // the asset: one clip named `speech`, a mesh whose primitives carry 50 named targets
+        let gltf = app.world().resource::<Assets<Gltf>>().get(&handle).unwrap();
+        assert_eq!(gltf.animations.len(), 1);
+        let clip_handle = gltf.named_animations.get(ANIMATION_NAME).expect("a clip named speech").clone();
+        let scene = gltf.default_scene.clone().expect("a default scene");
+        let gltf_mesh = app.world().resource::<Assets<GltfMesh>>().get(&gltf.meshes[0]).unwrap();
+        assert_eq!(gltf_mesh.primitives.len(), head.parts.len());
+        let meshes = app.world().resource::<Assets<Mesh>>();
+        for p in &gltf_mesh.primitives {
+            let mesh = meshes.get(&p.mesh).unwrap();
+            assert_eq!(mesh.count_vertices(), head.vertex_count());
+            assert_eq!(mesh.morph_targets().map(Vec::len), Some(voca::CODE_DIM * head.vertex_count()));
+            let names = mesh.morph_target_names().unwrap();
+            assert_eq!((names.len(), names[0].as_str()), (voca::CODE_DIM, "voca_code_00"));
+        }
+
+        // spawn the scene and play the clip on the player the loader put on the head node
+        app.world_mut().spawn(WorldAssetRoot(scene));
+        let mut player = None;
+        for _ in 0..100 {
+            app.update();
+            let world = app.world_mut();
+            player = world.query_filtered::<Entity, With<AnimationPlayer>>().iter(world).next();
+            if player.is_some() {
+                break;
+            }
+        }
+        let player = player.expect("the scene has an AnimationPlayer");
+        let (graph, node) = AnimationGraph::from_clip(clip_handle);
+        let graph = app.world_mut().resource_mut::<Assets<AnimationGraph>>().add(graph);
+        app.world_mut().entity_mut(player).insert(AnimationGraphHandle(graph));
+        app.world_mut().get_mut::<AnimationPlayer>(player).unwrap().play(node);
+        // the first update starts the clip; its weights are applied from the next one on
+        app.update();
+
+        let mut seen = Vec::new();
+        for _ in 0..60 {
+            app.update();
+            let world = app.world_mut();
+            let t = world.get::<AnimationPlayer>(player).unwrap().animation(node).unwrap().seek_time();
+            let weights = world.query::<&MorphWeights>().single(world).expect("one node with morph weights").weights().to_vec();
+            seen.push((t, weights));
+        }
+        let last = &seen.last().unwrap().0;
+        assert!(*last > 0.6, "the clip advanced to {last} s");
+        let mut between_keys = 0;
+        for (t, weights) in &seen {
+            assert_eq!(weights.len(), voca::CODE_DIM);
+            // the clip interpolates linearly between the 60 fps keys, as CodeClip::sample does
+            let expected = clip.sample(*t, &style);
+            let err = weights.iter().zip(expected.iter()).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(err < 1e-4, "at {t} s the weights are {err} from the bake");
+            if ((t * 60.0).round() - t * 60.0).abs() > 0.1 {
+                between_keys += 1;
+            }
+        }
+        assert!(between_keys > 30, "only {between_keys} samples between keys");
+        assert!(seen.windows(2).any(|w| w[0].1 != w[1].1), "the weights change over time");
+    }
+
     #[test]
     fn settings_and_styles_load_from_ron() {
         let s = VocaSettings::from_ron("(model: \"m.onnx\", head: \"h.vhead\", max_line_seconds: 30.0)").unwrap();
