@@ -1,0 +1,2 @@
+//! `voca-corpus`: writes the synthetic training corpus.
+fn main() {}
