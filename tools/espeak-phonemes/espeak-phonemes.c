@@ -18,11 +18,14 @@
  * crates never link it, they run it as a subprocess and read the files it writes.
  *
  * Usage: espeak-phonemes VOICE RATE PITCH OUT.wav OUT.tsv TEXT
+ *        espeak-phonemes --phonemes VOICE < lines
  *   VOICE  an eSpeak NG voice name, with an optional variant: en-us, en-us+f3, de+klatt4
  *   RATE   words per minute (80..450, 175 is normal)
  *   PITCH  base pitch 0..100 (50 is normal)
  *   OUT.wav  16-bit mono PCM at the synthesiser's rate (22050 Hz)
  *   OUT.tsv  one line per phoneme: start_s <TAB> end_s <TAB> IPA name; the first line is a header
+ * With --phonemes it synthesises nothing: each line of standard input becomes one line of IPA
+ * phonemes on standard output, words separated by spaces, phonemes within a word by "_".
  *
  * Phoneme events carry the time of the phoneme's start in the audio (ms). A phoneme ends where the
  * next phoneme begins, the last one at the end of the audio. Pauses come as phonemes with an empty
@@ -106,9 +109,33 @@ static int write_wav(const char *path, int rate) {
 	return fclose(f) == 0;
 }
 
+static int phonemes_only(const char *voice) {
+	if (espeak_Initialize(AUDIO_OUTPUT_SYNCHRONOUS, 0, NULL, 0) <= 0) { fprintf(stderr, "espeak-phonemes: cannot initialise eSpeak NG\n"); return 1; }
+	if (espeak_SetVoiceByName(voice) != EE_OK) { fprintf(stderr, "espeak-phonemes: unknown voice %s\n", voice); return 1; }
+	char *line = NULL;
+	size_t cap = 0;
+	while (getline(&line, &cap, stdin) > 0) {
+		line[strcspn(line, "\r\n")] = 0;
+		const void *p = line;
+		int first = 1;
+		while (p != NULL) {
+			const char *ph = espeak_TextToPhonemes(&p, espeakCHARS_UTF8, espeakPHONEMES_IPA | ('_' << 8));
+			if (ph && *ph) {
+				printf("%s%s", first ? "" : " ", ph);
+				first = 0;
+			}
+		}
+		printf("\n");
+	}
+	free(line);
+	espeak_Terminate();
+	return 0;
+}
+
 int main(int argc, char **argv) {
+	if (argc == 3 && strcmp(argv[1], "--phonemes") == 0) return phonemes_only(argv[2]);
 	if (argc != 7) {
-		fprintf(stderr, "usage: %s VOICE RATE PITCH OUT.wav OUT.tsv TEXT\n", argv[0]);
+		fprintf(stderr, "usage: %s VOICE RATE PITCH OUT.wav OUT.tsv TEXT\n       %s --phonemes VOICE < lines\n", argv[0], argv[0]);
 		return 2;
 	}
 	const char *voice = argv[1], *wav_path = argv[4], *tsv_path = argv[5], *text = argv[6];

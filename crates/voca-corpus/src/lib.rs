@@ -11,11 +11,17 @@
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod metrics;
 pub mod phones;
+pub mod styles;
+pub mod teacher;
+pub mod text;
 pub mod timing;
 pub mod tts;
 pub mod voices;
 
 pub use phones::{Engine, Phone};
+pub use styles::Style;
+pub use teacher::Teacher;
 pub use timing::PhoneSeg;
 pub use tts::{Engines, Prosody, Utterance, Voice};

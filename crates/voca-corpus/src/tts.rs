@@ -170,6 +170,45 @@ impl Engines {
     }
 }
 
+impl Engines {
+    /// eSpeak NG's phonemes for each line (no audio is made), mapped to the unified set: one phone
+    /// sequence per line, word boundaries not marked.
+    pub fn espeak_phonemise(&self, voice: &str, lines: &[String]) -> anyhow::Result<Vec<Vec<crate::Phone>>> {
+        use std::io::Write;
+        let helper = self.espeak.as_ref().context("eSpeak NG is not available")?;
+        let mut child = Command::new(helper)
+            .args(["--phonemes", voice])
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .context("running espeak-phonemes")?;
+        let mut stdin = child.stdin.take().context("helper stdin")?;
+        let input: String = lines.iter().map(|l| clean_text(l) + "\n").collect();
+        let writer = std::thread::spawn(move || stdin.write_all(input.as_bytes()));
+        let out = child.wait_with_output()?;
+        writer.join().map_err(|_| anyhow::anyhow!("writer thread panicked"))??;
+        if !out.status.success() {
+            bail!("espeak-phonemes --phonemes failed: {}", String::from_utf8_lossy(&out.stderr).trim());
+        }
+        let text = String::from_utf8_lossy(&out.stdout);
+        let mut result = Vec::with_capacity(lines.len());
+        for line in text.lines() {
+            let mut phones = Vec::new();
+            for name in line.split(|c: char| c.is_whitespace() || c == '_').filter(|n| !n.is_empty()) {
+                if let crate::phones::Mapped::Phones(p) = crate::phones::map_or_fallback(Engine::Espeak, name) {
+                    phones.extend(p.into_iter().filter(|&p| p != crate::Phone::Sil));
+                }
+            }
+            result.push(phones);
+        }
+        if result.len() != lines.len() {
+            bail!("espeak-phonemes returned {} lines for {}", result.len(), lines.len());
+        }
+        Ok(result)
+    }
+}
+
 /// One line of plain text: control characters and line breaks become spaces.
 fn clean_text(text: &str) -> String {
     text.chars().map(|c| if c.is_control() { ' ' } else { c }).collect::<String>().split_whitespace().collect::<Vec<_>>().join(" ")
