@@ -2,9 +2,13 @@
 
 use std::path::PathBuf;
 
+use std::collections::BTreeMap;
+use std::time::Instant;
+
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use voca_corpus::text;
+use voca_corpus::corpus::{self, Split};
+use voca_corpus::{styles, text, voices};
 
 #[derive(Parser)]
 #[command(name = "voca-corpus", about = "A synthetic VOCASET: TTS voices, an articulatory teacher, eight speaking styles")]
@@ -15,6 +19,43 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Generates a corpus: audio, phones and teacher weights per utterance, and a manifest.
+    Generate {
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Number of utterances (one sentence each).
+        #[arg(long, default_value_t = 100)]
+        sentences: usize,
+        /// Voices: comma-separated engines (`flite`), languages (`lang:de`), speakers
+        /// (`speaker:slt`), voice ids (`espeak-en-us+f3`) or `all`; default every English voice.
+        #[arg(long, default_value = "")]
+        voices: String,
+        /// Seed of the plan: the same seed gives the same corpus.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Styles file (RON); default the eight shipped styles.
+        #[arg(long)]
+        styles: Option<PathBuf>,
+        /// Most styles per utterance (1 or 2).
+        #[arg(long, default_value_t = 2)]
+        styles_per_utterance: usize,
+        /// Speakers held out for validation (comma-separated).
+        #[arg(long)]
+        val_speakers: Option<String>,
+        /// Speakers held out for testing (comma-separated).
+        #[arg(long)]
+        test_speakers: Option<String>,
+        /// Worker threads (default: one per core).
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
+    /// Lists the voice catalogue (or the voices a pattern selects).
+    Voices {
+        /// Pattern as for `generate --voices`.
+        #[arg(default_value = "all")]
+        pattern: String,
+    },
     /// Writes the sentence files (`data/<lang>_sentences.txt`) from the crate's templates.
     Sentences {
         /// Folder to write them to (default: the crate's `data/`).
@@ -26,6 +67,63 @@ enum Command {
 fn main() -> anyhow::Result<()> {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     match Cli::parse().command {
+        Command::Generate { out, sentences, voices, seed, styles, styles_per_utterance, val_speakers, test_speakers, jobs } => {
+            if let Some(j) = jobs {
+                rayon::ThreadPoolBuilder::new().num_threads(j).build_global()?;
+            }
+            let list = |s: Option<String>, default: &[&str]| -> Vec<String> {
+                match s {
+                    Some(s) => s.split(',').map(str::trim).filter(|x| !x.is_empty()).map(String::from).collect(),
+                    None => default.iter().map(|x| x.to_string()).collect(),
+                }
+            };
+            let voices = voices::select(&voices)?;
+            let styles = match styles {
+                Some(p) => styles::load(&p)?,
+                None => styles::default_styles(),
+            };
+            let mut texts = BTreeMap::new();
+            for lang in voices.iter().map(|v| v.language.clone()).collect::<std::collections::BTreeSet<_>>() {
+                texts.insert(lang.clone(), text::load(&lang)?);
+            }
+            let opts = corpus::Options {
+                out: out.clone(),
+                utterances: sentences,
+                voices,
+                seed,
+                styles,
+                val_speakers: list(val_speakers, &corpus::DEFAULT_VAL_SPEAKERS),
+                test_speakers: list(test_speakers, &corpus::DEFAULT_TEST_SPEAKERS),
+                max_styles_per_utterance: styles_per_utterance,
+                progress: true,
+            };
+            let start = Instant::now();
+            let m = corpus::generate(&opts, &texts)?;
+            let secs = start.elapsed().as_secs_f64();
+            let audio: f64 = m.utterances.iter().map(|u| u.duration_s).sum();
+            let count = |s: Split| m.utterances.iter().filter(|u| u.split == s).count();
+            println!(
+                "{}: {} utterances ({} train, {} val, {} test), {:.1} min of audio, {} renderings, {} failed; {:.1} s, {:.0} utterances per minute",
+                out.display(),
+                m.utterances.len(),
+                count(Split::Train),
+                count(Split::Val),
+                count(Split::Test),
+                audio / 60.0,
+                m.utterances.iter().map(|u| u.styles.len()).sum::<usize>(),
+                m.failed.len(),
+                secs,
+                m.utterances.len() as f64 / secs * 60.0
+            );
+            for f in m.failed.iter().take(5) {
+                println!("  failed {} ({}): {}", f.id, f.voice, f.reason);
+            }
+        }
+        Command::Voices { pattern } => {
+            for v in voices::select(&pattern)? {
+                println!("{:36} {:9} {:28} {:3} {}", v.id, v.engine.name(), v.name, v.language, v.speaker);
+            }
+        }
         Command::Sentences { dir } => {
             let dir = dir.unwrap_or_else(|| text::sentence_file("en").parent().expect("data folder").to_path_buf());
             std::fs::create_dir_all(&dir)?;

@@ -139,11 +139,12 @@ pub fn move_closures_to_stops(phones: &mut [PhoneSeg], samples: &[f32], sample_r
     }
 }
 
-/// Writes a phone file: a header line `start_s\tend_s\tphone`, then one line per phone.
+/// Writes a phone file: a header line `start_s\tend_s\tphone`, then one line per phone (times to
+/// 0.1 µs, so a 16 kHz audio length is exact).
 pub fn to_tsv(phones: &[PhoneSeg]) -> String {
     let mut s = String::from("start_s\tend_s\tphone\n");
     for p in phones {
-        let _ = writeln!(s, "{:.5}\t{:.5}\t{}", p.start, p.end, p.phone);
+        let _ = writeln!(s, "{:.7}\t{:.7}\t{}", p.start, p.end, p.phone);
     }
     s
 }

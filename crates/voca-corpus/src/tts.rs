@@ -174,6 +174,25 @@ impl Engines {
     /// eSpeak NG's phonemes for each line (no audio is made), mapped to the unified set: one phone
     /// sequence per line, word boundaries not marked.
     pub fn espeak_phonemise(&self, voice: &str, lines: &[String]) -> anyhow::Result<Vec<Vec<crate::Phone>>> {
+        Ok(self
+            .espeak_phoneme_names(voice, lines)?
+            .into_iter()
+            .map(|names| {
+                names
+                    .iter()
+                    .filter_map(|n| match crate::phones::map_or_fallback(Engine::Espeak, n) {
+                        crate::phones::Mapped::Phones(p) => Some(p),
+                        crate::phones::Mapped::Skip => None,
+                    })
+                    .flatten()
+                    .filter(|&p| p != crate::Phone::Sil)
+                    .collect()
+            })
+            .collect())
+    }
+
+    /// eSpeak NG's IPA phoneme names for each line, as it writes them (no audio is made).
+    pub fn espeak_phoneme_names(&self, voice: &str, lines: &[String]) -> anyhow::Result<Vec<Vec<String>>> {
         use std::io::Write;
         let helper = self.espeak.as_ref().context("eSpeak NG is not available")?;
         let mut child = Command::new(helper)
@@ -194,13 +213,7 @@ impl Engines {
         let text = String::from_utf8_lossy(&out.stdout);
         let mut result = Vec::with_capacity(lines.len());
         for line in text.lines() {
-            let mut phones = Vec::new();
-            for name in line.split(|c: char| c.is_whitespace() || c == '_').filter(|n| !n.is_empty()) {
-                if let crate::phones::Mapped::Phones(p) = crate::phones::map_or_fallback(Engine::Espeak, name) {
-                    phones.extend(p.into_iter().filter(|&p| p != crate::Phone::Sil));
-                }
-            }
-            result.push(phones);
+            result.push(line.split(|c: char| c.is_whitespace() || c == '_').filter(|n| !n.is_empty()).map(String::from).collect());
         }
         if result.len() != lines.len() {
             bail!("espeak-phonemes returned {} lines for {}", result.len(), lines.len());
@@ -296,8 +309,8 @@ pub fn espeak_helper_source() -> PathBuf {
 }
 
 /// Finds or builds the `espeak-phonemes` helper: `$VOCA_ESPEAK_PHONEMES`, else `espeak-phonemes`
-/// on PATH, else built with `cc` from the repository's source into `$CARGO_TARGET_DIR` (or the
-/// temporary directory) and rebuilt when the source is newer.
+/// on PATH, else built with `cc` from the repository's source into `voca-corpus-tools/` under
+/// `$CARGO_TARGET_DIR` (or the temporary directory) and rebuilt when the source is newer.
 pub fn espeak_helper() -> anyhow::Result<PathBuf> {
     if let Some(p) = std::env::var_os("VOCA_ESPEAK_PHONEMES") {
         return Ok(PathBuf::from(p));
@@ -312,7 +325,7 @@ pub fn espeak_helper() -> anyhow::Result<PathBuf> {
     if !src.exists() {
         bail!("the helper's source {} is missing; set VOCA_ESPEAK_PHONEMES to a built espeak-phonemes", src.display());
     }
-    let dir = std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from).unwrap_or_else(std::env::temp_dir).join("espeak-phonemes");
+    let dir = std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from).unwrap_or_else(std::env::temp_dir).join("voca-corpus-tools");
     std::fs::create_dir_all(&dir)?;
     let bin = dir.join("espeak-phonemes");
     let fresh = match (std::fs::metadata(&bin).and_then(|m| m.modified()), std::fs::metadata(&src).and_then(|m| m.modified())) {

@@ -32,3 +32,17 @@ fn english_sentences_cover_every_phone_and_most_diphones() {
     assert!(c.diphones.len() >= 900, "only {} distinct diphones", c.diphones.len());
     assert!(c.cv_fraction() >= 0.8, "consonant–vowel pairs covered: {:.3}", c.cv_fraction());
 }
+
+#[test]
+fn every_name_espeak_gives_for_the_sentence_files_is_in_the_table() {
+    let Some(e) = common::engines_with(Engine::Espeak) else { return };
+    let mut report = Vec::new();
+    for (lang, voice) in std::iter::once(("en", "en-us")).chain(voca_corpus::voices::OTHER_LANGUAGES) {
+        let names = e.espeak_phoneme_names(voice, &text::load(lang).unwrap()).unwrap();
+        let distinct: std::collections::BTreeSet<&str> = names.iter().flatten().map(String::as_str).collect();
+        let unknown: Vec<&str> = distinct.iter().copied().filter(|n| voca_corpus::phones::lookup(Engine::Espeak, n).is_none()).collect();
+        assert!(unknown.is_empty(), "{lang}: unmapped eSpeak NG names {unknown:?}");
+        report.push(format!("{lang} {}", distinct.len()));
+    }
+    println!("distinct eSpeak NG phoneme names per language, all mapped: {}", report.join(", "));
+}
