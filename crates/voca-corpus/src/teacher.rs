@@ -565,6 +565,35 @@ mod tests {
     }
 
     #[test]
+    fn the_mouth_rests_and_breathes_in_a_long_pause() {
+        let t = Teacher::for_default_head().unwrap();
+        let p = seg(&[(0.0, 0.3, Phone::AA), (0.3, 1.3, Phone::Sil), (1.3, 1.6, Phone::AA), (1.6, 2.0, Phone::Sil)]);
+        let style = &default_styles()[0];
+        let f = t.render(&p, 2.0, style);
+        let rest = t.lip_gap_mm(&[0.0; NUM_WEIGHTS]);
+        let gap = |s: f64| t.lip_gap_mm(&f[(s * FPS).round() as usize]);
+        assert!((gap(0.7) - rest).abs() < 0.3, "rest in the pause: {:.2} vs {rest:.2} mm", gap(0.7));
+        assert!(gap(1.1) > rest + 1.0, "a breath before the next phrase: {:.2} mm", gap(1.1));
+        assert!((gap(1.95) - rest).abs() < 0.3, "no breath after the last phrase: {:.2} mm", gap(1.95));
+        let mut calm = style.clone();
+        calm.breath = 0.0;
+        let g = t.lip_gap_mm(&t.render(&p, 2.0, &calm)[(1.1 * FPS) as usize]);
+        assert!((g - rest).abs() < 0.3, "breath 0 does not breathe: {g:.2} mm");
+    }
+
+    #[test]
+    fn asymmetry_favours_one_side() {
+        let t = Teacher::for_default_head().unwrap();
+        let p = seg(&[(0.0, 0.2, Phone::Sil), (0.2, 0.6, Phone::IY), (0.6, 0.8, Phone::Sil)]);
+        let lopsided = default_styles().into_iter().find(|s| s.name == "lopsided").unwrap();
+        let w = t.render(&p, 0.8, &lopsided)[24];
+        assert!(w[arkit("mouthStretchLeft")] > 1.5 * w[arkit("mouthStretchRight")]);
+        assert!(w[arkit("mouthLeft")] > 0.0 && w[arkit("mouthRight")] == 0.0);
+        let neutral = t.render(&p, 0.8, &default_styles()[0])[24];
+        assert_eq!(neutral[arkit("mouthStretchLeft")], neutral[arkit("mouthStretchRight")]);
+    }
+
+    #[test]
     fn lead_moves_motion_earlier() {
         let t = Teacher::for_default_head().unwrap();
         let p = seg(&[(0.0, 0.5, Phone::Sil), (0.5, 0.8, Phone::AA), (0.8, 1.4, Phone::Sil)]);
