@@ -30,6 +30,14 @@ pub enum VocaAssetError {
     Invalid(String),
 }
 
+/// The asset's path and all its bytes.
+async fn read_all(reader: &mut dyn Reader, ctx: &LoadContext<'_>) -> Result<(String, Vec<u8>), VocaAssetError> {
+    let path = ctx.path().to_string();
+    let mut bytes = Vec::new();
+    reader.read_to_end(&mut bytes).await.map_err(|source| VocaAssetError::Io { path: path.clone(), source })?;
+    Ok((path, bytes))
+}
+
 /// Loads [`VocaModelAsset`] from `.onnx` files written by the project (`voca.onnx` also accepted).
 #[derive(Default, TypePath)]
 pub struct VocaModelLoader;
@@ -40,9 +48,7 @@ impl AssetLoader for VocaModelLoader {
     type Error = VocaAssetError;
 
     async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<VocaModelAsset, VocaAssetError> {
-        let path = ctx.path().to_string();
-        let mut bytes = Vec::new();
-        reader.read_to_end(&mut bytes).await.map_err(|source| VocaAssetError::Io { path: path.clone(), source })?;
+        let (path, bytes) = read_all(reader, ctx).await?;
         let model = voca::net::VocaModel::from_bytes(&bytes, &path).map_err(|e| VocaAssetError::Invalid(e.to_string()))?;
         Ok(VocaModelAsset(Arc::new(model)))
     }
@@ -62,9 +68,7 @@ impl AssetLoader for HeadLoader {
     type Error = VocaAssetError;
 
     async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<HeadAsset, VocaAssetError> {
-        let path = ctx.path().to_string();
-        let mut bytes = Vec::new();
-        reader.read_to_end(&mut bytes).await.map_err(|source| VocaAssetError::Io { path: path.clone(), source })?;
+        let (path, bytes) = read_all(reader, ctx).await?;
         let head = voca::head::HeadModel::from_bytes(&bytes, &path).map_err(|e| VocaAssetError::Invalid(e.to_string()))?;
         Ok(HeadAsset(Arc::new(head)))
     }

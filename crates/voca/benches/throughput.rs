@@ -52,19 +52,7 @@ fn main() {
     let budget = if quick { Duration::from_millis(200) } else { Duration::from_secs(3) };
     let head = synthetic::generate(70, 72); // 5124 vertices, about FLAME's 5023
     let n = head.vertex_count();
-    let meta = ModelMeta {
-        encoder: LogMel::NAME.into(),
-        feature_dim: 80,
-        feature_fps: 50.0,
-        vertex_count: n,
-        styles: (0..8).map(|i| format!("style{i}")).collect(),
-        arkit_names: (0..52).map(|i| format!("shape{i}")).collect(),
-        has_jaw: true,
-        head: "bench".into(),
-        description: String::new(),
-    };
-    let bytes = VocaWeights::random(meta, 1).to_onnx(Precision::F16).expect("valid network");
-    let model = VocaModel::from_bytes(&bytes, "bench.onnx").expect("model loads");
+    let model = bench_model(LogMel::NAME, 80, n);
     let pipeline = Pipeline::new(Box::new(LogMel::new(LogMelConfig::default())), model).expect("encoder matches");
 
     println!("voca core throughput, one thread, head of {n} vertices, log-mel 80 features");
@@ -115,19 +103,7 @@ fn whisper(budget: Duration, quick: bool, head: &voca::head::HeadModel) {
         return;
     };
     let enc = WhisperEncoder::load(&path).expect("shipped encoder loads");
-    let meta = ModelMeta {
-        encoder: WHISPER_TINY_EN.into(),
-        feature_dim: 384,
-        feature_fps: 50.0,
-        vertex_count: head.vertex_count(),
-        styles: (0..8).map(|i| format!("style{i}")).collect(),
-        arkit_names: (0..52).map(|i| format!("shape{i}")).collect(),
-        has_jaw: true,
-        head: "bench".into(),
-        description: String::new(),
-    };
-    let bytes = VocaWeights::random(meta, 1).to_onnx(Precision::F16).expect("valid network");
-    let model = VocaModel::from_bytes(&bytes, "bench-whisper.onnx").expect("model loads");
+    let model = bench_model(WHISPER_TINY_EN, 384, head.vertex_count());
     let pipeline = Pipeline::new(Box::new(enc), model).expect("encoder matches");
     println!(
         "whisper-tiny.en encoder (chunks of {} frames, overlap {})",
@@ -148,6 +124,23 @@ fn whisper(budget: Duration, quick: bool, head: &voca::head::HeadModel) {
             break;
         }
     }
+}
+
+/// An untrained network of the paper's shape (speed does not depend on the weights).
+fn bench_model(encoder: &str, feature_dim: usize, vertex_count: usize) -> VocaModel {
+    let meta = ModelMeta {
+        encoder: encoder.into(),
+        feature_dim,
+        feature_fps: 50.0,
+        vertex_count,
+        styles: (0..8).map(|i| format!("style{i}")).collect(),
+        arkit_names: (0..52).map(|i| format!("shape{i}")).collect(),
+        has_jaw: true,
+        head: "bench".into(),
+        description: String::new(),
+    };
+    let bytes = VocaWeights::random(meta, 1).to_onnx(Precision::F16).expect("valid network");
+    VocaModel::from_bytes(&bytes, "bench.onnx").expect("model loads")
 }
 
 fn row(name: &str, secs: f32, d: Duration) {
