@@ -35,7 +35,8 @@ pub use voca;
 pub mod prelude {
     pub use crate::assets::{HeadAsset, VocaModelAsset};
     pub use crate::talk::{
-        ClipCache, FaceCode, FaceShape, SpeechClock, SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted, TalkingHead, VoiceLine,
+        ClipCache, FaceCode, FaceShape, HeadPose, SpeechClock, SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted, TalkingHead,
+        VoiceLine,
     };
     pub use crate::{SpeakingStyle, VocaPlugin, VocaSettings};
 }
@@ -116,6 +117,7 @@ impl Plugin for VocaPlugin {
             .register_type::<talk::VoiceLine>()
             .register_type::<talk::SpeechClock>()
             .register_type::<talk::FaceCode>()
+            .register_type::<talk::HeadPose>()
             .init_asset::<assets::VocaModelAsset>()
             .init_asset::<assets::HeadAsset>()
             .init_asset_loader::<assets::VocaModelLoader>()
@@ -123,7 +125,15 @@ impl Plugin for VocaPlugin {
             .init_resource::<talk::ClipCache>()
             .add_systems(
                 Update,
-                (talk::reset_lines, talk::run_lines, talk::advance_clocks, talk::sample_faces, talk::build_faces, talk::write_weights)
+                (
+                    talk::reset_lines,
+                    talk::run_lines,
+                    talk::advance_clocks,
+                    talk::sample_faces,
+                    talk::build_faces,
+                    talk::write_weights,
+                    talk::apply_pose,
+                )
                     .chain(),
             );
     }

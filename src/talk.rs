@@ -13,6 +13,7 @@ use std::time::Instant;
 
 use bevy::asset::{RenderAssetUsages, UntypedAssetId};
 use bevy::mesh::morph::{MeshMorphWeights, MorphAttributes, MorphWeights};
+use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
 use bevy::mesh::{Indices, PrimitiveTopology};
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
@@ -32,7 +33,7 @@ pub const BLEND_SECONDS: f32 = 0.15;
 /// components are filled in.
 #[derive(Component, Reflect, Clone, Debug, Default)]
 #[reflect(Component)]
-#[require(SpeakingStyle, FaceShape, SpeechClock, FaceCode, Transform, Visibility)]
+#[require(SpeakingStyle, FaceShape, SpeechClock, FaceCode, HeadPose, Transform, Visibility)]
 pub struct TalkingHead {
     /// The network.
     pub model: Handle<VocaModelAsset>,
@@ -46,6 +47,36 @@ pub struct TalkingHead {
 pub struct FaceShape {
     /// One coefficient per identity component.
     pub coefficients: Vec<f32>,
+}
+
+/// Head pose and gaze on the head's joints (FLAME's global, neck, jaw and eyes), relative to
+/// the rest pose. A `None` leaves that joint alone, so user code or a Bevy animation can drive
+/// it instead; the plugin never writes a joint whose field is `None`.
+#[derive(Component, Reflect, Clone, Debug, Default, PartialEq)]
+#[reflect(Component)]
+pub struct HeadPose {
+    /// Rotation of the whole head and neck (the `global` joint).
+    pub global: Option<Quat>,
+    /// Rotation of the head on the neck (the `neck` joint).
+    pub neck: Option<Quat>,
+    /// Jaw rotation. Heads in the model's topology open the jaw through the decoder (one owner
+    /// for each motion), so leave this `None` for them unless a game wants extra jaw motion.
+    pub jaw: Option<Quat>,
+    /// A point in world space both eyes look at (clamped to [`MAX_GAZE_RADIANS`] from rest).
+    pub gaze: Option<Vec3>,
+}
+
+/// Largest eye rotation away from rest, radians (about 35°).
+pub const MAX_GAZE_RADIANS: f32 = 0.61;
+
+/// The joint entities of a built head, in `voca::head::JOINT_NAMES` order, with their rest
+/// positions in the head's space.
+#[derive(Component, Clone, Debug)]
+pub struct FaceJoints {
+    /// `global`, `neck`, `jaw`, `eye_L`, `eye_R`.
+    pub entities: [Entity; voca::head::NUM_JOINTS],
+    /// Rest positions, metres, in the head entity's space.
+    pub rest: [Vec3; voca::head::NUM_JOINTS],
 }
 
 /// The voice line a head speaks. Insert or replace it to start a line; remove it to stop.
@@ -394,6 +425,7 @@ pub(crate) fn build_faces(
     assets: Res<AssetServer>,
     mut meshes: Option<ResMut<Assets<Mesh>>>,
     mut materials: Option<ResMut<Assets<StandardMaterial>>>,
+    mut bindposes: Option<ResMut<Assets<SkinnedMeshInverseBindposes>>>,
     heads: Query<(Entity, &TalkingHead), Without<FaceBuilt>>,
 ) {
     for (entity, th) in &heads {
@@ -438,10 +470,35 @@ pub(crate) fn build_faces(
                 Vec3::new(head.shape.data[[k, v, 0]], head.shape.data[[k, v, 1]], head.shape.data[[k, v, 2]])
             }
         };
-        let (Some(meshes), Some(materials)) = (meshes.as_mut(), materials.as_mut()) else {
+        let (Some(meshes), Some(materials), Some(bindposes)) = (meshes.as_mut(), materials.as_mut(), bindposes.as_mut()) else {
             // no renderer (a headless app): weights are still computed
             commands.entity(entity).insert((FaceBuilt { targets, identity }, MorphWeights::new(vec![0.0; targets], None).expect("≤ 256")));
             continue;
+        };
+        // the 5 joints as entities under the head, at their rest positions
+        let rest = head.joint_positions(&head.template);
+        let mut joints = [Entity::PLACEHOLDER; voca::head::NUM_JOINTS];
+        for k in 0..voca::head::NUM_JOINTS {
+            let (parent, local) = match voca::head::JOINT_PARENTS[k] {
+                None => (entity, rest[k]),
+                Some(p) => (joints[p], rest[k] - rest[p]),
+            };
+            joints[k] = commands.spawn((Name::new(voca::head::JOINT_NAMES[k]), Transform::from_translation(local), ChildOf(parent))).id();
+        }
+        let inverse =
+            bindposes.add(SkinnedMeshInverseBindposes::from(rest.iter().map(|j| Mat4::from_translation(-*j)).collect::<Vec<_>>()));
+        // top four joint weights per vertex, renormalised
+        let skin_of = |v: usize| -> ([u16; 4], [f32; 4]) {
+            let mut w: Vec<(usize, f32)> = (0..voca::head::NUM_JOINTS).map(|k| (k, head.weights[[v, k]])).collect();
+            w.sort_by(|a, b| b.1.total_cmp(&a.1));
+            let sum: f32 = w[..4].iter().map(|x| x.1).sum();
+            let norm = if sum > 0.0 { 1.0 / sum } else { 0.0 };
+            let idx = std::array::from_fn(|i| w[i].0 as u16);
+            let mut wt: [f32; 4] = std::array::from_fn(|i| w[i].1 * norm);
+            if sum <= 0.0 {
+                wt = [1.0, 0.0, 0.0, 0.0];
+            }
+            (idx, wt)
         };
         let parts: Vec<(String, std::ops::Range<usize>)> = if head.parts.is_empty() {
             vec![("skin".into(), 0..head.faces.len())]
@@ -474,6 +531,9 @@ pub(crate) fn build_faces(
                 mesh.insert_attribute(Mesh::ATTRIBUTE_UV_0, uvs);
             }
             mesh.compute_smooth_normals();
+            let (idx, wt): (Vec<[u16; 4]>, Vec<[f32; 4]>) = order.iter().map(|&v| skin_of(v)).unzip();
+            mesh.insert_attribute(Mesh::ATTRIBUTE_JOINT_INDEX, bevy::mesh::VertexAttributeValues::Uint16x4(idx));
+            mesh.insert_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT, wt);
             let mut attrs = Vec::with_capacity(targets * order.len());
             for t in 0..targets {
                 attrs.extend(order.iter().map(|&v| MorphAttributes::new(delta(t, v), Vec3::ZERO, Vec3::ZERO)));
@@ -494,13 +554,55 @@ pub(crate) fn build_faces(
                         Mesh3d(handle),
                         MeshMaterial3d(material),
                         MeshMorphWeights::Reference(entity),
+                        SkinnedMesh { inverse_bindposes: inverse.clone(), joints: joints.to_vec() },
                     ))
                     .id(),
             );
         }
-        commands
-            .entity(entity)
-            .add_children(&children)
-            .insert((FaceBuilt { targets, identity }, MorphWeights::new(vec![0.0; targets], first_mesh).expect("at most 256 targets")));
+        commands.entity(entity).add_children(&children).insert((
+            FaceBuilt { targets, identity },
+            FaceJoints { entities: joints, rest },
+            MorphWeights::new(vec![0.0; targets], first_mesh).expect("at most 256 targets"),
+        ));
+    }
+}
+
+/// Writes [`HeadPose`] onto the joints: global, neck and jaw rotations as given, and the eyes
+/// turned toward the gaze target (from the eye's rest direction, +z, clamped).
+pub(crate) fn apply_pose(
+    heads: Query<(&HeadPose, &FaceJoints, &GlobalTransform)>,
+    mut joints: Query<&mut Transform>,
+    globals: Query<&GlobalTransform>,
+) {
+    use voca::head::{JAW, NUM_JOINTS};
+    for (pose, fj, head_global) in &heads {
+        for (k, rot) in [(0, pose.global), (1, pose.neck), (JAW, pose.jaw)] {
+            if let (Some(r), Ok(mut t)) = (rot, joints.get_mut(fj.entities[k])) {
+                t.rotation = r;
+            }
+        }
+        let Some(target) = pose.gaze else { continue };
+        // the neck's world rotation this frame, from the head's transform and the local chain
+        let head_rot = head_global.compute_transform().rotation;
+        let global_rot = pose.global.unwrap_or_else(|| joints.get(fj.entities[0]).map(|j| j.rotation).unwrap_or_default());
+        let neck_rot = pose.neck.unwrap_or_else(|| joints.get(fj.entities[1]).map(|j| j.rotation).unwrap_or_default());
+        let parent_rot = head_rot * global_rot * neck_rot;
+        for k in 3..NUM_JOINTS {
+            let eye_world =
+                globals.get(fj.entities[k]).map(|g| g.translation()).unwrap_or_else(|_| head_global.transform_point(fj.rest[k]));
+            let dir_world = (target - eye_world).normalize_or_zero();
+            if dir_world == Vec3::ZERO {
+                continue;
+            }
+            let dir_local = parent_rot.inverse() * dir_world;
+            let mut rot = Quat::from_rotation_arc(Vec3::Z, dir_local);
+            let (axis, angle) = rot.to_axis_angle();
+            if angle > MAX_GAZE_RADIANS {
+                rot = Quat::from_axis_angle(axis, MAX_GAZE_RADIANS);
+            }
+            if let Ok(mut t) = joints.get_mut(fj.entities[k]) {
+                t.rotation = rot;
+            }
+        }
     }
 }

@@ -5,6 +5,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use bevy::mesh::morph::MorphWeights;
+use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use bevy_kira_audio::AudioSource;
@@ -62,7 +63,8 @@ fn setup(with_meshes: bool, model_vertices: Option<usize>) -> Setup {
     app.add_plugins((MinimalPlugins, AssetPlugin::default(), VocaPlugin::default()));
     app.init_asset::<AudioSource>();
     if with_meshes {
-        app.init_asset::<Mesh>().init_asset::<StandardMaterial>();
+        app.add_plugins(TransformPlugin);
+        app.init_asset::<Mesh>().init_asset::<StandardMaterial>().init_asset::<SkinnedMeshInverseBindposes>();
     }
     app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f32(1.0 / 60.0)));
     let seen = Seen::default();
@@ -119,7 +121,7 @@ fn a_line_is_computed_off_thread_cached_and_drives_the_face() {
     let built = app.world().get::<FaceBuilt>(e).unwrap().clone();
     assert!(built.targets >= 51);
     let children = app.world().get::<Children>(e).expect("face meshes are children").to_vec();
-    let mesh = app.world().get::<Mesh3d>(children[0]).unwrap().0.clone();
+    let mesh = children.iter().find_map(|c| app.world().get::<Mesh3d>(*c)).expect("a face mesh").0.clone();
     assert!(app.world().resource::<Assets<Mesh>>().get(&mesh).unwrap().has_morph_targets());
     // neutral before the line starts
     assert!(app.world().get::<MorphWeights>(e).unwrap().weights().iter().all(|w| *w == 0.0));
@@ -253,4 +255,59 @@ fn despawning_mid_inference_and_replacing_lines_is_safe() {
     assert!(update_until(&mut app, |a| is_ready(a, e)));
     let LineState::Ready { clip, .. } = app.world().get::<LineState>(e).unwrap().clone() else { panic!() };
     assert!((clip.duration - 1.0).abs() < 1e-3);
+}
+
+#[test]
+fn head_pose_and_gaze_drive_the_joints_like_the_core_skinning() {
+    let Setup { mut app, model, head } = setup(true, None);
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(0.5)));
+    let e = app.world_mut().spawn((TalkingHead { model, head: head.clone() }, VoiceLine { audio, instance: None })).id();
+    assert!(update_until(&mut app, |a| a.world().get::<FaceBuilt>(e).is_some()));
+    app.update();
+    let fj = app.world().get::<FaceJoints>(e).unwrap().clone();
+    // every face mesh is skinned to the 5 joints
+    let children = app.world().get::<Children>(e).unwrap().to_vec();
+    let skinned = children.iter().filter(|c| app.world().get::<SkinnedMesh>(**c).is_some()).count();
+    assert!(skinned >= 1);
+    // no pose given: the plugin leaves the joints alone (user code or animation may drive them)
+    app.world_mut().get_mut::<Transform>(fj.entities[1]).unwrap().rotation = Quat::from_rotation_x(0.2);
+    app.update();
+    assert_eq!(app.world().get::<Transform>(fj.entities[1]).unwrap().rotation, Quat::from_rotation_x(0.2));
+
+    let neck = Quat::from_rotation_y(0.3);
+    let jaw = Quat::from_rotation_x(0.15);
+    app.world_mut().entity_mut(e).insert(HeadPose { global: None, neck: Some(neck), jaw: Some(jaw), gaze: None });
+    app.update();
+    app.update();
+    let head_model = app.world().resource::<Assets<HeadAsset>>().get(&head).unwrap().0.clone();
+    let global_rot = app.world().get::<Transform>(fj.entities[0]).unwrap().rotation;
+    let eye_l = app.world().get::<Transform>(fj.entities[3]).unwrap().rotation;
+    let eye_r = app.world().get::<Transform>(fj.entities[4]).unwrap().rotation;
+    let core = head_model
+        .skinning_transforms(&fj.rest, &voca::head::Pose { rotations: [global_rot, neck, jaw, eye_l, eye_r], translation: Vec3::ZERO });
+    for k in 0..voca::head::NUM_JOINTS {
+        // Bevy's joint matrix = joint global transform × inverse bind pose
+        let bevy = app.world().get::<GlobalTransform>(fj.entities[k]).unwrap().to_matrix() * Mat4::from_translation(-fj.rest[k]);
+        assert!(bevy.abs_diff_eq(core[k], 1e-5), "joint {k}: {bevy:?} vs {core:?}", core = core[k]);
+    }
+
+    // gaze: both eyes turn toward a target to the left and up
+    let target = fj.rest[3] + Vec3::new(0.3, 0.1, 1.0);
+    app.world_mut().entity_mut(e).insert(HeadPose { global: None, neck: Some(Quat::IDENTITY), jaw: None, gaze: Some(target) });
+    for _ in 0..3 {
+        app.update();
+    }
+    for k in [3usize, 4] {
+        let g = app.world().get::<GlobalTransform>(fj.entities[k]).unwrap();
+        let forward = g.compute_transform().rotation * Vec3::Z;
+        let want = (target - g.translation()).normalize();
+        assert!(forward.angle_between(want) < 0.02, "eye {k}: {forward} vs {want}");
+    }
+    // a target far to the side is clamped
+    app.world_mut().get_mut::<HeadPose>(e).unwrap().gaze = Some(fj.rest[3] + Vec3::new(5.0, 0.0, 0.1));
+    for _ in 0..3 {
+        app.update();
+    }
+    let r = app.world().get::<Transform>(fj.entities[3]).unwrap().rotation;
+    assert!(r.to_axis_angle().1 <= MAX_GAZE_RADIANS + 1e-4);
 }
