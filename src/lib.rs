@@ -35,8 +35,8 @@ pub use voca;
 pub mod prelude {
     pub use crate::assets::{HeadAsset, VocaModelAsset};
     pub use crate::talk::{
-        ClipCache, FaceCode, FaceShape, HeadPose, SpeechClock, SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted, TalkingHead,
-        VoiceLine,
+        ClipCache, FaceCode, FaceShape, HeadPose, IdleLife, SpeechClock, SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted,
+        TalkingHead, VoiceLine,
     };
     pub use crate::{SpeakingStyle, VocaPlugin, VocaSettings};
 }
@@ -118,6 +118,7 @@ impl Plugin for VocaPlugin {
             .register_type::<talk::SpeechClock>()
             .register_type::<talk::FaceCode>()
             .register_type::<talk::HeadPose>()
+            .register_type::<talk::IdleLife>()
             .init_asset::<assets::VocaModelAsset>()
             .init_asset::<assets::HeadAsset>()
             .init_asset_loader::<assets::VocaModelLoader>()
@@ -130,6 +131,7 @@ impl Plugin for VocaPlugin {
                     talk::run_lines,
                     talk::advance_clocks,
                     talk::sample_faces,
+                    talk::idle_life,
                     talk::build_faces,
                     talk::write_weights,
                     talk::apply_pose,

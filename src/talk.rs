@@ -198,6 +198,8 @@ pub struct FaceBuilt {
     pub targets: usize,
     /// Identity components that are morph targets.
     pub identity: usize,
+    /// Index of the left-eye blink target (the right eye's follows), if the head has them.
+    pub blink: Option<usize>,
 }
 
 /// Mono samples of a kira sound, with its rate.
@@ -380,8 +382,8 @@ pub(crate) fn sample_faces(
 }
 
 /// Copies each head's code, bias weight and identity into its shared [`MorphWeights`].
-pub(crate) fn write_weights(mut heads: Query<(&FaceCode, &FaceShape, &FaceBuilt, &mut MorphWeights)>) {
-    for (face, shape, built, mut weights) in &mut heads {
+pub(crate) fn write_weights(mut heads: Query<(&FaceCode, &FaceShape, &FaceBuilt, &mut MorphWeights, Option<&IdleState>)>) {
+    for (face, shape, built, mut weights, idle) in &mut heads {
         let w = weights.weights_mut();
         let n = voca::CODE_DIM.min(w.len());
         for (i, x) in w[..n].iter_mut().enumerate() {
@@ -395,6 +397,100 @@ pub(crate) fn write_weights(mut heads: Query<(&FaceCode, &FaceShape, &FaceBuilt,
                 *x = shape.coefficients.get(k).copied().unwrap_or(0.0);
             }
         }
+        if let (Some(b), Some(idle)) = (built.blink, idle)
+            && b + 1 < w.len()
+        {
+            w[b] = idle.blink;
+            w[b + 1] = idle.blink;
+        }
+    }
+}
+
+/// Natural idle life: blinks, small eye saccades around the gaze, and subtle head motion while
+/// speaking. Saccades and head motion are added to [`HeadPose`]'s gaze and neck when those are
+/// set (a joint left to user code is never touched); blinks use the head's eyelid shapes.
+#[derive(Component, Reflect, Clone, Debug, PartialEq)]
+#[reflect(Component)]
+#[require(IdleState)]
+pub struct IdleLife {
+    /// Mean seconds between blinks (about 4 s in people).
+    pub blink_interval: f32,
+    /// Mean seconds between saccades.
+    pub saccade_interval: f32,
+    /// Largest saccade, radians.
+    pub saccade_radians: f32,
+    /// Amplitude of head motion while speaking, radians.
+    pub head_motion_radians: f32,
+    /// Seed, so a crowd does not blink in step.
+    pub seed: u64,
+}
+
+impl Default for IdleLife {
+    fn default() -> Self {
+        IdleLife { blink_interval: 4.0, saccade_interval: 1.2, saccade_radians: 0.06, head_motion_radians: 0.04, seed: 1 }
+    }
+}
+
+/// The running state of [`IdleLife`].
+#[derive(Component, Clone, Debug, Default)]
+pub struct IdleState {
+    rng: u64,
+    time: f32,
+    next_blink: f32,
+    blink_start: Option<f32>,
+    next_saccade: f32,
+    /// Current blink weight, 0 (open) to 1 (closed).
+    pub blink: f32,
+    /// Current saccade offset (yaw, pitch), radians.
+    pub saccade: Vec2,
+    /// Current head motion (yaw, pitch, roll), radians.
+    pub head: Vec3,
+}
+
+impl IdleState {
+    fn uniform(&mut self) -> f32 {
+        self.rng = self.rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (self.rng >> 40) as f32 / (1u64 << 24) as f32
+    }
+}
+
+/// Length of a blink, seconds (closing and opening).
+const BLINK_SECONDS: f32 = 0.2;
+
+/// Advances blinks, saccades and head motion.
+pub(crate) fn idle_life(time: Res<Time>, mut heads: Query<(&IdleLife, &mut IdleState, &FaceCode)>) {
+    let dt = time.delta_secs();
+    for (life, mut st, face) in &mut heads {
+        if st.rng == 0 {
+            st.rng = life.seed.wrapping_mul(0x9E3779B97F4A7C15) | 1;
+            st.next_blink = life.blink_interval * (0.5 + st.uniform());
+            st.next_saccade = life.saccade_interval * (0.5 + st.uniform());
+        }
+        st.time += dt;
+        let t = st.time;
+        if st.blink_start.is_none() && t >= st.next_blink {
+            st.blink_start = Some(t);
+            st.next_blink = t + life.blink_interval * (0.4 + 1.2 * st.uniform());
+        }
+        st.blink = match st.blink_start {
+            Some(s) if t - s < BLINK_SECONDS => (std::f32::consts::PI * (t - s) / BLINK_SECONDS).sin(),
+            _ => {
+                st.blink_start = None;
+                0.0
+            }
+        };
+        if t >= st.next_saccade {
+            let (a, b) = (st.uniform(), st.uniform());
+            st.saccade = Vec2::new(a * 2.0 - 1.0, (b * 2.0 - 1.0) * 0.6) * life.saccade_radians;
+            st.next_saccade = t + life.saccade_interval * (0.3 + 1.4 * st.uniform());
+        }
+        // slow sums of sines, faded in with speech
+        let a = life.head_motion_radians * face.activity;
+        st.head = Vec3::new(
+            a * ((t * 0.9).sin() * 0.6 + (t * 2.3 + 1.0).sin() * 0.4),
+            a * ((t * 1.3 + 2.0).sin() * 0.7 + (t * 3.1).sin() * 0.3),
+            a * 0.3 * (t * 0.7 + 4.0).sin(),
+        );
     }
 }
 
@@ -433,7 +529,7 @@ pub(crate) fn build_faces(
         if failed(th.head.id().untyped()) || failed(th.model.id().untyped()) {
             let reason = format!("head {:?} or model {:?} could not be loaded", th.head.path(), th.model.path());
             warn!("talking head {entity}: {reason}");
-            commands.entity(entity).insert(FaceBuilt { targets: 0, identity: 0 });
+            commands.entity(entity).insert(FaceBuilt { targets: 0, identity: 0, blink: None });
             commands.trigger(SpeechFailed { entity, reason });
             continue;
         }
@@ -448,7 +544,7 @@ pub(crate) fn build_faces(
                 head.vertex_count()
             );
             warn!("talking head {entity}: {reason}; the face stays neutral");
-            commands.entity(entity).insert(FaceBuilt { targets: 0, identity: 0 });
+            commands.entity(entity).insert(FaceBuilt { targets: 0, identity: 0, blink: None });
             commands.trigger(SpeechFailed { entity, reason });
             continue;
         }
@@ -457,22 +553,31 @@ pub(crate) fn build_faces(
         // morph targets: code columns, bias, identity shapes, within Bevy's texture limit per mesh
         let largest_part = head.parts.iter().map(|p| p.face_count * 3).max().unwrap_or(n).min(n);
         let budget = (2048 * 2048) / (MorphAttributes::COMPONENT_COUNT * largest_part.max(1));
-        let identity = head.shape.len().min(budget.saturating_sub(voca::CODE_DIM + 1)).min(bevy::mesh::morph::MAX_MORPH_WEIGHTS - 51);
-        let targets = voca::CODE_DIM + 1 + identity;
+        // blinks come from the head's own ARKit eyelid shapes, when it has them
+        let blink_shapes: Vec<usize> = ["eyeBlinkLeft", "eyeBlinkRight"].iter().filter_map(|n| head.expression.index(n)).collect();
+        let blink_shapes = if blink_shapes.len() == 2 { blink_shapes } else { Vec::new() };
+        let fixed = voca::CODE_DIM + 1 + blink_shapes.len();
+        let identity = head.shape.len().min(budget.saturating_sub(fixed)).min(bevy::mesh::morph::MAX_MORPH_WEIGHTS - fixed);
+        let targets = voca::CODE_DIM + 1 + identity + blink_shapes.len();
+        let blink = (!blink_shapes.is_empty()).then_some(voca::CODE_DIM + 1 + identity);
         let delta = |t: usize, v: usize| -> Vec3 {
+            let row = |b: &voca::head::Basis, k: usize| Vec3::new(b.data[[k, v, 0]], b.data[[k, v, 1]], b.data[[k, v, 2]]);
             if t < voca::CODE_DIM {
                 let c = |k: usize| dec.weight[(v * 3 + k) * voca::CODE_DIM + t];
                 Vec3::new(c(0), c(1), c(2))
             } else if t == voca::CODE_DIM {
                 Vec3::new(dec.bias[v * 3], dec.bias[v * 3 + 1], dec.bias[v * 3 + 2])
+            } else if t < voca::CODE_DIM + 1 + identity {
+                row(&head.shape, t - voca::CODE_DIM - 1)
             } else {
-                let k = t - voca::CODE_DIM - 1;
-                Vec3::new(head.shape.data[[k, v, 0]], head.shape.data[[k, v, 1]], head.shape.data[[k, v, 2]])
+                row(&head.expression, blink_shapes[t - voca::CODE_DIM - 1 - identity])
             }
         };
         let (Some(meshes), Some(materials), Some(bindposes)) = (meshes.as_mut(), materials.as_mut(), bindposes.as_mut()) else {
             // no renderer (a headless app): weights are still computed
-            commands.entity(entity).insert((FaceBuilt { targets, identity }, MorphWeights::new(vec![0.0; targets], None).expect("≤ 256")));
+            commands
+                .entity(entity)
+                .insert((FaceBuilt { targets, identity, blink }, MorphWeights::new(vec![0.0; targets], None).expect("≤ 256")));
             continue;
         };
         // the 5 joints as entities under the head, at their rest positions
@@ -542,6 +647,7 @@ pub(crate) fn build_faces(
             let mut names: Vec<String> = (0..voca::CODE_DIM).map(|i| format!("voca_code_{i:02}")).collect();
             names.push("voca_bias".into());
             names.extend(head.shape.names.iter().take(identity).cloned());
+            names.extend(blink_shapes.iter().map(|&k| head.expression.names[k].clone()));
             mesh.set_morph_target_names(names);
             let handle = meshes.add(mesh);
             first_mesh.get_or_insert_with(|| handle.clone());
@@ -560,7 +666,7 @@ pub(crate) fn build_faces(
             );
         }
         commands.entity(entity).add_children(&children).insert((
-            FaceBuilt { targets, identity },
+            FaceBuilt { targets, identity, blink },
             FaceJoints { entities: joints, rest },
             MorphWeights::new(vec![0.0; targets], first_mesh).expect("at most 256 targets"),
         ));
@@ -570,13 +676,15 @@ pub(crate) fn build_faces(
 /// Writes [`HeadPose`] onto the joints: global, neck and jaw rotations as given, and the eyes
 /// turned toward the gaze target (from the eye's rest direction, +z, clamped).
 pub(crate) fn apply_pose(
-    heads: Query<(&HeadPose, &FaceJoints, &GlobalTransform)>,
+    heads: Query<(&HeadPose, &FaceJoints, &GlobalTransform, Option<&IdleState>)>,
     mut joints: Query<&mut Transform>,
     globals: Query<&GlobalTransform>,
 ) {
     use voca::head::{JAW, NUM_JOINTS};
-    for (pose, fj, head_global) in &heads {
-        for (k, rot) in [(0, pose.global), (1, pose.neck), (JAW, pose.jaw)] {
+    for (pose, fj, head_global, idle) in &heads {
+        let idle_head = idle.map_or(Quat::IDENTITY, |i| Quat::from_euler(EulerRot::YXZ, i.head.x, i.head.y, i.head.z));
+        let neck = pose.neck.map(|n| n * idle_head);
+        for (k, rot) in [(0, pose.global), (1, neck), (JAW, pose.jaw)] {
             if let (Some(r), Ok(mut t)) = (rot, joints.get_mut(fj.entities[k])) {
                 t.rotation = r;
             }
@@ -585,7 +693,7 @@ pub(crate) fn apply_pose(
         // the neck's world rotation this frame, from the head's transform and the local chain
         let head_rot = head_global.compute_transform().rotation;
         let global_rot = pose.global.unwrap_or_else(|| joints.get(fj.entities[0]).map(|j| j.rotation).unwrap_or_default());
-        let neck_rot = pose.neck.unwrap_or_else(|| joints.get(fj.entities[1]).map(|j| j.rotation).unwrap_or_default());
+        let neck_rot = neck.unwrap_or_else(|| joints.get(fj.entities[1]).map(|j| j.rotation).unwrap_or_default());
         let parent_rot = head_rot * global_rot * neck_rot;
         for k in 3..NUM_JOINTS {
             let eye_world =
@@ -595,7 +703,8 @@ pub(crate) fn apply_pose(
                 continue;
             }
             let dir_local = parent_rot.inverse() * dir_world;
-            let mut rot = Quat::from_rotation_arc(Vec3::Z, dir_local);
+            let saccade = idle.map_or(Quat::IDENTITY, |i| Quat::from_euler(EulerRot::YXZ, i.saccade.x, i.saccade.y, 0.0));
+            let mut rot = Quat::from_rotation_arc(Vec3::Z, dir_local) * saccade;
             let (axis, angle) = rot.to_axis_angle();
             if angle > MAX_GAZE_RADIANS {
                 rot = Quat::from_axis_angle(axis, MAX_GAZE_RADIANS);

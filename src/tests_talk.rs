@@ -59,6 +59,10 @@ struct Setup {
 }
 
 fn setup(with_meshes: bool, model_vertices: Option<usize>) -> Setup {
+    setup_with(with_meshes, model_vertices, synthetic::generate(10, 12))
+}
+
+fn setup_with(with_meshes: bool, model_vertices: Option<usize>, head: voca::head::HeadModel) -> Setup {
     let mut app = App::new();
     app.add_plugins((MinimalPlugins, AssetPlugin::default(), VocaPlugin::default()));
     app.init_asset::<AudioSource>();
@@ -78,7 +82,6 @@ fn setup(with_meshes: bool, model_vertices: Option<usize>) -> Setup {
     app.add_observer(move |_: On<SpeechFinished>| log(&s3, "finished".into()));
     let s4 = seen.clone();
     app.add_observer(move |e: On<SpeechFailed>| log(&s4, format!("failed: {}", e.reason)));
-    let head = synthetic::generate(10, 12);
     let n = head.vertex_count();
     let model =
         app.world_mut().resource_mut::<Assets<VocaModelAsset>>().add(VocaModelAsset(Arc::new(model_for(model_vertices.unwrap_or(n)))));
@@ -310,4 +313,51 @@ fn head_pose_and_gaze_drive_the_joints_like_the_core_skinning() {
     }
     let r = app.world().get::<Transform>(fj.entities[3]).unwrap().rotation;
     assert!(r.to_axis_angle().1 <= MAX_GAZE_RADIANS + 1e-4);
+}
+
+#[test]
+fn idle_life_blinks_moves_the_eyes_and_the_head_only_while_speaking() {
+    let default_head = voca::head::HeadModel::load(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/heads/default.vhead")).unwrap();
+    let Setup { mut app, model, head } = setup_with(true, None, default_head);
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(4.0)));
+    let e = app
+        .world_mut()
+        .spawn((
+            TalkingHead { model, head },
+            VoiceLine { audio, instance: None },
+            IdleLife { blink_interval: 2.0, seed: 9, ..Default::default() },
+            HeadPose { neck: Some(Quat::IDENTITY), gaze: Some(Vec3::new(0.0, 1.6, 2.0)), ..Default::default() },
+        ))
+        .id();
+    assert!(update_until(&mut app, |a| is_ready(a, e) && a.world().get::<FaceJoints>(e).is_some()));
+    let built = app.world().get::<FaceBuilt>(e).unwrap().clone();
+    let b = built.blink.expect("the default head has ARKit eyelid shapes");
+    let fj = app.world().get::<FaceJoints>(e).unwrap().clone();
+    // 6 s of silence: blinks, eyes move a little, the head stays still
+    let (mut blinks, mut closed, mut was_closed) = (0, 0.0f32, false);
+    let mut eye_rotations = Vec::new();
+    for _ in 0..360 {
+        app.update();
+        let w = app.world().get::<MorphWeights>(e).unwrap().weights()[b];
+        closed = closed.max(w);
+        if w > 0.5 && !was_closed {
+            blinks += 1;
+        }
+        was_closed = w > 0.5;
+        eye_rotations.push(app.world().get::<Transform>(fj.entities[3]).unwrap().rotation);
+        let neck = app.world().get::<Transform>(fj.entities[1]).unwrap().rotation;
+        assert!(neck.abs_diff_eq(Quat::IDENTITY, 1e-6), "no head motion in silence");
+    }
+    assert!((1..=6).contains(&blinks), "{blinks} blinks in 6 s at a 2 s mean interval");
+    assert!(closed > 0.95, "a blink closes the eyes ({closed})");
+    let spread = eye_rotations.iter().map(|r| r.angle_between(eye_rotations[0])).fold(0.0f32, f32::max);
+    assert!(spread > 0.01 && spread < 0.25, "saccades move the eyes a little: {spread}");
+    // speaking: the head moves, subtly
+    app.world_mut().get_mut::<SpeechClock>(e).unwrap().running = true;
+    let mut most = 0.0f32;
+    for _ in 0..120 {
+        app.update();
+        most = most.max(app.world().get::<Transform>(fj.entities[1]).unwrap().rotation.angle_between(Quat::IDENTITY));
+    }
+    assert!(most > 0.005 && most < 0.1, "head motion while speaking: {most} rad");
 }
