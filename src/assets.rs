@@ -77,3 +77,35 @@ impl AssetLoader for HeadLoader {
         &["vhead"]
     }
 }
+
+/// A named speaking-style preset, loaded from a `.style.ron` file:
+/// `(name: "calm", weights: (0.5, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0))`.
+#[derive(Asset, TypePath, Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StylePreset {
+    /// Display name.
+    pub name: String,
+    /// Weights over the model's 8 styles (normalised when used).
+    pub weights: [f32; voca::NUM_STYLES],
+}
+
+/// Loads [`StylePreset`] from `.style.ron` files.
+#[derive(Default, TypePath)]
+pub struct StylePresetLoader;
+
+impl AssetLoader for StylePresetLoader {
+    type Asset = StylePreset;
+    type Settings = ();
+    type Error = VocaAssetError;
+
+    async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<StylePreset, VocaAssetError> {
+        let (path, bytes) = read_all(reader, ctx).await?;
+        let text = std::str::from_utf8(&bytes).map_err(|_| VocaAssetError::Invalid(format!("{path}: not UTF-8 text")))?;
+        let preset: StylePreset = ron::from_str(text).map_err(|e| VocaAssetError::Invalid(format!("{path}: {e}")))?;
+        voca::net::StyleMix::new(&preset.weights).map_err(|e| VocaAssetError::Invalid(format!("{path}: {e}")))?;
+        Ok(preset)
+    }
+
+    fn extensions(&self) -> &[&str] {
+        &["style.ron"]
+    }
+}

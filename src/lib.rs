@@ -33,12 +33,13 @@ pub use voca;
 
 /// The types most users touch.
 pub mod prelude {
+    pub use crate::assets::StylePreset;
     pub use crate::assets::{HeadAsset, VocaModelAsset};
     pub use crate::talk::{
         ClipCache, FaceCode, FaceShape, HeadPose, IdleLife, SpeechClock, SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted,
         TalkingHead, VoiceLine,
     };
-    pub use crate::{SpeakingStyle, VocaPlugin, VocaSettings};
+    pub use crate::{SpeakingStyle, StyleFromPreset, VocaPlugin, VocaSettings};
 }
 
 /// Plugin settings: which model and head to use by default.
@@ -98,6 +99,22 @@ impl SpeakingStyle {
     }
 }
 
+/// Sets a head's [`SpeakingStyle`] from a preset asset once it has loaded (and again whenever
+/// the handle changes).
+#[derive(Component, Reflect, Clone, Debug, Default)]
+#[reflect(Component)]
+pub struct StyleFromPreset(pub Handle<assets::StylePreset>);
+
+fn apply_style_presets(presets: Res<Assets<assets::StylePreset>>, mut heads: Query<(&StyleFromPreset, &mut SpeakingStyle)>) {
+    for (preset, mut style) in &mut heads {
+        if let Some(p) = presets.get(&preset.0)
+            && style.weights != p.weights
+        {
+            style.weights = p.weights;
+        }
+    }
+}
+
 /// Adds bevy_voca's settings and types to an app.
 #[derive(Default)]
 pub struct VocaPlugin {
@@ -123,10 +140,14 @@ impl Plugin for VocaPlugin {
             .init_asset::<assets::HeadAsset>()
             .init_asset_loader::<assets::VocaModelLoader>()
             .init_asset_loader::<assets::HeadLoader>()
+            .init_asset::<assets::StylePreset>()
+            .init_asset_loader::<assets::StylePresetLoader>()
+            .register_type::<StyleFromPreset>()
             .init_resource::<talk::ClipCache>()
             .add_systems(
                 Update,
                 (
+                    apply_style_presets,
                     talk::reset_lines,
                     talk::run_lines,
                     talk::advance_clocks,
@@ -301,6 +322,36 @@ mod tests {
         }
         assert!(between_keys > 30, "only {between_keys} samples between keys");
         assert!(seen.windows(2).any(|w| w[0].1 != w[1].1), "the weights change over time");
+    }
+
+    #[test]
+    fn shipped_style_presets_load_and_set_the_style() {
+        // every shipped preset parses and is a valid convex mix
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/styles");
+        let mut names = Vec::new();
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            let p: assets::StylePreset = ron::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+            voca::net::StyleMix::new(&p.weights).unwrap();
+            names.push(p.name);
+        }
+        assert!(names.len() >= 8 && names.contains(&"calm".to_string()), "{names:?}");
+        // through the asset server onto a head
+        let mut app = App::new();
+        app.add_plugins((MinimalPlugins, AssetPlugin::default(), VocaPlugin::default()));
+        let handle = app.world().resource::<AssetServer>().load("styles/calm.style.ron");
+        let e = app.world_mut().spawn((SpeakingStyle::default(), StyleFromPreset(handle))).id();
+        for _ in 0..500 {
+            app.update();
+            if app.world().get::<SpeakingStyle>(e).unwrap().weights[3] > 0.0 {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+        let w = app.world().get::<SpeakingStyle>(e).unwrap().weights;
+        assert_eq!((w[0], w[3]), (0.6, 0.4));
+        // a broken preset is an asset error, not a panic
+        assert!(ron::from_str::<assets::StylePreset>("(name: \"x\", weights: (1.0))").is_err());
     }
 
     #[test]

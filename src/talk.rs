@@ -28,6 +28,8 @@ use crate::assets::{HeadAsset, VocaModelAsset};
 
 /// How fast a face blends to and from neutral, seconds.
 pub const BLEND_SECONDS: f32 = 0.15;
+/// How fast a change of [`SpeakingStyle`] is blended in, seconds.
+pub const STYLE_BLEND_SECONDS: f32 = 0.3;
 
 /// A head that talks: which model and head to use. Spawning it alone is enough; the other
 /// components are filled in.
@@ -109,6 +111,9 @@ pub struct FaceCode {
     pub code: Vec<f32>,
     /// 0 (neutral) to 1 (speaking).
     pub activity: f32,
+    /// The style mix in use, moving toward [`SpeakingStyle`] over [`STYLE_BLEND_SECONDS`]
+    /// (empty until first used).
+    pub style: Vec<f32>,
 }
 
 /// State of a head's current line.
@@ -352,7 +357,18 @@ pub(crate) fn sample_faces(
     mut heads: Query<(Entity, &SpeechClock, &SpeakingStyle, &mut FaceCode, Option<&mut LineState>)>,
 ) {
     let step = (time.delta_secs() / BLEND_SECONDS).min(1.0);
+    let style_step = (time.delta_secs() / STYLE_BLEND_SECONDS).min(1.0);
     for (entity, clock, style, mut face, state) in &mut heads {
+        // a style change blends in smoothly: move the weights in use toward the target
+        let target_style = style.mix();
+        if face.style.len() != voca::NUM_STYLES {
+            face.style = target_style.weights().to_vec();
+        } else {
+            for (w, t) in face.style.iter_mut().zip(target_style.weights()) {
+                *w += (t - *w).clamp(-style_step, style_step);
+            }
+        }
+        let mix = voca::net::StyleMix::new(&face.style).unwrap_or(target_style);
         let mut speaking = false;
         if let Some(mut state) = state
             && let LineState::Ready { clip, started, finished } = &mut *state
@@ -368,7 +384,7 @@ pub(crate) fn sample_faces(
             }
             if t <= clip.duration {
                 speaking = *started;
-                let code = clip.sample(t.max(0.0), &style.mix());
+                let code = clip.sample(t.max(0.0), &mix);
                 face.code.clear();
                 face.code.extend(code.iter().copied());
             }

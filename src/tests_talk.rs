@@ -150,6 +150,12 @@ fn a_line_is_computed_off_thread_cached_and_drives_the_face() {
     // a style change needs no new inference
     app.world_mut().entity_mut(e).insert(SpeakingStyle::one_hot(5));
     app.update();
+    // smoothly: one frame later the mix has moved 1/18 of the way (0.3 s at 60 fps)
+    let style_now = app.world().get::<FaceCode>(e).unwrap().style.clone();
+    assert!((style_now[5] - 1.0 / 18.0).abs() < 1e-4 && (style_now[0] - 17.0 / 18.0).abs() < 1e-4, "{style_now:?}");
+    for _ in 0..18 {
+        app.update();
+    }
     let clock = app.world().get::<SpeechClock>(e).unwrap().time;
     let w = app.world().get::<MorphWeights>(e).unwrap().weights().to_vec();
     let expected = clip.sample(clock, &StyleMix::one_hot(5).unwrap());
