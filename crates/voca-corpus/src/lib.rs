@@ -4,15 +4,17 @@
 //! voices that report exact phone timings ([`tts`], [`voices`]), an articulatory teacher turns the
 //! phones into ARKit-52 face weights on the default head at 60 fps ([`teacher`]), in eight speaking
 //! styles ([`styles`]), and the generator ([`corpus`]) writes audio, phones, weights and a manifest
-//! with speaker-disjoint splits.
+//! with speaker-disjoint splits; [`vocaset`] exports any subset to the VOCASET layout and reads
+//! that layout memory-mapped.
 //!
 //! Nothing here links a GPL library: eSpeak NG runs through a separate helper program
 //! (`tools/espeak-phonemes`), flite and festival as their own programs.
 #![warn(missing_docs)]
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 
 pub mod augment;
 pub mod corpus;
+pub mod curves;
 pub mod metrics;
 pub mod phones;
 pub mod styles;
@@ -20,6 +22,7 @@ pub mod teacher;
 pub mod text;
 pub mod timing;
 pub mod tts;
+pub mod vocaset;
 pub mod voices;
 
 pub use phones::{Engine, Phone};

@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use voca_corpus::corpus::{self, Split};
-use voca_corpus::{styles, text, voices};
+use voca_corpus::{styles, text, vocaset, voices};
 
 #[derive(Parser)]
 #[command(name = "voca-corpus", about = "A synthetic VOCASET: TTS voices, an articulatory teacher, eight speaking styles")]
@@ -55,6 +55,49 @@ enum Command {
         /// Pattern as for `generate --voices`.
         #[arg(default_value = "all")]
         pattern: String,
+    },
+    /// Writes the inner-lip gap (mm) of one utterance rendered in every style, one row per frame
+    /// (CSV), and its phones next to it (`<out>.phones.tsv`).
+    Lipcurve {
+        /// Corpus folder.
+        #[arg(long)]
+        corpus: PathBuf,
+        /// Utterance id.
+        #[arg(long)]
+        utt: String,
+        /// CSV to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Exports a subset of a corpus to the VOCASET layout (vertices at 60 fps, audio, templates,
+    /// (subject, sentence) → frame range; subject = style).
+    Export {
+        /// Corpus folder.
+        #[arg(long)]
+        corpus: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Splits to keep (comma-separated: train, val, test; default all).
+        #[arg(long, default_value = "")]
+        splits: String,
+        /// Styles to keep (comma-separated; default all).
+        #[arg(long, default_value = "")]
+        styles: String,
+        /// Speakers to keep (comma-separated; default all).
+        #[arg(long, default_value = "")]
+        speakers: String,
+        /// Languages to keep (comma-separated; default all).
+        #[arg(long, default_value = "")]
+        languages: String,
+        /// At most this many utterances.
+        #[arg(long)]
+        limit: Option<usize>,
+    },
+    /// Summarises a VOCASET-layout folder (an export, or a converted VOCASET).
+    Inspect {
+        /// The folder.
+        dir: PathBuf,
     },
     /// Writes the sentence files (`data/<lang>_sentences.txt`) from the crate's templates.
     Sentences {
@@ -117,6 +160,43 @@ fn main() -> anyhow::Result<()> {
             );
             for f in m.failed.iter().take(5) {
                 println!("  failed {} ({}): {}", f.id, f.voice, f.reason);
+            }
+        }
+        Command::Lipcurve { corpus, utt, out } => {
+            let head = voca_corpus::teacher::default_head()?;
+            let c = voca_corpus::curves::LipCurves::from_corpus(&head, &corpus, &utt)?;
+            std::fs::write(&out, c.to_csv()).with_context(|| format!("writing {}", out.display()))?;
+            let phones = out.with_extension("phones.tsv");
+            std::fs::write(&phones, voca_corpus::timing::to_tsv(&c.phones))?;
+            println!("{}: {} frames × {} styles; {}", out.display(), c.gap_mm[0].len(), c.styles.len(), phones.display());
+        }
+        Command::Export { corpus, out, splits, styles, speakers, languages, limit } => {
+            let items = |s: &str| -> Vec<String> { s.split(',').map(str::trim).filter(|x| !x.is_empty()).map(String::from).collect() };
+            let splits = items(&splits)
+                .iter()
+                .map(|s| serde_json::from_value(serde_json::Value::String(s.clone())).with_context(|| format!("unknown split `{s}`")))
+                .collect::<anyhow::Result<Vec<Split>>>()?;
+            let subset =
+                vocaset::Subset { splits, styles: items(&styles), speakers: items(&speakers), languages: items(&languages), limit };
+            let start = Instant::now();
+            let s = vocaset::export_default_head(&corpus, &out, &subset)?;
+            println!(
+                "{}: {} utterances, {} sequences, {} frames × {} vertices; {:.1} s",
+                out.display(),
+                s.utterances,
+                s.sequences,
+                s.frames,
+                s.vertices,
+                start.elapsed().as_secs_f64()
+            );
+        }
+        Command::Inspect { dir } => {
+            let v = vocaset::VocaSet::open(&dir)?;
+            println!("{}: {} frames × {} vertices, {} subjects", dir.display(), v.total_frames(), v.vertex_count(), v.index.subjects.len());
+            for s in v.subjects() {
+                let n: Vec<_> = v.sentences(s).collect();
+                let frames: usize = n.iter().filter_map(|q| v.range(s, q)).map(|r| r.frames).sum();
+                println!("  {s}: {} sentences, {} frames ({:.1} min)", n.len(), frames, frames as f64 / vocaset::FPS / 60.0);
             }
         }
         Command::Voices { pattern } => {
