@@ -96,3 +96,41 @@ fn generates_a_complete_deterministic_corpus() {
     let mc = corpus::generate(&options(c.path(), 12).unwrap(), &sentences()).unwrap();
     assert_ne!(mc.utterances.iter().map(|u| &u.text).collect::<Vec<_>>(), m.utterances.iter().map(|u| &u.text).collect::<Vec<_>>());
 }
+
+#[test]
+fn a_generated_subset_exports_to_the_vocaset_layout_and_reads_back_mapped() {
+    use voca_corpus::vocaset::{self, Subset, VocaSet};
+    let tmp = tempfile::tempdir().unwrap();
+    let Some(mut o) = options(&tmp.path().join("corpus"), 5) else { return };
+    o.utterances = 3;
+    let m = corpus::generate(&o, &sentences()).unwrap();
+    assert!(m.failed.is_empty(), "{:?}", m.failed);
+    let out = tmp.path().join("vocaset");
+    let s = vocaset::export_default_head(&o.out, &out, &Subset::default()).unwrap();
+    let renderings: usize = m.utterances.iter().map(|e| e.styles.len()).sum();
+    assert_eq!((s.utterances, s.sequences), (3, renderings));
+    let v = VocaSet::open(&out).unwrap();
+    assert_eq!(v.total_frames(), m.utterances.iter().map(|e| e.frames * e.styles.len()).sum::<usize>());
+    let head = voca_corpus::teacher::default_head().unwrap();
+    let mut bilabials = 0;
+    for e in &m.utterances {
+        let phones = timing::load_tsv(&o.out.join(&e.phones)).unwrap();
+        for r in &e.styles {
+            let f = v.frames(&r.style, &e.id).unwrap();
+            assert_eq!(f.dim().0, e.frames);
+            // 60 fps against the audio it comes with
+            let audio = v.audio(&r.style, &e.id).unwrap();
+            assert!((audio.duration() as f64 - e.frames as f64 / vocaset::FPS).abs() < 2.0 / vocaset::FPS, "{}", e.id);
+            assert_eq!(v.info(&r.style, &e.id).unwrap().split, e.split);
+            // the mapped vertices of real TTS timings: lips shut in the middle of each p b m
+            for p in phones.iter().filter(|p| p.phone.is_bilabial() && p.duration() >= 0.04) {
+                let k = ((p.mid() * vocaset::FPS).round() as usize).min(e.frames - 1);
+                let gap = head.lip_gap(&f.index_axis(ndarray::Axis(0), k).to_owned()).unwrap() * 1000.0;
+                assert!(gap < 1.5, "{} {} {:?}: gap {gap} mm", e.id, r.style, p);
+                bilabials += 1;
+            }
+        }
+    }
+    assert!(bilabials > 0);
+    println!("{} sequences, {} frames, {bilabials} bilabials shut", s.sequences, s.frames);
+}
