@@ -14,6 +14,7 @@
 //! head) they are its linear function `v = T + Σ_k w_k · E_k`, i.e. `HeadModel::vertices` with the
 //! weights as expression coefficients and the jaw joint at rest, so a trainer computes them (or
 //! their PCA coefficients) on the fly and the corpus stays small.
+//! [`crate::vocaset::export`] writes them out, in the VOCASET layout, for any subset.
 //!
 //! ## Styles and splits
 //! Each utterance is rendered in one or two of the eight styles, drawn by the seeded generator
