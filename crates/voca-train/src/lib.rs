@@ -245,5 +245,12 @@ pub fn reconstruction_loss(pred: Tensor<3>, target: Tensor<3>, velocity_weight: 
     position + velocity.mul_scalar(velocity_weight)
 }
 
+pub mod data;
+pub mod pca;
+
+#[cfg(test)]
+mod data_tests;
+#[cfg(test)]
+mod fixture;
 #[cfg(test)]
 mod tests;

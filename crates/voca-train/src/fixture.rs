@@ -1,0 +1,87 @@
+//! A tiny corpus written by the tests: synthetic audio, smooth teacher weights on the toy head's
+//! ARKit shapes, a manifest in the generator's schema.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use voca::head::synthetic::TOY_EXPRESSIONS;
+use voca::net::frame_count;
+use voca_corpus::corpus::{Entry, FORMAT, FORMAT_VERSION, Manifest, Rendering, Split, write_wav};
+use voca_corpus::phones::Engine;
+use voca_corpus::styles::default_styles;
+
+/// Writes a corpus of `per_split` utterances in each split into `dir` and returns its manifest.
+pub fn write_corpus(dir: &Path, per_split: [usize; 3]) -> Manifest {
+    let styles = default_styles();
+    std::fs::create_dir_all(dir.join("audio")).unwrap();
+    std::fs::create_dir_all(dir.join("arkit")).unwrap();
+    let mut utterances = Vec::new();
+    let mut i = 0usize;
+    for (split, count) in [Split::Train, Split::Val, Split::Test].into_iter().zip(per_split) {
+        for _ in 0..count {
+            let id = format!("u{i:06}");
+            let duration = 0.6 + 0.15 * (i % 4) as f64;
+            let n = (duration * 16_000.0) as usize;
+            let duration = n as f64 / 16_000.0;
+            // a syllable rate of 4 Hz: voiced bursts whose loudness the mouth follows
+            let env = |t: f64| (0.5 - 0.5 * (2.0 * std::f64::consts::PI * 4.0 * t + i as f64).cos()).powi(2);
+            let samples: Vec<f32> = (0..n)
+                .map(|s| {
+                    let t = s as f64 / 16_000.0;
+                    (0.3 * env(t)
+                        * ((2.0 * std::f64::consts::PI * (140.0 + 10.0 * i as f64) * t).sin()
+                            + 0.3 * (2.0 * std::f64::consts::PI * 700.0 * t).sin())) as f32
+                })
+                .collect();
+            write_wav(&dir.join(format!("audio/{id}.wav")), &samples, 16_000).unwrap();
+            let frames = frame_count(duration as f32);
+            let mut renderings = Vec::new();
+            for style in [i % 8, (i + 3) % 8] {
+                let mut w = Vec::with_capacity(frames * TOY_EXPRESSIONS.len());
+                for f in 0..frames {
+                    let t = f as f64 / 60.0;
+                    let open = (env(t) * (0.6 + 0.05 * style as f64)) as f32;
+                    let smile = 0.1 * style as f32 / 7.0;
+                    w.extend_from_slice(&[open, 0.2 * (1.0 - open), 0.3 * open * open, smile, smile, 0.0]);
+                }
+                let name = &styles[style].name;
+                let file = format!("arkit/{id}.{name}.npy");
+                std::fs::write(dir.join(&file), voca::npy::encode(&[frames, TOY_EXPRESSIONS.len()], &w)).unwrap();
+                renderings.push(Rendering { style: name.clone(), index: style, weights: file });
+            }
+            utterances.push(Entry {
+                id: id.clone(),
+                text: "test".into(),
+                voice: format!("voice{}", i % 3),
+                engine: Engine::Espeak,
+                engine_voice: "test".into(),
+                language: "en".into(),
+                speaker: format!("{split:?}-{}", i % 2),
+                rate: 1.0,
+                pitch: 1.0,
+                split,
+                duration_s: duration,
+                frames,
+                audio: format!("audio/{id}.wav"),
+                phones: format!("phones/{id}.tsv"),
+                styles: renderings,
+            });
+            i += 1;
+        }
+    }
+    let manifest = Manifest {
+        format: FORMAT.into(),
+        version: FORMAT_VERSION,
+        seed: 0,
+        fps: 60.0,
+        sample_rate: 16_000,
+        head: "toy".into(),
+        arkit_names: TOY_EXPRESSIONS.iter().map(|s| s.to_string()).collect(),
+        styles,
+        splits: BTreeMap::new(),
+        utterances,
+        failed: Vec::new(),
+    };
+    std::fs::write(dir.join("manifest.json"), serde_json::to_string_pretty(&manifest).unwrap()).unwrap();
+    manifest
+}
