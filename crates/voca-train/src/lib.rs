@@ -247,6 +247,7 @@ pub fn reconstruction_loss(pred: Tensor<3>, target: Tensor<3>, velocity_weight: 
 
 pub mod data;
 pub mod pca;
+pub mod train;
 
 #[cfg(test)]
 mod data_tests;
@@ -254,3 +255,5 @@ mod data_tests;
 mod fixture;
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod train_tests;

@@ -1,0 +1,430 @@
+//! The training loop: sequences of consecutive frames from the training split, the paper's
+//! position + velocity loss on the vertex displacements, Adam, validation with best-model
+//! selection, periodic checkpoints in the project's ONNX format, a CSV of losses, and the export
+//! of the final model with its ARKit head fitted by least squares.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, ensure};
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use indicatif::{ProgressBar, ProgressStyle};
+use ndarray::{Array2, Array3, s};
+use prost::Message;
+use serde::{Deserialize, Serialize};
+use voca::head::HeadModel;
+use voca::net::onnx::Precision;
+use voca::net::{ModelMeta, SplitMix, VocaWeights};
+use voca::{CODE_DIM, WINDOW};
+use voca_corpus::corpus::Split;
+
+use crate::data::{Dataset, Targets};
+use crate::pca::{Pca, symmetric_eigen};
+use crate::{VocaNet, features_tensor, reconstruction_loss, style_one_hot};
+
+/// Settings of a run.
+#[derive(Clone, Debug)]
+pub struct TrainConfig {
+    /// Frames per batch (`batch / seq_len` sequences).
+    pub batch: usize,
+    /// Consecutive frames per sequence (2: the pairs of VOCA's reference code).
+    pub seq_len: usize,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Training budget in frames (samples) seen.
+    pub samples: u64,
+    /// Validate every this many samples.
+    pub val_every: u64,
+    /// At most this many validation sequences (evenly spaced over the split).
+    pub val_max_sequences: usize,
+    /// Weight of the velocity term.
+    pub velocity_weight: f32,
+    /// Seed of the initial weights and the sampling order.
+    pub seed: u64,
+    /// Checkpoint interval.
+    pub checkpoint_every: Duration,
+    /// Output folder: `last.onnx`, `best.onnx`, `state.json`, `losses.csv`, `model.onnx`.
+    pub out: PathBuf,
+    /// Continue from `out/last.onnx` and `out/state.json`.
+    pub resume: bool,
+    /// Training frames the ARKit head is fitted on (a seeded subsample).
+    pub arkit_frames: usize,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            batch: 64,
+            seq_len: 2,
+            lr: 1e-4,
+            samples: 100_000,
+            val_every: 10_000,
+            val_max_sequences: 4096,
+            velocity_weight: crate::VELOCITY_WEIGHT,
+            seed: 0,
+            checkpoint_every: Duration::from_secs(600),
+            out: PathBuf::from("runs/voca"),
+            resume: false,
+            arkit_frames: 20_000,
+            progress: true,
+        }
+    }
+}
+
+/// Where a run stands, saved with each checkpoint.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct TrainState {
+    /// Samples (frames) trained on.
+    pub samples: u64,
+    /// Optimiser steps.
+    pub steps: u64,
+    /// Best validation loss so far.
+    pub best_val: Option<f64>,
+    /// Samples at the best validation loss.
+    pub best_samples: u64,
+    /// Training seconds so far.
+    pub seconds: f64,
+}
+
+/// What a run reports.
+#[derive(Clone, Debug)]
+pub struct TrainReport {
+    /// Final state.
+    pub state: TrainState,
+    /// `(samples, mean training loss since the last report, validation loss)`.
+    pub curve: Vec<(u64, f64, Option<f64>)>,
+    /// The exported model (best by validation, ARKit head fitted).
+    pub model: PathBuf,
+    /// The exported weights.
+    pub weights: VocaWeights,
+}
+
+/// The model's self-description for a dataset and head.
+pub fn model_meta(ds: &Dataset, head: &HeadModel, description: &str) -> ModelMeta {
+    ModelMeta {
+        encoder: ds.encoder.clone(),
+        feature_dim: ds.feature_dim,
+        feature_fps: ds.feature_fps,
+        vertex_count: head.vertex_count(),
+        styles: ds.style_names(),
+        arkit_names: ds.manifest.arkit_names.clone(),
+        has_jaw: false,
+        head: head.name.clone(),
+        description: description.into(),
+    }
+}
+
+/// Initial weights: Glorot encoder, decoder from the first 50 principal components of the
+/// training displacements (bias: their mean). Returns the PCA too.
+pub fn initial_weights(ds: &Dataset, targets: &Targets, meta: ModelMeta, seed: u64) -> (VocaWeights, Pca) {
+    let pca = Pca::fit(&ds.weight_rows(Split::Train), &targets.basis, CODE_DIM);
+    let mut w = VocaWeights::init(meta, seed);
+    let (weight, bias) = pca.decoder(&targets.coordinate_indices(), targets.vertex_count * 3, CODE_DIM);
+    w.decoder.weight = weight;
+    w.decoder.bias = bias;
+    (w, pca)
+}
+
+/// A batch of `seqs` sequences of consecutive frames.
+pub struct Batch {
+    /// Windows `[seqs·len, 16, D]`.
+    pub windows: Array3<f32>,
+    /// Style per frame.
+    pub styles: Vec<usize>,
+    /// Teacher weights per frame `[seqs·len, K]`.
+    pub weights: Array2<f32>,
+    /// Sequences.
+    pub seqs: usize,
+    /// Frames per sequence.
+    pub len: usize,
+}
+
+impl Batch {
+    /// Gathers the sequences `(clip, rendering, first frame)` of `ds`.
+    pub fn gather(ds: &Dataset, seqs: &[(usize, usize, usize)], len: usize) -> Batch {
+        let rows = seqs.len() * len;
+        let k = ds.manifest.arkit_names.len();
+        let mut windows = Array3::zeros((rows, WINDOW, ds.feature_dim));
+        let mut weights = Array2::zeros((rows, k));
+        let mut styles = Vec::with_capacity(rows);
+        for (i, &(c, r, f)) in seqs.iter().enumerate() {
+            let clip = &ds.clips[c];
+            let rend = &clip.renderings[r];
+            for t in 0..len {
+                let row = i * len + t;
+                clip.windows.window_into(f + t, windows.slice_mut(s![row, .., ..]));
+                weights.row_mut(row).assign(&rend.weights.row(f + t));
+                styles.push(rend.style);
+            }
+        }
+        Batch { windows, styles, weights, seqs: seqs.len(), len }
+    }
+}
+
+/// The loss of a batch on `device`, the decoder restricted to the moving coordinates.
+pub struct LossFn {
+    coords: Vec<i64>,
+    basis: Array2<f32>,
+    velocity_weight: f32,
+}
+
+impl LossFn {
+    /// For a target map and velocity weight.
+    pub fn new(targets: &Targets, velocity_weight: f32) -> Self {
+        LossFn {
+            coords: targets.coordinate_indices().into_iter().map(|i| i as i64).collect(),
+            basis: targets.basis.clone(),
+            velocity_weight,
+        }
+    }
+
+    /// Position + velocity loss of `net` on `batch`.
+    pub fn loss(&self, net: &VocaNet, batch: &Batch, device: &Device) -> Tensor<1> {
+        let m3 = self.coords.len();
+        let idx = Tensor::<1, Int>::from_data(TensorData::new(self.coords.clone(), [m3]), device);
+        let code = net.forward(features_tensor(&batch.windows, device), style_one_hot(&batch.styles, device));
+        let w = net.decoder.weight.val().select(1, idx.clone());
+        let b = net.decoder.bias.as_ref().expect("a decoder bias").val().select(0, idx);
+        let pred = code.matmul(w) + b.unsqueeze_dim::<2>(0);
+        let (rows, k) = batch.weights.dim();
+        let weights = Tensor::<2>::from_data(TensorData::new(batch.weights.iter().copied().collect::<Vec<_>>(), [rows, k]), device);
+        let basis = Tensor::<2>::from_data(TensorData::new(self.basis.iter().copied().collect::<Vec<_>>(), [k, m3]), device);
+        let target = weights.matmul(basis);
+        reconstruction_loss(pred.reshape([batch.seqs, batch.len, m3]), target.reshape([batch.seqs, batch.len, m3]), self.velocity_weight)
+    }
+}
+
+/// Mean loss over sequences, in batches, with `net` in inference mode on `device`.
+pub fn evaluate(
+    net: &VocaNet,
+    ds: &Dataset,
+    loss: &LossFn,
+    seqs: &[(usize, usize, usize)],
+    len: usize,
+    batch: usize,
+    device: &Device,
+) -> f64 {
+    let mut total = 0.0;
+    let mut n = 0usize;
+    for chunk in seqs.chunks((batch / len).max(1)) {
+        let b = Batch::gather(ds, chunk, len);
+        total += loss.loss(net, &b, device).into_scalar::<f32>() as f64 * chunk.len() as f64;
+        n += chunk.len();
+    }
+    total / n.max(1) as f64
+}
+
+/// Codes `[rows, 50]` of frames `(clip, rendering, frame)` with `net` in inference mode.
+pub fn codes(net: &VocaNet, ds: &Dataset, frames: &[(usize, usize, usize)], device: &Device) -> Array2<f32> {
+    let mut out = Array2::zeros((frames.len(), CODE_DIM));
+    for (ci, chunk) in frames.chunks(256).enumerate() {
+        let b = Batch::gather(ds, chunk, 1);
+        let code = net.forward(features_tensor(&b.windows, device), style_one_hot(&b.styles, device));
+        let v = code.into_data().try_into_vec::<f32>().expect("f32 codes");
+        let at = ci * 256;
+        out.slice_mut(s![at..at + chunk.len(), ..]).assign(&Array2::from_shape_vec((chunk.len(), CODE_DIM), v).expect("codes"));
+    }
+    out
+}
+
+/// Least-squares linear map from codes `[rows, C]` to weights `[rows, K]`: `(weight [K, C]
+/// row-major, bias [K])`, with a tiny ridge for rank-deficient codes.
+pub fn fit_linear(codes: &Array2<f32>, weights: &Array2<f32>) -> (Vec<f32>, Vec<f32>) {
+    let (rows, c) = codes.dim();
+    let k = weights.ncols();
+    let mut x = Array2::<f64>::ones((rows, c + 1));
+    x.slice_mut(s![.., ..c]).assign(&codes.mapv(f64::from));
+    let y = weights.mapv(f64::from);
+    let xtx = x.t().dot(&x);
+    let xty = x.t().dot(&y);
+    let (l, v) = symmetric_eigen(&xtx);
+    let floor = l[0].max(f64::MIN_POSITIVE) * 1e-10;
+    let inv = v.dot(&Array2::from_diag(&l.mapv(|x| 1.0 / x.max(floor)))).dot(&v.t());
+    let beta = inv.dot(&xty); // [c+1, k]
+    let mut weight = vec![0.0; k * c];
+    for o in 0..k {
+        for i in 0..c {
+            weight[o * c + i] = beta[[i, o]] as f32;
+        }
+    }
+    (weight, (0..k).map(|o| beta[[c, o]] as f32).collect())
+}
+
+/// Reads weights from a model file written by [`VocaWeights::to_onnx`].
+pub fn read_weights(path: &Path) -> anyhow::Result<VocaWeights> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let proto = tract_onnx::pb::ModelProto::decode(bytes.as_slice()).with_context(|| format!("{} is not ONNX", path.display()))?;
+    VocaWeights::from_onnx(&proto).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+}
+
+fn write_weights(path: &Path, w: &VocaWeights) -> anyhow::Result<()> {
+    let bytes = w.to_onnx(Precision::F32).map_err(|e| anyhow::anyhow!(e))?;
+    let tmp = path.with_extension("onnx.tmp");
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(&tmp, path)?;
+    Ok(())
+}
+
+fn shuffle<T>(v: &mut [T], rng: &mut SplitMix) {
+    for i in (1..v.len()).rev() {
+        let j = (rng.next_u64() % (i as u64 + 1)) as usize;
+        v.swap(i, j);
+    }
+}
+
+/// Fills the ARKit head of `w` (when it has one) by least squares from the codes of `net` on a
+/// seeded subsample of the training frames to the teacher's weights.
+pub fn fit_arkit_head(w: &mut VocaWeights, net: &VocaNet, ds: &Dataset, frames: usize, seed: u64, device: &Device) {
+    if w.arkit.out_features == 0 {
+        return;
+    }
+    let mut all = ds.sequences(Split::Train, 1);
+    shuffle(&mut all, &mut SplitMix(seed ^ 0xA5A5));
+    all.truncate(frames);
+    let c = codes(net, ds, &all, device);
+    let b = Batch::gather(ds, &all, 1);
+    let (weight, bias) = fit_linear(&c, &b.weights);
+    w.arkit.weight = weight;
+    w.arkit.bias = bias;
+}
+
+/// Trains on `ds` (train and val splits loaded) for the head's `targets`; writes everything to
+/// `cfg.out` and returns the report.
+pub fn train(ds: &Dataset, head: &HeadModel, targets: &Targets, cfg: &TrainConfig) -> anyhow::Result<TrainReport> {
+    ensure!(cfg.seq_len >= 2, "the velocity term needs sequences of at least 2 frames");
+    ensure!(cfg.batch >= cfg.seq_len, "a batch holds at least one sequence");
+    std::fs::create_dir_all(&cfg.out)?;
+    let device = Device::flex().autodiff();
+    let plain = Device::flex();
+    let description = format!(
+        "VOCA trained on the synthetic corpus {} ({} encoder); {} samples planned, batch {}, lr {}",
+        ds.dir.display(),
+        ds.encoder,
+        cfg.samples,
+        cfg.batch,
+        cfg.lr
+    );
+    let meta = model_meta(ds, head, &description);
+    let (last, state_path, csv_path, best_path) =
+        (cfg.out.join("last.onnx"), cfg.out.join("state.json"), cfg.out.join("losses.csv"), cfg.out.join("best.onnx"));
+    let (w0, mut state) = if cfg.resume {
+        let w = read_weights(&last)?;
+        let st: TrainState = serde_json::from_str(&std::fs::read_to_string(&state_path)?)?;
+        (w, st)
+    } else {
+        let (w, pca) = initial_weights(ds, targets, meta.clone(), cfg.seed);
+        let errs: Vec<String> = [1, 5, 10, 20, 50]
+            .iter()
+            .map(|&c| format!("{c}: {:.4}", (pca.variances.iter().skip(c).sum::<f64>() / pca.total_variance).sqrt()))
+            .collect();
+        log(cfg, &format!("PCA decoder init, relative residual std by components: {}", errs.join(", ")));
+        (w, TrainState::default())
+    };
+    let mut net = VocaNet::from_weights(&w0, &device).map_err(|e| anyhow::anyhow!(e))?;
+    let mut optim = AdamConfig::new().init();
+    let loss_fn = LossFn::new(targets, cfg.velocity_weight);
+
+    let mut train_seqs = ds.sequences(Split::Train, cfg.seq_len);
+    ensure!(!train_seqs.is_empty(), "no training sequences");
+    let all_val = ds.sequences(Split::Val, cfg.seq_len);
+    let stride = all_val.len().div_ceil(cfg.val_max_sequences.max(1)).max(1);
+    let val_seqs: Vec<_> = all_val.into_iter().step_by(stride).collect();
+    let mut rng = SplitMix(cfg.seed.wrapping_add(state.steps.wrapping_mul(0x9E37_79B9)));
+    shuffle(&mut train_seqs, &mut rng);
+    let mut cursor = 0usize;
+    let per_batch = cfg.batch / cfg.seq_len;
+
+    let mut csv = std::fs::OpenOptions::new().create(true).append(true).open(&csv_path)?;
+    if csv.metadata()?.len() == 0 {
+        writeln!(csv, "samples,steps,train_loss,val_loss,seconds")?;
+    }
+    let bar = if cfg.progress { ProgressBar::new(cfg.samples) } else { ProgressBar::hidden() };
+    bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} samples {per_sec} eta {eta} {msg}").expect("a template"));
+    bar.set_position(state.samples.min(cfg.samples));
+    let start = Instant::now();
+    let base_seconds = state.seconds;
+    let mut last_ckpt = Instant::now();
+    let mut next_val = (state.samples / cfg.val_every + 1) * cfg.val_every;
+    let (mut acc, mut acc_n) = (0.0f64, 0usize);
+    let mut curve = Vec::new();
+    let mut best_weights: Option<VocaWeights> = None;
+    while state.samples < cfg.samples {
+        if cursor + per_batch > train_seqs.len() {
+            shuffle(&mut train_seqs, &mut rng);
+            cursor = 0;
+        }
+        let batch = Batch::gather(ds, &train_seqs[cursor..(cursor + per_batch).min(train_seqs.len())], cfg.seq_len);
+        cursor += per_batch;
+        let loss = loss_fn.loss(&net, &batch, &device);
+        let value = loss.clone().into_scalar::<f32>() as f64;
+        ensure!(value.is_finite(), "the loss diverged at {} samples", state.samples);
+        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        net = optim.step(cfg.lr, net, grads);
+        acc += value;
+        acc_n += 1;
+        let n = (batch.seqs * batch.len) as u64;
+        state.samples += n;
+        state.steps += 1;
+        bar.inc(n);
+        let done = state.samples >= cfg.samples;
+        if state.samples >= next_val || done {
+            next_val += cfg.val_every;
+            let valid = net.valid();
+            let val = (!val_seqs.is_empty()).then(|| evaluate(&valid, ds, &loss_fn, &val_seqs, cfg.seq_len, 256, &plain));
+            let train_loss = acc / acc_n.max(1) as f64;
+            (acc, acc_n) = (0.0, 0);
+            state.seconds = base_seconds + start.elapsed().as_secs_f64();
+            writeln!(
+                csv,
+                "{},{},{train_loss:.6e},{},{:.1}",
+                state.samples,
+                state.steps,
+                val.map(|v| format!("{v:.6e}")).unwrap_or_default(),
+                state.seconds
+            )?;
+            csv.flush()?;
+            curve.push((state.samples, train_loss, val));
+            bar.set_message(format!("train {train_loss:.3e} val {}", val.map(|v| format!("{v:.3e}")).unwrap_or("-".into())));
+            let improved = match (val, state.best_val) {
+                (Some(v), Some(b)) => v < b,
+                (Some(_), None) => true,
+                (None, _) => true,
+            };
+            if improved {
+                state.best_val = val.or(state.best_val);
+                state.best_samples = state.samples;
+                let w = valid.to_weights(meta.clone()).map_err(|e| anyhow::anyhow!(e))?;
+                write_weights(&best_path, &w)?;
+                best_weights = Some(w);
+            }
+        }
+        if last_ckpt.elapsed() >= cfg.checkpoint_every || done {
+            last_ckpt = Instant::now();
+            state.seconds = base_seconds + start.elapsed().as_secs_f64();
+            write_weights(&last, &net.to_weights(meta.clone()).map_err(|e| anyhow::anyhow!(e))?)?;
+            std::fs::write(&state_path, serde_json::to_string_pretty(&state)?)?;
+        }
+    }
+    bar.finish();
+    // the export: the best model by validation, with its ARKit head fitted
+    let mut best = match best_weights {
+        Some(w) => w,
+        None => read_weights(if best_path.exists() { &best_path } else { &last })?,
+    };
+    let best_net = VocaNet::from_weights(&best, &plain).map_err(|e| anyhow::anyhow!(e))?;
+    fit_arkit_head(&mut best, &best_net, ds, cfg.arkit_frames, cfg.seed, &plain);
+    let model = cfg.out.join("model.onnx");
+    write_weights(&model, &best)?;
+    Ok(TrainReport { state, curve, model, weights: best })
+}
+
+fn log(cfg: &TrainConfig, msg: &str) {
+    if cfg.progress {
+        eprintln!("{msg}");
+    }
+}
