@@ -89,7 +89,7 @@ fn pca_error_falls_with_components_and_the_decoder_reproduces_the_mean() {
     let off = (&g - &ndarray::Array2::<f32>::eye(g.nrows())).iter().map(|x| x.abs()).fold(0.0, f32::max);
     assert!(off < 1e-4, "components are not orthonormal: {off}");
     // the decoder at code 0 gives the mean displacement, zero off the moving vertices
-    let (weight, bias) = pca.decoder(&t.coordinate_indices(), head.vertex_count() * 3, voca::CODE_DIM);
+    let (weight, bias) = pca.decoder(&t.coordinate_indices(), head.vertex_count() * 3, voca::CODE_DIM, true);
     assert_eq!(weight.len(), head.vertex_count() * 3 * voca::CODE_DIM);
     assert_eq!(t.scatter(pca.mean.as_slice().unwrap()), bias);
 }

@@ -76,12 +76,61 @@ enum Command {
         /// Training frames for the least-squares ARKit head.
         #[arg(long, default_value_t = 20_000)]
         arkit_frames: usize,
+        /// Keep the PCA components at unit norm (default: scaled by their standard deviations).
+        #[arg(long)]
+        unit_pca: bool,
     },
     /// Reports the PCA reconstruction error of the training displacements.
     Pca {
         #[command(flatten)]
         corpus: CorpusArgs,
     },
+    /// Lip-gap range of baked vertices (`[frames, N, 3]` .npy) or of teacher weights
+    /// (`[frames, K]` .npy in the head's ARKit order, rendered in zero pose).
+    LipGap {
+        /// Head file.
+        #[arg(long)]
+        head: PathBuf,
+        /// Manifest whose ARKit names order teacher weights (needed for weights files).
+        #[arg(long)]
+        corpus: Option<PathBuf>,
+        /// The .npy files.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+    },
+}
+
+fn lip_gaps(head: &HeadModel, corpus: Option<&PathBuf>, file: &PathBuf) -> anyhow::Result<Vec<f32>> {
+    let raw = voca::npy::decode(&std::fs::read(file)?)?;
+    let a = raw.to_f32();
+    let n = head.vertex_count();
+    match a.shape() {
+        [f, v, 3] if *v == n => {
+            let a = a.into_shape_with_order((*f, n, 3))?;
+            a.outer_iter().map(|fr| Ok(head.lip_gap(&fr.to_owned())?)).collect()
+        }
+        [f, k] => {
+            let dir = corpus.context("teacher weights need --corpus for the ARKit names")?;
+            let m = voca_corpus::corpus::Manifest::load(dir)?;
+            anyhow::ensure!(m.arkit_names.len() == *k, "{k} weights, the manifest names {}", m.arkit_names.len());
+            let idx: Vec<usize> = m
+                .arkit_names
+                .iter()
+                .map(|nm| head.expression.index(nm).with_context(|| format!("no expression {nm}")))
+                .collect::<anyhow::Result<_>>()?;
+            let mut out = Vec::new();
+            for r in 0..*f {
+                let mut e = vec![0.0; head.expression.len()];
+                for (j, &i) in idx.iter().enumerate() {
+                    e[i] = a[[r, j]];
+                }
+                let v = head.vertices(&voca::head::FaceParams { shape: &[], expression: &e, offsets: None, pose: Default::default() })?;
+                out.push(head.lip_gap(&v)?);
+            }
+            Ok(out)
+        }
+        s => anyhow::bail!("{}: shape {s:?} is neither [frames, {n}, 3] nor [frames, K]", file.display()),
+    }
 }
 
 fn load(c: &CorpusArgs, splits: &[Split]) -> anyhow::Result<(Dataset, HeadModel, Targets)> {
@@ -117,6 +166,7 @@ fn main() -> anyhow::Result<()> {
             seed,
             resume,
             arkit_frames,
+            unit_pca,
         } => {
             let (ds, head, targets) = load(&corpus, &[Split::Train, Split::Val])?;
             let cfg = TrainConfig {
@@ -132,6 +182,7 @@ fn main() -> anyhow::Result<()> {
                 out,
                 resume,
                 arkit_frames,
+                whiten: !unit_pca,
                 progress: true,
             };
             let report = train(&ds, &head, &targets, &cfg)?;
@@ -160,6 +211,15 @@ fn main() -> anyhow::Result<()> {
                 let c = c.min(pca.components.ncols());
                 let val = if dv.nrows() > 0 { format!("{:.5}", pca.relative_error(&dv, c)) } else { "-".into() };
                 println!("{c:>3} components: relative error train {:.5}  val {val}", pca.relative_error(&d, c));
+            }
+        }
+        Command::LipGap { head, corpus, files } => {
+            let head = HeadModel::load(&head)?;
+            for f in &files {
+                let g = lip_gaps(&head, corpus.as_ref(), f)?;
+                let (lo, hi) = g.iter().fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+                let mean = g.iter().sum::<f32>() / g.len().max(1) as f32;
+                println!("{}: {} frames, lip gap {:.2}–{:.2} mm (mean {:.2} mm)", f.display(), g.len(), lo * 1e3, hi * 1e3, mean * 1e3);
             }
         }
     }

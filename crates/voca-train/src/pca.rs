@@ -122,15 +122,18 @@ impl Pca {
     /// The decoder as the core stores it: weight `[N·3, C]` row-major (out × in) and bias
     /// `[N·3]` on the full head, zero on the vertices the basis does not move. `coords` are the
     /// moving coordinates' indices ([`crate::data::Targets::coordinate_indices`]); missing
-    /// components (rank below `code_dim`) get zero columns.
-    pub fn decoder(&self, coords: &[usize], n3: usize, code_dim: usize) -> (Vec<f32>, Vec<f32>) {
+    /// components (rank below `code_dim`) get zero columns. With `whiten`, component k is
+    /// scaled by its standard deviation, so that codes of unit variance give displacements of
+    /// the data's variance (the encoder's outputs start near that scale).
+    pub fn decoder(&self, coords: &[usize], n3: usize, code_dim: usize, whiten: bool) -> (Vec<f32>, Vec<f32>) {
         let mut weight = vec![0.0; n3 * code_dim];
         let mut bias = vec![0.0; n3];
         let c = self.components.ncols().min(code_dim);
         for (j, &i) in coords.iter().enumerate() {
             bias[i] = self.mean[j];
             for k in 0..c {
-                weight[i * code_dim + k] = self.components[[j, k]];
+                let scale = if whiten { self.variances[k].sqrt() as f32 } else { 1.0 };
+                weight[i * code_dim + k] = scale * self.components[[j, k]];
             }
         }
         (weight, bias)

@@ -52,6 +52,8 @@ pub struct TrainConfig {
     pub resume: bool,
     /// Training frames the ARKit head is fitted on (a seeded subsample).
     pub arkit_frames: usize,
+    /// Scale the PCA decoder's components by their standard deviations.
+    pub whiten: bool,
     /// Show a progress bar.
     pub progress: bool,
 }
@@ -71,6 +73,7 @@ impl Default for TrainConfig {
             out: PathBuf::from("runs/voca"),
             resume: false,
             arkit_frames: 20_000,
+            whiten: true,
             progress: true,
         }
     }
@@ -120,11 +123,12 @@ pub fn model_meta(ds: &Dataset, head: &HeadModel, description: &str) -> ModelMet
 }
 
 /// Initial weights: Glorot encoder, decoder from the first 50 principal components of the
-/// training displacements (bias: their mean). Returns the PCA too.
-pub fn initial_weights(ds: &Dataset, targets: &Targets, meta: ModelMeta, seed: u64) -> (VocaWeights, Pca) {
+/// training displacements (bias: their mean), each scaled by its standard deviation when
+/// `whiten`. Returns the PCA too.
+pub fn initial_weights(ds: &Dataset, targets: &Targets, meta: ModelMeta, seed: u64, whiten: bool) -> (VocaWeights, Pca) {
     let pca = Pca::fit(&ds.weight_rows(Split::Train), &targets.basis, CODE_DIM);
     let mut w = VocaWeights::init(meta, seed);
-    let (weight, bias) = pca.decoder(&targets.coordinate_indices(), targets.vertex_count * 3, CODE_DIM);
+    let (weight, bias) = pca.decoder(&targets.coordinate_indices(), targets.vertex_count * 3, CODE_DIM, whiten);
     w.decoder.weight = weight;
     w.decoder.bias = bias;
     (w, pca)
@@ -317,7 +321,7 @@ pub fn train(ds: &Dataset, head: &HeadModel, targets: &Targets, cfg: &TrainConfi
         let st: TrainState = serde_json::from_str(&std::fs::read_to_string(&state_path)?)?;
         (w, st)
     } else {
-        let (w, pca) = initial_weights(ds, targets, meta.clone(), cfg.seed);
+        let (w, pca) = initial_weights(ds, targets, meta.clone(), cfg.seed, cfg.whiten);
         let errs: Vec<String> = [1, 5, 10, 20, 50]
             .iter()
             .map(|&c| format!("{c}: {:.4}", (pca.variances.iter().skip(c).sum::<f64>() / pca.total_variance).sqrt()))
