@@ -104,7 +104,8 @@ fn lip_gaps(head: &HeadModel, corpus: Option<&PathBuf>, file: &PathBuf) -> anyho
     let raw = voca::npy::decode(&std::fs::read(file)?)?;
     let a = raw.to_f32();
     let n = head.vertex_count();
-    match a.shape() {
+    let shape = a.shape().to_vec();
+    match shape.as_slice() {
         [f, v, 3] if *v == n => {
             let a = a.into_shape_with_order((*f, n, 3))?;
             a.outer_iter().map(|fr| Ok(head.lip_gap(&fr.to_owned())?)).collect()
