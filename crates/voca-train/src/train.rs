@@ -324,9 +324,9 @@ pub fn train(ds: &Dataset, head: &HeadModel, targets: &Targets, cfg: &TrainConfi
         let (w, pca) = initial_weights(ds, targets, meta.clone(), cfg.seed, cfg.whiten);
         let errs: Vec<String> = [1, 5, 10, 20, 50]
             .iter()
-            .map(|&c| format!("{c}: {:.4}", (pca.variances.iter().skip(c).sum::<f64>() / pca.total_variance).sqrt()))
+            .map(|&c| format!("{c}: {:.4}", (pca.variances.iter().skip(c).sum::<f64>() / pca.total_variance).max(0.0).sqrt()))
             .collect();
-        log(cfg, &format!("PCA decoder init, relative residual std by components: {}", errs.join(", ")));
+        log(cfg, &format!("PCA decoder init, residual of the centred displacements (relative) by components: {}", errs.join(", ")));
         (w, TrainState::default())
     };
     let mut net = VocaNet::from_weights(&w0, &device).map_err(|e| anyhow::anyhow!(e))?;
