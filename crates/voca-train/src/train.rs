@@ -307,7 +307,7 @@ pub fn train(ds: &Dataset, head: &HeadModel, targets: &Targets, cfg: &TrainConfi
     let plain = Device::flex();
     let description = format!(
         "VOCA trained on the synthetic corpus {} ({} encoder); {} samples planned, batch {}, lr {}",
-        ds.dir.display(),
+        ds.dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
         ds.encoder,
         cfg.samples,
         cfg.batch,
@@ -324,7 +324,7 @@ pub fn train(ds: &Dataset, head: &HeadModel, targets: &Targets, cfg: &TrainConfi
         let (w, pca) = initial_weights(ds, targets, meta.clone(), cfg.seed, cfg.whiten);
         let errs: Vec<String> = [1, 5, 10, 20, 50]
             .iter()
-            .map(|&c| format!("{c}: {:.4}", (pca.variances.iter().skip(c).sum::<f64>() / pca.total_variance).max(0.0).sqrt()))
+            .map(|&c| format!("{c}: {:.4}", (pca.variances.iter().skip(c).sum::<f64>() / pca.total_variance).max(0.0).sqrt() + 0.0))
             .collect();
         log(cfg, &format!("PCA decoder init, residual of the centred displacements (relative) by components: {}", errs.join(", ")));
         (w, TrainState::default())
