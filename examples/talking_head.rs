@@ -109,7 +109,8 @@ fn frame_camera(
     }
     let Ok(th) = heads.single() else { return };
     let Some(head) = head_assets.get(&th.head) else { return };
-    let nose = head.0.landmark("nose_tip").ok().map(|i| Vec3::new(head.0.template[[i, 0]], head.0.template[[i, 1]], head.0.template[[i, 2]]));
+    let nose =
+        head.0.landmark("nose_tip").ok().map(|i| Vec3::new(head.0.template[[i, 0]], head.0.template[[i, 1]], head.0.template[[i, 2]]));
     let Some(nose) = nose else { return };
     let target = nose - Vec3::new(0.0, 0.02, 0.06);
     if let Ok(mut cam) = camera.single_mut() {

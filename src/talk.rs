@@ -626,6 +626,7 @@ pub(crate) fn build_faces(
         } else {
             head.parts.iter().map(|p| (p.name.clone(), p.first_face..p.first_face + p.face_count)).collect()
         };
+        let normals = voca::export::vertex_normals(head, &head.template);
         let mut first_mesh = None;
         let mut children = Vec::new();
         for (name, faces) in parts {
@@ -651,7 +652,10 @@ pub(crate) fn build_faces(
                 let uvs: Vec<[f32; 2]> = order.iter().map(|&v| [uv[[v, 0]], uv[[v, 1]]]).collect();
                 mesh.insert_attribute(Mesh::ATTRIBUTE_UV_0, uvs);
             }
-            mesh.compute_smooth_normals();
+            // the core's area-weighted normals, merged across UV seams (outward for the head's
+            // counter-clockwise faces), so seams do not show
+            let nrm: Vec<[f32; 3]> = order.iter().map(|&v| [normals[v * 3], normals[v * 3 + 1], normals[v * 3 + 2]]).collect();
+            mesh.insert_attribute(Mesh::ATTRIBUTE_NORMAL, nrm);
             let (idx, wt): (Vec<[u16; 4]>, Vec<[f32; 4]>) = order.iter().map(|&v| skin_of(v)).unzip();
             mesh.insert_attribute(Mesh::ATTRIBUTE_JOINT_INDEX, bevy::mesh::VertexAttributeValues::Uint16x4(idx));
             mesh.insert_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT, wt);

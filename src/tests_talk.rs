@@ -367,3 +367,29 @@ fn idle_life_blinks_moves_the_eyes_and_the_head_only_while_speaking() {
     }
     assert!(most > 0.005 && most < 0.1, "head motion while speaking: {most} rad");
 }
+
+#[test]
+fn face_mesh_normals_point_out_of_the_head() {
+    let default_head = voca::head::HeadModel::load(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/heads/default.vhead")).unwrap();
+    let Setup { mut app, model, head } = setup_with(true, None, default_head);
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(0.3)));
+    let e = app.world_mut().spawn((TalkingHead { model, head }, VoiceLine { audio, instance: None })).id();
+    assert!(update_until(&mut app, |a| a.world().get::<FaceJoints>(e).is_some()));
+    let children = app.world().get::<Children>(e).unwrap().to_vec();
+    let meshes = app.world().resource::<Assets<Mesh>>();
+    let skin = children
+        .iter()
+        .find(|c| app.world().get::<Name>(**c).is_some_and(|n| n.as_str() == "face:skin"))
+        .and_then(|c| app.world().get::<Mesh3d>(*c))
+        .expect("a skin mesh");
+    let mesh = meshes.get(&skin.0).unwrap();
+    let pos = mesh.attribute(Mesh::ATTRIBUTE_POSITION).unwrap().as_float3().unwrap();
+    let nrm = mesh.attribute(Mesh::ATTRIBUTE_NORMAL).unwrap().as_float3().unwrap();
+    let centre = pos.iter().fold(Vec3::ZERO, |a, p| a + Vec3::from(*p)) / pos.len() as f32;
+    let outward = pos.iter().zip(nrm).filter(|(p, n)| (Vec3::from(**p) - centre).dot(Vec3::from(**n)) > 0.0).count();
+    let frac = outward as f32 / pos.len() as f32;
+    println!("skin normals pointing outward: {frac:.3}");
+    // a centroid test is crude (lips, nostrils, ears and the neck curve inward): 0.74 for the
+    // right normals, 0.04 for inverted ones
+    assert!(frac > 0.6, "skin normals point outward for {frac:.3} of the vertices");
+}

@@ -464,9 +464,10 @@ fn material(name: &str) -> json::Material {
     }
 }
 
-/// Area-weighted vertex normals, summed over the copies of a vertex split at UV seams so
-/// that shading does not break along them.
-fn vertex_normals(head: &HeadModel, positions: &Array2<f32>) -> Vec<f32> {
+/// Area-weighted vertex normals `[N·3]` of the head at `positions` (outward for
+/// counter-clockwise faces), summed over the copies of a vertex split at UV seams so that
+/// shading does not break along them.
+pub fn vertex_normals(head: &HeadModel, positions: &Array2<f32>) -> Vec<f32> {
     let n = head.vertex_count();
     let original = head.original_vertex_count();
     let root = |i: usize| if i >= original { head.seam_source.get(i - original).map_or(i, |&s| s as usize) } else { i };
