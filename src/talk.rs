@@ -608,18 +608,10 @@ pub(crate) fn build_faces(
         }
         let inverse =
             bindposes.add(SkinnedMeshInverseBindposes::from(rest.iter().map(|j| Mat4::from_translation(-*j)).collect::<Vec<_>>()));
-        // top four joint weights per vertex, renormalised
+        // the four largest joint weights per vertex, renormalised: the same rule as the .glb export
+        let (top_joints, top_weights) = voca::export::top4_weights(&head.weights);
         let skin_of = |v: usize| -> ([u16; 4], [f32; 4]) {
-            let mut w: Vec<(usize, f32)> = (0..voca::head::NUM_JOINTS).map(|k| (k, head.weights[[v, k]])).collect();
-            w.sort_by(|a, b| b.1.total_cmp(&a.1));
-            let sum: f32 = w[..4].iter().map(|x| x.1).sum();
-            let norm = if sum > 0.0 { 1.0 / sum } else { 0.0 };
-            let idx = std::array::from_fn(|i| w[i].0 as u16);
-            let mut wt: [f32; 4] = std::array::from_fn(|i| w[i].1 * norm);
-            if sum <= 0.0 {
-                wt = [1.0, 0.0, 0.0, 0.0];
-            }
-            (idx, wt)
+            (std::array::from_fn(|i| top_joints[v * 4 + i] as u16), std::array::from_fn(|i| top_weights[v * 4 + i]))
         };
         let parts: Vec<(String, std::ops::Range<usize>)> = if head.parts.is_empty() {
             vec![("skin".into(), 0..head.faces.len())]

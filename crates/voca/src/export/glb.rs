@@ -491,7 +491,7 @@ pub fn vertex_normals(head: &HeadModel, positions: &Array2<f32>) -> Vec<f32> {
 
 /// `JOINTS_0` (u8 × 4) and `WEIGHTS_0` (f32 × 4): the four largest skinning weights of each
 /// vertex, renormalised; unused slots are joint 0 with weight 0.
-fn top4_weights(weights: &Array2<f32>) -> (Vec<u8>, Vec<f32>) {
+pub fn top4_weights(weights: &Array2<f32>) -> (Vec<u8>, Vec<f32>) {
     let mut idx = Vec::with_capacity(weights.nrows() * 4);
     let mut out = Vec::with_capacity(weights.nrows() * 4);
     for row in weights.outer_iter() {
