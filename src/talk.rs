@@ -207,30 +207,29 @@ pub struct FaceBuilt {
     pub blink: Option<usize>,
 }
 
-/// Mono samples of a kira sound, with its rate.
-fn sound_samples(source: &AudioSource) -> (Vec<f32>, u32) {
+/// The frames of a kira sound (shared, not copied) and the range of them it plays.
+fn sound_frames(source: &AudioSource) -> (Arc<[bevy_kira_audio::prelude::Frame]>, std::ops::Range<usize>, u32) {
     let data = &source.sound;
-    let frames: &[bevy_kira_audio::prelude::Frame] = match data.slice {
-        Some((a, b)) => &data.frames[a.min(data.frames.len())..b.min(data.frames.len())],
-        None => &data.frames,
-    };
-    let mut inter = Vec::with_capacity(frames.len() * 2);
-    for f in frames {
-        inter.push(f.left);
-        inter.push(f.right);
-    }
-    (inter, data.sample_rate)
+    let n = data.frames.len();
+    let range = data.slice.map_or(0..n, |(a, b)| a.min(n)..b.min(n));
+    (data.frames.clone(), range, data.sample_rate)
+}
+
+/// Interleaved stereo samples of a range of kira frames.
+fn interleave(frames: &[bevy_kira_audio::prelude::Frame]) -> Vec<f32> {
+    frames.iter().flat_map(|f| [f.left, f.right]).collect()
 }
 
 fn compute_clip(
-    interleaved: Vec<f32>,
+    frames: Arc<[bevy_kira_audio::prelude::Frame]>,
+    range: std::ops::Range<usize>,
     rate: u32,
     max_seconds: f32,
     model: Arc<voca::net::VocaModel>,
     encoders: Arc<Mutex<HashMap<String, Arc<dyn SpeechEncoder>>>>,
 ) -> Result<CodeClip, String> {
     let opts = AudioOptions { max_seconds, ..Default::default() };
-    let clip = AudioClip::from_interleaved(&interleaved, 2, rate, &opts).map_err(|e| e.to_string())?;
+    let clip = AudioClip::from_interleaved(&interleave(&frames[range]), 2, rate, &opts).map_err(|e| e.to_string())?;
     let name = model.meta().encoder.clone();
     let encoder = {
         let cached = encoders.lock().map_err(|_| "encoder cache poisoned".to_string())?.get(&name).cloned();
@@ -307,11 +306,12 @@ pub(crate) fn run_lines(
         let (Some(model), Some(sound)) = (models.get(&head.model), sounds.as_ref().and_then(|s| s.get(&line.audio))) else {
             continue; // still loading
         };
-        let (interleaved, rate) = sound_samples(sound);
+        // only the shared frames are handed over: the copy and conversion run on the task
+        let (frames, range, rate) = sound_frames(sound);
         let model = model.0.clone();
         let encoders = cache.encoders.clone();
         let max = settings.max_line_seconds;
-        let task = AsyncComputeTaskPool::get().spawn(async move { compute_clip(interleaved, rate, max, model, encoders) });
+        let task = AsyncComputeTaskPool::get().spawn(async move { compute_clip(frames, range, rate, max, model, encoders) });
         cache.pending.insert(key, task);
         cache.started.insert(key, Instant::now());
     }
