@@ -220,6 +220,11 @@ fn interleave(frames: &[bevy_kira_audio::prelude::Frame]) -> Vec<f32> {
     frames.iter().flat_map(|f| [f.left, f.right]).collect()
 }
 
+/// Whether an asset's load has failed (missing file, bad data).
+fn load_failed(assets: &AssetServer, id: UntypedAssetId) -> bool {
+    matches!(assets.get_load_state(id), Some(bevy::asset::LoadState::Failed(_)))
+}
+
 fn compute_clip(
     frames: Arc<[bevy_kira_audio::prelude::Frame]>,
     range: std::ops::Range<usize>,
@@ -280,7 +285,7 @@ pub(crate) fn run_lines(
             *state = LineState::Failed(reason.clone());
             commands.trigger(SpeechFailed { entity, reason });
         };
-        let failed_load = |id: UntypedAssetId| matches!(assets.get_load_state(id), Some(bevy::asset::LoadState::Failed(_)));
+        let failed_load = |id: UntypedAssetId| load_failed(&assets, id);
         if failed_load(line.audio.id().untyped()) {
             fail(&mut state, &mut commands, format!("voice line {:?} could not be loaded", line.audio.path()));
             continue;
@@ -541,8 +546,7 @@ pub(crate) fn build_faces(
     heads: Query<(Entity, &TalkingHead), Without<FaceBuilt>>,
 ) {
     for (entity, th) in &heads {
-        let failed = |id: UntypedAssetId| matches!(assets.get_load_state(id), Some(bevy::asset::LoadState::Failed(_)));
-        if failed(th.head.id().untyped()) || failed(th.model.id().untyped()) {
+        if load_failed(&assets, th.head.id().untyped()) || load_failed(&assets, th.model.id().untyped()) {
             let reason = format!("head {:?} or model {:?} could not be loaded", th.head.path(), th.model.path());
             warn!("talking head {entity}: {reason}");
             commands.entity(entity).insert(FaceBuilt { targets: 0, identity: 0, blink: None });
