@@ -13,7 +13,7 @@ use bevy::prelude::*;
 use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy_kira_audio::prelude::*;
 use bevy_voca::prelude::*;
-use bevy_voca::talk::FaceBuilt;
+use bevy_voca::talk::{FaceBuilt, LineState};
 
 #[derive(Resource, Clone, Debug)]
 struct Args {
@@ -127,12 +127,36 @@ fn frame_camera(
 fn screenshot_when_ready(
     mut commands: Commands,
     args: Res<Args>,
-    built: Query<&FaceBuilt, With<Speaker>>,
+    mut built: Query<(&FaceBuilt, Option<&LineState>, Option<&bevy::mesh::morph::MorphWeights>, &mut SpeechClock), With<Speaker>>,
     mut frames: Local<u32>,
+    mut waited: Local<u32>,
     mut exit: MessageWriter<AppExit>,
 ) {
     let Some(path) = args.screenshot.clone() else { return };
-    if built.is_empty() {
+    *waited += 1;
+    // a fixed clock: the line is held at `--at` (a new line restarts its clock at 0)
+    if let Ok((_, _, _, mut clock)) = built.single_mut() {
+        clock.time = args.at;
+    }
+    let ready = match built.single() {
+        Ok((_, Some(LineState::Ready { .. }), w, _)) => {
+            if *frames == 239 {
+                debug!("morph weights at the screenshot: {:?}", w.map(|w| w.weights().iter().take(8).copied().collect::<Vec<_>>()));
+            }
+            true
+        }
+        Ok((_, Some(LineState::Failed(why)), _, _)) => {
+            error!("the line failed, no screenshot: {why}");
+            exit.write(AppExit::error());
+            return;
+        }
+        _ => false,
+    };
+    if !ready {
+        if *waited > 6000 {
+            error!("the face or its line was not ready after {} frames", *waited);
+            exit.write(AppExit::error());
+        }
         return;
     }
     *frames += 1;

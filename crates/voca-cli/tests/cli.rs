@@ -257,3 +257,23 @@ fn info_describes_heads_and_models() {
     let o = Command::new(env!("CARGO_BIN_EXE_voca")).args(["info", f.head.to_str().unwrap()]).output().unwrap();
     assert!(String::from_utf8_lossy(&o.stdout).contains("lip_upper_inner"));
 }
+
+#[test]
+fn the_bundled_demo_bake_is_the_bake_of_the_shipped_defaults() {
+    // `voca bake assets/voice/demo.wav -o assets/voice/demo.glb`, run from the repository root:
+    // a stale bake (after the model, the head or the exporter changed) fails here. The JSON
+    // chunk holds the layout, names and the morph targets' bounds; the animation values live in
+    // the binary chunk, compared by size (tract may round differently on other CPUs).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo.glb");
+    let run = Command::new(env!("CARGO_BIN_EXE_voca"))
+        .current_dir(&root)
+        .args(["bake", "assets/voice/demo.wav", "-o", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let shipped = root.join("assets/voice/demo.glb");
+    assert_eq!(glb_json(&out), glb_json(&shipped), "assets/voice/demo.glb is stale: rebake it with the command above");
+    assert_eq!(std::fs::metadata(&out).unwrap().len(), std::fs::metadata(&shipped).unwrap().len());
+}

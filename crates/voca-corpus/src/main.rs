@@ -99,12 +99,34 @@ enum Command {
         /// The folder.
         dir: PathBuf,
     },
+    /// Speaks lines with one voice into one WAV (16 kHz) with its phones (`<out>.phones.tsv`),
+    /// the lines joined by pauses: how the bundled demo voice line is made.
+    Say {
+        /// Voice id (see `voices`), e.g. `flite-slt`.
+        #[arg(long)]
+        voice: String,
+        /// Pause between lines, seconds.
+        #[arg(long, default_value_t = 0.6)]
+        pause: f64,
+        /// Output WAV.
+        #[arg(long, short)]
+        out: PathBuf,
+        /// The lines.
+        #[arg(required = true)]
+        lines: Vec<String>,
+    },
     /// Writes the sentence files (`data/<lang>_sentences.txt`) from the crate's templates.
     Sentences {
         /// Folder to write them to (default: the crate's `data/`).
         #[arg(long)]
         dir: Option<PathBuf>,
     },
+}
+
+fn tempfile_dir() -> anyhow::Result<PathBuf> {
+    let d = std::env::temp_dir().join(format!("voca-say-{}", std::process::id()));
+    std::fs::create_dir_all(&d)?;
+    Ok(d)
 }
 
 fn main() -> anyhow::Result<()> {
@@ -203,6 +225,36 @@ fn main() -> anyhow::Result<()> {
             for v in voices::select(&pattern)? {
                 println!("{:36} {:9} {:28} {:3} {}", v.id, v.engine.name(), v.name, v.language, v.speaker);
             }
+        }
+        Command::Say { voice, pause, out, lines } => {
+            let v = voices::select(&voice)?.into_iter().next().with_context(|| format!("no voice `{voice}`"))?;
+            let scratch = tempfile_dir()?;
+            let engines = voca_corpus::Engines::detect();
+            let (mut samples, mut phones) = (Vec::<f32>::new(), Vec::<voca_corpus::PhoneSeg>::new());
+            let rate = 16_000u32;
+            for (i, line) in lines.iter().enumerate() {
+                let u = engines.synthesize(&v, voca_corpus::Prosody::default(), line, &scratch)?;
+                anyhow::ensure!(u.audio.sample_rate == rate, "{} speaks at {} Hz", v.id, u.audio.sample_rate);
+                let at = samples.len() as f64 / rate as f64;
+                if i > 0 {
+                    // the pause: silence, labelled as such
+                    let gap = (pause * rate as f64).round() as usize;
+                    let start = phones.last().map(|p| p.end).unwrap_or(0.0);
+                    samples.extend(std::iter::repeat_n(0.0, gap));
+                    phones.push(voca_corpus::PhoneSeg { start, end: at + gap as f64 / rate as f64, phone: voca_corpus::Phone::Sil });
+                }
+                let at = samples.len() as f64 / rate as f64;
+                samples.extend_from_slice(&u.audio.samples);
+                phones.extend(u.phones.iter().map(|p| voca_corpus::PhoneSeg { start: p.start + at, end: p.end + at, phone: p.phone }));
+            }
+            let _ = std::fs::remove_dir_all(&scratch);
+            if let Some(dir) = out.parent() {
+                std::fs::create_dir_all(dir)?;
+            }
+            corpus::write_wav(&out, &samples, rate)?;
+            let ph = out.with_extension("phones.tsv");
+            std::fs::write(&ph, voca_corpus::timing::to_tsv(&phones))?;
+            println!("{}: {:.2} s, {} phones ({})", out.display(), samples.len() as f64 / rate as f64, phones.len(), ph.display());
         }
         Command::Sentences { dir } => {
             let dir = dir.unwrap_or_else(|| text::sentence_file("en").parent().expect("data folder").to_path_buf());

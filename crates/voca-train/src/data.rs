@@ -16,6 +16,7 @@ use voca::features::{Features, SpeechEncoder, encoder_by_name};
 use voca::head::HeadModel;
 use voca::net::FrameWindows;
 use voca::npy;
+use voca_corpus::augment::{Augment, Noise};
 use voca_corpus::corpus::{Manifest, Split};
 
 /// One style rendering of an utterance.
@@ -38,6 +39,9 @@ pub struct Clip {
     pub split: Split,
     /// Features resampled to 60 fps, one row per frame.
     pub windows: FrameWindows,
+    /// Features of an augmented copy of the audio (noise, reverberation, band limit, gain; the
+    /// timing unchanged), when the dataset was loaded with augmentation.
+    pub augmented: Option<FrameWindows>,
     /// The styles it was rendered in.
     pub renderings: Vec<Rendering>,
 }
@@ -95,13 +99,29 @@ impl Dataset {
     /// Loads the utterances of `splits` from a corpus folder, computing (or reading cached)
     /// features with `encoder`. `limit` caps the number of utterances per split (for tests).
     pub fn load(dir: &Path, encoder: &dyn SpeechEncoder, splits: &[Split], limit: Option<usize>) -> anyhow::Result<Dataset> {
+        Self::load_with(dir, encoder, splits, limit, &[], &[])
+    }
+
+    /// [`Dataset::load`], also computing (or reading cached) features of one augmented copy of
+    /// each utterance of the splits in `augment` (see [`augmentation`]), cached as
+    /// `features/<encoder>-aug1/<id>.npy`, and leaving out utterances in `exclude_languages`
+    /// (languages held out of training for the evaluation).
+    pub fn load_with(
+        dir: &Path,
+        encoder: &dyn SpeechEncoder,
+        splits: &[Split],
+        limit: Option<usize>,
+        augment: &[Split],
+        exclude_languages: &[String],
+    ) -> anyhow::Result<Dataset> {
         let manifest = Manifest::load(dir)?;
         ensure!(manifest.fps == voca::FPS as f64, "corpus at {} fps, the network runs at {}", manifest.fps, voca::FPS);
         let cache = dir.join("features").join(cache_name(encoder.name()));
+        let aug_cache = dir.join("features").join(format!("{}-aug1", cache_name(encoder.name())));
         let mut clips = Vec::new();
         let mut taken = std::collections::BTreeMap::<Split, usize>::new();
         for e in &manifest.utterances {
-            if !splits.contains(&e.split) {
+            if !splits.contains(&e.split) || exclude_languages.contains(&e.language) {
                 continue;
             }
             let n = taken.entry(e.split).or_default();
@@ -123,6 +143,25 @@ impl Dataset {
             let features = Features { data, fps: encoder.frame_rate(), duration: e.duration_s as f32 };
             let windows = FrameWindows::from_features(&features);
             ensure!(windows.len() == e.frames, "{}: {} feature frames, manifest says {}", e.id, windows.len(), e.frames);
+            let augmented = if augment.contains(&e.split) {
+                let cached = aug_cache.join(format!("{}.npy", e.id));
+                let data = match read_npy_2d(&cached) {
+                    Ok(d) if d.ncols() == encoder.dim() => d,
+                    _ => {
+                        let audio = AudioClip::load(dir.join(&e.audio), &AudioOptions::default())
+                            .with_context(|| format!("loading the audio of {}", e.id))?;
+                        let noisy = AudioClip { samples: augmented_samples(&audio.samples, audio.sample_rate, &e.id), ..audio };
+                        let f = encoder.encode(&noisy).with_context(|| format!("augmented features of {}", e.id))?;
+                        write_npy_2d(&cached, &f.data)?;
+                        f.data
+                    }
+                };
+                let w = FrameWindows::from_features(&Features { data, fps: encoder.frame_rate(), duration: e.duration_s as f32 });
+                ensure!(w.len() == e.frames, "{}: {} augmented feature frames, manifest says {}", e.id, w.len(), e.frames);
+                Some(w)
+            } else {
+                None
+            };
             let mut renderings = Vec::new();
             for r in &e.styles {
                 let style = manifest
@@ -142,7 +181,7 @@ impl Dataset {
                 );
                 renderings.push(Rendering { style, weights });
             }
-            clips.push(Clip { id: e.id.clone(), speaker: e.speaker.clone(), split: e.split, windows, renderings });
+            clips.push(Clip { id: e.id.clone(), speaker: e.speaker.clone(), split: e.split, windows, augmented, renderings });
         }
         Ok(Dataset {
             dir: dir.to_path_buf(),
@@ -156,8 +195,20 @@ impl Dataset {
 
     /// [`Dataset::load`] with an encoder named as for [`encoder_by_name`].
     pub fn load_named(dir: &Path, encoder: &str, splits: &[Split], limit: Option<usize>) -> anyhow::Result<Dataset> {
+        Self::load_named_with(dir, encoder, splits, limit, &[], &[])
+    }
+
+    /// [`Dataset::load_with`] with an encoder named as for [`encoder_by_name`].
+    pub fn load_named_with(
+        dir: &Path,
+        encoder: &str,
+        splits: &[Split],
+        limit: Option<usize>,
+        augment: &[Split],
+        exclude_languages: &[String],
+    ) -> anyhow::Result<Dataset> {
         let enc = encoder_by_name(encoder)?;
-        Self::load(dir, enc.as_ref(), splits, limit)
+        Self::load_with(dir, enc.as_ref(), splits, limit, augment, exclude_languages)
     }
 
     /// Style names in index order.
@@ -260,6 +311,35 @@ impl Targets {
         }
         out
     }
+}
+
+/// The augmentation of an utterance's training copy, seeded by its id: reverberation (a third
+/// of the time, RT60 0.2–0.8 s), telephone band (a tenth), noise (nine in ten: white, pink or
+/// street-like at 0–30 dB SNR) and gain (−12…+6 dB). No speed change, so the teacher's frames
+/// still line up.
+pub fn augmentation(id: &str) -> (Augment, u64) {
+    use rand::{Rng, SeedableRng};
+    let seed = id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3));
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let kinds = [Noise::White, Noise::Pink, Noise::Street, Noise::Street];
+    let a = Augment {
+        speed: None,
+        reverb_rt60: rng.random_bool(0.33).then(|| rng.random_range(0.2..0.8)),
+        telephone: rng.random_bool(0.1),
+        noise: rng.random_bool(0.9).then(|| (kinds[rng.random_range(0..kinds.len())], rng.random_range(0.0..30.0))),
+        gain_db: rng.random_range(-12.0..6.0),
+    };
+    (a, seed)
+}
+
+fn augmented_samples(samples: &[f32], sample_rate: u32, id: &str) -> Vec<f32> {
+    use rand::SeedableRng;
+    let (a, seed) = augmentation(id);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+    let (mut x, _) = a.apply(samples, sample_rate, &[], &[], &mut rng);
+    // reverberation lengthens the signal by its tail: keep the original length
+    x.resize(samples.len(), 0.0);
+    x
 }
 
 /// Writes window `frame` of a clip into `out` (`[16, D]`).

@@ -246,11 +246,14 @@ pub fn reconstruction_loss(pred: Tensor<3>, target: Tensor<3>, velocity_weight: 
 }
 
 pub mod data;
+pub mod eval;
 pub mod pca;
 pub mod train;
 
 #[cfg(test)]
 mod data_tests;
+#[cfg(test)]
+mod eval_tests;
 #[cfg(test)]
 mod fixture;
 #[cfg(test)]

@@ -32,6 +32,9 @@ struct CorpusArgs {
     /// Use at most this many utterances per split.
     #[arg(long)]
     limit: Option<usize>,
+    /// Languages left out of training and validation (held out for the evaluation).
+    #[arg(long, value_delimiter = ',', default_value = "pl,nl,ru")]
+    exclude_languages: Vec<String>,
 }
 
 #[derive(Subcommand)]
@@ -79,6 +82,42 @@ enum Command {
         /// Keep the PCA components at unit norm (default: scaled by their standard deviations).
         #[arg(long)]
         unit_pca: bool,
+        /// Weight of the lip vertices in the loss (the other vertices weigh 1).
+        #[arg(long, default_value_t = 10.0)]
+        lip_weight: f32,
+        /// Train half the sequences on an augmented copy of their audio (noise, reverberation,
+        /// telephone band, gain), computed once and cached; 0 turns augmentation off.
+        #[arg(long, default_value_t = 0.5)]
+        augment: f64,
+        /// Weight of the lip-gap term (the inner-lip gap vector's squared error, counted as
+        /// this many vertices).
+        #[arg(long, default_value_t = 0.0)]
+        gap_weight: f32,
+        /// Start from this model's weights (fine-tuning) instead of the PCA initialisation.
+        #[arg(long)]
+        init: Option<PathBuf>,
+    },
+    /// Evaluates models against the template and loudness baselines on real speech (with
+    /// forced-aligned phones) and on the corpus's held-out voices; prints a markdown report.
+    Eval {
+        /// Model files (the first is the candidate for noise and style tables).
+        #[arg(long, required = true)]
+        model: Vec<PathBuf>,
+        /// Head file.
+        #[arg(long, default_value = "assets/heads/default.vhead")]
+        head: PathBuf,
+        /// Folder with `clips.tsv` and the phone files of the real recordings.
+        #[arg(long, default_value = "eval/real")]
+        real: PathBuf,
+        /// Corpus whose test split gives the held-out synthetic voices.
+        #[arg(long)]
+        corpus: Option<PathBuf>,
+        /// At most this many held-out synthetic utterances (spread over the split).
+        #[arg(long, default_value_t = 120)]
+        synthetic: usize,
+        /// Also write the figures as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
     /// Reports the PCA reconstruction error of the training displacements.
     Pca {
@@ -134,9 +173,9 @@ fn lip_gaps(head: &HeadModel, corpus: Option<&PathBuf>, file: &PathBuf) -> anyho
     }
 }
 
-fn load(c: &CorpusArgs, splits: &[Split]) -> anyhow::Result<(Dataset, HeadModel, Targets)> {
+fn load(c: &CorpusArgs, splits: &[Split], augment: &[Split]) -> anyhow::Result<(Dataset, HeadModel, Targets)> {
     let t = std::time::Instant::now();
-    let ds = Dataset::load_named(&c.corpus, &c.encoder, splits, c.limit)?;
+    let ds = Dataset::load_named_with(&c.corpus, &c.encoder, splits, c.limit, augment, &c.exclude_languages)?;
     let head_path = c.head.clone().unwrap_or_else(|| PathBuf::from(&ds.manifest.head));
     let head = HeadModel::load(&head_path).with_context(|| format!("loading the head {}", head_path.display()))?;
     let targets = Targets::new(&head, &ds.manifest.arkit_names, 0.0)?;
@@ -149,6 +188,124 @@ fn load(c: &CorpusArgs, splits: &[Split]) -> anyhow::Result<(Dataset, HeadModel,
         t.elapsed().as_secs_f64()
     );
     Ok((ds, head, targets))
+}
+
+fn eval_command(
+    models: &[PathBuf],
+    head_path: &std::path::Path,
+    real_dir: &std::path::Path,
+    corpus: Option<&std::path::Path>,
+    synthetic: usize,
+    json: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    use voca_train::eval::*;
+    let head = HeadModel::load(head_path).with_context(|| format!("loading {}", head_path.display()))?;
+    let (real, missing) = load_real(real_dir)?;
+    for m in &missing {
+        eprintln!("skipped {m}: audio not installed");
+    }
+    anyhow::ensure!(!real.is_empty(), "no real recordings found through {}", real_dir.join("clips.tsv").display());
+    let (names, synth) = match corpus {
+        Some(dir) => {
+            let (m, s) = load_synthetic(dir, synthetic)?;
+            (m.arkit_names, s)
+        }
+        None => (Vec::new(), Vec::new()),
+    };
+    let scale = if synth.is_empty() { 0.5 } else { fit_loudness_scale(&names, &synth) };
+    let real_s: f32 = real.iter().map(|c| c.audio.duration()).sum();
+    let bilabials: usize = real.iter().map(|c| closure_hits(&vec![0.0; 1], &c.phones).1).sum();
+    println!("# Evaluation\n");
+    println!(
+        "Real speech: {} clips, {real_s:.1} s, {bilabials} bilabials of ≥ 30 ms; held-out synthetic: {} utterances; head `{}`; loudness jaw scale {scale:.3} (least squares against the teacher's jawOpen).\n",
+        real.len(),
+        synth.len(),
+        head.name
+    );
+    let pipes: Vec<_> = models.iter().map(|m| pipeline(m).with_context(|| format!("loading {}", m.display()))).collect::<anyhow::Result<_>>()?;
+    let mut reports = Vec::new();
+    for (m, p) in models.iter().zip(&pipes) {
+        let t = std::time::Instant::now();
+        let mut r = evaluate_face(&Face::Model(p), &head, &names, &real, &synth)?;
+        r.face = format!("{} ({})", m.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(), p.model.meta().encoder);
+        eprintln!("evaluated {} in {:.1} s", r.face, t.elapsed().as_secs_f64());
+        reports.push(r);
+    }
+    reports.push(evaluate_face(&Face::Loudness { scale }, &head, &names, &real, &synth)?);
+    reports.push(evaluate_face(&Face::Template, &head, &names, &real, &synth)?);
+    let teacher = (!synth.is_empty()).then(|| evaluate_teacher(&head, &names, &synth)).transpose()?;
+    println!("## Real speech (neutral style)\n");
+    println!("| face | closure hit rate | openness r | lag | width r | lag |\n|---|---|---|---|---|---|");
+    for r in reports.iter() {
+        let s = &r.real;
+        println!(
+            "| {} | {:.1} % ({}/{}) | {:.3} | {:+.1} | {:.3} | {:+.1} |",
+            r.face,
+            100.0 * s.closure_rate,
+            s.closures.0,
+            s.closures.1,
+            s.openness_r,
+            s.openness_lag,
+            s.width_r,
+            s.width_lag
+        );
+    }
+    if !synth.is_empty() {
+        println!("\n## Held-out synthetic voices (their own styles)\n");
+        println!("| face | language | LVE mm² | FDD mm | closure hit rate | openness r | width r |\n|---|---|---|---|---|---|---|");
+        for r in reports.iter().chain(teacher.iter()) {
+            for (lang, s) in r.synthetic.iter().filter(|(l, _)| r.face != "teacher" || l == "all") {
+                println!(
+                    "| {} | {lang} ({} renderings) | {:.3} | {:+.4} | {:.1} % | {:.3} | {:.3} |",
+                    r.face,
+                    s.clips,
+                    s.lve_mm2.unwrap_or(f64::NAN),
+                    s.fdd_mm.unwrap_or(f64::NAN),
+                    100.0 * s.closure_rate,
+                    s.openness_r,
+                    s.width_r
+                );
+            }
+        }
+    }
+    let noise = noise_rows(&pipes[0], &head, &real)?;
+    println!("\n## Street-like noise ({}, real speech)\n", reports[0].face);
+    println!("| noise level | amplitude vs clean | r vs clean | openness r |\n|---|---|---|---|");
+    for n in &noise {
+        println!("| −{:.0} dB | {:.1} % | {:.3} | {:.3} |", n.level_db, 100.0 * n.amplitude, n.r_vs_clean, n.openness_r);
+    }
+    let (per, (lo, hi, mix)) = style_range(&pipes[0], &head, &real)?;
+    let names_s = &pipes[0].model.meta().styles;
+    println!("\n## Styles ({}, mean lip gap on real speech)\n", reports[0].face);
+    println!("| style | mean lip gap mm |\n|---|---|");
+    for (k, g) in per.iter().enumerate() {
+        println!("| {} | {g:.2} |", names_s.get(k).map(String::as_str).unwrap_or("?"));
+    }
+    let ratio = per[hi] / per[lo].max(1e-9);
+    println!(
+        "| 50/50 mix of {} and {} | {mix:.2} |\n\nWidest / narrowest: {ratio:.2}×; the mix lies {} its parts.",
+        names_s.get(lo).map(String::as_str).unwrap_or("?"),
+        names_s.get(hi).map(String::as_str).unwrap_or("?"),
+        if (per[lo]..=per[hi]).contains(&mix) { "between" } else { "OUTSIDE" }
+    );
+    println!("\n## Per real clip ({})\n", reports[0].face);
+    println!("| clip | closures | openness r | lag | width r | lag |\n|---|---|---|---|---|---|");
+    for c in &reports[0].real_clips {
+        println!("| {} | {}/{} | {:.3} | {:+} | {:.3} | {:+} |", c.name, c.closures_hit, c.closures, c.openness_r, c.openness_lag, c.width_r, c.width_lag);
+    }
+    if let Some(path) = json {
+        #[derive(serde::Serialize)]
+        struct All<'a> {
+            faces: &'a [FaceReport],
+            noise: &'a [NoiseRow],
+            styles_mean_gap_mm: &'a [f64],
+            mix: (usize, usize, f64),
+            loudness_scale: f32,
+        }
+        let all = All { faces: &reports, noise: &noise, styles_mean_gap_mm: &per, mix: (lo, hi, mix), loudness_scale: scale };
+        std::fs::write(path, serde_json::to_string_pretty(&all)?)?;
+    }
+    Ok(())
 }
 
 fn main() -> anyhow::Result<()> {
@@ -168,8 +325,13 @@ fn main() -> anyhow::Result<()> {
             resume,
             arkit_frames,
             unit_pca,
+            lip_weight,
+            augment,
+            gap_weight,
+            init,
         } => {
-            let (ds, head, targets) = load(&corpus, &[Split::Train, Split::Val])?;
+            let aug: &[Split] = if augment > 0.0 { &[Split::Train] } else { &[] };
+            let (ds, head, targets) = load(&corpus, &[Split::Train, Split::Val], aug)?;
             let cfg = TrainConfig {
                 batch,
                 seq_len,
@@ -185,6 +347,10 @@ fn main() -> anyhow::Result<()> {
                 arkit_frames,
                 whiten: !unit_pca,
                 progress: true,
+                lip_weight,
+                augment_prob: augment,
+                gap_weight,
+                init,
             };
             let report = train(&ds, &head, &targets, &cfg)?;
             for (s, tl, vl) in &report.curve {
@@ -201,8 +367,9 @@ fn main() -> anyhow::Result<()> {
                 report.model.display()
             );
         }
+        Command::Eval { model, head, real, corpus, synthetic, json } => eval_command(&model, &head, &real, corpus.as_deref(), synthetic, json.as_deref())?,
         Command::Pca { corpus } => {
-            let (ds, _head, targets) = load(&corpus, &[Split::Train, Split::Val])?;
+            let (ds, _head, targets) = load(&corpus, &[Split::Train, Split::Val], &[])?;
             let w = ds.weight_rows(Split::Train);
             let pca = Pca::fit(&w, &targets.basis, voca::CODE_DIM);
             let d = targets.render(&w);

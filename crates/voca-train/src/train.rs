@@ -56,6 +56,17 @@ pub struct TrainConfig {
     pub whiten: bool,
     /// Show a progress bar.
     pub progress: bool,
+    /// Weight of the lip vertices ([`HeadModel::lip_region`]) in both loss terms, relative to
+    /// the other vertices' 1, so that lip closures are not averaged away.
+    pub lip_weight: f32,
+    /// Chance that a training sequence reads the features of its utterance's augmented copy
+    /// (when the dataset has them).
+    pub augment_prob: f64,
+    /// Weight of the lip-gap term: the squared error of the vector from `lip_lower_inner` to
+    /// `lip_upper_inner` (a whole frame's error counts as that many vertices), 0 for none.
+    pub gap_weight: f32,
+    /// Start from this model's weights instead of the PCA initialisation (fine-tuning).
+    pub init: Option<PathBuf>,
 }
 
 impl Default for TrainConfig {
@@ -75,6 +86,10 @@ impl Default for TrainConfig {
             arkit_frames: 20_000,
             whiten: true,
             progress: true,
+            lip_weight: 1.0,
+            augment_prob: 0.5,
+            gap_weight: 0.0,
+            init: None,
         }
     }
 }
@@ -151,6 +166,12 @@ pub struct Batch {
 impl Batch {
     /// Gathers the sequences `(clip, rendering, first frame)` of `ds`.
     pub fn gather(ds: &Dataset, seqs: &[(usize, usize, usize)], len: usize) -> Batch {
+        Self::gather_with(ds, seqs, len, None)
+    }
+
+    /// [`Batch::gather`]; with `augment = Some((rng, p))`, each sequence of a clip that has an
+    /// augmented copy reads that copy's features with probability `p`.
+    pub fn gather_with(ds: &Dataset, seqs: &[(usize, usize, usize)], len: usize, mut augment: Option<(&mut SplitMix, f64)>) -> Batch {
         let rows = seqs.len() * len;
         let k = ds.manifest.arkit_names.len();
         let mut windows = Array3::zeros((rows, WINDOW, ds.feature_dim));
@@ -159,9 +180,16 @@ impl Batch {
         for (i, &(c, r, f)) in seqs.iter().enumerate() {
             let clip = &ds.clips[c];
             let rend = &clip.renderings[r];
+            let source = match (&clip.augmented, augment.as_mut()) {
+                (Some(a), Some((rng, p))) => {
+                    let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+                    if u < *p { a } else { &clip.windows }
+                }
+                _ => &clip.windows,
+            };
             for t in 0..len {
                 let row = i * len + t;
-                clip.windows.window_into(f + t, windows.slice_mut(s![row, .., ..]));
+                source.window_into(f + t, windows.slice_mut(s![row, .., ..]));
                 weights.row_mut(row).assign(&rend.weights.row(f + t));
                 styles.push(rend.style);
             }
@@ -175,16 +203,46 @@ pub struct LossFn {
     coords: Vec<i64>,
     basis: Array2<f32>,
     velocity_weight: f32,
+    /// √(weight) per moving coordinate, when some vertices weigh more than others.
+    scale: Option<Vec<f32>>,
+    /// Lip-gap term: positions in the moving vertices of the upper and lower inner lip, weight.
+    gap: Option<(usize, usize, f32)>,
 }
 
 impl LossFn {
-    /// For a target map and velocity weight.
+    /// For a target map and velocity weight, every vertex weighted alike.
     pub fn new(targets: &Targets, velocity_weight: f32) -> Self {
         LossFn {
             coords: targets.coordinate_indices().into_iter().map(|i| i as i64).collect(),
             basis: targets.basis.clone(),
             velocity_weight,
+            scale: None,
+            gap: None,
         }
+    }
+
+    /// Adds the lip-gap term with `weight` (nothing when 0, or when the lips do not move).
+    pub fn with_gap(mut self, targets: &Targets, head: &HeadModel, weight: f32) -> anyhow::Result<Self> {
+        if weight > 0.0 {
+            let pos = |name: &str| -> anyhow::Result<Option<usize>> {
+                let v = head.landmark(name)?;
+                Ok(targets.moving.iter().position(|&m| m == v))
+            };
+            if let (Some(u), Some(l)) = (pos("lip_upper_inner")?, pos("lip_lower_inner")?) {
+                self.gap = Some((u, l, weight));
+            }
+        }
+        Ok(self)
+    }
+
+    /// The vertices in `heavy` weigh `weight` in both terms, the others 1.
+    pub fn with_vertex_weight(mut self, targets: &Targets, heavy: &[usize], weight: f32) -> Self {
+        if weight != 1.0 {
+            let heavy: std::collections::HashSet<usize> = heavy.iter().copied().collect();
+            let w = weight.max(0.0).sqrt();
+            self.scale = Some(targets.moving.iter().flat_map(|v| [if heavy.contains(v) { w } else { 1.0 }; 3]).collect());
+        }
+        self
     }
 
     /// Position + velocity loss of `net` on `batch`.
@@ -198,8 +256,22 @@ impl LossFn {
         let (rows, k) = batch.weights.dim();
         let weights = Tensor::<2>::from_data(TensorData::new(batch.weights.iter().copied().collect::<Vec<_>>(), [rows, k]), device);
         let basis = Tensor::<2>::from_data(TensorData::new(self.basis.iter().copied().collect::<Vec<_>>(), [k, m3]), device);
-        let target = weights.matmul(basis);
-        reconstruction_loss(pred.reshape([batch.seqs, batch.len, m3]), target.reshape([batch.seqs, batch.len, m3]), self.velocity_weight)
+        let mut target = weights.matmul(basis);
+        let mut pred = pred;
+        if let Some(sc) = &self.scale {
+            let sc = Tensor::<1>::from_data(TensorData::new(sc.clone(), [m3]), device).unsqueeze_dim::<2>(0);
+            pred = pred * sc.clone();
+            target = target * sc;
+        }
+        let gap_term = self.gap.map(|(u, l, w)| {
+            let gap = |x: &Tensor<2>| x.clone().narrow(1, u * 3, 3) - x.clone().narrow(1, l * 3, 3);
+            (gap(&pred) - gap(&target)).square().sum_dim(1).mean().mul_scalar(w)
+        });
+        let rec = reconstruction_loss(pred.reshape([batch.seqs, batch.len, m3]), target.reshape([batch.seqs, batch.len, m3]), self.velocity_weight);
+        match gap_term {
+            Some(g) => rec + g,
+            None => rec,
+        }
     }
 }
 
@@ -306,17 +378,36 @@ pub fn train(ds: &Dataset, head: &HeadModel, targets: &Targets, cfg: &TrainConfi
     let device = Device::flex().autodiff();
     let plain = Device::flex();
     let description = format!(
-        "VOCA trained on the synthetic corpus {} ({} encoder); {} samples planned, batch {}, lr {}",
+        "VOCA trained on the synthetic corpus {} ({} encoder); {} samples planned, batch {}, lr {}, lip weight {}, gap weight {}{}",
         ds.dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
         ds.encoder,
         cfg.samples,
         cfg.batch,
-        cfg.lr
+        cfg.lr,
+        cfg.lip_weight,
+        cfg.gap_weight,
+        cfg.init.as_ref().map(|p| format!(", fine-tuned from {}", p.display())).unwrap_or_default()
     );
     let meta = model_meta(ds, head, &description);
     let (last, state_path, csv_path, best_path) =
         (cfg.out.join("last.onnx"), cfg.out.join("state.json"), cfg.out.join("losses.csv"), cfg.out.join("best.onnx"));
-    let (w0, mut state) = if cfg.resume {
+    let (w0, mut state) = if let (Some(init), false) = (&cfg.init, cfg.resume) {
+        let mut w = read_weights(init)?;
+        ensure!(
+            w.meta.feature_dim == meta.feature_dim && w.meta.vertex_count == meta.vertex_count && w.meta.encoder == meta.encoder,
+            "{} was trained for {} ({}-d) on {} vertices, this run is {} ({}-d) on {}",
+            init.display(),
+            w.meta.encoder,
+            w.meta.feature_dim,
+            w.meta.vertex_count,
+            meta.encoder,
+            meta.feature_dim,
+            meta.vertex_count
+        );
+        w.meta = meta.clone();
+        log(cfg, &format!("starting from {}", init.display()));
+        (w, TrainState::default())
+    } else if cfg.resume {
         let w = read_weights(&last)?;
         let st: TrainState = serde_json::from_str(&std::fs::read_to_string(&state_path)?)?;
         (w, st)
@@ -331,7 +422,13 @@ pub fn train(ds: &Dataset, head: &HeadModel, targets: &Targets, cfg: &TrainConfi
     };
     let mut net = VocaNet::from_weights(&w0, &device).map_err(|e| anyhow::anyhow!(e))?;
     let mut optim = AdamConfig::new().init();
-    let loss_fn = LossFn::new(targets, cfg.velocity_weight);
+    let lips = head.lip_region().map_err(|e| anyhow::anyhow!("the lip weight needs the lip region: {e}"))?;
+    let loss_fn = LossFn::new(targets, cfg.velocity_weight).with_vertex_weight(targets, &lips, cfg.lip_weight).with_gap(
+        targets,
+        head,
+        cfg.gap_weight,
+    )?;
+    let mut aug_rng = SplitMix(cfg.seed ^ 0xA116_0000 ^ state.steps);
 
     let mut train_seqs = ds.sequences(Split::Train, cfg.seq_len);
     ensure!(!train_seqs.is_empty(), "no training sequences");
@@ -362,7 +459,12 @@ pub fn train(ds: &Dataset, head: &HeadModel, targets: &Targets, cfg: &TrainConfi
             shuffle(&mut train_seqs, &mut rng);
             cursor = 0;
         }
-        let batch = Batch::gather(ds, &train_seqs[cursor..(cursor + per_batch).min(train_seqs.len())], cfg.seq_len);
+        let batch = Batch::gather_with(
+            ds,
+            &train_seqs[cursor..(cursor + per_batch).min(train_seqs.len())],
+            cfg.seq_len,
+            Some((&mut aug_rng, cfg.augment_prob)),
+        );
         cursor += per_batch;
         let loss = loss_fn.loss(&net, &batch, &device);
         let value = loss.clone().into_scalar::<f32>() as f64;

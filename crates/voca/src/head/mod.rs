@@ -382,6 +382,49 @@ impl HeadModel {
         self.landmark_distance(vertices, "mouth_corner_left", "mouth_corner_right")
     }
 
+    /// The lip region: vertices of the skin (the part named `skin`, or every face when the
+    /// head has no parts) inside an ellipsoid around the mouth, spanned by the landmarks
+    /// `mouth_corner_left/right` (x, 20 % beyond the corners), `lip_upper_outer` and
+    /// `lip_lower_outer` (y, 30 % beyond the outer lip line; half the half-width when a head lacks
+    /// these optional landmarks) and half the mouth width in depth.
+    /// These are the "lip vertices" of the lip vertex error and of the trainer's lip weight.
+    /// Ascending vertex indices.
+    pub fn lip_region(&self) -> Result<Vec<usize>, HeadError> {
+        let p = |name: &str| -> Result<Vec3, HeadError> {
+            let r = self.template.row(self.landmark(name)?);
+            Ok(Vec3::new(r[0], r[1], r[2]))
+        };
+        let (cl, cr) = (p("mouth_corner_left")?, p("mouth_corner_right")?);
+        let (ui, li) = (p("lip_upper_inner")?, p("lip_lower_inner")?);
+        let centre = (cl + cr + ui + li) * 0.25;
+        let half_width = 0.5 * cl.distance(cr);
+        let ax = 1.2 * half_width;
+        let ay = match (p("lip_upper_outer"), p("lip_lower_outer")) {
+            (Ok(uo), Ok(lo)) => 1.3 * (uo.y - centre.y).abs().max((lo.y - centre.y).abs()).max(1e-4),
+            // heads without the optional outer-lip landmarks: lips about half as tall as wide
+            _ => 0.5 * half_width.max(1e-4),
+        };
+        let az = half_width.max(1e-4);
+        let faces = match self.parts.iter().find(|p| p.name == "skin") {
+            Some(part) => &self.faces[part.first_face..part.first_face + part.face_count],
+            None => &self.faces[..],
+        };
+        let mut skin = vec![false; self.vertex_count()];
+        for f in faces {
+            for &v in f {
+                skin[v as usize] = true;
+            }
+        }
+        Ok((0..self.vertex_count())
+            .filter(|&v| skin[v])
+            .filter(|&v| {
+                let r = self.template.row(v);
+                let d = Vec3::new(r[0], r[1], r[2]) - centre;
+                (d.x / ax).powi(2) + (d.y / ay).powi(2) + (d.z / az).powi(2) <= 1.0
+            })
+            .collect())
+    }
+
     /// Checks internal consistency: array sizes, face indices, weights, landmarks, parts.
     pub fn validate(&self) -> Result<(), String> {
         let n = self.vertex_count();
@@ -472,6 +515,27 @@ mod tests {
         let v = head.vertices(&FaceParams { expression: &psi, ..Default::default() }).unwrap();
         let expected = &head.template + &(head.expression.data.index_axis(ndarray::Axis(0), e).to_owned() * 0.5);
         assert!((&v - &expected).iter().all(|d| d.abs() < 1e-6));
+    }
+
+    #[test]
+    fn lip_region_holds_the_lip_landmarks_and_not_the_nose_or_chin() {
+        let check = |head: &HeadModel| {
+            let region = head.lip_region().unwrap();
+            assert!(region.windows(2).all(|w| w[0] < w[1]), "ascending");
+            for l in ["lip_upper_inner", "lip_lower_inner", "mouth_corner_left", "mouth_corner_right"] {
+                assert!(region.contains(&head.landmark(l).unwrap()), "{l} is in the lip region");
+            }
+            for l in ["nose_tip", "chin", "eye_left", "eye_right"] {
+                assert!(!region.contains(&head.landmark(l).unwrap()), "{l} is not");
+            }
+            assert!(region.len() < head.vertex_count() / 4, "{} of {} vertices", region.len(), head.vertex_count());
+        };
+        check(&synthetic::toy_head());
+        let default = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/heads/default.vhead");
+        let head = HeadModel::load(&default).unwrap();
+        check(&head);
+        let n = head.lip_region().unwrap().len();
+        assert!((100..1500).contains(&n), "{n} lip vertices on the default head");
     }
 
     #[test]

@@ -1,0 +1,139 @@
+//! The evaluation's definitions on hand-made curves, the baselines on the toy head, and the
+//! shipped model on the real recordings (when Debian's `pocketsphinx-testdata` is installed).
+
+use std::path::PathBuf;
+
+use ndarray::Array3;
+use voca::audio::AudioClip;
+use voca::head::HeadModel;
+use voca::head::synthetic::toy_head;
+use voca_corpus::Phone;
+use voca_corpus::augment::rms;
+use voca_corpus::timing::PhoneSeg;
+
+use crate::eval::*;
+
+fn seg(start: f64, end: f64, phone: Phone) -> PhoneSeg {
+    PhoneSeg { start, end, phone }
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+#[test]
+fn a_closure_is_hit_only_when_the_gap_dips_inside_the_bilabial() {
+    // 60 frames; an /m/ over frames 24–36 (0.4–0.6 s) and a 20 ms /b/ that does not count
+    let phones = vec![seg(0.0, 0.4, Phone::AA), seg(0.4, 0.6, Phone::M), seg(0.6, 0.8, Phone::AA), seg(0.8, 0.82, Phone::B)];
+    let open = vec![0.010f32; 60];
+    assert_eq!(closure_hits(&open, &phones), (0, 1), "a face that never closes hits nothing");
+    let mut dip = open.clone();
+    dip[30] = 0.002; // 20 % of the 95th percentile
+    assert_eq!(closure_hits(&dip, &phones), (1, 1));
+    let mut shallow = open.clone();
+    shallow[30] = 0.004; // 40 %
+    assert_eq!(closure_hits(&shallow, &phones), (0, 1));
+    let mut outside = open;
+    outside[10] = 0.0; // a closure during the vowel does not count
+    assert_eq!(closure_hits(&outside, &phones), (0, 1));
+    // ±1 frame: a dip one frame after the /m/ ends still counts
+    let mut late = vec![0.010f32; 60];
+    late[37] = 0.001;
+    assert_eq!(closure_hits(&late, &phones), (1, 1));
+}
+
+#[test]
+fn lve_is_the_worst_lip_vertex_per_frame_and_fdd_has_the_codetalker_sign() {
+    let mut truth = Array3::<f32>::zeros((4, 3, 3));
+    let pred = Array3::<f32>::zeros((4, 3, 3));
+    for f in 0..4 {
+        truth[[f, 0, 1]] = 0.001 * f as f32; // lip vertex 0 moves 0, 1, 2, 3 mm
+        truth[[f, 1, 0]] = 0.0005; // lip vertex 1 constant 0.5 mm
+        truth[[f, 2, 2]] = if f % 2 == 0 { 0.002 } else { 0.0 }; // an upper-face vertex flickers
+    }
+    // per frame the worse of the two lip vertices: max(f², 0.25) mm² → 0.25, 1, 4, 9
+    let lve = lve_mm2(&pred, &truth, &[0, 1]);
+    assert!((lve - (0.25 + 1.0 + 4.0 + 9.0) / 4.0).abs() < 1e-6, "{lve}");
+    // the teacher's upper face moves (std 1 mm), the prediction does not: FDD = +1 mm
+    let fdd = fdd_mm(&pred, &truth, &[2]);
+    assert!((fdd - 1.0).abs() < 1e-6, "{fdd}");
+    assert!(fdd_mm(&truth, &truth, &[2]).abs() < 1e-9);
+}
+
+#[test]
+fn loudness_envelope_follows_the_rms_and_noise_has_the_asked_level() {
+    let sr = 16_000;
+    let samples: Vec<f32> = (0..sr).map(|i| if i < sr / 2 { 0.0 } else { 0.3 * (i as f32 * 0.2).sin() }).collect();
+    let clip = AudioClip::new(samples, sr as u32);
+    let env = loudness_envelope(&clip, 60);
+    assert!(env[..25].iter().all(|&e| e < 1e-6), "silence is closed: {:?}", &env[..25]);
+    assert!(env[35..].iter().all(|&e| e > 0.95 && e <= 1.0), "speech is open");
+    for level in NOISE_LEVELS_DB {
+        let noisy = with_street_noise(&clip, level, 7);
+        let noise: Vec<f32> = noisy.samples.iter().zip(&clip.samples).map(|(a, b)| a - b).collect();
+        let db = 20.0 * (rms(&clip.samples) / rms(&noise)).log10();
+        assert!((db - level).abs() < 0.01, "asked {level} dB, got {db}");
+    }
+}
+
+#[test]
+fn baselines_on_the_toy_head_behave_as_their_names_say() {
+    let head = toy_head();
+    let sr = 16_000u32;
+    // loud, silent, loud: an /aa/ – /m/ – /aa/
+    let samples: Vec<f32> =
+        (0..sr as usize).map(|i| if (6000..10000).contains(&i) { 0.0 } else { 0.3 * (i as f32 * 0.05).sin() }).collect();
+    let phones = vec![seg(0.0, 0.375, Phone::AA), seg(0.375, 0.625, Phone::M), seg(0.625, 1.0, Phone::AA)];
+    let clip = PhonedClip { name: "toy".into(), language: "en".into(), audio: AudioClip::new(samples, sr), phones };
+    let template = evaluate_face(&Face::Template, &head, &[], std::slice::from_ref(&clip), &[]).unwrap();
+    assert_eq!(template.real.closures, (0, 1));
+    assert_eq!(template.real.openness_r, 0.0, "a still face correlates with nothing");
+    let loud = evaluate_face(&Face::Loudness { scale: 0.8 }, &head, &[], std::slice::from_ref(&clip), &[]).unwrap();
+    assert_eq!(loud.real.closures.1, 1);
+    assert!(loud.real.openness_r > 0.8, "openness r {}", loud.real.openness_r);
+    let gap = curves(&head, &displacements(&Face::Loudness { scale: 0.8 }, &head, &clip.audio, &Default::default()).unwrap()).unwrap().gap;
+    assert!(gap[30] < gap[10] - 1e-3, "the jaw shuts in the silent /m/: {} vs {}", gap[30], gap[10]);
+}
+
+/// The real recordings, when installed (CI installs them).
+fn real_clips() -> Option<Vec<PhonedClip>> {
+    let (clips, missing) = load_real(&root().join("eval/real")).unwrap();
+    if !missing.is_empty() {
+        eprintln!("SKIPPED: real recordings not installed (apt-get install pocketsphinx-testdata): {missing:?}");
+        return None;
+    }
+    Some(clips)
+}
+
+#[test]
+fn forced_alignments_of_the_real_clips_are_complete_and_plausible() {
+    let Some(clips) = real_clips() else { return };
+    assert_eq!(clips.len(), 10);
+    let bilabials: usize = clips.iter().map(|c| closure_hits(&[0.0], &c.phones).1).sum();
+    assert_eq!(bilabials, 34, "bilabials of at least 30 ms in the aligned phones");
+    let head = HeadModel::load(root().join("assets/heads/default.vhead")).unwrap();
+    for c in &clips {
+        let last = c.phones.last().unwrap().end;
+        assert!((last - c.audio.duration() as f64).abs() < 0.1, "{}: phones end at {last}, audio at {}", c.name, c.audio.duration());
+        assert!(c.phones.windows(2).all(|w| w[0].end <= w[1].start + 1e-9), "{}: phones in order", c.name);
+    }
+    // a loudness jaw already follows the aligned openness: the timings match the audio
+    let loud = evaluate_face(&Face::Loudness { scale: 0.25 }, &head, &[], &clips, &[]).unwrap();
+    assert!(loud.real.openness_r > 0.5, "loudness openness r {} on the aligned clips", loud.real.openness_r);
+}
+
+#[test]
+fn the_shipped_model_lip_syncs_real_speech_better_than_loudness() {
+    let Some(clips) = real_clips() else { return };
+    let head = HeadModel::load(root().join("assets/heads/default.vhead")).unwrap();
+    let p = pipeline(&root().join("assets/models/voca-default.onnx")).unwrap();
+    let model = evaluate_face(&Face::Model(&p), &head, &[], &clips, &[]).unwrap();
+    let loud = evaluate_face(&Face::Loudness { scale: 0.25 }, &head, &[], &clips, &[]).unwrap();
+    let (m, l) = (&model.real, &loud.real);
+    println!("model {m:?}\nloudness {l:?}");
+    assert!(m.openness_r >= 0.75, "openness r {}", m.openness_r);
+    assert!(m.width_r >= 0.6, "width r {}", m.width_r);
+    assert!((-3.0..=1.0).contains(&m.openness_lag), "lag {}", m.openness_lag);
+    assert!(m.openness_r > l.openness_r + 0.05 && m.width_r > l.width_r + 0.1);
+    assert!(m.closure_rate > l.closure_rate, "closures {:?} vs {:?}", m.closures, l.closures);
+}

@@ -1,0 +1,115 @@
+//! Renders `examples/talking_head` headless (Xvfb, Mesa's lavapipe Vulkan) with the shipped
+//! model, head and demo line at three moments of the line: a bilabial, an open vowel and the
+//! pause between the sentences, and checks in the images that the mouth is open only at the
+//! vowel. Skips, saying why, where `xvfb-run` is not installed (`.ci/run` installs it).
+//!
+//! `VOCA_SCREENSHOT_DIR=docs/img cargo test --test screenshot` also keeps the PNGs there.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// `(start, end, phone)` rows of a phone file.
+fn phones(path: &Path) -> Vec<(f64, f64, String)> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let c: Vec<&str> = l.split('\t').collect();
+            Some((c.first()?.parse().ok()?, c.get(1)?.parse().ok()?, c.get(2)?.to_string()))
+        })
+        .collect()
+}
+
+/// Middle of the longest phone accepted by `keep`.
+fn moment(p: &[(f64, f64, String)], keep: impl Fn(usize, &str) -> bool) -> f64 {
+    let (s, e, _) = p.iter().enumerate().filter(|(i, r)| keep(*i, &r.2)).map(|(_, r)| r).max_by(|a, b| (a.1 - a.0).total_cmp(&(b.1 - b.0))).unwrap();
+    0.5 * (s + e)
+}
+
+fn example_binary() -> PathBuf {
+    // target/<profile>/deps/screenshot-… → target/<profile>/examples/talking_head
+    let exe = std::env::current_exe().unwrap();
+    exe.parent().unwrap().parent().unwrap().join("examples").join(format!("talking_head{}", std::env::consts::EXE_SUFFIX))
+}
+
+/// Pixels in the mouth box that are not skin: the dark gap, the tongue, the teeth.
+fn mouth_pixels(png_path: &Path) -> usize {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(png_path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let (w, h) = (info.width as usize, info.height as usize);
+    let channels = info.line_size / w;
+    let mut n = 0;
+    for y in (h * 45 / 100)..(h * 62 / 100) {
+        for x in (w * 36 / 100)..(w * 64 / 100) {
+            let i = y * info.line_size + x * channels;
+            let (r, g, b) = (buf[i] as i32, buf[i + 1] as i32, buf[i + 2] as i32);
+            if b > r {
+                continue; // the background
+            }
+            let luma = (299 * r + 587 * g + 114 * b) / 1000;
+            let pink = r - g > 60;
+            let dark = luma < 90;
+            let white = r > 190 && g > 190 && b > 185 && (r - b).abs() < 25;
+            if pink || dark || white {
+                n += 1;
+            }
+        }
+    }
+    n
+}
+
+#[test]
+fn the_mouth_opens_on_the_vowel_and_closes_on_the_bilabial_and_in_the_pause() {
+    if Command::new("xvfb-run").arg("--help").output().is_err() {
+        eprintln!("SKIPPED: xvfb-run is not installed (apt-get install xvfb mesa-vulkan-drivers)");
+        return;
+    }
+    let bin = example_binary();
+    assert!(bin.exists(), "{} not built (cargo test builds the examples)", bin.display());
+    let p = phones(&root().join("assets/voice/demo.phones.tsv"));
+    let last = p.len() - 1;
+    let shots = [
+        ("bilabial", moment(&p, |_, ph| matches!(ph, "p" | "b" | "m"))),
+        ("open_vowel", moment(&p, |_, ph| ph == "aa")),
+        ("silence", moment(&p, |i, ph| ph == "sil" && i != 0 && i != last)),
+    ];
+    let out = tempfile_dir();
+    let mut counts = Vec::new();
+    for (name, at) in shots {
+        let png = out.join(format!("talking_head_{name}.png"));
+        let run = Command::new("xvfb-run")
+            .args(["-a", "-s", "-screen 0 1280x720x24"])
+            .arg(&bin)
+            .args(["--screenshot", png.to_str().unwrap(), "--at", &format!("{at:.3}")])
+            .env("BEVY_ASSET_ROOT", root())
+            .output()
+            .unwrap();
+        assert!(
+            run.status.success() && png.exists(),
+            "{name} at {at:.3} s: the example failed: {}",
+            String::from_utf8_lossy(&run.stderr).lines().rev().take(20).collect::<Vec<_>>().join("\n")
+        );
+        let n = mouth_pixels(&png);
+        println!("{name} at {at:.3} s: {n} mouth pixels");
+        if let Ok(dir) = std::env::var("VOCA_SCREENSHOT_DIR") {
+            std::fs::copy(&png, Path::new(&dir).join(png.file_name().unwrap())).unwrap();
+        }
+        counts.push(n);
+    }
+    let (closed, open, pause) = (counts[0], counts[1], counts[2]);
+    assert!(open > 2 * closed.max(1), "open vowel {open} vs bilabial {closed} mouth pixels");
+    assert!(open > 2 * pause.max(1), "open vowel {open} vs pause {pause} mouth pixels");
+}
+
+fn tempfile_dir() -> PathBuf {
+    let d = std::env::temp_dir().join(format!("voca-screenshot-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
