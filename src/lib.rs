@@ -39,7 +39,7 @@ pub mod prelude {
         ClipCache, FaceCode, FaceShape, HeadPose, IdleLife, SpeechClock, SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted,
         TalkingHead, VoiceLine,
     };
-    pub use crate::{SpeakingStyle, StyleFromPreset, VocaPlugin, VocaSettings};
+    pub use crate::{SpeakingStyle, StyleFromPreset, VocaPlugin, VocaSettings, VocaSystems};
 }
 
 /// Plugin settings: which model and head to use by default.
@@ -115,6 +115,13 @@ fn apply_style_presets(presets: Res<Assets<assets::StylePreset>>, mut heads: Que
     }
 }
 
+/// The set of all of bevy_voca's systems (in `Update`, chained: lines and inference, clocks,
+/// sampling the face, idle life, building faces, morph weights, joints). Order your own systems
+/// around it, e.g. `.before(VocaSystems)` to set a [`talk::SpeechClock`] or a
+/// [`talk::HeadPose`] for this frame, `.after(VocaSystems)` to override a joint.
+#[derive(SystemSet, Debug, Clone, PartialEq, Eq, Hash)]
+pub struct VocaSystems;
+
 /// Adds bevy_voca's settings and types to an app.
 #[derive(Default)]
 pub struct VocaPlugin {
@@ -157,7 +164,8 @@ impl Plugin for VocaPlugin {
                     talk::write_weights,
                     talk::apply_pose,
                 )
-                    .chain(),
+                    .chain()
+                    .in_set(VocaSystems),
             );
     }
 }

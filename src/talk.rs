@@ -535,6 +535,12 @@ fn part_color(name: &str) -> Color {
 /// Builds the face meshes of heads whose model and head have loaded; refuses a model whose
 /// output does not fit the head.
 #[allow(clippy::type_complexity)]
+/// The meshes of one (model, head) pair, shared by all its talking heads.
+pub(crate) struct SharedFace {
+    parts: Vec<(String, Handle<Mesh>, Handle<StandardMaterial>)>,
+    inverse: Handle<SkinnedMeshInverseBindposes>,
+}
+
 pub(crate) fn build_faces(
     mut commands: Commands,
     models: Res<Assets<VocaModelAsset>>,
@@ -544,6 +550,7 @@ pub(crate) fn build_faces(
     mut materials: Option<ResMut<Assets<StandardMaterial>>>,
     mut bindposes: Option<ResMut<Assets<SkinnedMeshInverseBindposes>>>,
     heads: Query<(Entity, &TalkingHead), Without<FaceBuilt>>,
+    mut shared: Local<HashMap<(AssetId<VocaModelAsset>, AssetId<HeadAsset>), SharedFace>>,
 ) {
     for (entity, th) in &heads {
         if load_failed(&assets, th.head.id().untyped()) || load_failed(&assets, th.model.id().untyped()) {
@@ -610,77 +617,85 @@ pub(crate) fn build_faces(
             };
             joints[k] = commands.spawn((Name::new(voca::head::JOINT_NAMES[k]), Transform::from_translation(local), ChildOf(parent))).id();
         }
-        let inverse =
-            bindposes.add(SkinnedMeshInverseBindposes::from(rest.iter().map(|j| Mat4::from_translation(-*j)).collect::<Vec<_>>()));
-        // the four largest joint weights per vertex, renormalised: the same rule as the .glb export
-        let (top_joints, top_weights) = voca::export::top4_weights(&head.weights);
-        let skin_of = |v: usize| -> ([u16; 4], [f32; 4]) {
-            (std::array::from_fn(|i| top_joints[v * 4 + i] as u16), std::array::from_fn(|i| top_weights[v * 4 + i]))
-        };
-        let parts: Vec<(String, std::ops::Range<usize>)> = if head.parts.is_empty() {
-            vec![("skin".into(), 0..head.faces.len())]
-        } else {
-            head.parts.iter().map(|p| (p.name.clone(), p.first_face..p.first_face + p.face_count)).collect()
-        };
-        let normals = voca::export::vertex_normals(head, &head.template);
-        let mut first_mesh = None;
-        let mut children = Vec::new();
-        for (name, faces) in parts {
-            let mut local = HashMap::new();
-            let mut order = Vec::new();
-            let mut indices = Vec::new();
-            for f in &head.faces[faces] {
-                for &v in f {
-                    let next = order.len() as u32;
-                    let i = *local.entry(v).or_insert_with(|| {
-                        order.push(v as usize);
-                        next
-                    });
-                    indices.push(i);
+        // meshes, materials and bind poses are shared by every head of the same model and head
+        // asset; each head has its own joints and weights
+        let face = shared.entry((th.model.id(), th.head.id())).or_insert_with(|| {
+            let inverse =
+                bindposes.add(SkinnedMeshInverseBindposes::from(rest.iter().map(|j| Mat4::from_translation(-*j)).collect::<Vec<_>>()));
+            // the four largest joint weights per vertex, renormalised: the same rule as the .glb export
+            let (top_joints, top_weights) = voca::export::top4_weights(&head.weights);
+            let skin_of = |v: usize| -> ([u16; 4], [f32; 4]) {
+                (std::array::from_fn(|i| top_joints[v * 4 + i] as u16), std::array::from_fn(|i| top_weights[v * 4 + i]))
+            };
+            let parts: Vec<(String, std::ops::Range<usize>)> = if head.parts.is_empty() {
+                vec![("skin".into(), 0..head.faces.len())]
+            } else {
+                head.parts.iter().map(|p| (p.name.clone(), p.first_face..p.first_face + p.face_count)).collect()
+            };
+            let normals = voca::export::vertex_normals(head, &head.template);
+            let mut built = Vec::new();
+            for (name, faces) in parts {
+                let mut local = HashMap::new();
+                let mut order = Vec::new();
+                let mut indices = Vec::new();
+                for f in &head.faces[faces] {
+                    for &v in f {
+                        let next = order.len() as u32;
+                        let i = *local.entry(v).or_insert_with(|| {
+                            order.push(v as usize);
+                            next
+                        });
+                        indices.push(i);
+                    }
                 }
+                let positions: Vec<[f32; 3]> =
+                    order.iter().map(|&v| [head.template[[v, 0]], head.template[[v, 1]], head.template[[v, 2]]]).collect();
+                let mut mesh = Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::default())
+                    .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions)
+                    .with_inserted_indices(Indices::U32(indices));
+                if let Some(uv) = &head.uvs {
+                    let uvs: Vec<[f32; 2]> = order.iter().map(|&v| [uv[[v, 0]], uv[[v, 1]]]).collect();
+                    mesh.insert_attribute(Mesh::ATTRIBUTE_UV_0, uvs);
+                }
+                // the core's area-weighted normals, merged across UV seams (outward for the head's
+                // counter-clockwise faces), so seams do not show
+                let nrm: Vec<[f32; 3]> = order.iter().map(|&v| [normals[v * 3], normals[v * 3 + 1], normals[v * 3 + 2]]).collect();
+                mesh.insert_attribute(Mesh::ATTRIBUTE_NORMAL, nrm);
+                let (idx, wt): (Vec<[u16; 4]>, Vec<[f32; 4]>) = order.iter().map(|&v| skin_of(v)).unzip();
+                mesh.insert_attribute(Mesh::ATTRIBUTE_JOINT_INDEX, bevy::mesh::VertexAttributeValues::Uint16x4(idx));
+                mesh.insert_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT, wt);
+                let mut attrs = Vec::with_capacity(targets * order.len());
+                for t in 0..targets {
+                    attrs.extend(order.iter().map(|&v| MorphAttributes::new(delta(t, v), Vec3::ZERO, Vec3::ZERO)));
+                }
+                mesh.set_morph_targets(attrs);
+                let mut names: Vec<String> = (0..voca::CODE_DIM).map(|i| format!("voca_code_{i:02}")).collect();
+                names.push("voca_bias".into());
+                names.extend(head.shape.names.iter().take(identity).cloned());
+                names.extend(blink_shapes.iter().map(|&k| head.expression.names[k].clone()));
+                mesh.set_morph_target_names(names);
+                let material =
+                    materials.add(StandardMaterial { base_color: part_color(&name), perceptual_roughness: 0.6, ..Default::default() });
+                built.push((name, meshes.add(mesh), material));
             }
-            let positions: Vec<[f32; 3]> =
-                order.iter().map(|&v| [head.template[[v, 0]], head.template[[v, 1]], head.template[[v, 2]]]).collect();
-            let mut mesh = Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::default())
-                .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions)
-                .with_inserted_indices(Indices::U32(indices));
-            if let Some(uv) = &head.uvs {
-                let uvs: Vec<[f32; 2]> = order.iter().map(|&v| [uv[[v, 0]], uv[[v, 1]]]).collect();
-                mesh.insert_attribute(Mesh::ATTRIBUTE_UV_0, uvs);
-            }
-            // the core's area-weighted normals, merged across UV seams (outward for the head's
-            // counter-clockwise faces), so seams do not show
-            let nrm: Vec<[f32; 3]> = order.iter().map(|&v| [normals[v * 3], normals[v * 3 + 1], normals[v * 3 + 2]]).collect();
-            mesh.insert_attribute(Mesh::ATTRIBUTE_NORMAL, nrm);
-            let (idx, wt): (Vec<[u16; 4]>, Vec<[f32; 4]>) = order.iter().map(|&v| skin_of(v)).unzip();
-            mesh.insert_attribute(Mesh::ATTRIBUTE_JOINT_INDEX, bevy::mesh::VertexAttributeValues::Uint16x4(idx));
-            mesh.insert_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT, wt);
-            let mut attrs = Vec::with_capacity(targets * order.len());
-            for t in 0..targets {
-                attrs.extend(order.iter().map(|&v| MorphAttributes::new(delta(t, v), Vec3::ZERO, Vec3::ZERO)));
-            }
-            mesh.set_morph_targets(attrs);
-            let mut names: Vec<String> = (0..voca::CODE_DIM).map(|i| format!("voca_code_{i:02}")).collect();
-            names.push("voca_bias".into());
-            names.extend(head.shape.names.iter().take(identity).cloned());
-            names.extend(blink_shapes.iter().map(|&k| head.expression.names[k].clone()));
-            mesh.set_morph_target_names(names);
-            let handle = meshes.add(mesh);
-            first_mesh.get_or_insert_with(|| handle.clone());
-            let material =
-                materials.add(StandardMaterial { base_color: part_color(&name), perceptual_roughness: 0.6, ..Default::default() });
-            children.push(
+            SharedFace { parts: built, inverse }
+        });
+        let first_mesh = face.parts.first().map(|p| p.1.clone());
+        let children: Vec<Entity> = face
+            .parts
+            .iter()
+            .map(|(name, mesh, material)| {
                 commands
                     .spawn((
                         Name::new(format!("face:{name}")),
-                        Mesh3d(handle),
-                        MeshMaterial3d(material),
+                        Mesh3d(mesh.clone()),
+                        MeshMaterial3d(material.clone()),
                         MeshMorphWeights::Reference(entity),
-                        SkinnedMesh { inverse_bindposes: inverse.clone(), joints: joints.to_vec() },
+                        SkinnedMesh { inverse_bindposes: face.inverse.clone(), joints: joints.to_vec() },
                     ))
-                    .id(),
-            );
-        }
+                    .id()
+            })
+            .collect();
         commands.entity(entity).add_children(&children).insert((
             FaceBuilt { targets, identity, blink },
             FaceJoints { entities: joints, rest },

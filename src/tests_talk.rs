@@ -393,3 +393,23 @@ fn face_mesh_normals_point_out_of_the_head() {
     // right normals, 0.04 for inverted ones
     assert!(frac > 0.6, "skin normals point outward for {frac:.3} of the vertices");
 }
+
+#[test]
+fn heads_of_one_model_and_head_share_their_meshes_but_not_their_joints() {
+    let Setup { mut app, model, head } = setup(true, None);
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(0.5)));
+    let th = TalkingHead { model, head };
+    let a = app.world_mut().spawn((th.clone(), VoiceLine { audio: audio.clone(), instance: None })).id();
+    let b = app.world_mut().spawn((th, VoiceLine { audio, instance: None })).id();
+    assert!(update_until(&mut app, |app| app.world().get::<FaceBuilt>(a).is_some() && app.world().get::<FaceBuilt>(b).is_some()));
+    app.update();
+    let meshes = |e: Entity| -> Vec<AssetId<Mesh>> {
+        app.world().get::<Children>(e).unwrap().iter().filter_map(|c| app.world().get::<Mesh3d>(c).map(|m| m.0.id())).collect()
+    };
+    let (ma, mb) = (meshes(a), meshes(b));
+    assert!(!ma.is_empty());
+    assert_eq!(ma, mb, "the same mesh assets");
+    let joints = |e: Entity| app.world().get::<FaceJoints>(e).unwrap().entities;
+    assert_ne!(joints(a), joints(b), "each head has its own joints");
+    assert_eq!(app.world().resource::<Assets<Mesh>>().len(), ma.len(), "built once");
+}
