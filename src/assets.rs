@@ -109,3 +109,33 @@ impl AssetLoader for StylePresetLoader {
         &["style.ron"]
     }
 }
+
+/// Names of a character's morph targets for ARKit shapes that it spells differently, loaded from
+/// an `.arkit.ron` file: `(names: {"jawOpen": "Mouth_Open", "mouthClose": "Lips_Together"})`.
+/// Shapes not listed are matched by their ARKit name (ignoring case).
+#[derive(Asset, TypePath, Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ArkitMapping {
+    /// ARKit name → the character's morph-target name.
+    #[serde(default)]
+    pub names: std::collections::BTreeMap<String, String>,
+}
+
+/// Loads [`ArkitMapping`] from `.arkit.ron` files.
+#[derive(Default, TypePath)]
+pub struct ArkitMappingLoader;
+
+impl AssetLoader for ArkitMappingLoader {
+    type Asset = ArkitMapping;
+    type Settings = ();
+    type Error = VocaAssetError;
+
+    async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<ArkitMapping, VocaAssetError> {
+        let (path, bytes) = read_all(reader, ctx).await?;
+        let text = std::str::from_utf8(&bytes).map_err(|_| VocaAssetError::Invalid(format!("{path}: not UTF-8 text")))?;
+        ron::from_str(text).map_err(|e| VocaAssetError::Invalid(format!("{path}: {e}")))
+    }
+
+    fn extensions(&self) -> &[&str] {
+        &["arkit.ron"]
+    }
+}

@@ -26,6 +26,7 @@
 use bevy::prelude::*;
 use serde::{Deserialize, Serialize};
 
+pub mod arkit;
 pub mod assets;
 pub mod talk;
 
@@ -33,7 +34,8 @@ pub use voca;
 
 /// The types most users touch.
 pub mod prelude {
-    pub use crate::assets::StylePreset;
+    pub use crate::arkit::{ArkitBinding, ArkitFace};
+    pub use crate::assets::{ArkitMapping, StylePreset};
     pub use crate::assets::{HeadAsset, VocaModelAsset};
     pub use crate::talk::{
         ClipCache, FaceCode, FaceShape, HeadPose, IdleLife, SpeechClock, SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted,
@@ -147,6 +149,9 @@ impl Plugin for VocaPlugin {
             .init_asset::<assets::HeadAsset>()
             .init_asset_loader::<assets::VocaModelLoader>()
             .init_asset_loader::<assets::HeadLoader>()
+            .register_type::<arkit::ArkitFace>()
+            .init_asset::<assets::ArkitMapping>()
+            .init_asset_loader::<assets::ArkitMappingLoader>()
             .init_asset::<assets::StylePreset>()
             .init_asset_loader::<assets::StylePresetLoader>()
             .register_type::<StyleFromPreset>()
@@ -162,6 +167,8 @@ impl Plugin for VocaPlugin {
                     talk::idle_life,
                     talk::build_faces,
                     talk::write_weights,
+                    arkit::bind_arkit,
+                    arkit::write_arkit,
                     talk::apply_pose,
                 )
                     .chain()

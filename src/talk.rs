@@ -262,7 +262,7 @@ pub(crate) fn run_lines(
     models: Res<Assets<VocaModelAsset>>,
     sounds: Option<Res<Assets<AudioSource>>>,
     assets: Res<AssetServer>,
-    mut heads: Query<(Entity, &TalkingHead, &VoiceLine, &mut LineState)>,
+    mut heads: Query<(Entity, AnyOf<(&TalkingHead, &crate::arkit::ArkitFace)>, &VoiceLine, &mut LineState)>,
 ) {
     // finished tasks
     let done: Vec<ClipKey> = cache.pending.keys().copied().collect();
@@ -276,10 +276,11 @@ pub(crate) fn run_lines(
             cache.ready.insert(key, result.map(Arc::new));
         }
     }
-    for (entity, head, line, mut state) in &mut heads {
+    for (entity, (talking, arkit), line, mut state) in &mut heads {
         if !matches!(*state, LineState::Waiting) {
             continue;
         }
+        let Some(model_handle) = talking.map(|t| &t.model).or(arkit.map(|a| &a.model)) else { continue };
         let fail = |state: &mut LineState, commands: &mut Commands, reason: String| {
             warn!("talking head {entity}: {reason}; the face stays neutral");
             *state = LineState::Failed(reason.clone());
@@ -290,11 +291,11 @@ pub(crate) fn run_lines(
             fail(&mut state, &mut commands, format!("voice line {:?} could not be loaded", line.audio.path()));
             continue;
         }
-        if failed_load(head.model.id().untyped()) {
-            fail(&mut state, &mut commands, format!("model {:?} could not be loaded", head.model.path()));
+        if failed_load(model_handle.id().untyped()) {
+            fail(&mut state, &mut commands, format!("model {:?} could not be loaded", model_handle.path()));
             continue;
         }
-        let key = (line.audio.id(), head.model.id());
+        let key = (line.audio.id(), model_handle.id());
         if let Some(result) = cache.ready.get(&key) {
             match result {
                 Ok(clip) => {
@@ -308,7 +309,7 @@ pub(crate) fn run_lines(
         if cache.pending.contains_key(&key) {
             continue;
         }
-        let (Some(model), Some(sound)) = (models.get(&head.model), sounds.as_ref().and_then(|s| s.get(&line.audio))) else {
+        let (Some(model), Some(sound)) = (models.get(model_handle), sounds.as_ref().and_then(|s| s.get(&line.audio))) else {
             continue; // still loading
         };
         // only the shared frames are handed over: the copy and conversion run on the task

@@ -413,3 +413,53 @@ fn heads_of_one_model_and_head_share_their_meshes_but_not_their_joints() {
     assert_ne!(joints(a), joints(b), "each head has its own joints");
     assert_eq!(app.world().resource::<Assets<Mesh>>().len(), ma.len(), "built once");
 }
+
+#[test]
+fn arkit_faces_drive_morph_targets_by_name_with_a_mapping_file() {
+    use crate::arkit::{ArkitBinding, ArkitFace};
+    use crate::assets::ArkitMapping;
+    let Setup { mut app, .. } = setup(true, None);
+    // a model whose ARKit head names two real ARKit shapes
+    let mut meta_names: Vec<String> = (0..52).map(|i| format!("shape{i}")).collect();
+    meta_names[0] = "jawOpen".into();
+    meta_names[1] = "mouthClose".into();
+    let meta = ModelMeta {
+        encoder: voca::features::LogMel::NAME.into(),
+        feature_dim: 80,
+        feature_fps: 50.0,
+        vertex_count: 10,
+        styles: (0..8).map(|i| format!("style{i}")).collect(),
+        arkit_names: meta_names,
+        has_jaw: false,
+        head: "test".into(),
+        description: String::new(),
+    };
+    let model = VocaModel::from_bytes(&VocaWeights::random(meta, 5).to_onnx(Precision::F32).unwrap(), "arkit.onnx").unwrap();
+    let model = app.world_mut().resource_mut::<Assets<VocaModelAsset>>().add(VocaModelAsset(Arc::new(model)));
+    // a character mesh: one ARKit name in other case, one renamed (mapped), one not ARKit
+    let mut mesh = Mesh::new(bevy::mesh::PrimitiveTopology::TriangleList, bevy::asset::RenderAssetUsages::default());
+    mesh.set_morph_target_names(vec!["JAWOPEN".into(), "Lips_Together".into(), "Blink".into()]);
+    let mesh = app.world_mut().resource_mut::<Assets<Mesh>>().add(mesh);
+    let mapping = ArkitMapping { names: [("mouthClose".to_string(), "Lips_Together".to_string())].into_iter().collect() };
+    let mapping = app.world_mut().resource_mut::<Assets<ArkitMapping>>().add(mapping);
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.0)));
+    let character = app.world_mut().spawn((ArkitFace { model, mapping: Some(mapping) }, VoiceLine { audio, instance: None })).id();
+    let face_mesh = app.world_mut().spawn((MorphWeights::new(vec![0.0, 0.0, 0.5], Some(mesh)).unwrap(), ChildOf(character))).id();
+    assert!(update_until(&mut app, |a| is_ready(a, character) && a.world().get::<ArkitBinding>(character).is_some()));
+    let b = app.world().get::<ArkitBinding>(character).unwrap().clone();
+    assert_eq!(b.matched, vec!["jawOpen".to_string(), "mouthClose".to_string()]);
+    assert_eq!(b.unmatched, vec!["Blink".to_string()]);
+    app.world_mut().get_mut::<SpeechClock>(character).unwrap().running = true;
+    for _ in 0..30 {
+        app.update();
+    }
+    let code = app.world().get::<FaceCode>(character).unwrap().clone();
+    assert!(code.activity > 0.99);
+    let models = app.world().resource::<Assets<VocaModelAsset>>();
+    let m = &models.iter().next().unwrap().1.0;
+    let expect = m.decode_arkit(ndarray::ArrayView1::from(code.code.as_slice()));
+    let w = app.world().get::<MorphWeights>(face_mesh).unwrap().weights().to_vec();
+    assert!((w[0] - expect[0].clamp(0.0, 1.0) * code.activity).abs() < 1e-5, "{w:?} vs {expect:?}");
+    assert!((w[1] - expect[1].clamp(0.0, 1.0) * code.activity).abs() < 1e-5);
+    assert_eq!(w[2], 0.5, "an unmatched target is left to its owner");
+}
