@@ -201,19 +201,147 @@ mod tests {
     /// A `.glb` bake of the toy head loads with Bevy's own glTF loader (headless: no window,
     /// no GPU) and its `speech` clip, played by an `AnimationPlayer`, drives the mesh node's
     /// `MorphWeights` to the baked codes.
-    #[test]
-    fn baked_glb_loads_and_plays_with_bevys_gltf_loader() {
+        /// A headless app with Bevy's glTF loader (and bevy_voca when `voca`) that has loaded `bytes`
+    /// as `toy.glb`.
+    fn gltf_app(bytes: Vec<u8>, voca: bool) -> (App, Handle<bevy::gltf::Gltf>) {
         use std::path::Path;
         use std::time::Duration;
 
-        use bevy::animation::{AnimationPlayer, AnimationPlugin};
+        use bevy::animation::AnimationPlugin;
         use bevy::asset::io::memory::{Dir, MemoryAssetReader};
         use bevy::asset::io::{AssetSourceBuilder, AssetSourceId};
-        use bevy::gltf::{Gltf, GltfMesh, GltfPlugin};
+        use bevy::gltf::{Gltf, GltfPlugin};
         use bevy::mesh::MeshPlugin;
-        use bevy::mesh::morph::MorphWeights;
         use bevy::time::TimeUpdateStrategy;
-        use bevy::world_serialization::{WorldAssetRoot, WorldSerializationPlugin};
+        use bevy::world_serialization::WorldSerializationPlugin;
+        let dir = Dir::default();
+        dir.insert_asset(Path::new("toy.glb"), bytes);
+        let mut app = App::new();
+        app.register_asset_source(
+            AssetSourceId::Default,
+            AssetSourceBuilder::new(move || Box::new(MemoryAssetReader { root: dir.clone() })),
+        );
+        app.add_plugins((
+            MinimalPlugins,
+            AssetPlugin::default(),
+            TransformPlugin,
+            WorldSerializationPlugin,
+            MeshPlugin,
+            AnimationPlugin,
+            GltfPlugin::default(),
+        ));
+        app.insert_resource(bevy::image::CompressedImageFormatSupport(bevy::image::CompressedImageFormats::NONE));
+        // 90 updates a second: most of them fall between two 60 fps keys
+        app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 90.0)));
+        if voca {
+            app.add_plugins(VocaPlugin::default());
+            app.init_asset::<bevy_kira_audio::AudioSource>();
+        }
+        app.finish();
+        app.cleanup();
+
+        let handle: Handle<Gltf> = app.world().resource::<AssetServer>().load("toy.glb");
+        let mut loaded = false;
+        for _ in 0..1000 {
+            app.update();
+            match app.world().resource::<AssetServer>().get_load_state(handle.id()) {
+                Some(bevy::asset::LoadState::Loaded) => {
+                    loaded = true;
+                    break;
+                }
+                Some(bevy::asset::LoadState::Failed(e)) => panic!("loading the .glb failed: {e}"),
+                _ => std::thread::sleep(Duration::from_millis(2)),
+            }
+        }
+        assert!(loaded, "the .glb did not load");
+        (app, handle)
+    }
+
+    #[test]
+    fn a_gltf_character_with_arkit_shapes_talks_through_bevys_gltf_loader() {
+        use std::sync::Arc;
+
+        use bevy::mesh::morph::MorphWeights;
+        use bevy::world_serialization::WorldAssetRoot;
+        use voca::anim::CodeClip;
+        use voca::export::BakeSettings;
+        use voca::export::glb::{GlbOptions, MorphTargets, clip_glb};
+        use voca::head::synthetic::TOY_EXPRESSIONS;
+        use voca::net::onnx::Precision;
+        use voca::net::{ModelMeta, VocaModel, VocaWeights};
+
+        use crate::arkit::{ArkitBinding, ArkitFace};
+        use crate::talk::{FaceCode, LineState, SpeechClock, VoiceLine};
+
+        // a character: the toy head as glTF with its ARKit-named shapes (not the model's decoder)
+        let head = voca::head::synthetic::toy_head();
+        let meta = ModelMeta {
+            encoder: "logmel80".into(),
+            feature_dim: 80,
+            feature_fps: 50.0,
+            vertex_count: head.vertex_count(),
+            styles: (0..voca::NUM_STYLES).map(|i| format!("style{i}")).collect(),
+            arkit_names: TOY_EXPRESSIONS.iter().map(|s| s.to_string()).collect(),
+            has_jaw: false,
+            head: head.name.clone(),
+            description: "untrained test network".into(),
+        };
+        let model = VocaModel::from_bytes(&VocaWeights::random(meta, 13).to_onnx(Precision::F32).unwrap(), "test.onnx").unwrap();
+        let still = CodeClip::new(ndarray::Array3::zeros((2, voca::NUM_STYLES, voca::CODE_DIM)), 2.0 / 60.0);
+        let opts = GlbOptions { targets: MorphTargets::Arkit, ..Default::default() };
+        let bytes = clip_glb(&still, &model, &head, &BakeSettings::default(), &opts).unwrap();
+        let (mut app, handle) = gltf_app(bytes, true);
+        let scene = app.world().resource::<Assets<bevy::gltf::Gltf>>().get(&handle).unwrap().default_scene.clone().unwrap();
+        let model = app.world_mut().resource_mut::<Assets<assets::VocaModelAsset>>().add(assets::VocaModelAsset(Arc::new(model)));
+        let samples: Vec<f32> = (0..16000).map(|i| 0.3 * (i as f32 * 0.06).sin() * ((i / 2000) % 2) as f32).collect();
+        let frames: Arc<[bevy_kira_audio::prelude::Frame]> = samples.iter().map(|&s| bevy_kira_audio::prelude::Frame { left: s, right: s }).collect();
+        let sound = bevy_kira_audio::AudioSource {
+            sound: bevy_kira_audio::prelude::StaticSoundData { sample_rate: 16000, frames, settings: Default::default(), slice: None },
+        };
+        let audio = app.world_mut().resource_mut::<Assets<bevy_kira_audio::AudioSource>>().add(sound);
+        let character = app.world_mut().spawn((WorldAssetRoot(scene), ArkitFace { model, mapping: None }, VoiceLine { audio, instance: None })).id();
+        let mut bound = false;
+        for _ in 0..2000 {
+            app.update();
+            let ready = matches!(app.world().get::<LineState>(character), Some(LineState::Ready { .. }));
+            if ready && app.world().get::<ArkitBinding>(character).is_some() {
+                bound = true;
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+        assert!(bound, "the character was bound and its line became ready");
+        let b = app.world().get::<ArkitBinding>(character).unwrap().clone();
+        let mut expect: Vec<String> = TOY_EXPRESSIONS.iter().map(|s| s.to_string()).collect();
+        expect.sort();
+        assert_eq!(b.matched, expect, "every ARKit shape of the .glb found its output");
+        assert!(b.unmatched.is_empty(), "{:?}", b.unmatched);
+        app.world_mut().get_mut::<SpeechClock>(character).unwrap().running = true;
+        for _ in 0..40 {
+            app.update();
+        }
+        let code = app.world().get::<FaceCode>(character).unwrap().clone();
+        assert!(code.activity > 0.99);
+        let world = app.world_mut();
+        let weights: Vec<Vec<f32>> = world.query::<&MorphWeights>().iter(world).map(|w| w.weights().to_vec()).collect();
+        assert!(!weights.is_empty());
+        let m = &app.world().resource::<Assets<assets::VocaModelAsset>>().iter().next().unwrap().1.0;
+        let arkit = m.decode_arkit(ndarray::ArrayView1::from(code.code.as_slice()));
+        for w in &weights {
+            assert_eq!(w.len(), TOY_EXPRESSIONS.len());
+            for (k, v) in w.iter().enumerate() {
+                assert!((v - arkit[k].clamp(0.0, 1.0)).abs() < 1e-4, "target {k}: {v} vs {}", arkit[k]);
+            }
+        }
+        assert!(weights[0].iter().any(|v| *v > 0.0), "the face moves: {:?}", weights[0]);
+    }
+
+    #[test]
+    fn baked_glb_loads_and_plays_with_bevys_gltf_loader() {
+        use bevy::animation::AnimationPlayer;
+        use bevy::gltf::{Gltf, GltfMesh};
+        use bevy::mesh::morph::MorphWeights;
+        use bevy::world_serialization::WorldAssetRoot;
         use voca::anim::CodeClip;
         use voca::export::BakeSettings;
         use voca::export::glb::{ANIMATION_NAME, GlbOptions, clip_glb};
@@ -242,42 +370,7 @@ mod tests {
         let settings = BakeSettings { style: style.clone(), ..Default::default() };
         let bytes = clip_glb(&clip, &model, &head, &settings, &GlbOptions::default()).unwrap();
 
-        let dir = Dir::default();
-        dir.insert_asset(Path::new("toy.glb"), bytes);
-        let mut app = App::new();
-        app.register_asset_source(
-            AssetSourceId::Default,
-            AssetSourceBuilder::new(move || Box::new(MemoryAssetReader { root: dir.clone() })),
-        );
-        app.add_plugins((
-            MinimalPlugins,
-            AssetPlugin::default(),
-            TransformPlugin,
-            WorldSerializationPlugin,
-            MeshPlugin,
-            AnimationPlugin,
-            GltfPlugin::default(),
-        ));
-        app.insert_resource(bevy::image::CompressedImageFormatSupport(bevy::image::CompressedImageFormats::NONE));
-        // 90 updates a second: most of them fall between two 60 fps keys
-        app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 90.0)));
-        app.finish();
-        app.cleanup();
-
-        let handle: Handle<Gltf> = app.world().resource::<AssetServer>().load("toy.glb");
-        let mut loaded = false;
-        for _ in 0..1000 {
-            app.update();
-            match app.world().resource::<AssetServer>().get_load_state(handle.id()) {
-                Some(bevy::asset::LoadState::Loaded) => {
-                    loaded = true;
-                    break;
-                }
-                Some(bevy::asset::LoadState::Failed(e)) => panic!("loading the .glb failed: {e}"),
-                _ => std::thread::sleep(Duration::from_millis(2)),
-            }
-        }
-        assert!(loaded, "the .glb did not load");
+        let (mut app, handle) = gltf_app(bytes, false);
 
         // the asset: one clip named `speech`, a mesh whose primitives carry 50 named targets
         let gltf = app.world().resource::<Assets<Gltf>>().get(&handle).unwrap();
