@@ -2,10 +2,12 @@
 //!
 //! ```sh
 //! cargo run --example talking_head -- [--model models/voca-default.onnx] [--line PATH] [--style K]
-//!                                     [--screenshot OUT.png --at SECONDS]
+//!                                     [--screenshot OUT.png --at SECONDS] [--panel]
 //! ```
 //!
-//! Asset paths are relative to `assets/`. With `--screenshot`, the line is driven by a fixed
+//! A bevy_egui panel (shown unless taking a screenshot; `--panel` shows it then too) mixes the 8
+//! styles, sets identity shapes, head pose and gaze, plays, pauses and seeks the line, and plots
+//! the lip distance live. Asset paths are relative to `assets/`. With `--screenshot`, the line is driven by a fixed
 //! clock instead of the sound card: the face is posed at `--at` seconds into the line, a PNG is
 //! written once the renderer is ready, and the app exits.
 
@@ -23,6 +25,7 @@ struct Args {
     style: usize,
     screenshot: Option<String>,
     at: f32,
+    panel: bool,
 }
 
 fn parse_args() -> Args {
@@ -33,6 +36,7 @@ fn parse_args() -> Args {
         style: 0,
         screenshot: None,
         at: 0.0,
+        panel: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
@@ -44,6 +48,7 @@ fn parse_args() -> Args {
             "--style" => a.style = v().parse().unwrap_or(0),
             "--screenshot" => a.screenshot = Some(v()),
             "--at" => a.at = v().parse().unwrap_or(0.0),
+            "--panel" => a.panel = true,
             other => eprintln!("talking_head: unknown argument {other}"),
         }
     }
@@ -51,7 +56,8 @@ fn parse_args() -> Args {
 }
 
 fn main() {
-    let args = parse_args();
+    let mut args = parse_args();
+    args.panel |= args.screenshot.is_none();
     App::new()
         .add_plugins((
             DefaultPlugins.set(WindowPlugin {
@@ -64,7 +70,10 @@ fn main() {
         .insert_resource(args)
         .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.2)))
         .add_systems(Startup, setup)
+        .add_plugins(bevy_egui::EguiPlugin::default())
+        .init_resource::<Panel>()
         .add_systems(Update, (frame_camera, screenshot_when_ready))
+        .add_systems(bevy_egui::EguiPrimaryContextPass, panel)
         .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.reason))
         .run();
 }
@@ -166,4 +175,145 @@ fn screenshot_when_ready(
     if *frames == 250 {
         exit.write(AppExit::Success);
     }
+}
+
+/// What the panel remembers between frames.
+#[derive(Resource, Default)]
+struct Panel {
+    yaw: f32,
+    pitch: f32,
+    gaze: [f32; 2],
+    /// Lip gap (mm) of the last frames, for the plot.
+    gaps: std::collections::VecDeque<f32>,
+}
+
+/// The bevy_egui panel: style mix, identity, pose and gaze, playback, a live lip-distance plot.
+#[allow(clippy::too_many_arguments)]
+fn panel(
+    mut contexts: bevy_egui::EguiContexts,
+    args: Res<Args>,
+    mut state: ResMut<Panel>,
+    mut heads: Query<
+        (
+            &TalkingHead,
+            &mut SpeakingStyle,
+            &mut FaceShape,
+            &mut HeadPose,
+            &mut SpeechClock,
+            &FaceCode,
+            &VoiceLine,
+            Option<&LineState>,
+            Option<&FaceBuilt>,
+        ),
+        With<Speaker>,
+    >,
+    models: Res<Assets<VocaModelAsset>>,
+    head_assets: Res<Assets<HeadAsset>>,
+    mut instances: ResMut<Assets<AudioInstance>>,
+) -> Result {
+    if !args.panel {
+        return Ok(());
+    }
+    let Ok((th, mut style, mut shape, mut pose, mut clock, code, line, line_state, built)) = heads.single_mut() else { return Ok(()) };
+    let (Some(model), Some(head)) = (models.get(&th.model), head_assets.get(&th.head)) else { return Ok(()) };
+    let (model, head) = (&model.0, &head.0);
+    // the lip gap of this frame, from the code through the decoder rows of the two lip landmarks
+    if let (Ok(u), Ok(l)) = (head.landmark("lip_upper_inner"), head.landmark("lip_lower_inner")) {
+        let dec = model.decoder();
+        let at = |v: usize, k: usize| {
+            let row = v * 3 + k;
+            let mut x = head.template[[v, k]] + dec.bias[row] * code.activity;
+            for (j, c) in code.code.iter().enumerate() {
+                x += dec.weight[row * voca::CODE_DIM + j] * c * code.activity;
+            }
+            x
+        };
+        let d: f32 = (0..3).map(|k| (at(u, k) - at(l, k)).powi(2)).sum::<f32>().sqrt();
+        state.gaps.push_back(1e3 * d);
+        while state.gaps.len() > 240 {
+            state.gaps.pop_front();
+        }
+    }
+    let duration = match line_state {
+        Some(LineState::Ready { clip, .. }) => clip.duration,
+        _ => 0.0,
+    };
+    let ctx = contexts.ctx_mut()?;
+    bevy_egui::egui::Window::new("bevy_voca").default_width(260.0).default_pos((8.0, 8.0)).show(ctx, |ui| {
+        use bevy_egui::egui;
+        ui.heading("bevy_voca");
+        ui.label(format!("line: {}  ({duration:.2} s)", args.line));
+        ui.horizontal(|ui| {
+            let instance = line.instance.as_ref().and_then(|h| instances.get_mut(h));
+            let playing = match &instance {
+                Some(i) => matches!(i.state(), PlaybackState::Playing { .. }),
+                None => clock.running,
+            };
+            if ui.button(if playing { "pause" } else { "play" }).clicked() {
+                match instance {
+                    Some(mut i) if playing => i.pause(AudioTween::default()),
+                    Some(mut i) => i.resume(AudioTween::default()),
+                    None => clock.running = !clock.running,
+                }
+            }
+            ui.label(format!("{:.2} s", clock.time));
+        });
+        let mut t = clock.time.clamp(0.0, duration.max(0.01));
+        if ui.add(egui::Slider::new(&mut t, 0.0..=duration.max(0.01)).text("seek")).changed() {
+            clock.time = t;
+            if let Some(mut i) = line.instance.as_ref().and_then(|h| instances.get_mut(h)) {
+                i.seek_to(t as f64);
+            }
+        }
+        ui.separator();
+        ui.label("style mix");
+        for (k, name) in model.meta().styles.iter().enumerate() {
+            ui.add(egui::Slider::new(&mut style.weights[k], 0.0..=1.0).text(name));
+        }
+        if style.weights.iter().all(|w| *w <= 0.0) {
+            style.weights[0] = 1.0;
+        }
+        ui.separator();
+        // the identity components the face carries as morph targets (Bevy's morph-texture
+        // budget limits how many fit beside the 50 code columns)
+        let identity = built.map(|b| b.identity).unwrap_or(0);
+        ui.label(format!("identity ({identity} of {} components on this face)", head.shape.len()));
+        if shape.coefficients.len() < head.shape.len() {
+            shape.coefficients.resize(head.shape.len(), 0.0);
+        }
+        for (k, name) in head.shape.names.iter().enumerate().take(identity.min(8)) {
+            ui.add(egui::Slider::new(&mut shape.coefficients[k], -1.0..=1.0).text(name));
+        }
+        ui.separator();
+        ui.label("head pose and gaze");
+        let mut changed = ui.add(egui::Slider::new(&mut state.yaw, -0.6..=0.6).text("yaw")).changed();
+        changed |= ui.add(egui::Slider::new(&mut state.pitch, -0.4..=0.4).text("pitch")).changed();
+        let g0 = ui.add(egui::Slider::new(&mut state.gaze[0], -0.3..=0.3).text("gaze x")).changed();
+        let g1 = ui.add(egui::Slider::new(&mut state.gaze[1], -0.2..=0.2).text("gaze y")).changed();
+        if changed {
+            pose.neck = Some(Quat::from_euler(EulerRot::YXZ, state.yaw, state.pitch, 0.0));
+        }
+        if g0 || g1 {
+            if let Ok(n) = head.landmark("nose_tip") {
+                let nose = Vec3::new(head.template[[n, 0]], head.template[[n, 1]], head.template[[n, 2]]);
+                pose.gaze = Some(nose + Vec3::new(state.gaze[0], state.gaze[1], 0.42));
+            }
+        }
+        ui.separator();
+        ui.label("lip distance (mm), last 4 s");
+        let (rect, _) = ui.allocate_exact_size(egui::vec2(ui.available_width(), 90.0), egui::Sense::hover());
+        let painter = ui.painter_at(rect);
+        painter.rect_filled(rect, 2.0, egui::Color32::from_gray(30));
+        let top = state.gaps.iter().copied().fold(15.0f32, f32::max);
+        let n = state.gaps.len().max(2);
+        let points: Vec<egui::Pos2> = state
+            .gaps
+            .iter()
+            .enumerate()
+            .map(|(i, g)| egui::pos2(rect.left() + rect.width() * i as f32 / (n - 1) as f32, rect.bottom() - rect.height() * (g / top).clamp(0.0, 1.0)))
+            .collect();
+        painter.add(egui::Shape::line(points, egui::Stroke::new(1.5, egui::Color32::from_rgb(240, 180, 90))));
+        painter.text(rect.left_top() + egui::vec2(4.0, 2.0), egui::Align2::LEFT_TOP, format!("{top:.0} mm"), egui::FontId::proportional(11.0), egui::Color32::GRAY);
+    });
+    Ok(())
 }
