@@ -267,26 +267,13 @@ mod tests {
         use voca::export::BakeSettings;
         use voca::export::glb::{GlbOptions, MorphTargets, clip_glb};
         use voca::head::synthetic::TOY_EXPRESSIONS;
-        use voca::net::onnx::Precision;
-        use voca::net::{ModelMeta, VocaModel, VocaWeights};
 
         use crate::arkit::{ArkitBinding, ArkitFace};
         use crate::talk::{FaceCode, LineState, SpeechClock, VoiceLine};
 
         // a character: the toy head as glTF with its ARKit-named shapes (not the model's decoder)
         let head = voca::head::synthetic::toy_head();
-        let meta = ModelMeta {
-            encoder: "logmel80".into(),
-            feature_dim: 80,
-            feature_fps: 50.0,
-            vertex_count: head.vertex_count(),
-            styles: (0..voca::NUM_STYLES).map(|i| format!("style{i}")).collect(),
-            arkit_names: TOY_EXPRESSIONS.iter().map(|s| s.to_string()).collect(),
-            has_jaw: false,
-            head: head.name.clone(),
-            description: "untrained test network".into(),
-        };
-        let model = VocaModel::from_bytes(&VocaWeights::random(meta, 13).to_onnx(Precision::F32).unwrap(), "test.onnx").unwrap();
+        let model = crate::tests_talk::model_with(head.vertex_count(), TOY_EXPRESSIONS.iter().map(|s| s.to_string()).collect(), 13);
         let still = CodeClip::new(ndarray::Array3::zeros((2, voca::NUM_STYLES, voca::CODE_DIM)), 2.0 / 60.0);
         let opts = GlbOptions { targets: MorphTargets::Arkit, ..Default::default() };
         let bytes = clip_glb(&still, &model, &head, &BakeSettings::default(), &opts).unwrap();
@@ -294,10 +281,7 @@ mod tests {
         let scene = app.world().resource::<Assets<bevy::gltf::Gltf>>().get(&handle).unwrap().default_scene.clone().unwrap();
         let model = app.world_mut().resource_mut::<Assets<assets::VocaModelAsset>>().add(assets::VocaModelAsset(Arc::new(model)));
         let samples: Vec<f32> = (0..16000).map(|i| 0.3 * (i as f32 * 0.06).sin() * ((i / 2000) % 2) as f32).collect();
-        let frames: Arc<[bevy_kira_audio::prelude::Frame]> = samples.iter().map(|&s| bevy_kira_audio::prelude::Frame { left: s, right: s }).collect();
-        let sound = bevy_kira_audio::AudioSource {
-            sound: bevy_kira_audio::prelude::StaticSoundData { sample_rate: 16000, frames, settings: Default::default(), slice: None },
-        };
+        let sound = crate::tests_talk::sound(&samples);
         let audio = app.world_mut().resource_mut::<Assets<bevy_kira_audio::AudioSource>>().add(sound);
         let character = app.world_mut().spawn((WorldAssetRoot(scene), ArkitFace { model, mapping: None }, VoiceLine { audio, instance: None })).id();
         let mut bound = false;
@@ -345,23 +329,11 @@ mod tests {
         use voca::anim::CodeClip;
         use voca::export::BakeSettings;
         use voca::export::glb::{ANIMATION_NAME, GlbOptions, clip_glb};
-        use voca::net::onnx::Precision;
-        use voca::net::{ModelMeta, SplitMix, StyleMix, VocaModel, VocaWeights};
+        use voca::net::{SplitMix, StyleMix};
 
         // bake 2 s of random codes on the toy head with an untrained network
         let head = voca::head::synthetic::toy_head();
-        let meta = ModelMeta {
-            encoder: "logmel80".into(),
-            feature_dim: 80,
-            feature_fps: 50.0,
-            vertex_count: head.vertex_count(),
-            styles: (0..voca::NUM_STYLES).map(|i| format!("style{i}")).collect(),
-            arkit_names: Vec::new(),
-            has_jaw: false,
-            head: head.name.clone(),
-            description: "untrained test network".into(),
-        };
-        let model = VocaModel::from_bytes(&VocaWeights::random(meta, 11).to_onnx(Precision::F32).unwrap(), "test.onnx").unwrap();
+        let model = crate::tests_talk::model_with(head.vertex_count(), Vec::new(), 11);
         let frames = 120;
         let mut rng = SplitMix(3);
         let codes = ndarray::Array3::from_shape_fn((frames, voca::NUM_STYLES, voca::CODE_DIM), |_| rng.uniform());

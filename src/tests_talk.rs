@@ -18,23 +18,30 @@ use crate::assets::{HeadAsset, VocaModelAsset};
 use crate::talk::*;
 use crate::{SpeakingStyle, VocaPlugin};
 
-fn model_for(vertices: usize) -> VocaModel {
+/// An untrained log-mel network of the paper's shape for `vertices`, with an ARKit head named
+/// `arkit_names`, weights from `seed`.
+pub(crate) fn model_with(vertices: usize, arkit_names: Vec<String>, seed: u64) -> VocaModel {
     let meta = ModelMeta {
         encoder: voca::features::LogMel::NAME.into(),
         feature_dim: 80,
         feature_fps: 50.0,
         vertex_count: vertices,
         styles: (0..8).map(|i| format!("style{i}")).collect(),
-        arkit_names: (0..52).map(|i| format!("shape{i}")).collect(),
+        arkit_names,
         has_jaw: false,
         head: "test".into(),
-        description: String::new(),
+        description: "untrained test network".into(),
     };
-    let bytes = VocaWeights::random(meta, 3).to_onnx(Precision::F32).unwrap();
+    let bytes = VocaWeights::random(meta, seed).to_onnx(Precision::F32).unwrap();
     VocaModel::from_bytes(&bytes, "test.onnx").unwrap()
 }
 
-fn sound(samples: &[f32]) -> AudioSource {
+fn model_for(vertices: usize) -> VocaModel {
+    model_with(vertices, (0..52).map(|i| format!("shape{i}")).collect(), 3)
+}
+
+/// A 16 kHz voice line of `samples`.
+pub(crate) fn sound(samples: &[f32]) -> AudioSource {
     let frames: Arc<[Frame]> = samples.iter().map(|&s| Frame { left: s, right: s }).collect();
     AudioSource { sound: StaticSoundData { sample_rate: 16000, frames, settings: StaticSoundSettings::default(), slice: None } }
 }
@@ -420,21 +427,10 @@ fn arkit_faces_drive_morph_targets_by_name_with_a_mapping_file() {
     use crate::assets::ArkitMapping;
     let Setup { mut app, .. } = setup(true, None);
     // a model whose ARKit head names two real ARKit shapes
-    let mut meta_names: Vec<String> = (0..52).map(|i| format!("shape{i}")).collect();
-    meta_names[0] = "jawOpen".into();
-    meta_names[1] = "mouthClose".into();
-    let meta = ModelMeta {
-        encoder: voca::features::LogMel::NAME.into(),
-        feature_dim: 80,
-        feature_fps: 50.0,
-        vertex_count: 10,
-        styles: (0..8).map(|i| format!("style{i}")).collect(),
-        arkit_names: meta_names,
-        has_jaw: false,
-        head: "test".into(),
-        description: String::new(),
-    };
-    let model = VocaModel::from_bytes(&VocaWeights::random(meta, 5).to_onnx(Precision::F32).unwrap(), "arkit.onnx").unwrap();
+    let mut names: Vec<String> = (0..52).map(|i| format!("shape{i}")).collect();
+    names[0] = "jawOpen".into();
+    names[1] = "mouthClose".into();
+    let model = model_with(10, names, 5);
     let model = app.world_mut().resource_mut::<Assets<VocaModelAsset>>().add(VocaModelAsset(Arc::new(model)));
     // a character mesh: one ARKit name in other case, one renamed (mapped), one not ARKit
     let mut mesh = Mesh::new(bevy::mesh::PrimitiveTopology::TriangleList, bevy::asset::RenderAssetUsages::default());

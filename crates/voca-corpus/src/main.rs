@@ -123,12 +123,6 @@ enum Command {
     },
 }
 
-fn tempfile_dir() -> anyhow::Result<PathBuf> {
-    let d = std::env::temp_dir().join(format!("voca-say-{}", std::process::id()));
-    std::fs::create_dir_all(&d)?;
-    Ok(d)
-}
-
 fn main() -> anyhow::Result<()> {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     match Cli::parse().command {
@@ -228,12 +222,12 @@ fn main() -> anyhow::Result<()> {
         }
         Command::Say { voice, pause, out, lines } => {
             let v = voices::select(&voice)?.into_iter().next().with_context(|| format!("no voice `{voice}`"))?;
-            let scratch = tempfile_dir()?;
+            let scratch = tempfile::tempdir()?;
             let engines = voca_corpus::Engines::detect();
             let (mut samples, mut phones) = (Vec::<f32>::new(), Vec::<voca_corpus::PhoneSeg>::new());
             let rate = 16_000u32;
             for (i, line) in lines.iter().enumerate() {
-                let u = engines.synthesize(&v, voca_corpus::Prosody::default(), line, &scratch)?;
+                let u = engines.synthesize(&v, voca_corpus::Prosody::default(), line, scratch.path())?;
                 anyhow::ensure!(u.audio.sample_rate == rate, "{} speaks at {} Hz", v.id, u.audio.sample_rate);
                 let at = samples.len() as f64 / rate as f64;
                 if i > 0 {
@@ -247,7 +241,6 @@ fn main() -> anyhow::Result<()> {
                 samples.extend_from_slice(&u.audio.samples);
                 phones.extend(u.phones.iter().map(|p| voca_corpus::PhoneSeg { start: p.start + at, end: p.end + at, phone: p.phone }));
             }
-            let _ = std::fs::remove_dir_all(&scratch);
             if let Some(dir) = out.parent() {
                 std::fs::create_dir_all(dir)?;
             }

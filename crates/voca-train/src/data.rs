@@ -75,7 +75,8 @@ pub fn cache_name(encoder: &str) -> String {
     encoder.chars().map(|c| if c.is_ascii_alphanumeric() || c == '.' || c == '-' || c == '_' { c } else { '_' }).collect()
 }
 
-fn read_npy_2d(path: &Path) -> anyhow::Result<Array2<f32>> {
+/// Reads a 2-d `.npy` file as f32.
+pub(crate) fn read_npy_2d(path: &Path) -> anyhow::Result<Array2<f32>> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     let raw = npy::decode(&bytes).with_context(|| format!("decoding {}", path.display()))?;
     let a = raw.to_f32();
@@ -129,39 +130,30 @@ impl Dataset {
                 continue;
             }
             *n += 1;
-            let cached = cache.join(format!("{}.npy", e.id));
-            let data = match read_npy_2d(&cached) {
-                Ok(d) if d.ncols() == encoder.dim() => d,
-                _ => {
-                    let audio = AudioClip::load(dir.join(&e.audio), &AudioOptions::default())
-                        .with_context(|| format!("loading the audio of {}", e.id))?;
-                    let f = encoder.encode(&audio).with_context(|| format!("features of {}", e.id))?;
-                    write_npy_2d(&cached, &f.data)?;
-                    f.data
-                }
-            };
-            let features = Features { data, fps: encoder.frame_rate(), duration: e.duration_s as f32 };
-            let windows = FrameWindows::from_features(&features);
-            ensure!(windows.len() == e.frames, "{}: {} feature frames, manifest says {}", e.id, windows.len(), e.frames);
-            let augmented = if augment.contains(&e.split) {
-                let cached = aug_cache.join(format!("{}.npy", e.id));
+            // features at 60 fps, read from the cache or computed (from the audio, or from its
+            // augmented copy) and cached
+            let windows_of = |cache: &Path, augmented: bool| -> anyhow::Result<FrameWindows> {
+                let what = if augmented { "augmented features" } else { "features" };
+                let cached = cache.join(format!("{}.npy", e.id));
                 let data = match read_npy_2d(&cached) {
                     Ok(d) if d.ncols() == encoder.dim() => d,
                     _ => {
-                        let audio = AudioClip::load(dir.join(&e.audio), &AudioOptions::default())
+                        let mut audio = AudioClip::load(dir.join(&e.audio), &AudioOptions::default())
                             .with_context(|| format!("loading the audio of {}", e.id))?;
-                        let noisy = AudioClip { samples: augmented_samples(&audio.samples, audio.sample_rate, &e.id), ..audio };
-                        let f = encoder.encode(&noisy).with_context(|| format!("augmented features of {}", e.id))?;
+                        if augmented {
+                            audio.samples = augmented_samples(&audio.samples, audio.sample_rate, &e.id);
+                        }
+                        let f = encoder.encode(&audio).with_context(|| format!("{what} of {}", e.id))?;
                         write_npy_2d(&cached, &f.data)?;
                         f.data
                     }
                 };
                 let w = FrameWindows::from_features(&Features { data, fps: encoder.frame_rate(), duration: e.duration_s as f32 });
-                ensure!(w.len() == e.frames, "{}: {} augmented feature frames, manifest says {}", e.id, w.len(), e.frames);
-                Some(w)
-            } else {
-                None
+                ensure!(w.len() == e.frames, "{}: {} frames of {what}, manifest says {}", e.id, w.len(), e.frames);
+                Ok(w)
             };
+            let windows = windows_of(&cache, false)?;
+            let augmented = if augment.contains(&e.split) { Some(windows_of(&aug_cache, true)?) } else { None };
             let mut renderings = Vec::new();
             for r in &e.styles {
                 let style = manifest

@@ -165,13 +165,18 @@ pub fn curves(head: &HeadModel, disp: &ndarray::Array3<f32>) -> anyhow::Result<C
     Ok(c)
 }
 
-/// Bilabial closures `(hits, total)`: each /p b m/ of at least 30 ms is a hit when, within it
+/// The bilabials the closure hit rate counts: /p b m/ of at least 30 ms.
+pub fn counted_bilabials(phones: &[PhoneSeg]) -> impl Iterator<Item = &PhoneSeg> {
+    phones.iter().filter(|p| p.phone.is_bilabial() && p.end - p.start >= MIN_BILABIAL_S)
+}
+
+/// Bilabial closures `(hits, total)`: each of the [`counted_bilabials`] is a hit when, within it
 /// (±1 frame), the gap falls to ≤ 25 % of the clip's 95th-percentile gap.
 pub fn closure_hits(gap: &[f32], phones: &[PhoneSeg]) -> (usize, usize) {
     let limit = CLOSURE_SHARE * percentile(gap, 0.95);
     let fps = FPS as f64;
     let (mut hits, mut total) = (0, 0);
-    for p in phones.iter().filter(|p| p.phone.is_bilabial() && p.end - p.start >= MIN_BILABIAL_S) {
+    for p in counted_bilabials(phones) {
         total += 1;
         let a = ((p.start * fps).floor() as isize - 1).max(0) as usize;
         let b = (((p.end * fps).ceil() as usize) + 1).min(gap.len().saturating_sub(1));
@@ -332,8 +337,7 @@ pub fn load_synthetic(dir: &Path, limit: usize) -> anyhow::Result<(Manifest, Vec
         let phones = load_tsv(&dir.join(&e.phones))?;
         let mut renderings = Vec::new();
         for r in &e.styles {
-            let raw = voca::npy::decode(&std::fs::read(dir.join(&r.weights))?)?.to_f32();
-            let w = raw.into_dimensionality::<ndarray::Ix2>()?;
+            let w = crate::data::read_npy_2d(&dir.join(&r.weights))?;
             let style = m.styles.iter().position(|s| s.name == r.style).with_context(|| format!("style {}", r.style))?;
             renderings.push((style, w));
         }

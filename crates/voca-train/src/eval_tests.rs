@@ -109,7 +109,7 @@ fn real_clips() -> Option<Vec<PhonedClip>> {
 fn forced_alignments_of_the_real_clips_are_complete_and_plausible() {
     let Some(clips) = real_clips() else { return };
     assert_eq!(clips.len(), 10);
-    let bilabials: usize = clips.iter().map(|c| closure_hits(&[0.0], &c.phones).1).sum();
+    let bilabials: usize = clips.iter().map(|c| counted_bilabials(&c.phones).count()).sum();
     assert_eq!(bilabials, 34, "bilabials of at least 30 ms in the aligned phones");
     let head = HeadModel::load(root().join("assets/heads/default.vhead")).unwrap();
     for c in &clips {

@@ -214,7 +214,7 @@ fn eval_command(
     };
     let scale = if synth.is_empty() { 0.5 } else { fit_loudness_scale(&names, &synth) };
     let real_s: f32 = real.iter().map(|c| c.audio.duration()).sum();
-    let bilabials: usize = real.iter().map(|c| closure_hits(&vec![0.0; 1], &c.phones).1).sum();
+    let bilabials: usize = real.iter().map(|c| counted_bilabials(&c.phones).count()).sum();
     println!("# Evaluation\n");
     println!(
         "Real speech: {} clips, {real_s:.1} s, {bilabials} bilabials of ≥ 30 ms; held-out synthetic: {} utterances; head `{}`; loudness jaw scale {scale:.3} (least squares against the teacher's jawOpen).\n",
