@@ -516,20 +516,44 @@ pub(crate) fn idle_life(time: Res<Time>, mut heads: Query<(&IdleLife, &mut IdleS
     }
 }
 
-fn part_color(name: &str) -> Color {
-    let n = name.to_ascii_lowercase();
-    if n.contains("eye") {
-        Color::srgb(0.93, 0.92, 0.9)
-    } else if n.contains("teeth") || n.contains("tooth") {
-        Color::srgb(0.92, 0.9, 0.82)
-    } else if n.contains("tongue") {
-        Color::srgb(0.75, 0.35, 0.38)
-    } else if n.contains("mouth") || n.contains("interior") {
-        Color::srgb(0.25, 0.06, 0.07)
-    } else if n.contains("brow") || n.contains("lash") {
-        Color::srgb(0.18, 0.12, 0.08)
-    } else {
-        Color::srgb(0.86, 0.67, 0.56)
+/// A part's material from the head: its colour, roughness and texture (decoded once per head and
+/// texture name; a texture that does not decode is left off with a warning).
+fn part_material(
+    head: &voca::head::HeadModel,
+    part: &str,
+    images: &mut Option<ResMut<Assets<Image>>>,
+    decoded: &mut HashMap<String, Option<Handle<Image>>>,
+) -> StandardMaterial {
+    let m = head.material(part);
+    let [r, g, b, a] = m.base_color;
+    let texture = match (&m.texture, head.texture(&m), images.as_mut()) {
+        (Some(name), Some(png), Some(images)) => decoded
+            .entry(name.clone())
+            .or_insert_with(|| {
+                match Image::from_buffer(
+                    png,
+                    bevy::image::ImageType::Extension("png"),
+                    bevy::image::CompressedImageFormats::NONE,
+                    true,
+                    bevy::image::ImageSampler::Default,
+                    RenderAssetUsages::default(),
+                ) {
+                    Ok(image) => Some(images.add(image)),
+                    Err(e) => {
+                        warn!("head `{}`: texture `{name}` does not decode ({e}); part `{part}` is drawn untextured", head.name);
+                        None
+                    }
+                }
+            })
+            .clone(),
+        _ => None,
+    };
+    StandardMaterial {
+        base_color: Color::linear_rgba(r, g, b, a),
+        base_color_texture: texture,
+        perceptual_roughness: m.roughness,
+        metallic: m.metallic,
+        ..Default::default()
     }
 }
 
@@ -549,6 +573,7 @@ pub(crate) fn build_faces(
     assets: Res<AssetServer>,
     mut meshes: Option<ResMut<Assets<Mesh>>>,
     mut materials: Option<ResMut<Assets<StandardMaterial>>>,
+    mut images: Option<ResMut<Assets<Image>>>,
     mut bindposes: Option<ResMut<Assets<SkinnedMeshInverseBindposes>>>,
     heads: Query<(Entity, &TalkingHead), Without<FaceBuilt>>,
     mut shared: Local<HashMap<(AssetId<VocaModelAsset>, AssetId<HeadAsset>), SharedFace>>,
@@ -635,6 +660,7 @@ pub(crate) fn build_faces(
             };
             let normals = voca::export::vertex_normals(head, &head.template);
             let mut built = Vec::new();
+            let mut decoded = HashMap::new();
             for (name, faces) in parts {
                 let mut local = HashMap::new();
                 let mut order = Vec::new();
@@ -675,8 +701,7 @@ pub(crate) fn build_faces(
                 names.extend(head.shape.names.iter().take(identity).cloned());
                 names.extend(blink_shapes.iter().map(|&k| head.expression.names[k].clone()));
                 mesh.set_morph_target_names(names);
-                let material =
-                    materials.add(StandardMaterial { base_color: part_color(&name), perceptual_roughness: 0.6, ..Default::default() });
+                let material = materials.add(part_material(head, &name, &mut images, &mut decoded));
                 built.push((name, meshes.add(mesh), material));
             }
             SharedFace { parts: built, inverse }

@@ -10,9 +10,9 @@ use std::collections::BTreeMap;
 use anyhow::{Context, Result, bail};
 use glam::DVec3;
 use ndarray::{Array2, Array3};
-use voca::head::{Basis, HeadModel, Joints, NUM_JOINTS, Part};
+use voca::head::{Basis, HeadModel, Joints, Material, NUM_JOINTS, Part, srgb_to_linear};
 
-use crate::config::{Config, PartSpec, Skinning, joint};
+use crate::config::{Config, Generate, PartSpec, Skinning, joint};
 use crate::cut::{Cut, cut_head};
 use crate::landmarks;
 use crate::source::Source;
@@ -49,6 +49,10 @@ pub struct Report {
     /// The base-mesh vertex of each head vertex before seam duplicates (`None` for generated
     /// pupil vertices).
     pub base_vertex: Vec<Option<u32>>,
+    /// Each head vertex before seam duplicates as a weighted sum of base-mesh vertices (a single
+    /// vertex of weight one for vertices taken from the mesh; affine stencils over the helpers
+    /// for generated ones).
+    pub stencils: Vec<Vec<(u32, f64)>>,
     /// Largest expression displacement dropped by the one-owner rule, metres, and its shape.
     pub dropped_owner: (f64, String),
     /// Parts the jaw motion was transferred to, per shape.
@@ -62,6 +66,8 @@ pub struct Report {
 struct OutVertex {
     stencil: Vec<(u32, f64)>,
     part: usize,
+    /// Share of the jaw's motion (1 but in the generated mouth interior).
+    jaw_share: f64,
 }
 
 /// A polygon corner: output vertex and texture coordinate (glTF convention: v down).
@@ -105,20 +111,45 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
         moved_by: None,
         follows_jaw: false,
         pupil: false,
+        generate: None,
+        look: None,
     }];
     let mut part_polys: Vec<Vec<usize>> = vec![cut.faces.iter().map(|&f| skin_polys[f as usize]).collect()];
+    // base-mesh vertices of each group a generated part follows
+    let mut helper_of: BTreeMap<String, Vec<u32>> = BTreeMap::new();
     for p in &cfg.parts {
         let groups: Vec<usize> = p
             .groups
             .iter()
             .map(|g| obj.group(g).with_context(|| format!("part `{}`: the mesh has no group `{g}`", p.name)))
             .collect::<Result<_>>()?;
-        part_polys.push((0..obj.polygons.len()).filter(|&i| groups.contains(&obj.polygons[i].group)).collect());
+        if p.generate.is_some() {
+            for (g, &gi) in p.groups.iter().zip(&groups) {
+                let mut vs: Vec<u32> = obj.polygons.iter().filter(|q| q.group == gi).flat_map(|q| q.verts.iter().copied()).collect();
+                vs.sort_unstable();
+                vs.dedup();
+                helper_of.insert(g.clone(), vs);
+            }
+            part_polys.push(Vec::new());
+        } else {
+            part_polys.push((0..obj.polygons.len()).filter(|&i| groups.contains(&obj.polygons[i].group)).collect());
+        }
         part_specs.push(p.clone());
     }
+    // helper vertices may be moved by the data's shapes: the generated parts take that motion
+    let helper_vertex: Vec<bool> = {
+        let mut h = vec![false; n_obj];
+        for vs in helper_of.values() {
+            for &v in vs {
+                h[v as usize] = true;
+            }
+        }
+        h
+    };
     let mut out: Vec<OutVertex> = Vec::new();
     let mut obj_to_out: Vec<Option<u32>> = vec![None; n_obj];
     let mut pupils: Vec<(usize, u32)> = Vec::new();
+    let mut centres: Vec<(usize, Vec<(u32, f64)>)> = Vec::new();
     let mut polys: Vec<Vec<Vec<Corner>>> = Vec::new();
     for (pi, list) in part_polys.iter().enumerate() {
         let mut verts: Vec<u32> = list.iter().flat_map(|&i| obj.polygons[i].verts.iter().copied()).collect();
@@ -129,7 +160,7 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
                 bail!("vertex {v} belongs to two parts");
             }
             obj_to_out[v as usize] = Some(out.len() as u32);
-            out.push(OutVertex { stencil: vec![(v, 1.0)], part: pi });
+            out.push(OutVertex { stencil: vec![(v, 1.0)], part: pi, jaw_share: 1.0 });
         }
         let corner = |poly: usize, k: usize| -> Corner {
             let p = &obj.polygons[poly];
@@ -140,7 +171,16 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
             Corner { v: obj_to_out[p.verts[k] as usize].expect("vertex of this part"), uv }
         };
         let mut part: Vec<Vec<Corner>> = list.iter().map(|&i| (0..obj.polygons[i].verts.len()).map(|k| corner(i, k)).collect()).collect();
-        if part_specs[pi].pupil {
+        if let Some(g) = part_specs[pi].generate {
+            let (poly, poles) = add_generated(&mut out, pi, g, &part_specs[pi], &helper_of, obj, cfg.scale)?;
+            part = poly;
+            if let Some(front) = poles.0 {
+                pupils.push((pi, front));
+            }
+            if let Some(centre) = poles.1 {
+                centres.push((pi, centre));
+            }
+        } else if part_specs[pi].pupil {
             let pupil = add_pupil(&mut out, &mut part, pi, obj)?;
             pupils.push((pi, pupil));
         }
@@ -148,6 +188,7 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
     }
     let n_orig = out.len();
     report.base_vertex = out.iter().map(|o| (o.stencil.len() == 1).then(|| o.stencil[0].0)).collect();
+    report.stencils = out.iter().map(|o| o.stencil.clone()).collect();
     let pos_obj = |v: u32| DVec3::from_array(obj.positions[v as usize]);
     let positions: Vec<DVec3> = out.iter().map(|o| o.stencil.iter().map(|&(v, w)| pos_obj(v) * w).sum::<DVec3>() * cfg.scale).collect();
 
@@ -221,6 +262,12 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
     for (i, o) in out.iter().enumerate() {
         let row = match part_specs[o.part].skinning {
             Skinning::Rigid(j) => one_hot(j),
+            Skinning::JawBlend => {
+                let mut r = one_hot(joint::NECK);
+                r[joint::NECK] = 1.0 - o.jaw_share;
+                r[joint::JAW] = o.jaw_share;
+                r
+            }
             Skinning::Fold { fallback } => {
                 let mut r = [0.0; NUM_JOINTS];
                 for &(v, w) in &o.stencil {
@@ -253,7 +300,7 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
     // expression basis
     let map_field = |field: &[[f64; 3]], what: &str| -> Result<Vec<DVec3>> {
         for (v, d) in field.iter().enumerate() {
-            if obj_to_out[v].is_none() && *d != [0.0; 3] {
+            if obj_to_out[v].is_none() && !helper_vertex[v] && *d != [0.0; 3] {
                 bail!("{what} moves vertex {v}, which is not part of the head");
             }
         }
@@ -272,7 +319,7 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
                 // (a shape that does not move the jaw's skin leaves the teeth still as well)
                 if let Some(motion) = fit_jaw_motion(name, &jaw_rows, &positions, &d, DVec3::from_array(bone_heads[joint::JAW])) {
                     for &i in &rows {
-                        d[i] = motion(positions[i]) - positions[i];
+                        d[i] = (motion(positions[i]) - positions[i]) * out[i].jaw_share;
                     }
                     report.jaw_transfers.push((name.clone(), spec.name.clone()));
                 }
@@ -340,6 +387,15 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
             joint::EYE_R => Some("eye_right"),
             _ => None,
         };
+        if let Some(pn) = eye_part
+            && let Some((_, centre)) = centres.iter().find(|(pi, _)| part_specs[*pi].name == pn)
+        {
+            // a generated eyeball: its centre weights, exact under any affine motion
+            for &(v, w) in centre {
+                regressor[[k, v as usize]] = w as f32;
+            }
+            continue;
+        }
         if let Some(pn) = eye_part {
             let rows: Vec<usize> = (0..n_orig).filter(|&i| part_specs[out[i].part].name == pn && out[i].stencil.len() == 1).collect();
             for &i in &rows {
@@ -384,7 +440,10 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
     let pos_arr: Vec<[f64; 3]> = positions.iter().map(|p| p.to_array()).collect();
     let is_skin: Vec<bool> = out.iter().map(|o| o.part == 0).collect();
     let jaw_weight: Vec<f64> = w_orig.iter().map(|r| r[joint::JAW]).collect();
-    let pupil_of = |name: &str| pupils.iter().find(|(pi, _)| part_specs[*pi].name == name).map(|&(_, v)| v);
+    let pupil_of = |name: &str| {
+        let pupil = format!("{name}_pupil");
+        pupils.iter().find(|(pi, _)| part_specs[*pi].name == name || part_specs[*pi].name == pupil).map(|&(_, v)| v)
+    };
     let (Some(pl), Some(pr)) = (pupil_of("eye_left"), pupil_of("eye_right")) else {
         bail!("the head needs eyeball parts named `eye_left` and `eye_right`");
     };
@@ -395,6 +454,32 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
         jaw_weight: &jaw_weight,
         pupils: [pl, pr],
     })?;
+
+    // materials: the skin textured from the region masks, the rest plain
+    let mut textures = BTreeMap::new();
+    if cfg.texture_size > 0 {
+        let png =
+            crate::texture::bake_skin(&src.root.join(crate::texture::MASK_DIR), cfg.texture_size).context("baking the skin texture")?;
+        textures.insert("skin".to_string(), png);
+    }
+    let materials = part_specs
+        .iter()
+        .map(|p| {
+            if p.name == "skin" && !textures.is_empty() {
+                Material { part: p.name.clone(), base_color: [1.0; 4], roughness: 0.5, metallic: 0.0, texture: Some("skin".into()) }
+            } else if let Some((c, roughness)) = p.look {
+                Material {
+                    part: p.name.clone(),
+                    base_color: [srgb_to_linear(c[0]), srgb_to_linear(c[1]), srgb_to_linear(c[2]), 1.0],
+                    roughness,
+                    metallic: 0.0,
+                    texture: None,
+                }
+            } else {
+                Material::for_part_name(&p.name)
+            }
+        })
+        .collect();
 
     let head = HeadModel {
         name: cfg.name.clone(),
@@ -408,6 +493,8 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
         weights,
         landmarks,
         parts,
+        materials,
+        textures,
         seam_source,
         source: cfg.source.clone(),
         license: cfg.license.clone(),
@@ -502,7 +589,7 @@ fn add_pupil(out: &mut Vec<OutVertex>, part: &mut Vec<Vec<Corner>>, pi: usize, o
         None
     };
     let centre = out.len() as u32;
-    out.push(OutVertex { stencil, part: pi });
+    out.push(OutVertex { stencil, part: pi, jaw_share: 1.0 });
     let corner_of = |v: u32| *cap.iter().flat_map(|&f| part[f].iter()).find(|c| c.v == v).expect("cap corner");
     let fan: Vec<Vec<Corner>> =
         (0..ring.len()).map(|k| vec![corner_of(ring[k]), corner_of(ring[(k + 1) % ring.len()]), Corner { v: centre, uv }]).collect();
@@ -510,6 +597,66 @@ fn add_pupil(out: &mut Vec<OutVertex>, part: &mut Vec<Vec<Corner>>, pi: usize, o
     kept.extend(fan);
     *part = kept;
     Ok(centre)
+}
+
+/// Adds the vertices of a generated part ([`crate::generate`]), each following the part's
+/// helper groups through an affine stencil, and returns its polygons, its front pole (a
+/// pupil's centre) and the weights of its centre (an eyeball's white). Generated vertices get the texture coordinate (0, 0) (their materials are plain).
+fn add_generated(
+    out: &mut Vec<OutVertex>,
+    pi: usize,
+    g: Generate,
+    spec: &PartSpec,
+    helper_of: &BTreeMap<String, Vec<u32>>,
+    obj: &crate::obj::ObjMesh,
+    scale: f64,
+) -> Result<(Vec<Vec<Corner>>, (Option<u32>, Option<Vec<(u32, f64)>>))> {
+    use crate::generate::{self as generate, Bounds};
+    let helper = |k: usize| -> Result<Vec<(u32, DVec3)>> {
+        let name = spec.groups.get(k).with_context(|| format!("part `{}` needs {} helper groups", spec.name, k + 1))?;
+        let vs = &helper_of[name];
+        if vs.is_empty() {
+            bail!("part `{}`: helper group `{name}` has no vertices", spec.name);
+        }
+        Ok(vs.iter().map(|&v| (v, DVec3::from_array(obj.positions[v as usize]) * scale)).collect())
+    };
+    let bounds = |h: &[(u32, DVec3)]| Bounds::of(&h.iter().map(|x| x.1).collect::<Vec<_>>()).expect("a non-empty helper");
+    let stencil = |h: &[(u32, DVec3)], p: DVec3| -> Result<Vec<(u32, f64)>> {
+        generate::affine_stencil(h, p).with_context(|| format!("part `{}`: its helper is flat", spec.name))
+    };
+    let (mesh, helpers) = match g {
+        Generate::Eye(layer) => {
+            let h = helper(0)?;
+            let c = h.iter().map(|x| x.1).sum::<DVec3>() / h.len() as f64;
+            let r = h.iter().map(|x| x.1.distance(c)).sum::<f64>() / h.len() as f64;
+            (generate::eyeball(c, r, layer), vec![h])
+        }
+        Generate::Teeth { upper } | Generate::Gums { upper } => {
+            let h = helper(0)?;
+            let (teeth, gum) = generate::dental_arch(bounds(&h), upper, if upper { 0.0 } else { 1.0 });
+            (if matches!(g, Generate::Teeth { .. }) { teeth } else { gum }, vec![h])
+        }
+        Generate::MouthInterior => {
+            let (up, lo, tongue) = (helper(0)?, helper(1)?, helper(2)?);
+            (generate::mouth_interior(bounds(&up), bounds(&lo), bounds(&tongue)), vec![up, lo])
+        }
+    };
+    let first = out.len() as u32;
+    for (&p, &share) in mesh.positions.iter().zip(&mesh.jaw_share) {
+        let stencil = if let [up, lo] = helpers.as_slice() {
+            // the mouth interior: the skull's motion above, the jaw's below
+            let mut s: Vec<(u32, f64)> = stencil(up, p)?.into_iter().map(|(v, w)| (v, w * (1.0 - share))).collect();
+            s.extend(stencil(lo, p)?.into_iter().map(|(v, w)| (v, w * share)));
+            s.retain(|x| x.1 != 0.0);
+            s
+        } else {
+            stencil(&helpers[0], p)?
+        };
+        out.push(OutVertex { stencil, part: pi, jaw_share: share });
+    }
+    let polys = mesh.polys.iter().map(|poly| poly.iter().map(|&v| Corner { v: first + v, uv: Some([0.0, 0.0]) }).collect()).collect();
+    let centre = mesh.centre.map(|c| c.into_iter().map(|(v, w)| (first + v, w)).collect());
+    Ok((polys, (mesh.front_pole.map(|v| first + v), centre)))
 }
 
 /// Splits a polygon into triangles: a quad along its shorter diagonal, larger polygons as a fan.

@@ -6,6 +6,13 @@ use crate::source::Source;
 
 pub use voca::head::ARKIT_52;
 
+use crate::generate::EyeLayer;
+
+/// The iris colour, sRGB: the mean of MakeHuman's `IrisMajorColor` and `IrisMinorColor`
+/// (`mpfb2/settings/eye_settings.default.json`, linear (0.184, 0.485, 0.913) and (0.114,
+/// 0.159, 0.407)), converted to sRGB.
+pub const IRIS_SRGB: [f32; 3] = [0.42, 0.60, 0.83];
+
 /// The shapes that move the lower jaw (and so the lower teeth and the tongue).
 pub const JAW_SHAPES: [&str; 4] = ["jawOpen", "jawForward", "jawLeft", "jawRight"];
 
@@ -19,6 +26,29 @@ pub enum Skinning {
     },
     /// Everything on one joint.
     Rigid(usize),
+    /// Between the skull (`neck`) and the `jaw` by each vertex's share of the jaw's motion (the
+    /// generated mouth interior).
+    JawBlend,
+}
+
+/// Geometry made by [`crate::generate`] instead of taken from the mesh, fitted to the part's
+/// helper groups and following them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Generate {
+    /// One layer of an eyeball fitted to a helper eye.
+    Eye(crate::generate::EyeLayer),
+    /// A dental arch fitted to a helper row of teeth (`upper` or lower).
+    Teeth {
+        /// The upper row.
+        upper: bool,
+    },
+    /// The gum of a dental arch.
+    Gums {
+        /// The upper row.
+        upper: bool,
+    },
+    /// The mouth interior round the helpers `[upper teeth, lower teeth, tongue]`.
+    MouthInterior,
 }
 
 /// One material part of the head.
@@ -26,8 +56,11 @@ pub enum Skinning {
 pub struct PartSpec {
     /// Part name in the head file.
     pub name: String,
-    /// Mesh groups that make it up (the skin is cut from its group instead).
+    /// Mesh groups that make it up (the skin is cut from its group instead); for a generated
+    /// part, the helper groups it is fitted to and follows.
     pub groups: Vec<String>,
+    /// Generated geometry instead of the groups' own.
+    pub generate: Option<Generate>,
     /// Skinning rule.
     pub skinning: Skinning,
     /// The only expression shapes allowed to move this part (`None`: any). Displacements of
@@ -36,8 +69,12 @@ pub struct PartSpec {
     /// Whether the part must follow `jawOpen` (the jaw motion is transferred to it when the
     /// shape leaves it still).
     pub follows_jaw: bool,
-    /// Whether the part is an eyeball, which gets a pupil-centre vertex and landmark.
+    /// Whether the part is an eyeball (or the pupil layer of a generated one), which gets a
+    /// pupil-centre vertex and landmark.
     pub pupil: bool,
+    /// Material: sRGB base colour and roughness (`None`: chosen by the part's name), and whether
+    /// the skin texture colours it.
+    pub look: Option<([f32; 3], f32)>,
 }
 
 /// The rig bones the five joints are taken from.
@@ -86,6 +123,8 @@ pub struct Config {
     pub expressions: Vec<String>,
     /// Identity components, in order.
     pub identity: Vec<IdentitySpec>,
+    /// Size of the baked skin texture in pixels (0: no texture; [`crate::texture`]).
+    pub texture_size: usize,
 }
 
 /// Joint indices, in `voca::head::JOINT_NAMES` order.
@@ -181,31 +220,78 @@ impl Config {
         let part = |name: &str, groups: &[&str], skinning, moved_by: Option<Vec<String>>, follows_jaw, pupil| PartSpec {
             name: s(name),
             groups: groups.iter().map(|g| s(g)).collect(),
+            generate: None,
             skinning,
             moved_by,
             follows_jaw,
             pupil,
+            look: None,
         };
+        let generated = |spec: PartSpec, g: Generate, look: Option<([f32; 3], f32)>| PartSpec { generate: Some(g), look, ..spec };
         let jaw: Vec<String> = JAW_SHAPES.iter().map(|x| s(x)).collect();
         let mut tongue = jaw.clone();
         tongue.push(s("tongueOut"));
-        let parts = vec![
-            // eyeballs turn with their joints only (their rig weights also touch the lid bones)
-            part("eye_left", &["helper-l-eye"], Skinning::Rigid(EYE_L), None, false, true),
-            part("eye_right", &["helper-r-eye"], Skinning::Rigid(EYE_R), None, false, true),
-            // the upper teeth are part of the skull and no expression moves them
-            part("teeth_upper", &["helper-upper-teeth"], Skinning::Rigid(NECK), Some(vec![]), false, false),
-            part("teeth_lower", &["helper-lower-teeth"], Skinning::Rigid(JAW), Some(jaw), true, false),
-            part("tongue", &["helper-tongue"], Skinning::Fold { fallback: JAW }, Some(tongue), true, false),
+        let mut parts = Vec::new();
+        // eyeballs turn with their joints only (their rig weights also touch the lid bones); each
+        // is three generated layers fitted to the helper eye, coloured after MakeHuman's
+        // procedural eye material (eye_settings.default.json: white, iris, pupil)
+        for (side, group, j) in [("eye_left", "helper-l-eye", EYE_L), ("eye_right", "helper-r-eye", EYE_R)] {
+            let eye = part(side, &[group], Skinning::Rigid(j), None, false, false);
+            parts.push(generated(eye.clone(), Generate::Eye(EyeLayer::Sclera), Some(([0.92, 0.90, 0.88], 0.12))));
+            parts.push(generated(
+                PartSpec { name: format!("{side}_iris"), ..eye.clone() },
+                Generate::Eye(EyeLayer::Iris),
+                Some((IRIS_SRGB, 0.12)),
+            ));
+            parts.push(generated(
+                PartSpec { name: format!("{side}_pupil"), pupil: true, ..eye },
+                Generate::Eye(EyeLayer::Pupil),
+                Some(([0.015, 0.015, 0.02], 0.08)),
+            ));
+        }
+        // the upper teeth and gum are part of the skull and no expression moves them
+        let upper = part("teeth_upper", &["helper-upper-teeth"], Skinning::Rigid(NECK), Some(vec![]), false, false);
+        parts.push(generated(upper.clone(), Generate::Teeth { upper: true }, Some(([0.93, 0.91, 0.84], 0.25))));
+        parts.push(generated(
+            PartSpec { name: s("gums_upper"), ..upper },
+            Generate::Gums { upper: true },
+            Some(([0.78, 0.42, 0.43], 0.45)),
+        ));
+        let lower = part("teeth_lower", &["helper-lower-teeth"], Skinning::Rigid(JAW), Some(jaw.clone()), true, false);
+        parts.push(generated(lower.clone(), Generate::Teeth { upper: false }, Some(([0.93, 0.91, 0.84], 0.25))));
+        parts.push(generated(
+            PartSpec { name: s("gums_lower"), ..lower },
+            Generate::Gums { upper: false },
+            Some(([0.78, 0.42, 0.43], 0.45)),
+        ));
+        parts.push(PartSpec {
+            look: Some(([0.72, 0.36, 0.37], 0.45)),
+            ..part("tongue", &["helper-tongue"], Skinning::Fold { fallback: JAW }, Some(tongue), true, false)
+        });
+        // the mouth interior: dark, its floor with the jaw
+        parts.push(generated(
             part(
+                "mouth_interior",
+                &["helper-upper-teeth", "helper-lower-teeth", "helper-tongue"],
+                Skinning::JawBlend,
+                Some(jaw),
+                true,
+                false,
+            ),
+            Generate::MouthInterior,
+            Some(([0.16, 0.045, 0.045], 0.85)),
+        ));
+        parts.push(PartSpec {
+            look: Some(([0.12, 0.08, 0.06], 0.7)),
+            ..part(
                 "lashes",
                 &["helper-l-eyelashes-1", "helper-l-eyelashes-2", "helper-r-eyelashes-1", "helper-r-eyelashes-2"],
                 Skinning::Fold { fallback: NECK },
                 None,
                 false,
                 false,
-            ),
-        ];
+            )
+        });
         Config {
             name: s("default"),
             source: s("MakeHuman hm08 base mesh, standard rig and skin weights (anny/data/mpfb2) and ARKit face units \
@@ -220,6 +306,7 @@ impl Config {
             bones: Bones { neck_base: s("neck01"), head: s("head"), jaw: s("jaw"), eye_left: s("eye.L"), eye_right: s("eye.R") },
             expressions: ARKIT_52.iter().map(|x| s(x)).collect(),
             identity: Vec::new(),
+            texture_size: 1024,
         }
     }
 }

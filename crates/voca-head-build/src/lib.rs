@@ -38,12 +38,15 @@
 pub mod build;
 pub mod config;
 pub mod cut;
+pub mod generate;
 pub mod landmarks;
 pub mod obj;
 pub mod regress;
+pub mod remap;
 pub mod rig;
 pub mod source;
 pub mod target;
+pub mod texture;
 pub mod topo;
 
 pub use build::{Built, Report, build};

@@ -1,5 +1,6 @@
-//! `voca-head-build [--anny DIR] [--out FILE]`: builds the default head from an unzipped
-//! `anny==0.6.2` wheel.
+//! `voca-head-build [--anny DIR] [--out FILE] [--carry-model OLD.onnx --old-head OLD.vhead --model-out NEW.onnx]`:
+//! builds the default head from an unzipped `anny==0.6.2` wheel, and optionally carries a model
+//! trained on an earlier build of the head over to the new one ([`voca_head_build::remap`]).
 //!
 //! ```text
 //! pip download --no-deps anny==0.6.2 -d cache/anny
@@ -7,7 +8,8 @@
 //! cargo run -p voca-head-build -- --anny cache/anny/unzipped --out assets/heads/default.vhead
 //! ```
 //!
-//! `DIR` defaults to `$VOCA_ANNY_DIR`; `FILE` to `assets/heads/default.vhead`.
+//! `DIR` defaults to `$VOCA_ANNY_DIR`; `FILE` to `assets/heads/default.vhead`. The same head is
+//! written as glTF beside it (`FILE` with the extension `.glb`).
 
 use std::path::PathBuf;
 
@@ -17,11 +19,15 @@ use voca_head_build::{Config, Source, build};
 fn main() -> Result<()> {
     let mut anny: Option<PathBuf> = std::env::var_os("VOCA_ANNY_DIR").map(PathBuf::from);
     let mut out = PathBuf::from("assets/heads/default.vhead");
+    let (mut carry, mut old_head, mut model_out): (Option<PathBuf>, Option<PathBuf>, Option<PathBuf>) = (None, None, None);
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
             "--anny" => anny = Some(args.next().context("--anny needs a folder")?.into()),
             "--out" => out = args.next().context("--out needs a file")?.into(),
+            "--carry-model" => carry = Some(args.next().context("--carry-model needs a model")?.into()),
+            "--old-head" => old_head = Some(args.next().context("--old-head needs a head file")?.into()),
+            "--model-out" => model_out = Some(args.next().context("--model-out needs a file")?.into()),
             "-h" | "--help" => {
                 println!(
                     "usage: voca-head-build [--anny DIR] [--out FILE]\n  DIR: the unzipped anny 0.6.2 wheel (default $VOCA_ANNY_DIR)\n  FILE: default assets/heads/default.vhead"
@@ -69,5 +75,25 @@ fn main() -> Result<()> {
     h.save(&out)?;
     let size = std::fs::metadata(&out)?.len();
     println!("wrote {} ({:.2} MB)", out.display(), size as f64 / 1e6);
+    let glb_path = out.with_extension("glb");
+    let glb = voca::export::head_glb(h)?;
+    std::fs::write(&glb_path, &glb).with_context(|| format!("writing {}", glb_path.display()))?;
+    println!("wrote {} ({:.2} MB)", glb_path.display(), glb.len() as f64 / 1e6);
+    if let Some(model) = carry {
+        let old = voca::head::HeadModel::load(old_head.context("--carry-model needs --old-head")?)?;
+        let model_out = model_out.context("--carry-model needs --model-out")?;
+        let bytes = std::fs::read(&model)?;
+        let w = voca::net::VocaWeights::from_onnx_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
+        let base: Vec<[f64; 3]> = src.obj.positions.clone();
+        let carried = voca_head_build::remap::carry_decoder(&w, &old, h, &r.stencils, &base, cfg.scale)?;
+        std::fs::write(&model_out, carried.to_onnx(voca::net::onnx::Precision::F32).map_err(|e| anyhow::anyhow!(e))?)?;
+        println!(
+            "carried {} ({} vertices) over to {} ({} vertices)",
+            model.display(),
+            old.vertex_count(),
+            model_out.display(),
+            h.vertex_count()
+        );
+    }
     Ok(())
 }

@@ -49,6 +49,14 @@ fn source_of(h: &HeadModel, v: usize) -> usize {
     if v < o { v } else { h.seam_source[v - o] as usize }
 }
 
+/// Vertex range (originals) of an eyeball: its white, iris and pupil layers.
+fn eye_rows(b: &Built, side: &str) -> std::ops::Range<usize> {
+    let white = part_rows(b, side);
+    let pupil = part_rows(b, &format!("{side}_pupil"));
+    assert_eq!(part_rows(b, &format!("{side}_iris")).start, white.end);
+    white.start..pupil.end
+}
+
 /// Vertex range (originals) of a part, from the report.
 fn part_rows(b: &Built, name: &str) -> std::ops::Range<usize> {
     let p = b.report.parts.iter().position(|p| p.0 == name).unwrap_or_else(|| panic!("no part {name}"));
@@ -74,6 +82,15 @@ fn rebuild_matches_the_committed_asset() {
     assert!(committed.len() < 5_000_000, "the head file is {} bytes", committed.len());
     let loaded = HeadModel::load(&path).unwrap();
     assert_eq!(loaded.vertex_count(), b.head.vertex_count());
+    // the glTF copy beside it, in the same vertex order
+    let glb_path = path.with_extension("glb");
+    let glb = std::fs::read(&glb_path).unwrap_or_else(|e| panic!("{}: {e} (run voca-head-build to write it)", glb_path.display()));
+    assert!(
+        glb == voca::export::head_glb(&b.head).unwrap(),
+        "{} is not what the tool builds now; rerun voca-head-build",
+        glb_path.display()
+    );
+    assert!(committed.len() + glb.len() < 12_000_000, "the head assets are {} bytes", committed.len() + glb.len());
 }
 
 #[test]
@@ -81,7 +98,25 @@ fn the_cut_is_one_clean_piece() {
     let Some((_, b)) = real() else { return };
     let h = &b.head;
     let names: Vec<&str> = h.parts.iter().map(|p| p.name.as_str()).collect();
-    assert_eq!(names, ["skin", "eye_left", "eye_right", "teeth_upper", "teeth_lower", "tongue", "lashes"]);
+    assert_eq!(
+        names,
+        [
+            "skin",
+            "eye_left",
+            "eye_left_iris",
+            "eye_left_pupil",
+            "eye_right",
+            "eye_right_iris",
+            "eye_right_pupil",
+            "teeth_upper",
+            "gums_upper",
+            "teeth_lower",
+            "gums_lower",
+            "tongue",
+            "mouth_interior",
+            "lashes"
+        ]
+    );
     assert!(h.parts.iter().all(|p| p.face_count > 0));
     let skin_verts = b.report.parts[0].1;
     assert!((4000..5000).contains(&skin_verts), "{skin_verts} skin vertices");
@@ -132,7 +167,8 @@ fn arkit_shapes_move_only_head_vertices() {
     let Some((src, b)) = real() else { return };
     let h = &b.head;
     assert_eq!(h.expression.names, ARKIT_52);
-    let head: BTreeSet<u32> = b.report.base_vertex.iter().flatten().copied().collect();
+    // the head's base-mesh vertices, and the helpers its generated eyes, teeth and mouth follow
+    let head: BTreeSet<u32> = b.report.stencils.iter().flatten().map(|&(v, _)| v).collect();
     let ring: Vec<usize> = b.report.ring.iter().map(|&v| b.report.base_vertex.iter().position(|&x| x == Some(v)).unwrap()).collect();
     for name in ARKIT_52 {
         let t = &src.faceunits[name];
@@ -236,7 +272,7 @@ fn eye_rotation_moves_only_the_eye() {
         let mut pose = Pose::default();
         pose.rotations[j] = Quat::from_rotation_y(0.3) * Quat::from_rotation_x(0.2);
         let v = h.vertices(&FaceParams { pose, ..Default::default() }).unwrap();
-        let rows = part_rows(b, part);
+        let rows = eye_rows(b, part);
         for i in 0..h.vertex_count() {
             let moved = (row(&v, i) - row(&rest, i)).length();
             if rows.contains(&source_of(h, i)) {
@@ -272,7 +308,7 @@ fn landmarks_are_where_they_belong() {
     let Joints::Regressor(r) = &h.joints else { panic!() };
     let j = r.dot(&h.template);
     for (n, part, k) in [("eye_left", "eye_left", joint::EYE_L), ("eye_right", "eye_right", joint::EYE_R)] {
-        assert!(part_rows(b, part).contains(&(h.landmarks[n] as usize)), "{n} is not on its eyeball");
+        assert!(part_rows(b, &format!("{part}_pupil")).contains(&(h.landmarks[n] as usize)), "{n} is not on its pupil");
         let d = p(n) - row(&j, k);
         assert!(d.z > 0.01 && d.length() < 0.016 && d.x.abs() < 1e-3 && d.y.abs() < 1e-3, "pupil {n} is {d} from the eye centre");
     }

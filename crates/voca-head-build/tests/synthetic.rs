@@ -72,7 +72,6 @@ impl Mesh {
 struct Data {
     root: PathBuf,
     left_eye: Vec<u32>,
-    right_eye_front: [f64; 3],
     teeth_lower: Vec<u32>,
     tongue: Vec<u32>,
 }
@@ -332,7 +331,7 @@ fn generate(dir: &Path) -> Data {
     let oval: String = (0..n).map(|v| format!("{v} 0 {} 0\n", 0.1 * m.v[v][1])).collect();
     write(&dir.join("anny/data/mpfb2/targets/head/head-oval.target"), oval.as_bytes());
 
-    Data { root: dir.to_path_buf(), left_eye, right_eye_front: [-0.35, 0.75, 0.65], teeth_lower, tongue }
+    Data { root: dir.to_path_buf(), left_eye, teeth_lower, tongue }
 }
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -341,9 +340,11 @@ fn temp_dir(name: &str) -> PathBuf {
     d
 }
 
-/// The base configuration with the two generated identity modifiers.
+/// The base configuration with the two generated identity modifiers (the small data has no
+/// texture masks: no skin texture).
 fn config(src: &Source) -> Config {
     let mut cfg = Config::base();
+    cfg.texture_size = 0;
     for (group, cat) in [("nose", "nose-hump-decr-incr"), ("head", "head-oval")] {
         let t = src.category(group, cat).unwrap();
         let two = t.iter().any(|x| x.1 < 0.0);
@@ -427,9 +428,14 @@ fn weights_fold_onto_the_five_joints() {
     };
     for (part, j) in [
         ("eye_left", joint::EYE_L),
+        ("eye_left_iris", joint::EYE_L),
+        ("eye_left_pupil", joint::EYE_L),
         ("eye_right", joint::EYE_R),
+        ("eye_right_pupil", joint::EYE_R),
         ("teeth_upper", joint::NECK),
+        ("gums_upper", joint::NECK),
         ("teeth_lower", joint::JAW),
+        ("gums_lower", joint::JAW),
         ("tongue", joint::JAW),
         ("lashes", joint::NECK),
     ] {
@@ -437,10 +443,15 @@ fn weights_fold_onto_the_five_joints() {
             assert!((w(i)[j] - 1.0).abs() < 1e-6, "{part} vertex {i}: {:?}", w(i));
         }
     }
+    // the mouth interior: between the skull and the jaw, both ends present
+    let mouth: Vec<[f32; 5]> = part_rows("mouth_interior").map(w).collect();
+    assert!(mouth.iter().all(|r| r[0] == 0.0 && r[3] == 0.0 && r[4] == 0.0 && (r[1] + r[2] - 1.0).abs() < 1e-6));
+    assert!(mouth.iter().any(|r| r[1] == 1.0) && mouth.iter().any(|r| r[2] == 1.0));
     for i in 0..h.vertex_count() {
         assert!((w(i).iter().sum::<f32>() - 1.0).abs() < 1e-5);
     }
-    assert_eq!(part_rows("eye_left").len(), d.left_eye.len());
+    // generated eyeballs replace the helper's geometry: none of its vertices is in the head
+    assert!(d.left_eye.iter().all(|v| !b.report.base_vertex.contains(&Some(*v))));
 }
 
 #[test]
@@ -459,17 +470,19 @@ fn landmarks_pupils_and_joints() {
     for l in voca::head::REQUIRED_LANDMARKS {
         h.landmark(l).unwrap();
     }
-    // left pupil: the eyeball's front vertex; right pupil: a new vertex in its flat front face
+    // pupils: the front poles of the generated eyeballs, straight ahead of the helpers' centres
     let base = |i: u32| b.report.base_vertex[i as usize];
-    assert_eq!(base(lm("eye_left")), Some(d.left_eye[0]));
-    assert_eq!(base(lm("eye_right")), None);
-    let p = row(&h.template, lm("eye_right") as usize);
-    let e = Vec3::from_array(d.right_eye_front.map(|x| x as f32 * 0.1));
-    assert!((p - e).length() < 1e-6, "{p} vs {e}");
-    assert_eq!(b.report.parts.iter().find(|p| p.0 == "eye_right").unwrap().2, 10 + 4); // 5 quads + 4-triangle fan
-    // joints: the bone heads at rest
     let Joints::Regressor(r) = &h.joints else { panic!("expected a joint regressor") };
     let j = r.dot(&h.template);
+    for (n, k, part) in [("eye_left", joint::EYE_L, "eye_left_pupil"), ("eye_right", joint::EYE_R, "eye_right_pupil")] {
+        assert_eq!(base(lm(n)), None, "{n} is a generated vertex");
+        let p = row(&h.template, lm(n) as usize) - row(&j, k);
+        assert!(p.z > 0.001 && p.x.abs() < 1e-6 && p.y.abs() < 1e-6, "{n} is {p} from its eye's centre");
+        let pi = h.parts.iter().position(|x| x.name == part).unwrap();
+        let faces = &h.faces[h.parts[pi].first_face..h.parts[pi].first_face + h.parts[pi].face_count];
+        assert!(faces.iter().flatten().any(|&v| v == lm(n)), "{n} is on its pupil");
+    }
+    // joints: the bone heads at rest
     for k in 0..5 {
         let bh = Vec3::from_array(b.report.bone_heads[k].map(|x| x as f32));
         assert!((row(&j, k) - bh).length() < 1e-5, "joint {k}: {} vs {bh}", row(&j, k));
@@ -561,8 +574,10 @@ fn posing_the_jaw_and_the_eyes() {
     let mut pose = Pose::default();
     pose.rotations[joint::EYE_L] = Quat::from_rotation_y(0.3);
     let look = h.vertices(&FaceParams { pose, ..Default::default() }).unwrap();
+    // the left eye's white, iris and pupil follow the skin
     let eye_start = b.report.parts[0].1;
-    let eye_len = b.report.parts[1].1;
+    let eye_len: usize = b.report.parts[1..4].iter().map(|p| p.1).sum();
+    assert_eq!(b.report.parts[3].0, "eye_left_pupil");
     for i in 0..h.vertex_count() {
         let moved = (row(&look, i) - row(&rest, i)).length() > 1e-6;
         let in_eye = (eye_start..eye_start + eye_len).contains(&(h.seam_source_of(i as u32) as usize));

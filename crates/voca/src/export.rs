@@ -12,7 +12,7 @@ use crate::anim::CodeClip;
 use crate::head::{FaceParams, HeadError, HeadModel, Pose};
 use crate::net::{StyleMix, VocaModel};
 
-pub use glb::{GlbOptions, MorphTargets, clip_glb, top4_weights, vertex_normals};
+pub use glb::{GlbOptions, MorphTargets, clip_glb, head_glb, top4_weights, vertex_normals};
 
 /// Errors writing a bake.
 #[derive(Debug, thiserror::Error)]

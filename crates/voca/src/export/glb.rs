@@ -207,6 +207,43 @@ pub fn write_glb(
     interpolation: Interpolation,
     extras: Option<serde_json::Value>,
 ) -> Result<Vec<u8>, ExportError> {
+    build_glb(head, morph, settings, interpolation, extras, true)
+}
+
+/// The head itself as `.glb` bytes, for engines and tools: the template in zero pose, the skin
+/// over the five joints, the materials (the skin texture embedded), and as morph targets (in
+/// this order, under their names) the expression shapes and the identity components, all
+/// weights zero and no animation. The vertex order is the head file's.
+pub fn head_glb(head: &HeadModel) -> Result<Vec<u8>, ExportError> {
+    let n = head.vertex_count();
+    let names: Vec<String> = head.expression.names.iter().chain(&head.shape.names).cloned().collect();
+    let k = names.len();
+    let mut deltas = Array3::<f32>::zeros((k, n, 3));
+    for (j, d) in head.expression.data.outer_iter().chain(head.shape.data.outer_iter()).enumerate() {
+        deltas.index_axis_mut(Axis(0), j).assign(&d);
+    }
+    let morph = MorphClip { names, base: head.template.clone(), deltas, weights: Array2::zeros((1, k)), fps: 60.0 };
+    let extras = serde_json::json!({
+        "voca": {
+            "head": head.name,
+            "expression_names": head.expression.names,
+            "shape_names": head.shape.names,
+            "landmarks": head.landmarks,
+            "head_source": head.source,
+            "head_license": head.license,
+        }
+    });
+    build_glb(head, &morph, &BakeSettings::default(), Interpolation::Linear, Some(extras), false)
+}
+
+fn build_glb(
+    head: &HeadModel,
+    morph: &MorphClip,
+    settings: &BakeSettings,
+    interpolation: Interpolation,
+    extras: Option<serde_json::Value>,
+    animate: bool,
+) -> Result<Vec<u8>, ExportError> {
     let n = head.vertex_count();
     let (frames, k) = morph.weights.dim();
     if n == 0 || head.faces.is_empty() {
@@ -267,7 +304,7 @@ pub fn write_glb(
         .zip(&morph.names)
         .map(|(d, name)| {
             let d = d.as_standard_layout();
-            let positions = doc.vec3(name, d.as_slice().expect("standard layout"), vertex, true);
+            let positions = doc.morph_vec3(name, d.as_slice().expect("standard layout"));
             json::mesh::MorphTarget { positions: Some(positions), normals: None, tangents: None }
         })
         .collect();
@@ -288,6 +325,7 @@ pub fn write_glb(
         head.parts.iter().map(|p| (p.name.clone(), p.first_face..p.first_face + p.face_count)).collect()
     };
     let mut primitives = Vec::new();
+    let mut images = Vec::new();
     for (name, range) in parts {
         let faces = head.faces.get(range.clone()).ok_or_else(|| {
             ExportError::Gltf(format!("part `{name}` covers faces {range:?} of {} in head `{}`", head.faces.len(), head.name))
@@ -303,7 +341,8 @@ pub fn write_glb(
         };
         let v = doc.view(bytes, Some(json::buffer::Target::ElementArrayBuffer));
         let indices = doc.accessor(v, flat.len(), ct, json::accessor::Type::Scalar, None, None, &format!("{name} indices"));
-        let material = doc.root.push(material(&name));
+        let look = material(&mut doc, head, &name, &mut images);
+        let material = doc.root.push(look);
         primitives.push(json::mesh::Primitive {
             attributes: attributes.clone(),
             extensions: None,
@@ -366,7 +405,7 @@ pub fn write_glb(
     let head_node = doc.root.push(json::Node { name: Some(mesh_name), mesh: Some(mesh), skin: Some(skin), ..Default::default() });
 
     // the speech animation
-    if k > 0 {
+    if animate && k > 0 {
         let times: Vec<f32> = (0..frames).map(|t| t as f32 / morph.fps).collect();
         let v = doc.view(f32_bytes(&times), None);
         let input = doc.accessor(
@@ -426,38 +465,46 @@ fn raw(text: String) -> Result<Box<json::extras::RawValue>, ExportError> {
     json::extras::RawValue::from_string(text).map_err(|e| ExportError::Json(e.to_string()))
 }
 
-/// Base colour (linear RGB), metallic and roughness for a part, chosen by its name.
-fn part_look(name: &str) -> ([f32; 3], f32) {
-    let n = name.to_ascii_lowercase();
-    let has = |words: &[&str]| words.iter().any(|w| n.contains(w));
-    if has(&["iris", "pupil"]) {
-        ([0.05, 0.03, 0.02], 0.2)
-    } else if has(&["eye"]) && !has(&["lash", "brow", "lid"]) {
-        ([0.80, 0.78, 0.74], 0.1)
-    } else if has(&["teeth", "tooth"]) {
-        ([0.78, 0.74, 0.64], 0.3)
-    } else if has(&["tongue"]) {
-        ([0.55, 0.16, 0.16], 0.5)
-    } else if has(&["gum"]) {
-        ([0.60, 0.20, 0.22], 0.5)
-    } else if has(&["mouth", "interior", "cavity", "throat"]) {
-        ([0.12, 0.02, 0.02], 0.8)
-    } else if has(&["lash", "brow", "hair", "beard"]) {
-        ([0.03, 0.02, 0.015], 0.7)
-    } else {
-        // skin: a light skin tone (sRGB ≈ 224, 172, 140), in linear RGB
-        ([0.75, 0.41, 0.26], 0.6)
-    }
-}
-
-fn material(name: &str) -> json::Material {
-    let ([r, g, b], roughness) = part_look(name);
+/// The glTF material of a part: the head's [`crate::head::Material`], with its texture embedded
+/// as a PNG image (one image and texture per texture name, shared by the parts that use it).
+fn material(doc: &mut Doc, head: &HeadModel, part: &str, images: &mut Vec<(String, json::Index<json::Texture>)>) -> json::Material {
+    let m = head.material(part);
+    let texture = head.texture(&m).map(|png| {
+        let name = m.texture.clone().expect("a texture has a name");
+        if let Some((_, t)) = images.iter().find(|(n, _)| *n == name) {
+            return *t;
+        }
+        let view = doc.view(png.to_vec(), None);
+        let image = doc.root.push(json::Image {
+            buffer_view: Some(view),
+            mime_type: Some(json::image::MimeType("image/png".into())),
+            name: Some(name.clone()),
+            uri: None,
+            extensions: None,
+            extras: None,
+        });
+        let sampler = doc.root.push(json::texture::Sampler {
+            mag_filter: Some(Valid(json::texture::MagFilter::Linear)),
+            min_filter: Some(Valid(json::texture::MinFilter::LinearMipmapLinear)),
+            ..Default::default()
+        });
+        let t = doc.root.push(json::Texture {
+            name: Some(name.clone()),
+            sampler: Some(sampler),
+            source: image,
+            extensions: None,
+            extras: None,
+        });
+        images.push((name, t));
+        t
+    });
     json::Material {
-        name: Some(name.to_string()),
+        name: Some(part.to_string()),
         pbr_metallic_roughness: json::material::PbrMetallicRoughness {
-            base_color_factor: json::material::PbrBaseColorFactor([r, g, b, 1.0]),
-            metallic_factor: json::material::StrengthFactor(0.0),
-            roughness_factor: json::material::StrengthFactor(roughness),
+            base_color_factor: json::material::PbrBaseColorFactor(m.base_color),
+            base_color_texture: texture.map(|index| json::texture::Info { index, tex_coord: 0, extensions: None, extras: None }),
+            metallic_factor: json::material::StrengthFactor(m.metallic),
+            roughness_factor: json::material::StrengthFactor(m.roughness),
             ..Default::default()
         },
         ..Default::default()
@@ -595,6 +642,68 @@ impl Doc {
         };
         let v = self.view(f32_bytes(values), target);
         self.accessor(v, count, json::accessor::ComponentType::F32, json::accessor::Type::Vec3, min, max, name)
+    }
+
+    /// A morph target's position deltas: a sparse accessor (indices and values of the vertices
+    /// it moves, over zeros) when that is smaller than the dense one, as it is for expression
+    /// shapes that move part of the face.
+    fn morph_vec3(&mut self, name: &str, values: &[f32]) -> json::Index<json::Accessor> {
+        let count = values.len() / 3;
+        let moved: Vec<u32> =
+            values.chunks_exact(3).enumerate().filter(|(_, v)| v.iter().any(|&x| x != 0.0)).map(|(i, _)| i as u32).collect();
+        let index_size = if count <= u16::MAX as usize + 1 { 2 } else { 4 };
+        if moved.len() * (12 + index_size) >= count * 12 {
+            return self.vec3(name, values, Some(json::buffer::Target::ArrayBuffer), true);
+        }
+        // a shape that moves nothing still needs one sparse entry (a zero)
+        let moved = if moved.is_empty() { vec![0] } else { moved };
+        let mut lo = [0.0f32; 3];
+        let mut hi = [0.0f32; 3];
+        for v in values.chunks_exact(3) {
+            for c in 0..3 {
+                lo[c] = lo[c].min(v[c]);
+                hi[c] = hi[c].max(v[c]);
+            }
+        }
+        let (index_bytes, index_type) = if index_size == 2 {
+            (moved.iter().flat_map(|&i| (i as u16).to_le_bytes()).collect::<Vec<u8>>(), json::accessor::ComponentType::U16)
+        } else {
+            (moved.iter().flat_map(|&i| i.to_le_bytes()).collect(), json::accessor::ComponentType::U32)
+        };
+        let indices = self.view(index_bytes, None);
+        let picked: Vec<f32> = moved.iter().flat_map(|&i| values[i as usize * 3..i as usize * 3 + 3].iter().copied()).collect();
+        let vals = self.view(f32_bytes(&picked), None);
+        self.root.push(json::Accessor {
+            buffer_view: None,
+            byte_offset: None,
+            count: USize64(count as u64),
+            component_type: Valid(json::accessor::GenericComponentType(json::accessor::ComponentType::F32)),
+            extensions: None,
+            extras: None,
+            type_: Valid(json::accessor::Type::Vec3),
+            min: Some(serde_json::json!(lo)),
+            max: Some(serde_json::json!(hi)),
+            name: Some(name.to_string()),
+            normalized: false,
+            sparse: Some(json::accessor::sparse::Sparse {
+                count: USize64(moved.len() as u64),
+                indices: json::accessor::sparse::Indices {
+                    buffer_view: indices,
+                    byte_offset: USize64(0),
+                    component_type: Valid(json::accessor::IndexComponentType(index_type)),
+                    extensions: None,
+                    extras: Default::default(),
+                },
+                values: json::accessor::sparse::Values {
+                    buffer_view: vals,
+                    byte_offset: USize64(0),
+                    extensions: None,
+                    extras: Default::default(),
+                },
+                extensions: None,
+                extras: Default::default(),
+            }),
+        })
     }
 
     /// The GLB container: header, JSON chunk (space padded), BIN chunk (zero padded).

@@ -2,7 +2,7 @@
 //!
 //! | member | type | shape | meaning |
 //! |---|---|---|---|
-//! | `meta.json` | JSON | | format, version, names, landmarks, parts, licence |
+//! | `meta.json` | JSON | | format, version, names, landmarks, parts, materials, licence |
 //! | `template.npy` | f32 | [N, 3] | zero-pose vertices, metres, y up, facing +z |
 //! | `faces.npy` | u32 | [F, 3] | triangles |
 //! | `uv.npy` | f32 | [N, 2] | texture coordinates (optional) |
@@ -12,6 +12,7 @@
 //! | `joints.npy` / `joint_regressor.npy` | f32 | [5, 3] / [5, N] | one of the two |
 //! | `weights.npy` | f32 | [N, 5] | skinning weights over [`JOINT_NAMES`] |
 //! | `seam_source.npy` | u32 | [M] | original vertex of each seam duplicate (optional) |
+//! | `textures/<name>.png` | PNG | | images the materials in `meta.json` name (optional) |
 //!
 //! A FLAME model converted to `.npz` by `tools/flame_to_npz.py` loads through the same entry
 //! point ([`HeadModel::load`]); it is recognised by its `v_template` array.
@@ -23,7 +24,7 @@ use half::f16;
 use ndarray::{Array2, Array3};
 use serde::{Deserialize, Serialize};
 
-use super::{Basis, HeadError, HeadModel, JOINT_NAMES, JOINT_PARENTS, Joints, NUM_JOINTS, Part};
+use super::{Basis, HeadError, HeadModel, JOINT_NAMES, JOINT_PARENTS, Joints, Material, NUM_JOINTS, Part};
 use crate::npy::{Npz, NpzWriter, RawArray};
 
 /// The `format` field of a head file's `meta.json`.
@@ -46,6 +47,8 @@ struct Meta {
     landmarks: BTreeMap<String, u32>,
     #[serde(default)]
     parts: Vec<Part>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    materials: Vec<Material>,
     #[serde(default)]
     source: String,
     #[serde(default)]
@@ -145,6 +148,7 @@ impl HeadModel {
             expression_names: self.expression.names.clone(),
             landmarks: self.landmarks.clone(),
             parts: self.parts.clone(),
+            materials: self.materials.clone(),
             source: self.source.clone(),
             license: self.license.clone(),
         };
@@ -171,6 +175,9 @@ impl HeadModel {
         w.add("weights", &[n, NUM_JOINTS], self.weights.as_standard_layout().as_slice().unwrap()).map_err(e)?;
         if !self.seam_source.is_empty() {
             w.add("seam_source", &[self.seam_source.len()], &self.seam_source).map_err(e)?;
+        }
+        for (name, png) in &self.textures {
+            w.add_file(&format!("textures/{name}.png"), png).map_err(e)?;
         }
         Ok(w.finish().map_err(e)?.into_inner())
     }
@@ -214,6 +221,8 @@ fn read_own(npz: &Npz, path: &str) -> Result<HeadModel, HeadError> {
         Some(r) => r.to_i64().iter().map(|&x| x as u32).collect(),
         None => Vec::new(),
     };
+    let textures =
+        npz.files.iter().filter_map(|(k, v)| Some((k.strip_prefix("textures/")?.strip_suffix(".png")?.to_string(), v.clone()))).collect();
     Ok(HeadModel {
         name: meta.name,
         template,
@@ -226,6 +235,8 @@ fn read_own(npz: &Npz, path: &str) -> Result<HeadModel, HeadError> {
         weights,
         landmarks: meta.landmarks,
         parts: meta.parts,
+        materials: meta.materials,
+        textures,
         seam_source,
         source: meta.source,
         license: meta.license,

@@ -77,6 +77,8 @@ pub(super) fn read_flame(npz: &Npz, path: &str) -> Result<HeadModel, HeadError> 
         weights,
         landmarks,
         parts: Vec::new(),
+        materials: Vec::new(),
+        textures: Default::default(),
         seam_source: Vec::new(),
         source: format!("FLAME model converted from {path}"),
         license: "FLAME licence (see flame.is.tue.mpg.de); not redistributable".into(),

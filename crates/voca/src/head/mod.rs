@@ -12,6 +12,7 @@
 
 mod file;
 mod flame;
+mod material;
 pub mod synthetic;
 
 use std::collections::BTreeMap;
@@ -21,6 +22,7 @@ use ndarray::{Array2, Array3, ArrayView2};
 use thiserror::Error;
 
 pub use file::{HEAD_FORMAT, HEAD_FORMAT_VERSION};
+pub use material::{Material, srgb_to_linear};
 
 /// Number of joints of a FLAME head.
 pub const NUM_JOINTS: usize = 5;
@@ -213,6 +215,10 @@ pub struct HeadModel {
     pub landmarks: BTreeMap<String, u32>,
     /// Material parts as face ranges; empty means one part.
     pub parts: Vec<Part>,
+    /// Materials by part (parts without one get [`Material::for_part_name`]).
+    pub materials: Vec<Material>,
+    /// PNG images by name, for [`Material::texture`].
+    pub textures: BTreeMap<String, Vec<u8>>,
     /// Vertices `original_count..N` duplicate vertex `seam_source[i - original_count]`
     /// (UV seams); empty when there are none.
     pub seam_source: Vec<u32>,
@@ -279,6 +285,16 @@ impl HeadModel {
     /// Number of vertices.
     pub fn vertex_count(&self) -> usize {
         self.template.nrows()
+    }
+
+    /// The material of a part: the stored one, or one chosen by the part's name.
+    pub fn material(&self, part: &str) -> Material {
+        self.materials.iter().find(|m| m.part == part).cloned().unwrap_or_else(|| Material::for_part_name(part))
+    }
+
+    /// The texture a material names, if the head has it.
+    pub fn texture(&self, material: &Material) -> Option<&[u8]> {
+        material.texture.as_ref().and_then(|t| self.textures.get(t)).map(|b| b.as_slice())
     }
 
     /// Number of vertices before UV-seam duplicates.
@@ -458,6 +474,22 @@ impl HeadModel {
                 return Err(format!("joint regressor must be [5, {n}], is {:?}", r.dim()));
             }
             _ => {}
+        }
+        for m in &self.materials {
+            if !self.parts.iter().any(|p| p.name == m.part) && !(self.parts.is_empty() && m.part == "skin") {
+                return Err(format!("material for part `{}`, which the head does not have", m.part));
+            }
+            if let Some(t) = &m.texture {
+                if !self.textures.contains_key(t) {
+                    return Err(format!("material `{}` uses texture `{t}`, which the head does not carry", m.part));
+                }
+                if self.uvs.is_none() {
+                    return Err(format!("material `{}` is textured but the head has no texture coordinates", m.part));
+                }
+            }
+        }
+        if let Some((name, _)) = self.textures.iter().find(|(_, b)| !b.starts_with(b"\x89PNG\r\n\x1a\n")) {
+            return Err(format!("texture `{name}` is not a PNG image"));
         }
         if self.weights.dim() != (n, NUM_JOINTS) {
             return Err(format!("skinning weights must be [{n}, 5], are {:?}", self.weights.dim()));

@@ -1,0 +1,73 @@
+//! Carrying a trained model over to a rebuilt head.
+//!
+//! The decoder is linear, and every vertex of a built head is a fixed weighted sum of base-mesh
+//! vertices ([`crate::Report::stencils`]). A model trained on an earlier build of the head
+//! whose vertices were base-mesh vertices (or sums of them) drives a new build exactly where the
+//! two share vertices, and drives generated geometry (eyeballs, teeth, the mouth interior) by
+//! the same affine stencils that carry the face shapes over from the helpers they replace. So
+//! the new decoder row of vertex `i` is `Σ w · (old row of base vertex b)` over the stencil
+//! `(b, w)` of `i`.
+
+use std::collections::HashMap;
+
+use anyhow::{Result, bail};
+use voca::head::HeadModel;
+use voca::net::VocaWeights;
+
+/// The old head's vertex for each base-mesh vertex it holds, found by position: an old head
+/// vertex taken from the mesh sits exactly at the base vertex's position (× the build's
+/// scale, in f32).
+pub fn old_vertices(old: &HeadModel, base_positions: &[[f64; 3]], scale: f64) -> Vec<Option<usize>> {
+    let key = |p: [f32; 3]| p.map(f32::to_bits);
+    let mut by_pos: HashMap<[u32; 3], usize> = HashMap::new();
+    for i in 0..old.original_vertex_count() {
+        by_pos.entry(key([old.template[[i, 0]], old.template[[i, 1]], old.template[[i, 2]]])).or_insert(i);
+    }
+    base_positions.iter().map(|p| by_pos.get(&key(p.map(|x| (x * scale) as f32))).copied()).collect()
+}
+
+/// The model's weights with the decoder carried from `old` to `new` (see the module notes).
+/// Fails when a stencil reaches a base vertex the old head does not have.
+pub fn carry_decoder(
+    w: &VocaWeights,
+    old: &HeadModel,
+    new: &HeadModel,
+    stencils: &[Vec<(u32, f64)>],
+    base_positions: &[[f64; 3]],
+    scale: f64,
+) -> Result<VocaWeights> {
+    if w.meta.vertex_count != old.vertex_count() {
+        bail!("the model moves {} vertices but the old head has {}", w.meta.vertex_count, old.vertex_count());
+    }
+    if stencils.len() != new.original_vertex_count() {
+        bail!("{} stencils for {} vertices", stencils.len(), new.original_vertex_count());
+    }
+    let map = old_vertices(old, base_positions, scale);
+    let k = w.decoder.in_features;
+    let n = new.vertex_count();
+    let mut out = w.clone();
+    out.decoder.out_features = n * 3;
+    out.decoder.weight = vec![0.0; n * 3 * k];
+    out.decoder.bias = vec![0.0; n * 3];
+    let original = new.original_vertex_count();
+    for i in 0..n {
+        let src = if i < original { i } else { new.seam_source[i - original] as usize };
+        for &(b, wt) in &stencils[src] {
+            let Some(o) = map.get(b as usize).copied().flatten() else {
+                bail!("vertex {i} of the new head follows base vertex {b}, which the old head does not have");
+            };
+            for c in 0..3 {
+                let (ro, rn) = (3 * o + c, 3 * i + c);
+                out.decoder.bias[rn] += (wt * w.decoder.bias[ro] as f64) as f32;
+                let (old_row, new_row) = (&w.decoder.weight[ro * k..(ro + 1) * k], &mut out.decoder.weight[rn * k..(rn + 1) * k]);
+                for (a, b) in new_row.iter_mut().zip(old_row) {
+                    *a += (wt * *b as f64) as f32;
+                }
+            }
+        }
+    }
+    out.meta.vertex_count = n;
+    out.meta.head = new.name.clone();
+    out.validate().map_err(|e| anyhow::anyhow!("the carried model is inconsistent: {e}"))?;
+    Ok(out)
+}
