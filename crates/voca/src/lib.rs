@@ -15,6 +15,7 @@
 
 pub mod anim;
 pub mod audio;
+pub mod baked;
 pub mod export;
 pub mod features;
 pub mod head;
