@@ -79,9 +79,9 @@ fn span_end(mut s: ResMut<Span>) {
 fn loop_lines(mut heads: Query<(&mut SpeechClock, &LineState)>) {
     for (mut clock, state) in &mut heads {
         if let LineState::Ready { clip, .. } = state
-            && clock.time > clip.duration
+            && clock.time > clip.duration()
         {
-            clock.time -= clip.duration;
+            clock.time -= clip.duration();
         }
     }
 }

@@ -235,7 +235,7 @@ fn panel(
         }
     }
     let duration = match line_state {
-        Some(LineState::Ready { clip, .. }) => clip.duration,
+        Some(LineState::Ready { clip, .. }) => clip.duration(),
         _ => 0.0,
     };
     let ctx = contexts.ctx_mut()?;

@@ -12,15 +12,16 @@ use bevy::mesh::morph::MorphWeights;
 use bevy::prelude::*;
 
 use crate::SpeakingStyle;
-use crate::assets::{ArkitMapping, VocaModelAsset};
-use crate::talk::{FaceCode, SpeechClock};
+use crate::assets::{ArkitMapping, BakedClip, VocaModelAsset};
+use crate::talk::{BakedLine, FaceCode, LineClip, LineState, SpeechClock};
 
 /// A character driven through its ARKit-named morph targets.
 #[derive(Component, Reflect, Clone, Debug, Default)]
 #[reflect(Component)]
 #[require(SpeakingStyle, SpeechClock, FaceCode)]
 pub struct ArkitFace {
-    /// The VOCA model (its ARKit head gives the weights).
+    /// The VOCA model (its ARKit head gives the weights); `Handle::default()` for a character
+    /// that speaks only lines baked with `--targets arkit` ([`crate::talk::BakedLine`]).
     pub model: Handle<VocaModelAsset>,
     /// Names for shapes the character spells differently (optional).
     pub mapping: Option<Handle<ArkitMapping>>,
@@ -36,6 +37,8 @@ pub struct ArkitBinding {
     pub matched: Vec<String>,
     /// Morph-target names that no ARKit output drives.
     pub unmatched: Vec<String>,
+    /// The ARKit names the output indices refer to: the model's, or a baked line's.
+    pub source: Vec<String>,
 }
 
 /// Resolves a character's morph-target names to the model's ARKit outputs: through `mapping`
@@ -64,16 +67,23 @@ fn descendants(e: Entity, children: &Query<&Children>, out: &mut Vec<Entity>) {
 #[allow(clippy::type_complexity)]
 pub(crate) fn bind_arkit(
     mut commands: Commands,
-    faces: Query<(Entity, &ArkitFace), Without<ArkitBinding>>,
+    faces: Query<(Entity, &ArkitFace, Option<&BakedLine>), Without<ArkitBinding>>,
     children: Query<&Children>,
     weights: Query<&MorphWeights>,
     meshes: Option<Res<Assets<Mesh>>>,
     models: Res<Assets<VocaModelAsset>>,
+    baked: Res<Assets<BakedClip>>,
     mappings: Res<Assets<ArkitMapping>>,
 ) {
     let Some(meshes) = meshes else { return };
-    for (entity, face) in &faces {
-        let Some(model) = models.get(&face.model) else { continue };
+    for (entity, face, line) in &faces {
+        // the names the weights come under: a baked ARKit line's, else the model's
+        let bake = line.and_then(|l| baked.get(&l.0)).filter(|b| b.clip.targets == voca::export::MorphTargets::Arkit);
+        let (arkit, what): (&Vec<String>, &str) = match (bake, models.get(&face.model)) {
+            (Some(b), _) => (&b.clip.names, "baked line's"),
+            (None, Some(m)) => (&m.0.meta().arkit_names, "model's"),
+            (None, None) => continue,
+        };
         let mapping = match &face.mapping {
             Some(h) => match mappings.get(h) {
                 Some(m) => Some(m),
@@ -92,7 +102,6 @@ pub(crate) fn bind_arkit(
                 continue;
             };
             let names: Vec<String> = names.to_vec();
-            let arkit = &model.0.meta().arkit_names;
             let idx = resolve(&names, arkit, mapping);
             for (n, i) in names.iter().zip(&idx) {
                 match i {
@@ -109,10 +118,11 @@ pub(crate) fn bind_arkit(
         binding.matched.dedup();
         binding.unmatched.sort();
         binding.unmatched.dedup();
+        binding.source = arkit.clone();
         info!(
-            "ARKit face {entity}: {} of the model's {} shapes matched a morph target{}; not driven: {:?}",
+            "ARKit face {entity}: {} of the {what} {} shapes matched a morph target{}; not driven: {:?}",
             binding.matched.len(),
-            model.0.meta().arkit_names.len(),
+            arkit.len(),
             if face.mapping.is_some() { " (with the mapping file)" } else { "" },
             binding.unmatched
         );
@@ -120,20 +130,42 @@ pub(crate) fn bind_arkit(
     }
 }
 
-/// Writes the ARKit weights of each face's current code into its bound morph targets
-/// (`activity × clamp(arkit(code), 0, 1)`: zero when neutral).
+/// Writes the ARKit weights of each face into its bound morph targets: from the model's
+/// ARKit head for the current code, or a baked ARKit line's weights at the clock
+/// (`activity × clamp(w, 0, 1)`: zero when neutral).
 pub(crate) fn write_arkit(
-    faces: Query<(&ArkitFace, &FaceCode, &ArkitBinding)>,
+    faces: Query<(&ArkitFace, &FaceCode, &ArkitBinding, Option<&LineState>)>,
     mut weights: Query<&mut MorphWeights>,
     models: Res<Assets<VocaModelAsset>>,
 ) {
-    for (face, code, binding) in &faces {
-        let Some(model) = models.get(&face.model) else { continue };
-        let out = if code.code.len() == voca::CODE_DIM && code.activity > 0.0 {
+    for (face, code, binding, state) in &faces {
+        let baked_names = match state {
+            Some(LineState::Ready { clip: LineClip::Arkit(b), .. }) => Some(&b.names),
+            _ => None,
+        };
+        let (names, raw): (Option<&Vec<String>>, Vec<f32>) = if code.activity <= 0.0 {
+            (None, Vec::new())
+        } else if let Some(names) = baked_names
+            && !code.arkit.is_empty()
+        {
+            (Some(names), code.arkit.clone())
+        } else if code.code.len() == voca::CODE_DIM
+            && let Some(model) = models.get(&face.model)
+        {
             let a = model.0.decode_arkit(ndarray::ArrayView1::from(code.code.as_slice()));
-            a.iter().map(|w| code.activity * w.clamp(0.0, 1.0)).collect::<Vec<f32>>()
+            (Some(&model.0.meta().arkit_names), a.to_vec())
         } else {
-            Vec::new()
+            (None, Vec::new())
+        };
+        // in the binding's name order (a line's names may differ from those it was bound with)
+        let out: Vec<f32> = match names {
+            Some(n) if *n == binding.source => raw.iter().map(|w| code.activity * w.clamp(0.0, 1.0)).collect(),
+            Some(n) => binding
+                .source
+                .iter()
+                .map(|s| n.iter().position(|x| x == s).map_or(0.0, |i| code.activity * raw[i].clamp(0.0, 1.0)))
+                .collect(),
+            None => Vec::new(),
         };
         for (e, idx) in &binding.targets {
             let Ok(mut w) = weights.get_mut(*e) else { continue };

@@ -139,3 +139,47 @@ impl AssetLoader for ArkitMappingLoader {
         &["arkit.ron"]
     }
 }
+
+/// A baked voice line: the face motion `voca bake … -o line.glb` wrote, read back from the
+/// bake's `.glb` (its morph targets and the weights of its `speech` animation). Played through
+/// a [`crate::talk::BakedLine`], it needs no model and no inference at run time.
+///
+/// Load it by type, so the path stays the one Bevy's glTF loader also reads:
+/// `let clip: Handle<BakedClip> = assets.load("voice/line.glb");`
+#[derive(Asset, TypePath, Clone, Debug)]
+pub struct BakedClip {
+    /// The bake.
+    pub clip: Arc<voca::baked::BakedClip>,
+    /// [`voca::baked::BakedClip::targets_fingerprint`], computed once at load: bakes of one
+    /// model on one head share their faces' meshes.
+    pub fingerprint: u64,
+}
+
+impl BakedClip {
+    /// Wraps a bake read by the core.
+    pub fn new(clip: voca::baked::BakedClip) -> Self {
+        let fingerprint = clip.targets_fingerprint();
+        BakedClip { clip: Arc::new(clip), fingerprint }
+    }
+}
+
+/// Loads [`BakedClip`] from `.glb` bakes. It claims no extension of its own that Bevy's glTF
+/// loader uses (only `.voca.glb`), so ask for the type: `assets.load::<BakedClip>("x.glb")`.
+#[derive(Default, TypePath)]
+pub struct BakedClipLoader;
+
+impl AssetLoader for BakedClipLoader {
+    type Asset = BakedClip;
+    type Settings = ();
+    type Error = VocaAssetError;
+
+    async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<BakedClip, VocaAssetError> {
+        let (path, bytes) = read_all(reader, ctx).await?;
+        let clip = voca::baked::BakedClip::from_glb(&bytes, &path).map_err(|e| VocaAssetError::Invalid(e.to_string()))?;
+        Ok(BakedClip::new(clip))
+    }
+
+    fn extensions(&self) -> &[&str] {
+        &["voca.glb"]
+    }
+}

@@ -36,9 +36,9 @@ pub use voca;
 pub mod prelude {
     pub use crate::arkit::{ArkitBinding, ArkitFace};
     pub use crate::assets::{ArkitMapping, StylePreset};
-    pub use crate::assets::{HeadAsset, VocaModelAsset};
+    pub use crate::assets::{BakedClip, HeadAsset, VocaModelAsset};
     pub use crate::talk::{
-        ClipCache, FaceCode, FaceShape, HeadPose, IdleLife, SpeechClock, SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted,
+        BakedLine, ClipCache, FaceCode, FaceShape, HeadPose, IdleLife, SpeechClock, SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted,
         TalkingHead, VoiceLine,
     };
     pub use crate::{SpeakingStyle, StyleFromPreset, VocaPlugin, VocaSettings, VocaSystems};
@@ -156,10 +156,15 @@ impl Plugin for VocaPlugin {
             .init_asset_loader::<assets::StylePresetLoader>()
             .register_type::<StyleFromPreset>()
             .init_resource::<talk::ClipCache>()
+            .init_resource::<talk::SharedFaces>()
+            .register_type::<talk::BakedLine>()
+            .init_asset::<assets::BakedClip>()
+            .init_asset_loader::<assets::BakedClipLoader>()
             .add_systems(
                 Update,
                 (
                     apply_style_presets,
+                    talk::refresh_changed_assets,
                     talk::reset_lines,
                     talk::run_lines,
                     talk::advance_clocks,
@@ -177,6 +182,8 @@ impl Plugin for VocaPlugin {
     }
 }
 
+#[cfg(test)]
+mod tests_baked;
 #[cfg(test)]
 mod tests_talk;
 

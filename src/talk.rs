@@ -24,7 +24,7 @@ use voca::features::{SpeechEncoder, encoder_by_name};
 use voca::net::FrameWindows;
 
 use crate::SpeakingStyle;
-use crate::assets::{HeadAsset, VocaModelAsset};
+use crate::assets::{BakedClip, HeadAsset, VocaModelAsset};
 
 /// How fast a face blends to and from neutral, seconds.
 pub const BLEND_SECONDS: f32 = 0.15;
@@ -33,11 +33,14 @@ pub const STYLE_BLEND_SECONDS: f32 = 0.3;
 
 /// A head that talks: which model and head to use. Spawning it alone is enough; the other
 /// components are filled in.
+///
+/// A head that speaks only baked lines ([`BakedLine`]) needs no model: leave `model` as
+/// `Handle::default()` and its face is built from the bake's own morph targets.
 #[derive(Component, Reflect, Clone, Debug, Default)]
 #[reflect(Component)]
 #[require(SpeakingStyle, FaceShape, SpeechClock, FaceCode, HeadPose, Transform, Visibility)]
 pub struct TalkingHead {
-    /// The network.
+    /// The network (`Handle::default()`: none, for heads that speak only baked lines).
     pub model: Handle<VocaModelAsset>,
     /// The head (must be in the model's topology).
     pub head: Handle<HeadAsset>,
@@ -92,6 +95,18 @@ pub struct VoiceLine {
     pub instance: Option<Handle<AudioInstance>>,
 }
 
+/// The baked motion of a head's [`VoiceLine`] (a `.glb` from `voca bake`, loaded as a
+/// [`BakedClip`]): with it the line plays from the bake, with no model and no inference. The
+/// clock, the events, the blend to neutral, pose and idle life are those of an inferred line.
+///
+/// A [`TalkingHead`] plays bakes of the model's code targets (`voca bake line.wav -o line.glb`)
+/// made on a head of its topology; an [`crate::arkit::ArkitFace`] plays bakes made with
+/// `--targets arkit`. A baked line speaks in the style it was baked in ([`SpeakingStyle`] does
+/// not change it). Insert or replace it together with the [`VoiceLine`].
+#[derive(Component, Reflect, Clone, Debug, Default)]
+#[reflect(Component)]
+pub struct BakedLine(pub Handle<BakedClip>);
+
 /// Where a head is in its voice line, seconds. Follows the audio instance when there is one.
 #[derive(Component, Reflect, Clone, Debug, Default, PartialEq)]
 #[reflect(Component)]
@@ -107,13 +122,44 @@ pub struct SpeechClock {
 #[derive(Component, Reflect, Clone, Debug, Default)]
 #[reflect(Component)]
 pub struct FaceCode {
-    /// The 50-d code (empty until a line is ready).
+    /// The 50-d code (empty until a line is ready, and for baked ARKit lines).
     pub code: Vec<f32>,
+    /// The weights of a baked ARKit line at the clock, in the bake's target order (empty for
+    /// lines with codes).
+    pub arkit: Vec<f32>,
     /// 0 (neutral) to 1 (speaking).
     pub activity: f32,
     /// The style mix in use, moving toward [`SpeakingStyle`] over [`STYLE_BLEND_SECONDS`]
     /// (empty until first used).
     pub style: Vec<f32>,
+}
+
+/// The motion of a line that is ready to be spoken.
+#[derive(Clone, Debug)]
+pub enum LineClip {
+    /// Codes of all 8 styles (inferred, or a baked line of the model's code targets, whose
+    /// styles are all the baked mix).
+    Codes(Arc<CodeClip>),
+    /// A baked line of ARKit weights, for an [`crate::arkit::ArkitFace`].
+    Arkit(Arc<voca::baked::BakedClip>),
+}
+
+impl LineClip {
+    /// Length of the line, seconds.
+    pub fn duration(&self) -> f32 {
+        match self {
+            LineClip::Codes(c) => c.duration,
+            LineClip::Arkit(b) => b.duration,
+        }
+    }
+
+    /// The codes, for lines that have them.
+    pub fn codes(&self) -> Option<&Arc<CodeClip>> {
+        match self {
+            LineClip::Codes(c) => Some(c),
+            LineClip::Arkit(_) => None,
+        }
+    }
 }
 
 /// State of a head's current line.
@@ -122,10 +168,10 @@ pub enum LineState {
     /// Waiting for assets or inference.
     #[default]
     Waiting,
-    /// Codes of all 8 styles are ready.
+    /// The line's motion is ready.
     Ready {
         /// The clip.
-        clip: Arc<CodeClip>,
+        clip: LineClip,
         /// Whether `SpeechStarted` was sent.
         started: bool,
         /// Whether `SpeechFinished` was sent.
@@ -175,6 +221,8 @@ type ClipKey = (AssetId<AudioSource>, AssetId<VocaModelAsset>);
 pub struct ClipCache {
     ready: HashMap<ClipKey, Result<Arc<CodeClip>, String>>,
     pending: HashMap<ClipKey, Task<Result<CodeClip, String>>>,
+    /// Baked lines as played, per baked clip.
+    baked: HashMap<AssetId<BakedClip>, LineClip>,
     encoders: Arc<Mutex<HashMap<String, Arc<dyn SpeechEncoder>>>>,
     /// Seconds from request to ready, of the clips computed so far.
     pub ready_seconds: Vec<f32>,
@@ -197,7 +245,7 @@ impl ClipCache {
 }
 
 /// Marks a head whose face meshes have been built (or could not be).
-#[derive(Component, Clone, Debug)]
+#[derive(Component, Clone, Debug, Default)]
 pub struct FaceBuilt {
     /// Morph targets per mesh: 50 code columns, the decoder bias, identity shapes.
     pub targets: usize,
@@ -205,6 +253,23 @@ pub struct FaceBuilt {
     pub identity: usize,
     /// Index of the left-eye blink target (the right eye's follows), if the head has them.
     pub blink: Option<usize>,
+    /// Where the face's code targets came from (`None`: no face could be built).
+    pub source: Option<FaceSource>,
+    /// The face's mesh entities.
+    pub parts: Vec<Entity>,
+}
+
+/// Where a face's 50 code targets and bias come from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum FaceSource {
+    /// The model's decoder.
+    Model(AssetId<VocaModelAsset>),
+    /// The morph targets of a baked line (by [`BakedClip::fingerprint`]), for a head without
+    /// a model.
+    Baked(u64),
+    /// No decoder could be had (no model, and the baked line is broken or does not fit): the
+    /// head's neutral face, rebuilt once a baked line that fits arrives.
+    Neutral,
 }
 
 /// The frames of a kira sound (shared, not copied) and the range of them it plays.
@@ -222,7 +287,110 @@ fn interleave(frames: &[bevy_kira_audio::prelude::Frame]) -> Vec<f32> {
 
 /// Whether an asset's load has failed (missing file, bad data).
 fn load_failed(assets: &AssetServer, id: UntypedAssetId) -> bool {
-    matches!(assets.get_load_state(id), Some(bevy::asset::LoadState::Failed(_)))
+    load_error(assets, id).is_some()
+}
+
+/// Why an asset's load failed, if it did.
+fn load_error(assets: &AssetServer, id: UntypedAssetId) -> Option<String> {
+    match assets.get_load_state(id) {
+        Some(bevy::asset::LoadState::Failed(e)) => Some(e.to_string()),
+        _ => None,
+    }
+}
+
+/// Whether a handle names no asset (`Handle::default()`).
+pub(crate) fn is_unset<A: Asset>(handle: &Handle<A>) -> bool {
+    handle.id() == AssetId::default()
+}
+
+/// Whether a bake's code targets are the model's decoder columns (every 7th vertex compared).
+fn decoder_matches(model: &voca::net::VocaModel, bake: &voca::baked::BakedClip) -> bool {
+    let dec = model.decoder();
+    let n = bake.vertex_count();
+    if dec.in_features != voca::CODE_DIM || dec.out_features != n * 3 || bake.deltas.dim().0 != voca::CODE_DIM {
+        return false;
+    }
+    (0..n).step_by(7).all(|v| {
+        (0..voca::CODE_DIM)
+            .all(|t| (0..3).all(|k| (dec.weight[(v * 3 + k) * voca::CODE_DIM + t] - bake.deltas[[t, v, k]]).abs() <= 1e-6))
+    })
+}
+
+/// A bake as a line to play: code bakes become a code clip whose 8 styles are all the baked mix.
+fn baked_line_clip(bake: &Arc<voca::baked::BakedClip>) -> LineClip {
+    match bake.targets {
+        voca::export::MorphTargets::Code => {
+            let codes =
+                ndarray::Array3::from_shape_fn((bake.frames(), voca::NUM_STYLES, voca::CODE_DIM), |(t, _, k)| bake.weights[[t, k]]);
+            let mut clip = CodeClip::new(codes, bake.duration);
+            clip.fps = bake.fps;
+            LineClip::Codes(Arc::new(clip))
+        }
+        voca::export::MorphTargets::Arkit => LineClip::Arkit(bake.clone()),
+    }
+}
+
+/// Whether a baked line can be played by this head: `Ok(None)` while assets load, `Err` when
+/// it cannot.
+#[allow(clippy::too_many_arguments)]
+fn check_baked(
+    bake: &BakedClip,
+    path: &str,
+    talking: Option<&TalkingHead>,
+    arkit: Option<&crate::arkit::ArkitFace>,
+    models: &Assets<VocaModelAsset>,
+    heads: &Assets<HeadAsset>,
+    assets: &AssetServer,
+) -> Result<Option<()>, String> {
+    let b = &bake.clip;
+    let codes = b.targets == voca::export::MorphTargets::Code;
+    if codes && b.names.len() != voca::CODE_DIM {
+        return Err(format!("baked line {path} has {} code targets, not the model's {}", b.names.len(), voca::CODE_DIM));
+    }
+    if let Some(th) = talking {
+        if !codes {
+            return Err(format!(
+                "baked line {path} carries {} ARKit shapes; a TalkingHead plays bakes of the model's code targets \
+                 (`voca bake` without `--targets arkit`)",
+                b.names.len()
+            ));
+        }
+        let Some(head) = heads.get(&th.head) else { return Ok(None) };
+        if b.vertex_count() != head.0.vertex_count() {
+            return Err(format!(
+                "baked line {path} moves {} vertices (baked on head `{}`) but head `{}` has {}",
+                b.vertex_count(),
+                b.head,
+                head.0.name,
+                head.0.vertex_count()
+            ));
+        }
+        if !is_unset(&th.model) {
+            if load_failed(assets, th.model.id().untyped()) {
+                return Ok(Some(())); // the face is built from the bake instead
+            }
+            let Some(model) = models.get(&th.model) else { return Ok(None) };
+            if !decoder_matches(&model.0, b) {
+                return Err(format!(
+                    "baked line {path} was not baked with model {:?}: its targets are not the model's decoder",
+                    th.model.path()
+                ));
+            }
+        }
+    } else if let Some(af) = arkit
+        && codes
+    {
+        if is_unset(&af.model) || load_failed(assets, af.model.id().untyped()) {
+            return Err(format!(
+                "baked line {path} carries the model's code targets; an ArkitFace plays bakes made with `--targets arkit` \
+                 (or needs its model)"
+            ));
+        }
+        if models.get(&af.model).is_none() {
+            return Ok(None);
+        }
+    }
+    Ok(Some(()))
 }
 
 fn compute_clip(
@@ -253,16 +421,19 @@ fn compute_clip(
     Ok(CodeClip::new(codes, clip.duration()))
 }
 
-/// Starts inference for new lines and hands finished clips to the heads waiting for them.
-#[allow(clippy::type_complexity)]
+/// Starts inference for new lines, hands finished clips to the heads waiting for them, and
+/// readies baked lines.
+#[allow(clippy::type_complexity, clippy::too_many_arguments)]
 pub(crate) fn run_lines(
     mut commands: Commands,
     mut cache: ResMut<ClipCache>,
     settings: Res<crate::VocaSettings>,
     models: Res<Assets<VocaModelAsset>>,
+    head_assets: Res<Assets<HeadAsset>>,
+    baked_clips: Res<Assets<BakedClip>>,
     sounds: Option<Res<Assets<AudioSource>>>,
     assets: Res<AssetServer>,
-    mut heads: Query<(Entity, AnyOf<(&TalkingHead, &crate::arkit::ArkitFace)>, &VoiceLine, &mut LineState)>,
+    mut heads: Query<(Entity, AnyOf<(&TalkingHead, &crate::arkit::ArkitFace)>, &VoiceLine, Option<&BakedLine>, &mut LineState)>,
 ) {
     // finished tasks
     let done: Vec<ClipKey> = cache.pending.keys().copied().collect();
@@ -276,19 +447,46 @@ pub(crate) fn run_lines(
             cache.ready.insert(key, result.map(Arc::new));
         }
     }
-    for (entity, (talking, arkit), line, mut state) in &mut heads {
+    for (entity, (talking, arkit), line, baked, mut state) in &mut heads {
         if !matches!(*state, LineState::Waiting) {
             continue;
         }
-        let Some(model_handle) = talking.map(|t| &t.model).or(arkit.map(|a| &a.model)) else { continue };
         let fail = |state: &mut LineState, commands: &mut Commands, reason: String| {
             warn!("talking head {entity}: {reason}; the face stays neutral");
             *state = LineState::Failed(reason.clone());
             commands.trigger(SpeechFailed { entity, reason });
         };
+        // a baked line: no model, no inference
+        if let Some(baked) = baked {
+            let path = baked.0.path().map_or_else(|| format!("{:?}", baked.0.id()), |p| p.to_string());
+            if let Some(why) = load_error(&assets, baked.0.id().untyped()) {
+                fail(&mut state, &mut commands, format!("baked line {path} could not be loaded: {why}"));
+                continue;
+            }
+            if is_unset(&baked.0) {
+                fail(&mut state, &mut commands, "the BakedLine names no baked clip".into());
+                continue;
+            }
+            let Some(bake) = baked_clips.get(&baked.0) else { continue };
+            match check_baked(bake, &path, talking, arkit, &models, &head_assets, &assets) {
+                Ok(None) => continue,
+                Ok(Some(())) => {
+                    let clip = cache.baked.entry(baked.0.id()).or_insert_with(|| baked_line_clip(&bake.clip)).clone();
+                    commands.trigger(SpeechReady { entity, duration: clip.duration() });
+                    *state = LineState::Ready { clip, started: false, finished: false };
+                }
+                Err(reason) => fail(&mut state, &mut commands, reason),
+            }
+            continue;
+        }
+        let Some(model_handle) = talking.map(|t| &t.model).or(arkit.map(|a| &a.model)) else { continue };
         let failed_load = |id: UntypedAssetId| load_failed(&assets, id);
         if failed_load(line.audio.id().untyped()) {
             fail(&mut state, &mut commands, format!("voice line {:?} could not be loaded", line.audio.path()));
+            continue;
+        }
+        if is_unset(model_handle) {
+            fail(&mut state, &mut commands, "the head has no model and the line no BakedLine".into());
             continue;
         }
         if failed_load(model_handle.id().untyped()) {
@@ -300,7 +498,7 @@ pub(crate) fn run_lines(
             match result {
                 Ok(clip) => {
                     commands.trigger(SpeechReady { entity, duration: clip.duration });
-                    *state = LineState::Ready { clip: clip.clone(), started: false, finished: false };
+                    *state = LineState::Ready { clip: LineClip::Codes(clip.clone()), started: false, finished: false };
                 }
                 Err(reason) => fail(&mut state, &mut commands, reason.clone()),
             }
@@ -323,8 +521,12 @@ pub(crate) fn run_lines(
     }
 }
 
-/// A new or replaced voice line starts from the beginning.
-pub(crate) fn reset_lines(mut commands: Commands, mut lines: Query<(Entity, &mut SpeechClock), Changed<VoiceLine>>) {
+/// A new or replaced voice line (or baked line) starts from the beginning.
+#[allow(clippy::type_complexity)]
+pub(crate) fn reset_lines(
+    mut commands: Commands,
+    mut lines: Query<(Entity, &mut SpeechClock), (With<VoiceLine>, Or<(Changed<VoiceLine>, Changed<BakedLine>)>)>,
+) {
     for (entity, mut clock) in &mut lines {
         clock.time = 0.0;
         commands.entity(entity).insert(LineState::Waiting);
@@ -384,21 +586,33 @@ pub(crate) fn sample_faces(
                 *started = true;
                 commands.trigger(SpeechStarted { entity });
             }
-            if t >= clip.duration && *started && !*finished {
+            let duration = clip.duration();
+            if t >= duration && *started && !*finished {
                 *finished = true;
                 commands.trigger(SpeechFinished { entity });
             }
-            if t <= clip.duration {
+            if t <= duration {
                 speaking = *started;
-                let code = clip.sample(t.max(0.0), &mix);
-                face.code.clear();
-                face.code.extend(code.iter().copied());
+                match clip {
+                    LineClip::Codes(clip) => {
+                        let code = clip.sample(t.max(0.0), &mix);
+                        face.code.clear();
+                        face.code.extend(code.iter().copied());
+                        face.arkit.clear();
+                    }
+                    LineClip::Arkit(bake) => {
+                        face.code.clear();
+                        face.arkit.resize(bake.names.len(), 0.0);
+                        bake.sample_into(t.max(0.0), &mut face.arkit);
+                    }
+                }
             }
         }
         let target = if speaking { 1.0 } else { 0.0 };
         face.activity += (target - face.activity).clamp(-step, step);
         if face.activity <= 0.0 && !speaking {
             face.code.iter_mut().for_each(|c| *c = 0.0);
+            face.arkit.iter_mut().for_each(|c| *c = 0.0);
         }
     }
 }
@@ -533,51 +747,134 @@ fn part_color(name: &str) -> Color {
     }
 }
 
-/// Builds the face meshes of heads whose model and head have loaded; refuses a model whose
-/// output does not fit the head.
-#[allow(clippy::type_complexity)]
-/// The meshes of one (model, head) pair, shared by all its talking heads.
+/// The meshes of one (face source, head) pair, shared by all its talking heads.
 pub(crate) struct SharedFace {
     parts: Vec<(String, Handle<Mesh>, Handle<StandardMaterial>)>,
     inverse: Handle<SkinnedMeshInverseBindposes>,
 }
 
+/// Face meshes shared per (face source, head); entries are dropped when either asset changes.
+#[derive(Resource, Default)]
+pub(crate) struct SharedFaces(pub(crate) HashMap<(FaceSource, AssetId<HeadAsset>), SharedFace>);
+
+impl SharedFaces {
+    /// Number of shared faces.
+    pub(crate) fn len(&self) -> usize {
+        self.0.len()
+    }
+}
+
+/// The code columns and bias a face is built from.
+pub(crate) enum Decoder<'a> {
+    Model(&'a voca::net::LinearLayer),
+    Baked { bake: &'a voca::baked::BakedClip, bias: ndarray::Array2<f32> },
+    Neutral,
+}
+
+impl Decoder<'_> {
+    fn column(&self, t: usize, v: usize) -> Vec3 {
+        match self {
+            Decoder::Model(dec) => {
+                let c = |k: usize| dec.weight[(v * 3 + k) * voca::CODE_DIM + t];
+                Vec3::new(c(0), c(1), c(2))
+            }
+            Decoder::Baked { bake, .. } => Vec3::new(bake.deltas[[t, v, 0]], bake.deltas[[t, v, 1]], bake.deltas[[t, v, 2]]),
+            Decoder::Neutral => Vec3::ZERO,
+        }
+    }
+    fn bias(&self, v: usize) -> Vec3 {
+        match self {
+            Decoder::Model(dec) => Vec3::new(dec.bias[v * 3], dec.bias[v * 3 + 1], dec.bias[v * 3 + 2]),
+            Decoder::Baked { bias, .. } => Vec3::new(bias[[v, 0]], bias[[v, 1]], bias[[v, 2]]),
+            Decoder::Neutral => Vec3::ZERO,
+        }
+    }
+}
+
+/// The decoder of a bake's code targets on `head`: the columns as they are, the bias as the
+/// bake's base less the head shaped as the bake was. `Err` says why the bake does not fit.
+pub(crate) fn baked_decoder<'a>(bake: &'a voca::baked::BakedClip, head: &voca::head::HeadModel) -> Result<Decoder<'a>, String> {
+    if bake.targets != voca::export::MorphTargets::Code || bake.deltas.dim().0 != voca::CODE_DIM {
+        return Err(format!("the bake's {} targets are not the model's {} code columns", bake.names.len(), voca::CODE_DIM));
+    }
+    if bake.vertex_count() != head.vertex_count() {
+        return Err(format!(
+            "the bake moves {} vertices (head `{}`) but head `{}` has {}",
+            bake.vertex_count(),
+            bake.head,
+            head.name,
+            head.vertex_count()
+        ));
+    }
+    let shaped = if bake.shape.iter().any(|c| *c != 0.0) {
+        head.shaped(&bake.shape, &[]).map_err(|e| e.to_string())?
+    } else {
+        head.template.clone()
+    };
+    Ok(Decoder::Baked { bake, bias: &bake.base - &shaped })
+}
+
+/// Builds the face meshes of heads whose model (or baked line) and head have loaded; refuses
+/// a model or bake whose output does not fit the head.
+#[allow(clippy::type_complexity, clippy::too_many_arguments)]
 pub(crate) fn build_faces(
     mut commands: Commands,
     models: Res<Assets<VocaModelAsset>>,
     heads_assets: Res<Assets<HeadAsset>>,
+    baked_clips: Res<Assets<BakedClip>>,
     assets: Res<AssetServer>,
     mut meshes: Option<ResMut<Assets<Mesh>>>,
     mut materials: Option<ResMut<Assets<StandardMaterial>>>,
     mut bindposes: Option<ResMut<Assets<SkinnedMeshInverseBindposes>>>,
-    heads: Query<(Entity, &TalkingHead), Without<FaceBuilt>>,
-    mut shared: Local<HashMap<(AssetId<VocaModelAsset>, AssetId<HeadAsset>), SharedFace>>,
+    heads: Query<(Entity, &TalkingHead, Option<&BakedLine>), Without<FaceBuilt>>,
+    mut shared: ResMut<SharedFaces>,
 ) {
-    for (entity, th) in &heads {
-        if load_failed(&assets, th.head.id().untyped()) || load_failed(&assets, th.model.id().untyped()) {
-            let reason = format!("head {:?} or model {:?} could not be loaded", th.head.path(), th.model.path());
-            warn!("talking head {entity}: {reason}");
-            commands.entity(entity).insert(FaceBuilt { targets: 0, identity: 0, blink: None });
-            commands.trigger(SpeechFailed { entity, reason });
-            continue;
-        }
-        let (Some(model), Some(head)) = (models.get(&th.model), heads_assets.get(&th.head)) else { continue };
-        let (model, head) = (&model.0, &head.0);
-        if model.meta().vertex_count != head.vertex_count() {
-            let reason = format!(
-                "model `{}` moves {} vertices but head `{}` has {}",
-                model.meta().head,
-                model.meta().vertex_count,
-                head.name,
-                head.vertex_count()
-            );
+    for (entity, th, baked) in &heads {
+        let no_face = |commands: &mut Commands, reason: String| {
             warn!("talking head {entity}: {reason}; the face stays neutral");
-            commands.entity(entity).insert(FaceBuilt { targets: 0, identity: 0, blink: None });
+            commands.entity(entity).insert(FaceBuilt::default());
             commands.trigger(SpeechFailed { entity, reason });
+        };
+        if load_failed(&assets, th.head.id().untyped()) {
+            no_face(&mut commands, format!("head {:?} could not be loaded", th.head.path()));
             continue;
         }
+        let use_model = !is_unset(&th.model) && !load_failed(&assets, th.model.id().untyped());
+        if !use_model && !is_unset(&th.model) && baked.is_none() {
+            no_face(&mut commands, format!("model {:?} could not be loaded", th.model.path()));
+            continue;
+        }
+        let Some(head) = heads_assets.get(&th.head) else { continue };
+        let head = &head.0;
+        let (decoder, source) = if use_model {
+            let Some(model) = models.get(&th.model) else { continue };
+            let model = &model.0;
+            if model.meta().vertex_count != head.vertex_count() {
+                let reason = format!(
+                    "model `{}` moves {} vertices but head `{}` has {}",
+                    model.meta().head,
+                    model.meta().vertex_count,
+                    head.name,
+                    head.vertex_count()
+                );
+                no_face(&mut commands, reason);
+                continue;
+            }
+            (Decoder::Model(model.decoder()), FaceSource::Model(th.model.id()))
+        } else {
+            // no model: the face comes from the baked line (its line state reports a bad bake)
+            let Some(baked) = baked else { continue };
+            if load_failed(&assets, baked.0.id().untyped()) || is_unset(&baked.0) {
+                (Decoder::Neutral, FaceSource::Neutral)
+            } else {
+                let Some(bake) = baked_clips.get(&baked.0) else { continue };
+                match baked_decoder(&bake.clip, head) {
+                    Ok(d) => (d, FaceSource::Baked(bake.fingerprint)),
+                    Err(_) => (Decoder::Neutral, FaceSource::Neutral),
+                }
+            }
+        };
         let n = head.vertex_count();
-        let dec = model.decoder();
         // morph targets: code columns, bias, identity shapes, within Bevy's texture limit per mesh
         let largest_part = head.parts.iter().map(|p| p.face_count * 3).max().unwrap_or(n).min(n);
         let budget = (2048 * 2048) / (MorphAttributes::COMPONENT_COUNT * largest_part.max(1));
@@ -591,10 +888,9 @@ pub(crate) fn build_faces(
         let delta = |t: usize, v: usize| -> Vec3 {
             let row = |b: &voca::head::Basis, k: usize| Vec3::new(b.data[[k, v, 0]], b.data[[k, v, 1]], b.data[[k, v, 2]]);
             if t < voca::CODE_DIM {
-                let c = |k: usize| dec.weight[(v * 3 + k) * voca::CODE_DIM + t];
-                Vec3::new(c(0), c(1), c(2))
+                decoder.column(t, v)
             } else if t == voca::CODE_DIM {
-                Vec3::new(dec.bias[v * 3], dec.bias[v * 3 + 1], dec.bias[v * 3 + 2])
+                decoder.bias(v)
             } else if t < voca::CODE_DIM + 1 + identity {
                 row(&head.shape, t - voca::CODE_DIM - 1)
             } else {
@@ -603,9 +899,8 @@ pub(crate) fn build_faces(
         };
         let (Some(meshes), Some(materials), Some(bindposes)) = (meshes.as_mut(), materials.as_mut(), bindposes.as_mut()) else {
             // no renderer (a headless app): weights are still computed
-            commands
-                .entity(entity)
-                .insert((FaceBuilt { targets, identity, blink }, MorphWeights::new(vec![0.0; targets], None).expect("≤ 256")));
+            let built = FaceBuilt { targets, identity, blink, source: Some(source), parts: Vec::new() };
+            commands.entity(entity).insert((built, MorphWeights::new(vec![0.0; targets], None).expect("≤ 256")));
             continue;
         };
         // the 5 joints as entities under the head, at their rest positions
@@ -620,7 +915,7 @@ pub(crate) fn build_faces(
         }
         // meshes, materials and bind poses are shared by every head of the same model and head
         // asset; each head has its own joints and weights
-        let face = shared.entry((th.model.id(), th.head.id())).or_insert_with(|| {
+        let face = shared.0.entry((source, th.head.id())).or_insert_with(|| {
             let inverse =
                 bindposes.add(SkinnedMeshInverseBindposes::from(rest.iter().map(|j| Mat4::from_translation(-*j)).collect::<Vec<_>>()));
             // the four largest joint weights per vertex, renormalised: the same rule as the .glb export
@@ -698,10 +993,96 @@ pub(crate) fn build_faces(
             })
             .collect();
         commands.entity(entity).add_children(&children).insert((
-            FaceBuilt { targets, identity, blink },
+            FaceBuilt { targets, identity, blink, source: Some(source), parts: children.clone() },
             FaceJoints { entities: joints, rest },
             MorphWeights::new(vec![0.0; targets], first_mesh).expect("at most 256 targets"),
         ));
+    }
+}
+
+/// The asset of a `Modified` event.
+fn modified<A: Asset>(e: &AssetEvent<A>) -> Option<AssetId<A>> {
+    match e {
+        AssetEvent::Modified { id } => Some(*id),
+        _ => None,
+    }
+}
+
+/// Takes down a head's face (its meshes and joints) so that [`build_faces`] builds it again.
+fn unbuild_face(commands: &mut Commands, entity: Entity, built: &FaceBuilt, joints: Option<&FaceJoints>) {
+    for &part in &built.parts {
+        commands.entity(part).try_despawn();
+    }
+    if let Some(j) = joints {
+        commands.entity(j.entities[0]).try_despawn(); // the other joints are below it
+    }
+    commands.entity(entity).remove::<(FaceBuilt, FaceJoints, MorphWeights)>();
+}
+
+/// Drops the shared faces and clips of assets that changed (a hot reload, `Assets::get_mut`)
+/// and rebuilds the faces and lines that used them; rebuilds a neutral face once its head has
+/// a baked line that fits.
+#[allow(clippy::type_complexity, clippy::too_many_arguments)]
+pub(crate) fn refresh_changed_assets(
+    mut commands: Commands,
+    mut model_events: MessageReader<AssetEvent<VocaModelAsset>>,
+    mut head_events: MessageReader<AssetEvent<HeadAsset>>,
+    mut baked_events: MessageReader<AssetEvent<BakedClip>>,
+    mut shared: ResMut<SharedFaces>,
+    mut cache: ResMut<ClipCache>,
+    baked_clips: Res<Assets<BakedClip>>,
+    head_assets: Res<Assets<HeadAsset>>,
+    heads: Query<(
+        Entity,
+        AnyOf<(&TalkingHead, &crate::arkit::ArkitFace)>,
+        Option<&BakedLine>,
+        Option<&FaceBuilt>,
+        Option<&FaceJoints>,
+        Has<LineState>,
+    )>,
+) {
+    let models: Vec<AssetId<VocaModelAsset>> = model_events.read().filter_map(modified).collect();
+    let head_ids: Vec<AssetId<HeadAsset>> = head_events.read().filter_map(modified).collect();
+    let bakes: Vec<AssetId<BakedClip>> = baked_events.read().filter_map(modified).collect();
+    for m in &models {
+        shared.0.retain(|(source, _), _| *source != FaceSource::Model(*m));
+        cache.ready.retain(|k, _| k.1 != *m);
+        cache.pending.retain(|k, _| k.1 != *m);
+    }
+    for h in &head_ids {
+        shared.0.retain(|(_, head), _| head != h);
+    }
+    for b in &bakes {
+        cache.baked.remove(b);
+    }
+    for (entity, (talking, arkit), baked, built, joints, has_line) in &heads {
+        let model = talking.map(|t| t.model.id()).or(arkit.map(|a| a.model.id()));
+        let model_changed = model.is_some_and(|m| models.contains(&m));
+        let bake_changed = baked.is_some_and(|b| bakes.contains(&b.0.id()));
+        let head_changed = talking.is_some_and(|t| head_ids.contains(&t.head.id()));
+        if (model_changed || bake_changed) && has_line {
+            commands.entity(entity).insert(LineState::Waiting);
+        }
+        if (model_changed || bake_changed) && arkit.is_some() {
+            commands.entity(entity).remove::<crate::arkit::ArkitBinding>();
+        }
+        let Some(built) = built else { continue };
+        let rebuild = match built.source {
+            Some(FaceSource::Model(_)) => model_changed || head_changed,
+            Some(FaceSource::Baked(_)) => bake_changed || head_changed,
+            // a neutral face waits for a baked line that fits
+            Some(FaceSource::Neutral) => {
+                head_changed
+                    || match (baked.and_then(|b| baked_clips.get(&b.0)), talking.and_then(|t| head_assets.get(&t.head))) {
+                        (Some(bake), Some(head)) => baked_decoder(&bake.clip, &head.0).is_ok(),
+                        _ => false,
+                    }
+            }
+            None => model_changed || head_changed || bake_changed,
+        };
+        if rebuild {
+            unbuild_face(&mut commands, entity, built, joints);
+        }
     }
 }
 

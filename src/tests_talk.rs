@@ -36,7 +36,7 @@ pub(crate) fn model_with(vertices: usize, arkit_names: Vec<String>, seed: u64) -
     VocaModel::from_bytes(&bytes, "test.onnx").unwrap()
 }
 
-fn model_for(vertices: usize) -> VocaModel {
+pub(crate) fn model_for(vertices: usize) -> VocaModel {
     model_with(vertices, (0..52).map(|i| format!("shape{i}")).collect(), 3)
 }
 
@@ -46,7 +46,7 @@ pub(crate) fn sound(samples: &[f32]) -> AudioSource {
     AudioSource { sound: StaticSoundData { sample_rate: 16000, frames, settings: StaticSoundSettings::default(), slice: None } }
 }
 
-fn speech(secs: f32) -> Vec<f32> {
+pub(crate) fn speech(secs: f32) -> Vec<f32> {
     (0..(secs * 16000.0) as usize)
         .map(|i| {
             let t = i as f32 / 16000.0;
@@ -59,10 +59,10 @@ fn speech(secs: f32) -> Vec<f32> {
 #[derive(Resource, Default, Clone)]
 struct Seen(Arc<Mutex<Vec<String>>>);
 
-struct Setup {
-    app: App,
-    model: Handle<VocaModelAsset>,
-    head: Handle<HeadAsset>,
+pub(crate) struct Setup {
+    pub(crate) app: App,
+    pub(crate) model: Handle<VocaModelAsset>,
+    pub(crate) head: Handle<HeadAsset>,
 }
 
 fn setup(with_meshes: bool, model_vertices: Option<usize>) -> Setup {
@@ -70,7 +70,21 @@ fn setup(with_meshes: bool, model_vertices: Option<usize>) -> Setup {
 }
 
 fn setup_with(with_meshes: bool, model_vertices: Option<usize>, head: voca::head::HeadModel) -> Setup {
+    setup_files(with_meshes, model_vertices, head, Vec::new())
+}
+
+/// As [`setup_with`], with `files` as the assets the asset server reads (in memory).
+pub(crate) fn setup_files(with_meshes: bool, model_vertices: Option<usize>, head: voca::head::HeadModel, files: Vec<(&str, Vec<u8>)>) -> Setup {
+    use bevy::asset::io::memory::{Dir, MemoryAssetReader};
+    use bevy::asset::io::{AssetSourceBuilder, AssetSourceId};
     let mut app = App::new();
+    if !files.is_empty() {
+        let dir = Dir::default();
+        for (path, bytes) in files {
+            dir.insert_asset(std::path::Path::new(path), bytes);
+        }
+        app.register_asset_source(AssetSourceId::Default, AssetSourceBuilder::new(move || Box::new(MemoryAssetReader { root: dir.clone() })));
+    }
     app.add_plugins((MinimalPlugins, AssetPlugin::default(), VocaPlugin::default()));
     app.init_asset::<AudioSource>();
     if with_meshes {
@@ -96,12 +110,12 @@ fn setup_with(with_meshes: bool, model_vertices: Option<usize>, head: voca::head
     Setup { app, model, head }
 }
 
-fn seen(app: &App) -> Vec<String> {
+pub(crate) fn seen(app: &App) -> Vec<String> {
     app.world().resource::<Seen>().0.lock().unwrap().clone()
 }
 
 /// Updates until `done` or about 20 s of wall time.
-fn update_until(app: &mut App, mut done: impl FnMut(&mut App) -> bool) -> bool {
+pub(crate) fn update_until(app: &mut App, mut done: impl FnMut(&mut App) -> bool) -> bool {
     for _ in 0..4000 {
         app.update();
         if done(app) {
@@ -112,7 +126,7 @@ fn update_until(app: &mut App, mut done: impl FnMut(&mut App) -> bool) -> bool {
     false
 }
 
-fn is_ready(app: &App, e: Entity) -> bool {
+pub(crate) fn is_ready(app: &App, e: Entity) -> bool {
     matches!(app.world().get::<LineState>(e), Some(LineState::Ready { .. }))
 }
 
@@ -146,7 +160,7 @@ fn a_line_is_computed_off_thread_cached_and_drives_the_face() {
     assert!((clock - 0.5).abs() < 0.05, "clock {clock}");
     let face = app.world().get::<FaceCode>(e).unwrap().clone();
     assert_eq!(face.activity, 1.0, "fully blended in after 0.15 s");
-    let LineState::Ready { clip, .. } = app.world().get::<LineState>(e).unwrap().clone() else { panic!() };
+    let LineState::Ready { clip: LineClip::Codes(clip), .. } = app.world().get::<LineState>(e).unwrap().clone() else { panic!() };
     let expected = clip.sample(clock, &StyleMix::default());
     let w = app.world().get::<MorphWeights>(e).unwrap().weights().to_vec();
     for i in 0..voca::CODE_DIM {
@@ -196,7 +210,7 @@ fn seeking_the_clock_moves_the_face_to_that_moment() {
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(2.0)));
     let e = app.world_mut().spawn((TalkingHead { model, head }, VoiceLine { audio, instance: None })).id();
     assert!(update_until(&mut app, |a| is_ready(a, e)));
-    let LineState::Ready { clip, .. } = app.world().get::<LineState>(e).unwrap().clone() else { panic!() };
+    let LineState::Ready { clip: LineClip::Codes(clip), .. } = app.world().get::<LineState>(e).unwrap().clone() else { panic!() };
     for t in [1.2f32, 0.3, 1.7] {
         app.world_mut().get_mut::<SpeechClock>(e).unwrap().time = t;
         for _ in 0..12 {
@@ -269,7 +283,7 @@ fn despawning_mid_inference_and_replacing_lines_is_safe() {
     app.update();
     assert_eq!(app.world().get::<SpeechClock>(e).unwrap().time, 0.0);
     assert!(update_until(&mut app, |a| is_ready(a, e)));
-    let LineState::Ready { clip, .. } = app.world().get::<LineState>(e).unwrap().clone() else { panic!() };
+    let LineState::Ready { clip: LineClip::Codes(clip), .. } = app.world().get::<LineState>(e).unwrap().clone() else { panic!() };
     assert!((clip.duration - 1.0).abs() < 1e-3);
 }
 
