@@ -2,8 +2,12 @@
 //!
 //! ```sh
 //! cargo run --example talking_head -- [--model models/voca-default.onnx] [--line PATH] [--style K]
+//!                                     [--baked [voice/demo.glb]]
 //!                                     [--screenshot OUT.png --at SECONDS] [--panel]
 //! ```
+//!
+//! `--baked` plays the line from its bake (`voca bake voice/demo.wav -o voice/demo.glb`) with
+//! no model loaded: no inference, and the style is the one it was baked in.
 //!
 //! A bevy_egui panel (shown unless taking a screenshot; `--panel` shows it then too) mixes the 8
 //! styles, sets identity shapes, head pose and gaze, plays, pauses and seeks the line, and plots
@@ -26,6 +30,8 @@ struct Args {
     screenshot: Option<String>,
     at: f32,
     panel: bool,
+    /// A `.glb` bake of the line to play instead of inferring it.
+    baked: Option<String>,
 }
 
 fn parse_args() -> Args {
@@ -37,9 +43,15 @@ fn parse_args() -> Args {
         screenshot: None,
         at: 0.0,
         panel: false,
+        baked: None,
     };
-    let mut it = std::env::args().skip(1);
+    let mut it = std::env::args().skip(1).peekable();
     while let Some(k) = it.next() {
+        if k == "--baked" {
+            let path = it.next_if(|v| !v.starts_with("--")).unwrap_or_else(|| "voice/demo.glb".into());
+            a.baked = Some(path);
+            continue;
+        }
         let mut v = || it.next().unwrap_or_default();
         match k.as_str() {
             "--model" => a.model = v(),
@@ -84,15 +96,20 @@ struct Speaker;
 fn setup(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>, args: Res<Args>) {
     let line: Handle<AudioSource> = assets.load(args.line.clone());
     let instance = if args.screenshot.is_none() { Some(audio.play(line.clone()).handle()) } else { None };
-    commands.spawn((
+    // a baked line needs no model: the face is built from the bake's own targets
+    let model = if args.baked.is_some() { Handle::default() } else { assets.load(args.model.clone()) };
+    let mut speaker = commands.spawn((
         Speaker,
-        TalkingHead { model: assets.load(args.model.clone()), head: assets.load(args.head.clone()) },
+        TalkingHead { model, head: assets.load(args.head.clone()) },
         VoiceLine { audio: line, instance },
         SpeakingStyle::one_hot(args.style),
         SpeechClock { time: args.at, running: false },
         HeadPose { neck: Some(Quat::IDENTITY), gaze: Some(Vec3::new(0.0, 1.6, 3.0)), ..default() },
         IdleLife::default(),
     ));
+    if let Some(path) = &args.baked {
+        speaker.insert(BakedLine(assets.load::<BakedClip>(path.clone())));
+    }
     commands.spawn((Camera3d::default(), Transform::from_xyz(0.0, 1.6, 1.0).looking_at(Vec3::new(0.0, 1.6, 0.0), Vec3::Y)));
     commands.spawn((
         DirectionalLight { illuminance: 9000.0, shadow_maps_enabled: false, ..default() },
@@ -204,27 +221,44 @@ fn panel(
             &VoiceLine,
             Option<&LineState>,
             Option<&FaceBuilt>,
+            Option<&BakedLine>,
         ),
         With<Speaker>,
     >,
     models: Res<Assets<VocaModelAsset>>,
+    baked_clips: Res<Assets<BakedClip>>,
     head_assets: Res<Assets<HeadAsset>>,
     mut instances: ResMut<Assets<AudioInstance>>,
 ) -> Result {
     if !args.panel {
         return Ok(());
     }
-    let Ok((th, mut style, mut shape, mut pose, mut clock, code, line, line_state, built)) = heads.single_mut() else { return Ok(()) };
-    let (Some(model), Some(head)) = (models.get(&th.model), head_assets.get(&th.head)) else { return Ok(()) };
-    let (model, head) = (&model.0, &head.0);
+    let Ok((th, mut style, mut shape, mut pose, mut clock, code, line, line_state, built, baked)) = heads.single_mut() else {
+        return Ok(());
+    };
+    let Some(head) = head_assets.get(&th.head) else { return Ok(()) };
+    let head = &head.0;
+    let model = models.get(&th.model).map(|m| &m.0);
+    let bake = baked.and_then(|b| baked_clips.get(&b.0)).map(|b| &b.clip);
+    if model.is_none() && bake.is_none() {
+        return Ok(());
+    }
     // the lip gap of this frame, from the code through the decoder rows of the two lip landmarks
+    // (the model's decoder, or the bake's targets and base)
     if let (Ok(u), Ok(l)) = (head.landmark("lip_upper_inner"), head.landmark("lip_lower_inner")) {
-        let dec = model.decoder();
         let at = |v: usize, k: usize| {
-            let row = v * 3 + k;
-            let mut x = head.template[[v, k]] + dec.bias[row] * code.activity;
+            let (bias, column): (f32, Box<dyn Fn(usize) -> f32>) = match (model, bake) {
+                (Some(m), _) => {
+                    let dec = m.decoder();
+                    let row = v * 3 + k;
+                    (dec.bias[row], Box::new(move |j| dec.weight[row * voca::CODE_DIM + j]))
+                }
+                (None, Some(b)) => (b.base[[v, k]] - head.template[[v, k]], Box::new(move |j| b.deltas[[j, v, k]])),
+                (None, None) => (0.0, Box::new(|_| 0.0)),
+            };
+            let mut x = head.template[[v, k]] + bias * code.activity;
             for (j, c) in code.code.iter().enumerate() {
-                x += dec.weight[row * voca::CODE_DIM + j] * c * code.activity;
+                x += column(j) * c * code.activity;
             }
             x
         };
@@ -266,9 +300,17 @@ fn panel(
             }
         }
         ui.separator();
-        ui.label("style mix");
-        for (k, name) in model.meta().styles.iter().enumerate() {
-            ui.add(egui::Slider::new(&mut style.weights[k], 0.0..=1.0).text(name));
+        match (model, bake) {
+            (Some(model), _) => {
+                ui.label("style mix");
+                for (k, name) in model.meta().styles.iter().enumerate() {
+                    ui.add(egui::Slider::new(&mut style.weights[k], 0.0..=1.0).text(name));
+                }
+            }
+            (None, Some(b)) => {
+                ui.label(format!("baked line, style mix {:?} (fixed at bake time)", b.style_weights));
+            }
+            (None, None) => {}
         }
         if style.weights.iter().all(|w| *w <= 0.0) {
             style.weights[0] = 1.0;
@@ -310,10 +352,21 @@ fn panel(
             .gaps
             .iter()
             .enumerate()
-            .map(|(i, g)| egui::pos2(rect.left() + rect.width() * i as f32 / (n - 1) as f32, rect.bottom() - rect.height() * (g / top).clamp(0.0, 1.0)))
+            .map(|(i, g)| {
+                egui::pos2(
+                    rect.left() + rect.width() * i as f32 / (n - 1) as f32,
+                    rect.bottom() - rect.height() * (g / top).clamp(0.0, 1.0),
+                )
+            })
             .collect();
         painter.add(egui::Shape::line(points, egui::Stroke::new(1.5, egui::Color32::from_rgb(240, 180, 90))));
-        painter.text(rect.left_top() + egui::vec2(4.0, 2.0), egui::Align2::LEFT_TOP, format!("{top:.0} mm"), egui::FontId::proportional(11.0), egui::Color32::GRAY);
+        painter.text(
+            rect.left_top() + egui::vec2(4.0, 2.0),
+            egui::Align2::LEFT_TOP,
+            format!("{top:.0} mm"),
+            egui::FontId::proportional(11.0),
+            egui::Color32::GRAY,
+        );
     });
     Ok(())
 }

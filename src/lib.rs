@@ -38,8 +38,8 @@ pub mod prelude {
     pub use crate::assets::{ArkitMapping, StylePreset};
     pub use crate::assets::{BakedClip, HeadAsset, VocaModelAsset};
     pub use crate::talk::{
-        BakedLine, ClipCache, FaceCode, FaceShape, HeadPose, IdleLife, SpeechClock, SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted,
-        TalkingHead, VoiceLine,
+        BakedLine, ClipCache, FaceCode, FaceShape, HeadPose, IdleLife, SpeechClock, SpeechFailed, SpeechFinished, SpeechReady,
+        SpeechStarted, TalkingHead, VoiceLine,
     };
     pub use crate::{SpeakingStyle, StyleFromPreset, VocaPlugin, VocaSettings, VocaSystems};
 }
@@ -208,7 +208,7 @@ mod tests {
     /// A `.glb` bake of the toy head loads with Bevy's own glTF loader (headless: no window,
     /// no GPU) and its `speech` clip, played by an `AnimationPlayer`, drives the mesh node's
     /// `MorphWeights` to the baked codes.
-        /// A headless app with Bevy's glTF loader (and bevy_voca when `voca`) that has loaded `bytes`
+    /// A headless app with Bevy's glTF loader (and bevy_voca when `voca`) that has loaded `bytes`
     /// as `toy.glb`.
     fn gltf_app(bytes: Vec<u8>, voca: bool) -> (App, Handle<bevy::gltf::Gltf>) {
         use std::path::Path;
@@ -290,7 +290,8 @@ mod tests {
         let samples: Vec<f32> = (0..16000).map(|i| 0.3 * (i as f32 * 0.06).sin() * ((i / 2000) % 2) as f32).collect();
         let sound = crate::tests_talk::sound(&samples);
         let audio = app.world_mut().resource_mut::<Assets<bevy_kira_audio::AudioSource>>().add(sound);
-        let character = app.world_mut().spawn((WorldAssetRoot(scene), ArkitFace { model, mapping: None }, VoiceLine { audio, instance: None })).id();
+        let character =
+            app.world_mut().spawn((WorldAssetRoot(scene), ArkitFace { model, mapping: None }, VoiceLine { audio, instance: None })).id();
         let mut bound = false;
         for _ in 0..2000 {
             app.update();

@@ -311,8 +311,7 @@ fn decoder_matches(model: &voca::net::VocaModel, bake: &voca::baked::BakedClip) 
         return false;
     }
     (0..n).step_by(7).all(|v| {
-        (0..voca::CODE_DIM)
-            .all(|t| (0..3).all(|k| (dec.weight[(v * 3 + k) * voca::CODE_DIM + t] - bake.deltas[[t, v, k]]).abs() <= 1e-6))
+        (0..voca::CODE_DIM).all(|t| (0..3).all(|k| (dec.weight[(v * 3 + k) * voca::CODE_DIM + t] - bake.deltas[[t, v, k]]).abs() <= 1e-6))
     })
 }
 
@@ -320,8 +319,7 @@ fn decoder_matches(model: &voca::net::VocaModel, bake: &voca::baked::BakedClip) 
 fn baked_line_clip(bake: &Arc<voca::baked::BakedClip>) -> LineClip {
     match bake.targets {
         voca::export::MorphTargets::Code => {
-            let codes =
-                ndarray::Array3::from_shape_fn((bake.frames(), voca::NUM_STYLES, voca::CODE_DIM), |(t, _, k)| bake.weights[[t, k]]);
+            let codes = ndarray::Array3::from_shape_fn((bake.frames(), voca::NUM_STYLES, voca::CODE_DIM), |(t, _, k)| bake.weights[[t, k]]);
             let mut clip = CodeClip::new(codes, bake.duration);
             clip.fps = bake.fps;
             LineClip::Codes(Arc::new(clip))
@@ -759,6 +757,7 @@ pub(crate) struct SharedFaces(pub(crate) HashMap<(FaceSource, AssetId<HeadAsset>
 
 impl SharedFaces {
     /// Number of shared faces.
+    #[cfg(test)]
     pub(crate) fn len(&self) -> usize {
         self.0.len()
     }

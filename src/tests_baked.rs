@@ -246,7 +246,15 @@ fn shared_faces_are_rebuilt_when_their_model_or_head_changes() {
     assert_eq!(app.world().resource::<SharedFaces>().len(), 1, "the stale entry was dropped");
     assert!(old_parts.iter().all(|p| app.world().get_entity(*p).is_err()), "the old face meshes are gone");
     let joints = app.world().get::<FaceJoints>(a).unwrap().entities;
-    assert_eq!(app.world().get::<Children>(a).unwrap().iter().filter(|c| app.world().get::<Name>(*c).is_some_and(|n| n.as_str() == "global")).count(), 1);
+    assert_eq!(
+        app.world()
+            .get::<Children>(a)
+            .unwrap()
+            .iter()
+            .filter(|c| app.world().get::<Name>(*c).is_some_and(|n| n.as_str() == "global"))
+            .count(),
+        1
+    );
     assert!(app.world().get_entity(joints[0]).is_ok());
 
     // the model changes: the line is computed again and the faces rebuilt

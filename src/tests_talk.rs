@@ -74,7 +74,12 @@ fn setup_with(with_meshes: bool, model_vertices: Option<usize>, head: voca::head
 }
 
 /// As [`setup_with`], with `files` as the assets the asset server reads (in memory).
-pub(crate) fn setup_files(with_meshes: bool, model_vertices: Option<usize>, head: voca::head::HeadModel, files: Vec<(&str, Vec<u8>)>) -> Setup {
+pub(crate) fn setup_files(
+    with_meshes: bool,
+    model_vertices: Option<usize>,
+    head: voca::head::HeadModel,
+    files: Vec<(&str, Vec<u8>)>,
+) -> Setup {
     use bevy::asset::io::memory::{Dir, MemoryAssetReader};
     use bevy::asset::io::{AssetSourceBuilder, AssetSourceId};
     let mut app = App::new();
@@ -83,7 +88,10 @@ pub(crate) fn setup_files(with_meshes: bool, model_vertices: Option<usize>, head
         for (path, bytes) in files {
             dir.insert_asset(std::path::Path::new(path), bytes);
         }
-        app.register_asset_source(AssetSourceId::Default, AssetSourceBuilder::new(move || Box::new(MemoryAssetReader { root: dir.clone() })));
+        app.register_asset_source(
+            AssetSourceId::Default,
+            AssetSourceBuilder::new(move || Box::new(MemoryAssetReader { root: dir.clone() })),
+        );
     }
     app.add_plugins((MinimalPlugins, AssetPlugin::default(), VocaPlugin::default()));
     app.init_asset::<AudioSource>();

@@ -1,5 +1,6 @@
 //! Renders `examples/talking_head` headless (Xvfb, Mesa's lavapipe Vulkan) with the shipped
-//! model, head and demo line at three moments of the line: a bilabial, an open vowel and the
+//! head playing the baked clip of the demo line (`assets/voice/demo.glb`, `--baked`: no model is
+//! loaded, so the test checks the plugin and not the model's training) at three moments of the line: a bilabial, an open vowel and the
 //! pause between the sentences, and checks in the images that the mouth is open only at the
 //! vowel. Skips, saying why, where `xvfb-run` is not installed (`.ci/run` installs it).
 //!
@@ -27,7 +28,8 @@ fn phones(path: &Path) -> Vec<(f64, f64, String)> {
 
 /// Middle of the longest phone accepted by `keep`.
 fn moment(p: &[(f64, f64, String)], keep: impl Fn(usize, &str) -> bool) -> f64 {
-    let (s, e, _) = p.iter().enumerate().filter(|(i, r)| keep(*i, &r.2)).map(|(_, r)| r).max_by(|a, b| (a.1 - a.0).total_cmp(&(b.1 - b.0))).unwrap();
+    let (s, e, _) =
+        p.iter().enumerate().filter(|(i, r)| keep(*i, &r.2)).map(|(_, r)| r).max_by(|a, b| (a.1 - a.0).total_cmp(&(b.1 - b.0))).unwrap();
     0.5 * (s + e)
 }
 
@@ -87,7 +89,7 @@ fn the_mouth_opens_on_the_vowel_and_closes_on_the_bilabial_and_in_the_pause() {
         let run = Command::new("xvfb-run")
             .args(["-a", "-s", "-screen 0 1280x720x24"])
             .arg(&bin)
-            .args(["--screenshot", png.to_str().unwrap(), "--at", &format!("{at:.3}")])
+            .args(["--baked", "voice/demo.glb", "--screenshot", png.to_str().unwrap(), "--at", &format!("{at:.3}")])
             .env("BEVY_ASSET_ROOT", root())
             .output()
             .unwrap();
