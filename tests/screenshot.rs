@@ -39,7 +39,8 @@ fn example_binary() -> PathBuf {
     exe.parent().unwrap().parent().unwrap().join("examples").join(format!("talking_head{}", std::env::consts::EXE_SUFFIX))
 }
 
-/// Pixels in the mouth box that are not skin: the dark gap, the tongue, the teeth.
+/// Pixels in the mouth box that an open mouth shows: the teeth and the dark interior. (Pink is
+/// not counted: the head's skin texture colours the lips, which show when the mouth is shut.)
 fn mouth_pixels(png_path: &Path) -> usize {
     let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(png_path).unwrap()));
     let mut reader = decoder.read_info().unwrap();
@@ -56,10 +57,9 @@ fn mouth_pixels(png_path: &Path) -> usize {
                 continue; // the background
             }
             let luma = (299 * r + 587 * g + 114 * b) / 1000;
-            let pink = r - g > 60;
             let dark = luma < 90;
             let white = r > 190 && g > 190 && b > 185 && (r - b).abs() < 25;
-            if pink || dark || white {
+            if dark || white {
                 n += 1;
             }
         }

@@ -387,6 +387,11 @@ fn info(path: &Path, json: bool) -> Result<()> {
             "pose_correctives": h.pose_correctives.is_some(),
             "landmarks": h.landmarks,
             "parts": h.parts.iter().map(|p| serde_json::json!({"name": p.name, "faces": p.face_count})).collect::<Vec<_>>(),
+            "materials": h.parts.iter().map(|p| {
+                let m = h.material(&p.name);
+                serde_json::json!({"part": p.name, "base_color": m.base_color, "roughness": m.roughness, "texture": m.texture})
+            }).collect::<Vec<_>>(),
+            "textures": h.textures.iter().map(|(name, png)| serde_json::json!({"name": name, "bytes": png.len()})).collect::<Vec<_>>(),
             "source": h.source,
             "license": h.license,
         })

@@ -113,6 +113,7 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
         pupil: false,
         generate: None,
         look: None,
+        offset: None,
     }];
     let mut part_polys: Vec<Vec<usize>> = vec![cut.faces.iter().map(|&f| skin_polys[f as usize]).collect()];
     // base-mesh vertices of each group a generated part follows
@@ -136,12 +137,21 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
         }
         part_specs.push(p.clone());
     }
-    // helper vertices may be moved by the data's shapes: the generated parts take that motion
+    // helper vertices may be moved by the data's shapes (the generated parts take that
+    // motion), and so may the groups the head leaves out
     let helper_vertex: Vec<bool> = {
         let mut h = vec![false; n_obj];
         for vs in helper_of.values() {
             for &v in vs {
                 h[v as usize] = true;
+            }
+        }
+        for g in &cfg.left_out {
+            let gi = obj.group(g).with_context(|| format!("left out: the mesh has no group `{g}`"))?;
+            for q in obj.polygons.iter().filter(|q| q.group == gi) {
+                for &v in &q.verts {
+                    h[v as usize] = true;
+                }
             }
         }
         h
@@ -155,12 +165,19 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
         let mut verts: Vec<u32> = list.iter().flat_map(|&i| obj.polygons[i].verts.iter().copied()).collect();
         verts.sort_unstable();
         verts.dedup();
-        for &v in &verts {
+        let own: Vec<(u32, DVec3)> = verts.iter().map(|&v| (v, DVec3::from_array(obj.positions[v as usize]) * cfg.scale)).collect();
+        for &(v, p) in &own {
             if obj_to_out[v as usize].is_some() {
                 bail!("vertex {v} belongs to two parts");
             }
             obj_to_out[v as usize] = Some(out.len() as u32);
-            out.push(OutVertex { stencil: vec![(v, 1.0)], part: pi, jaw_share: 1.0 });
+            let stencil = match part_specs[pi].offset {
+                // moved, and following the part's own motion
+                Some(d) => crate::generate::affine_stencil(&own, p + DVec3::from_array(d))
+                    .with_context(|| format!("part `{}` is flat and cannot be moved", part_specs[pi].name))?,
+                None => vec![(v, 1.0)],
+            };
+            out.push(OutVertex { stencil, part: pi, jaw_share: 1.0 });
         }
         let corner = |poly: usize, k: usize| -> Corner {
             let p = &obj.polygons[poly];
@@ -279,6 +296,8 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
                 r[joint::NECK] += r[joint::EYE_L] + r[joint::EYE_R];
                 r[joint::EYE_L] = 0.0;
                 r[joint::EYE_R] = 0.0;
+                // (an affine stencil of a moved part may weigh some vertices negatively)
+                r.iter_mut().for_each(|x| *x = x.max(0.0));
                 let s: f64 = r.iter().sum();
                 if s > 1e-9 { r.map(|x| x / s) } else { one_hot(fallback) }
             }
@@ -632,8 +651,11 @@ fn add_generated(
             (generate::eyeball(c, r, layer), vec![h])
         }
         Generate::Teeth { upper } | Generate::Gums { upper } => {
+            // the row's helper, and the upper row's helper for the biting edges
             let h = helper(0)?;
-            let (teeth, gum) = generate::dental_arch(bounds(&h), upper, if upper { 0.0 } else { 1.0 });
+            let (up_edge, lo_edge) = generate::biting_edges(bounds(&if upper { h.clone() } else { helper(1)? }));
+            let edge = if upper { up_edge } else { lo_edge };
+            let (teeth, gum) = generate::dental_arch(bounds(&h), edge, upper, if upper { 0.0 } else { 1.0 });
             (if matches!(g, Generate::Teeth { .. }) { teeth } else { gum }, vec![h])
         }
         Generate::MouthInterior => {

@@ -10,8 +10,9 @@ use crate::generate::EyeLayer;
 
 /// The iris colour, sRGB: the mean of MakeHuman's `IrisMajorColor` and `IrisMinorColor`
 /// (`mpfb2/settings/eye_settings.default.json`, linear (0.184, 0.485, 0.913) and (0.114,
-/// 0.159, 0.407)), converted to sRGB.
-pub const IRIS_SRGB: [f32; 3] = [0.42, 0.60, 0.83];
+/// 0.159, 0.407); sRGB (0.42, 0.60, 0.83)), darkened by a quarter: the procedural eye shades
+/// its iris with fibres and a dark limbal ring that a plain colour does not have.
+pub const IRIS_SRGB: [f32; 3] = [0.30, 0.45, 0.64];
 
 /// The shapes that move the lower jaw (and so the lower teeth and the tongue).
 pub const JAW_SHAPES: [&str; 4] = ["jawOpen", "jawForward", "jawLeft", "jawRight"];
@@ -75,6 +76,10 @@ pub struct PartSpec {
     /// Material: sRGB base colour and roughness (`None`: chosen by the part's name), and whether
     /// the skin texture colours it.
     pub look: Option<([f32; 3], f32)>,
+    /// A shift of a part taken from the mesh, metres: its vertices are moved and then follow
+    /// the part's own motion through affine stencils (the tongue sits lower than the data has
+    /// it).
+    pub offset: Option<[f64; 3]>,
 }
 
 /// The rig bones the five joints are taken from.
@@ -125,6 +130,8 @@ pub struct Config {
     pub identity: Vec<IdentitySpec>,
     /// Size of the baked skin texture in pixels (0: no texture; [`crate::texture`]).
     pub texture_size: usize,
+    /// Mesh groups inside the head that the head leaves out although face shapes move them.
+    pub left_out: Vec<String>,
 }
 
 /// Joint indices, in `voca::head::JOINT_NAMES` order.
@@ -226,6 +233,7 @@ impl Config {
             follows_jaw,
             pupil,
             look: None,
+            offset: None,
         };
         let generated = |spec: PartSpec, g: Generate, look: Option<([f32; 3], f32)>| PartSpec { generate: Some(g), look, ..spec };
         let jaw: Vec<String> = JAW_SHAPES.iter().map(|x| s(x)).collect();
@@ -257,15 +265,20 @@ impl Config {
             Generate::Gums { upper: true },
             Some(([0.78, 0.42, 0.43], 0.45)),
         ));
-        let lower = part("teeth_lower", &["helper-lower-teeth"], Skinning::Rigid(JAW), Some(jaw.clone()), true, false);
+        let lower =
+            part("teeth_lower", &["helper-lower-teeth", "helper-upper-teeth"], Skinning::Rigid(JAW), Some(jaw.clone()), true, false);
         parts.push(generated(lower.clone(), Generate::Teeth { upper: false }, Some(([0.93, 0.91, 0.84], 0.25))));
         parts.push(generated(
             PartSpec { name: s("gums_lower"), ..lower },
             Generate::Gums { upper: false },
             Some(([0.78, 0.42, 0.43], 0.45)),
         ));
+        // the data's tongue fills the mouth up to the lips' line: it rests 8 mm lower and 3 mm
+        // further back, behind the lower teeth, so an open mouth shows teeth, tongue and the
+        // dark interior rather than a wall of tongue
         parts.push(PartSpec {
             look: Some(([0.72, 0.36, 0.37], 0.45)),
+            offset: Some([0.0, -0.008, -0.003]),
             ..part("tongue", &["helper-tongue"], Skinning::Fold { fallback: JAW }, Some(tongue), true, false)
         });
         // the mouth interior: dark, its floor with the jaw
@@ -281,17 +294,9 @@ impl Config {
             Generate::MouthInterior,
             Some(([0.16, 0.045, 0.045], 0.85)),
         ));
-        parts.push(PartSpec {
-            look: Some(([0.12, 0.08, 0.06], 0.7)),
-            ..part(
-                "lashes",
-                &["helper-l-eyelashes-1", "helper-l-eyelashes-2", "helper-r-eyelashes-1", "helper-r-eyelashes-2"],
-                Skinning::Fold { fallback: NECK },
-                None,
-                false,
-                false,
-            )
-        });
+        // (the data's eyelash helpers are flat cards made for an alpha-textured strand image;
+        // drawn solid they read as heavy black wedges round the eyes, so the head leaves them
+        // out)
         Config {
             name: s("default"),
             source: s("MakeHuman hm08 base mesh, standard rig and skin weights (anny/data/mpfb2) and ARKit face units \
@@ -307,6 +312,10 @@ impl Config {
             expressions: ARKIT_52.iter().map(|x| s(x)).collect(),
             identity: Vec::new(),
             texture_size: 1024,
+            left_out: ["helper-l-eyelashes-1", "helper-l-eyelashes-2", "helper-r-eyelashes-1", "helper-r-eyelashes-2"]
+                .iter()
+                .map(|g| s(g))
+                .collect(),
         }
     }
 }

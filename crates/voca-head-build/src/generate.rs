@@ -184,6 +184,18 @@ pub fn eyeball(centre: DVec3, radius: f64, layer: EyeLayer) -> GenMesh {
     m
 }
 
+/// How far the upper incisors reach below the upper helper row (they show under a relaxed
+/// upper lip), metres.
+pub const UPPER_SHOW: f64 = 0.0015;
+/// How far the upper incisors overlap the lower ones (the overbite), metres.
+pub const OVERBITE: f64 = 0.0025;
+
+/// The biting edges of the upper and lower rows for helper rows with bounds `upper`.
+pub fn biting_edges(upper: Bounds) -> (f64, f64) {
+    let e = upper.min.y - UPPER_SHOW;
+    (e, e + OVERBITE)
+}
+
 /// Crown sizes of one side of a dental arch, incisor first: mesio-distal width, crown height
 /// and labio-lingual depth, millimetres (textbook averages).
 const UPPER_TEETH: [[f64; 3]; 8] = [
@@ -303,9 +315,9 @@ fn orient(m: &mut GenMesh, outward: bool) {
 
 /// A dental arch (16 crowns) and its gum, fitted to a helper row of teeth with bounds `b`:
 /// the arch's front at the helper's front, its back ends at the helper's back corners, the
-/// biting edge at the helper's bottom (upper row) or top (lower row). `jaw` is the share of the
-/// jaw's motion the row takes. Returns (teeth, gum).
-pub fn dental_arch(b: Bounds, upper: bool, jaw: f64) -> (GenMesh, GenMesh) {
+/// biting edge at `edge` (the helpers' rows overlap by a centimetre; real incisors by 2–3 mm).
+/// `jaw` is the share of the jaw's motion the row takes. Returns (teeth, gum).
+pub fn dental_arch(b: Bounds, edge: f64, upper: bool, jaw: f64) -> (GenMesh, GenMesh) {
     let mm = 1e-3;
     let table = if upper { &UPPER_TEETH } else { &LOWER_TEETH };
     let max_depth = table.iter().map(|t| t[2]).fold(0.0, f64::max) * mm;
@@ -313,7 +325,6 @@ pub fn dental_arch(b: Bounds, upper: bool, jaw: f64) -> (GenMesh, GenMesh) {
     let arch = Arch::new(b.max.x - max_depth * 0.5, b.max.z - table[0][2] * mm * 0.5, b.min.z + max_depth * 0.5);
     let widths: f64 = table.iter().map(|t| t[0]).sum::<f64>() * mm;
     let fit = (arch.length() / widths).min(1.15);
-    let edge = if upper { b.min.y } else { b.max.y };
     let mut teeth = GenMesh::default();
     for side in [1.0f64, -1.0] {
         let mut s = 0.0;
@@ -487,15 +498,17 @@ mod tests {
     #[test]
     fn dental_arches_fit_their_helper_and_face_outwards() {
         let b = Bounds { min: DVec3::new(-0.031, 0.660, 0.097), max: DVec3::new(0.031, 0.683, 0.151) };
-        let (teeth, gum) = dental_arch(b, true, 0.0);
+        let (up_edge, lo_edge) = biting_edges(b);
+        let (teeth, gum) = dental_arch(b, up_edge, true, 0.0);
         assert_eq!(teeth.polys.len(), 16 * 10 * 5, "16 crowns");
         let tb = Bounds::of(&teeth.positions).expect("teeth");
         assert!(tb.min.x > b.min.x - 0.002 && tb.max.x < b.max.x + 0.002, "teeth within the helper's width: {tb:?}");
         assert!(tb.max.z < b.max.z + 0.001 && tb.min.z > b.min.z - 0.004, "teeth within its depth: {tb:?}");
-        assert!((tb.min.y - b.min.y).abs() < 1e-9, "the biting edge at the helper's bottom");
+        assert!((tb.min.y - up_edge).abs() < 1e-9, "the biting edge just below the helper's bottom");
         assert!(signed_volume(&teeth) > 0.0 && signed_volume(&gum) > 0.0, "outward faces");
-        let (lower, _) = dental_arch(b, false, 1.0);
-        assert!((Bounds::of(&lower.positions).expect("teeth").max.y - b.max.y).abs() < 1e-9);
+        let (lower, _) = dental_arch(b, lo_edge, false, 1.0);
+        let lb = Bounds::of(&lower.positions).expect("teeth");
+        assert!((lb.max.y - lo_edge).abs() < 1e-9 && lo_edge - up_edge > 0.002 && lo_edge - up_edge < 0.003, "a 2–3 mm overbite");
         assert!(lower.jaw_share.iter().all(|&s| s == 1.0));
     }
 

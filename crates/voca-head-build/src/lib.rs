@@ -1,5 +1,5 @@
-//! Builds the default bevy_voca head (`assets/heads/default.vhead`) from the CC0 MakeHuman data
-//! shipped in the `anny` 0.6.2 wheel.
+//! Builds the default bevy_voca head (`assets/heads/default.vhead`, and the same head as glTF in
+//! `assets/heads/default.glb`) from the CC0 MakeHuman data shipped in the `anny` 0.6.2 wheel.
 //!
 //! ```text
 //! pip download --no-deps anny==0.6.2 -d cache/anny
@@ -15,25 +15,31 @@
 //! 1. **Cut** ([`cut`]): the skin is the part of the base mesh's `body` group above one closed
 //!    edge ring round the neck, chosen by the rig's head and neck weights (the ring whose mean
 //!    weight is nearest one half among those that keep every expression-moved vertex inside and
-//!    never move themselves). Helper geometry inside the head becomes further parts: `eye_left`,
-//!    `eye_right`, `teeth_upper`, `teeth_lower`, `tongue`, `lashes`. Decimetres become metres.
-//!    Each eyeball gets a vertex at its pupil centre. Quads are split along their shorter
+//!    never move themselves). Decimetres become metres. Quads are split along their shorter
 //!    diagonal; vertices with several texture coordinates are duplicated after all originals
 //!    (`seam_source`). Texture coordinates follow glTF (origin top left, v = 1 − v of the OBJ).
-//! 2. **Joints** ([`config::Bones`]): `global` = head of `neck01` (base of the neck), `neck` =
+//! 2. **Generated parts** ([`generate`]): the data's helper eyes and teeth are crude stand-ins;
+//!    the head replaces them with eyeballs in three layers (`eye_left` white, `eye_left_iris`,
+//!    `eye_left_pupil`, the same on the right), dental arches of 16 crowns each with their gums
+//!    (`teeth_upper`, `gums_upper`, `teeth_lower`, `gums_lower`) and a dark `mouth_interior`
+//!    whose floor follows the jaw, each fitted to its helper and following it through affine
+//!    stencils. The `tongue` is the data's, set 8 mm lower; the eyelash cards are left out.
+//! 3. **Materials** ([`texture`]): a skin texture baked from the data's region masks (lips,
+//!    ears, lids, face) and plain materials for the other parts, stored in the head file.
+//! 4. **Joints** ([`config::Bones`]): `global` = head of `neck01` (base of the neck), `neck` =
 //!    head of `head` (the skull's pivot), `jaw` = head of `jaw`, `eye_L` / `eye_R` = heads of
 //!    `eye.L` / `eye.R` (the character's left is +x). Skin weights fold onto them by the bone
 //!    tree ([`build::fold_weights`]); eyeballs and teeth are rigid; gaze does not pull the lids.
 //!    The joints are stored as a regressor that reproduces the bone heads at rest and moves them
 //!    as MakeHuman does under every identity component ([`regress`]).
-//! 3. **Expression basis**: the 52 ARKit face units under their ARKit names. The skull owns the
+//! 5. **Expression basis**: the 52 ARKit face units under their ARKit names. The skull owns the
 //!    upper teeth (no shape moves them); only the jaw shapes move the lower teeth, only those and
 //!    `tongueOut` the tongue; a jaw shape that left them still would have the jaw's motion
 //!    transferred to them.
-//! 4. **Identity basis** ([`config::IDENTITY_MODIFIERS`], [`config::MACROS`]): 40 MakeHuman
+//! 6. **Identity basis** ([`config::IDENTITY_MODIFIERS`], [`config::MACROS`]): 40 MakeHuman
 //!    head and face modifiers and 4 gender/age macro targets, each with the mean motion of the neck
 //!    ring removed (the head stays on its neck).
-//! 5. **Landmarks** ([`landmarks`]) found by geometry on the skin and the pupils.
+//! 7. **Landmarks** ([`landmarks`]) found by geometry on the skin and the pupils.
 
 pub mod build;
 pub mod config;

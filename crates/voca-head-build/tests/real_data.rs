@@ -113,8 +113,7 @@ fn the_cut_is_one_clean_piece() {
             "teeth_lower",
             "gums_lower",
             "tongue",
-            "mouth_interior",
-            "lashes"
+            "mouth_interior"
         ]
     );
     assert!(h.parts.iter().all(|p| p.face_count > 0));
@@ -168,7 +167,12 @@ fn arkit_shapes_move_only_head_vertices() {
     let h = &b.head;
     assert_eq!(h.expression.names, ARKIT_52);
     // the head's base-mesh vertices, and the helpers its generated eyes, teeth and mouth follow
-    let head: BTreeSet<u32> = b.report.stencils.iter().flatten().map(|&(v, _)| v).collect();
+    // (and the eyelash cards, which sit on the lids and which the head leaves out)
+    let mut head: BTreeSet<u32> = b.report.stencils.iter().flatten().map(|&(v, _)| v).collect();
+    for g in &Config::base().left_out {
+        let gi = src.obj.group(g).unwrap();
+        head.extend(src.obj.polygons.iter().filter(|q| q.group == gi).flat_map(|q| q.verts.iter().copied()));
+    }
     let ring: Vec<usize> = b.report.ring.iter().map(|&v| b.report.base_vertex.iter().position(|&x| x == Some(v)).unwrap()).collect();
     for name in ARKIT_52 {
         let t = &src.faceunits[name];

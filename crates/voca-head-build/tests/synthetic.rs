@@ -420,7 +420,7 @@ fn weights_fold_onto_the_five_joints() {
     assert!(close(blend, [1.0, 0.0, 0.0, 0.0, 0.0]), "{blend:?}");
     let upper = w(vi(16, 4) as usize); // outer ring 11, φ ≈ 94°, head tree weight 0.9
     assert!((upper[1] - 0.897).abs() < 0.01 && (upper[0] - 0.103).abs() < 0.01, "{upper:?}");
-    // parts: eyes, teeth rigid, tongue folded from its own bone, unweighted lashes → neck
+    // parts: eyes, teeth rigid, tongue folded from its own bone (the lashes are left out)
     let part_rows = |name: &str| {
         let p = b.report.parts.iter().position(|p| p.0 == name).unwrap();
         let start: usize = b.report.parts[..p].iter().map(|p| p.1).sum();
@@ -437,7 +437,6 @@ fn weights_fold_onto_the_five_joints() {
         ("teeth_lower", joint::JAW),
         ("gums_lower", joint::JAW),
         ("tongue", joint::JAW),
-        ("lashes", joint::NECK),
     ] {
         for i in part_rows(part) {
             assert!((w(i)[j] - 1.0).abs() < 1e-6, "{part} vertex {i}: {:?}", w(i));
@@ -456,7 +455,7 @@ fn weights_fold_onto_the_five_joints() {
 
 #[test]
 fn landmarks_pupils_and_joints() {
-    let (d, _s, b) = built("landmarks");
+    let (_d, _s, b) = built("landmarks");
     let h = &b.head;
     let lm = |n: &str| h.landmarks[n];
     assert_eq!(lm("nose_tip"), vi(9, 4));

@@ -146,9 +146,6 @@ impl Doc<'_> {
         if acc["componentType"].as_u64() != Some(5126) {
             return Err(format!("accessor {i} is not FLOAT"));
         }
-        if acc.get("sparse").is_some() {
-            return Err(format!("accessor {i} is sparse (not written by voca bake)"));
-        }
         let width = match acc["type"].as_str() {
             Some("SCALAR") => 1,
             Some("VEC2") => 2,
@@ -157,25 +154,70 @@ impl Doc<'_> {
             other => return Err(format!("accessor {i} has type {other:?}")),
         };
         let count = acc["count"].as_u64().ok_or_else(|| format!("accessor {i} has no count"))? as usize;
-        let view_index = acc["bufferView"].as_u64().ok_or_else(|| format!("accessor {i} has no buffer view"))? as usize;
-        let view = self.root["bufferViews"].get(view_index).ok_or_else(|| format!("buffer view {view_index} does not exist"))?;
-        if view["byteStride"].as_u64().is_some_and(|s| s as usize != 4 * width) {
-            return Err(format!("buffer view {view_index} is interleaved"));
-        }
-        let start = view["byteOffset"].as_u64().unwrap_or(0) as usize + acc["byteOffset"].as_u64().unwrap_or(0) as usize;
         let len = count.checked_mul(4 * width).ok_or_else(|| format!("accessor {i} is too large"))?;
-        let end = start.checked_add(len).ok_or_else(|| format!("accessor {i} is too large"))?;
-        let view_end = view["byteOffset"].as_u64().unwrap_or(0) as usize + view["byteLength"].as_u64().unwrap_or(0) as usize;
-        let data = self
-            .bin
-            .get(start..end)
-            .filter(|_| end <= view_end)
-            .ok_or_else(|| format!("accessor {i} reaches past its data (bytes {start}..{end} of {})", self.bin.len()))?;
-        let values: Vec<f32> = data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+        if len > self.bin.len().max(1) * 64 {
+            return Err(format!("accessor {i} claims {count} elements, far more than the file holds"));
+        }
+        // dense data, or zeros under a sparse accessor without a buffer view
+        let mut values: Vec<f32> = match acc["bufferView"].as_u64() {
+            Some(view_index) => {
+                let data = self.view_bytes(view_index as usize, acc["byteOffset"].as_u64().unwrap_or(0) as usize, len, 4 * width, i)?;
+                data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()
+            }
+            None if acc.get("sparse").is_some() => vec![0.0; count * width],
+            None => return Err(format!("accessor {i} has no buffer view")),
+        };
+        if let Some(sparse) = acc.get("sparse") {
+            let n = sparse["count"].as_u64().ok_or_else(|| format!("sparse accessor {i} has no count"))? as usize;
+            let idx = &sparse["indices"];
+            let size = match idx["componentType"].as_u64() {
+                Some(5121) => 1,
+                Some(5123) => 2,
+                Some(5125) => 4,
+                other => return Err(format!("sparse accessor {i} has index type {other:?}")),
+            };
+            let view = |v: &serde_json::Value, bytes: usize, stride: usize| -> Result<&[u8], String> {
+                let vi = v["bufferView"].as_u64().ok_or_else(|| format!("sparse accessor {i} has no buffer view"))? as usize;
+                self.view_bytes(vi, v["byteOffset"].as_u64().unwrap_or(0) as usize, bytes, stride, i)
+            };
+            let ib = view(idx, n * size, size)?;
+            let vb = view(&sparse["values"], n * 4 * width, 4 * width)?;
+            for k in 0..n {
+                let at = match size {
+                    1 => ib[k] as usize,
+                    2 => u16::from_le_bytes([ib[2 * k], ib[2 * k + 1]]) as usize,
+                    _ => u32::from_le_bytes([ib[4 * k], ib[4 * k + 1], ib[4 * k + 2], ib[4 * k + 3]]) as usize,
+                };
+                if at >= count {
+                    return Err(format!("sparse accessor {i} replaces element {at} of {count}"));
+                }
+                for c in 0..width {
+                    let b = &vb[(k * width + c) * 4..(k * width + c) * 4 + 4];
+                    values[at * width + c] = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                }
+            }
+        }
         if let Some(bad) = values.iter().position(|x| !x.is_finite()) {
             return Err(format!("accessor {i} holds a non-finite value at {bad}"));
         }
         Ok((values, width))
+    }
+
+    /// `len` bytes at `offset` into buffer view `view_index` (which must not interleave other
+    /// data: a stride, if any, is `stride`), for accessor `acc`.
+    fn view_bytes(&self, view_index: usize, offset: usize, len: usize, stride: usize, acc: usize) -> Result<&[u8], String> {
+        let view = self.root["bufferViews"].get(view_index).ok_or_else(|| format!("buffer view {view_index} does not exist"))?;
+        if view["byteStride"].as_u64().is_some_and(|s| s as usize != stride) {
+            return Err(format!("buffer view {view_index} is interleaved"));
+        }
+        let base = view["byteOffset"].as_u64().unwrap_or(0) as usize;
+        let start = base.checked_add(offset).ok_or_else(|| format!("accessor {acc} is too large"))?;
+        let end = start.checked_add(len).ok_or_else(|| format!("accessor {acc} is too large"))?;
+        let view_end = base + view["byteLength"].as_u64().unwrap_or(0) as usize;
+        self.bin
+            .get(start..end)
+            .filter(|_| end <= view_end)
+            .ok_or_else(|| format!("accessor {acc} reaches past its data (bytes {start}..{end} of {})", self.bin.len()))
     }
 
     fn read(&self) -> Result<BakedClip, String> {
@@ -206,23 +248,58 @@ impl Doc<'_> {
         if k == 0 {
             return Err("the mesh has no morph targets".into());
         }
-        let prim = &mesh["primitives"][0];
-        let (base, width) = self.floats(&prim["attributes"]["POSITION"])?;
-        if width != 3 {
-            return Err("POSITION is not VEC3".into());
-        }
-        let n = base.len() / 3;
-        let prim_targets = prim["targets"].as_array().ok_or("the first primitive has no morph targets")?;
-        if prim_targets.len() != k {
-            return Err(format!("{} morph targets but {k} target names", prim_targets.len()));
-        }
-        let mut deltas = Vec::with_capacity(k * n * 3);
-        for (j, t) in prim_targets.iter().enumerate() {
-            let (d, w) = self.floats(&t["POSITION"])?;
-            if w != 3 || d.len() != n * 3 {
-                return Err(format!("morph target {j} (`{}`) has {} values for {n} vertices", names[j], d.len()));
+        // every primitive holds its part's vertices; `extras.vertices` places them in head order
+        // (a primitive without it covers the head's vertices in order)
+        let prims = mesh["primitives"].as_array().filter(|p| !p.is_empty()).ok_or("the mesh has no primitives")?;
+        let mut parts = Vec::new();
+        for (pi, prim) in prims.iter().enumerate() {
+            let (pos, width) = self.floats(&prim["attributes"]["POSITION"])?;
+            if width != 3 {
+                return Err(format!("primitive {pi}: POSITION is not VEC3"));
             }
-            deltas.extend(d);
+            let m = pos.len() / 3;
+            let verts: Vec<usize> = match prim["extras"]["vertices"].as_array() {
+                Some(list) => {
+                    list.iter().map(|x| x.as_u64().map(|x| x as usize).ok_or("a vertex index is not a number")).collect::<Result<_, _>>()?
+                }
+                None => (0..m).collect(),
+            };
+            if verts.len() != m {
+                return Err(format!("primitive {pi} lists {} vertices for {m} positions", verts.len()));
+            }
+            let prim_targets = prim["targets"].as_array().ok_or_else(|| format!("primitive {pi} has no morph targets"))?;
+            if prim_targets.len() != k {
+                return Err(format!("primitive {pi}: {} morph targets but {k} target names", prim_targets.len()));
+            }
+            let mut d = Vec::with_capacity(k);
+            for (j, t) in prim_targets.iter().enumerate() {
+                let (v, w) = self.floats(&t["POSITION"])?;
+                if w != 3 || v.len() != m * 3 {
+                    return Err(format!("primitive {pi}, morph target {j} (`{}`): {} values for {m} vertices", names[j], v.len()));
+                }
+                d.push(v);
+            }
+            parts.push((verts, pos, d));
+        }
+        let n = match mesh["extras"]["vertexCount"].as_u64() {
+            Some(n) => n as usize,
+            None => parts.iter().flat_map(|p| p.0.iter()).max().map_or(0, |&x| x + 1),
+        };
+        if n == 0 || n > 1 << 24 {
+            return Err(format!("{n} vertices"));
+        }
+        let mut base = vec![0.0f32; n * 3];
+        let mut deltas = vec![0.0f32; k * n * 3];
+        for (verts, pos, d) in &parts {
+            for (local, &v) in verts.iter().enumerate() {
+                if v >= n {
+                    return Err(format!("vertex index {v} beyond the head's {n}"));
+                }
+                base[v * 3..v * 3 + 3].copy_from_slice(&pos[local * 3..local * 3 + 3]);
+                for (j, dj) in d.iter().enumerate() {
+                    deltas[(j * n + v) * 3..(j * n + v) * 3 + 3].copy_from_slice(&dj[local * 3..local * 3 + 3]);
+                }
+            }
         }
         let anim = self.root["animations"]
             .as_array()

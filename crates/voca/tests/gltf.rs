@@ -48,6 +48,13 @@ struct ReadBack {
     doc: gltf::Document,
     blob: Vec<u8>,
     positions: Vec<[f32; 3]>,
+    /// Per head vertex: texture coordinates, normals, skin joints and weights.
+    uvs: Vec<[f32; 2]>,
+    normals: Vec<[f32; 3]>,
+    joints: Vec<[u16; 4]>,
+    skin_weights: Vec<[f32; 4]>,
+    /// Head vertex of each primitive vertex, per primitive.
+    prim_vertices: Vec<Vec<usize>>,
     targets: Vec<Vec<[f32; 3]>>,
     names: Vec<String>,
     times: Vec<f32>,
@@ -58,15 +65,45 @@ fn read_back(bytes: &[u8]) -> ReadBack {
     let gltf::Gltf { document: doc, blob } = gltf::Gltf::from_slice(bytes).expect("a valid glTF document");
     let blob = blob.expect("a BIN chunk");
     let mesh = doc.meshes().next().unwrap();
-    let prim = mesh.primitives().next().unwrap();
-    let reader = prim.reader(|_| Some(&blob));
-    let positions: Vec<[f32; 3]> = reader.read_positions().unwrap().collect();
-    let targets = reader.read_morph_targets().map(|(p, n, t)| {
-        assert!(n.is_none() && t.is_none(), "only position deltas");
-        p.unwrap().collect()
-    });
-    let targets: Vec<Vec<[f32; 3]>> = targets.collect();
     let extras: serde_json::Value = serde_json::from_str(mesh.extras().as_ref().unwrap().get()).unwrap();
+    // each primitive holds its part's vertices; `extras.vertices` puts them in head order
+    let n = extras["vertexCount"].as_u64().expect("the head's vertex count") as usize;
+    let mut positions = vec![[f32::NAN; 3]; n];
+    let (mut uvs, mut normals, mut joints, mut skin_weights) = (vec![[0.0; 2]; n], vec![[0.0; 3]; n], vec![[0; 4]; n], vec![[0.0; 4]; n]);
+    let mut prim_vertices = Vec::new();
+    let mut targets: Vec<Vec<[f32; 3]>> = Vec::new();
+    for prim in mesh.primitives() {
+        let reader = prim.reader(|_| Some(&blob));
+        let pe: serde_json::Value = serde_json::from_str(prim.extras().as_ref().expect("primitive extras").get()).unwrap();
+        let verts: Vec<usize> = pe["vertices"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize).collect();
+        let pos: Vec<[f32; 3]> = reader.read_positions().unwrap().collect();
+        assert_eq!(pos.len(), verts.len());
+        let uv: Option<Vec<[f32; 2]>> = reader.read_tex_coords(0).map(|t| t.into_f32().collect());
+        let nrm: Vec<[f32; 3]> = reader.read_normals().unwrap().collect();
+        let jt: Vec<[u16; 4]> = reader.read_joints(0).unwrap().into_u16().collect();
+        let wt: Vec<[f32; 4]> = reader.read_weights(0).unwrap().into_f32().collect();
+        for (j, &v) in verts.iter().enumerate() {
+            assert!(positions[v][0].is_nan(), "vertex {v} in two primitives");
+            positions[v] = pos[j];
+            if let Some(uv) = &uv {
+                uvs[v] = uv[j];
+            }
+            normals[v] = nrm[j];
+            joints[v] = jt[j];
+            skin_weights[v] = wt[j];
+        }
+        prim_vertices.push(verts.clone());
+        for (t, (p, nrm, tan)) in reader.read_morph_targets().enumerate() {
+            assert!(nrm.is_none() && tan.is_none(), "only position deltas");
+            if targets.len() <= t {
+                targets.push(vec![[0.0; 3]; n]);
+            }
+            for (j, d) in p.unwrap().enumerate() {
+                targets[t][verts[j]] = d;
+            }
+        }
+    }
+    assert!(positions.iter().all(|p| !p[0].is_nan()), "every vertex is in a primitive");
     let names = extras["targetNames"].as_array().unwrap().iter().map(|v| v.as_str().unwrap().to_string()).collect();
     let anim = doc.animations().next().unwrap();
     let channel = anim.channels().next().unwrap();
@@ -79,7 +116,7 @@ fn read_back(bytes: &[u8]) -> ReadBack {
         gltf::animation::util::ReadOutputs::MorphTargetWeights(w) => w.into_f32().collect(),
         _ => panic!("a weights channel"),
     };
-    ReadBack { doc, blob, positions, targets, names, times, weights }
+    ReadBack { doc, blob, positions, uvs, normals, joints, skin_weights, prim_vertices, targets, names, times, weights }
 }
 
 impl ReadBack {
@@ -115,10 +152,7 @@ impl ReadBack {
         };
         let ibm: Vec<[[f32; 4]; 4]> = skin.reader(|_| Some(&self.blob)).read_inverse_bind_matrices().unwrap().collect();
         let mats: Vec<Mat4> = skin.joints().zip(&ibm).map(|(j, b)| world(j.index()) * Mat4::from_cols_array_2d(b)).collect();
-        let prim = node.mesh().unwrap().primitives().next().unwrap();
-        let r = prim.reader(|_| Some(&self.blob));
-        let joints: Vec<[u16; 4]> = r.read_joints(0).unwrap().into_u16().collect();
-        let weights: Vec<[f32; 4]> = r.read_weights(0).unwrap().into_f32().collect();
+        let (joints, weights) = (&self.joints, &self.skin_weights);
         morphed
             .iter()
             .enumerate()
@@ -149,26 +183,24 @@ fn glb_of_the_toy_head_reads_back_in_head_order_and_reproduces_the_npy_bake() {
     let g = read_back(&bytes);
     let n = head.vertex_count();
 
-    // one mesh, a primitive and a material per part, all sharing one vertex array
+    // one mesh, a primitive and a material per part, each over its part's vertices in head order
     let mesh = g.doc.meshes().next().unwrap();
     assert_eq!(g.doc.meshes().count(), 1);
     let prims: Vec<_> = mesh.primitives().collect();
     assert_eq!(prims.len(), head.parts.len());
-    let position_accessor = prims[0].get(&gltf::Semantic::Positions).unwrap().index();
-    for (prim, part) in prims.iter().zip(&head.parts) {
+    for ((prim, part), verts) in prims.iter().zip(&head.parts).zip(&g.prim_vertices) {
         assert_eq!(prim.material().name(), Some(part.name.as_str()));
-        assert_eq!(prim.get(&gltf::Semantic::Positions).unwrap().index(), position_accessor);
         assert_eq!(prim.morph_targets().len(), CODE_DIM);
+        assert!(verts.windows(2).all(|w| w[0] < w[1]), "part {} keeps head order", part.name);
         let idx: Vec<u32> = prim.reader(|_| Some(&g.blob)).read_indices().unwrap().into_u32().collect();
         let faces: Vec<u32> = head.faces[part.first_face..part.first_face + part.face_count].iter().flatten().copied().collect();
-        assert_eq!(idx, faces, "part {} keeps the head's faces and vertex numbers", part.name);
+        let back: Vec<u32> = idx.iter().map(|&j| verts[j as usize] as u32).collect();
+        assert_eq!(back, faces, "part {} keeps the head's faces", part.name);
     }
     assert_eq!(g.positions.len(), n);
-    let r = prims[0].reader(|_| Some(&g.blob));
-    let uv: Vec<[f32; 2]> = r.read_tex_coords(0).unwrap().into_f32().collect();
     let head_uv = head.uvs.as_ref().unwrap();
-    assert!(uv.iter().enumerate().all(|(i, t)| t[0] == head_uv[[i, 0]] && t[1] == head_uv[[i, 1]]));
-    let normals: Vec<[f32; 3]> = r.read_normals().unwrap().collect();
+    assert!(g.uvs.iter().enumerate().all(|(i, t)| t[0] == head_uv[[i, 0]] && t[1] == head_uv[[i, 1]]));
+    let normals = &g.normals;
     assert!(normals.iter().all(|v| (Vec3::from(*v).length() - 1.0).abs() < 1e-5));
     // normals point outwards on the skull (the toy head is centred at the origin)
     let skull = head.parts[0].face_count;

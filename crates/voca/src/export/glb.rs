@@ -1,9 +1,11 @@
 //! glTF 2.0 binary (`.glb`) export of a baked clip.
 //!
 //! The file holds one mesh, the head, with one primitive per head part (skin, eyes, teeth …),
-//! each with its own material named after the part. All primitives share one set of vertex
-//! attributes in the head file's vertex order: accessor vertex `i` is head vertex `i`, as in
-//! every array the project writes.
+//! each with its own material named after the part. Each primitive holds the vertices of its
+//! part, in the head file's vertex order; its `extras.vertices` lists their head vertex indices
+//! (and `mesh.extras.vertexCount` the head's vertex count), so primitive vertex `j` is head
+//! vertex `vertices[j]`. (Primitives over one shared attribute set would be smaller to write,
+//! but engines such as Bevy copy the whole set, with every morph target, into each primitive.)
 //!
 //! - `POSITION`: the template shaped by the bake's identity coefficients, in zero pose. In
 //!   [`MorphTargets::Code`] mode the decoder's bias (the offsets of the zero code) is added,
@@ -279,46 +281,15 @@ fn build_glb(
     let mut doc = Doc::default();
     let vertex = Some(json::buffer::Target::ArrayBuffer);
 
-    // shared vertex attributes
+    // per-vertex data in head order; each primitive carries the rows of its own vertices
     let base = morph.base.as_standard_layout();
-    let position = doc.vec3("POSITION", base.as_slice().expect("standard layout"), vertex, true);
+    let base = base.as_slice().expect("standard layout");
     let normals = vertex_normals(head, &morph.base);
-    let normal = doc.vec3("NORMAL", &normals, vertex, false);
-    let uv = match &head.uvs {
-        Some(uv) if uv.dim() == (n, 2) => {
-            let uv = uv.as_standard_layout();
-            let v = doc.view(f32_bytes(uv.as_slice().expect("standard layout")), vertex);
-            Some(doc.accessor(v, n, json::accessor::ComponentType::F32, json::accessor::Type::Vec2, None, None, "TEXCOORD_0"))
-        }
-        _ => None,
-    };
+    let uvs = head.uvs.as_ref().filter(|uv| uv.dim() == (n, 2)).map(|uv| uv.as_standard_layout().to_owned());
     let (joint_idx, joint_w) = top4_weights(&head.weights);
-    let v = doc.view(joint_idx, vertex);
-    let joints0 = doc.accessor(v, n, json::accessor::ComponentType::U8, json::accessor::Type::Vec4, None, None, "JOINTS_0");
-    let v = doc.view(f32_bytes(&joint_w), vertex);
-    let weights0 = doc.accessor(v, n, json::accessor::ComponentType::F32, json::accessor::Type::Vec4, None, None, "WEIGHTS_0");
+    let deltas: Vec<ndarray::ArrayView2<f32>> = morph.deltas.outer_iter().collect();
 
-    let targets: Vec<json::mesh::MorphTarget> = morph
-        .deltas
-        .outer_iter()
-        .zip(&morph.names)
-        .map(|(d, name)| {
-            let d = d.as_standard_layout();
-            let positions = doc.morph_vec3(name, d.as_slice().expect("standard layout"));
-            json::mesh::MorphTarget { positions: Some(positions), normals: None, tangents: None }
-        })
-        .collect();
-
-    let mut attributes = std::collections::BTreeMap::new();
-    attributes.insert(Valid(json::mesh::Semantic::Positions), position);
-    attributes.insert(Valid(json::mesh::Semantic::Normals), normal);
-    if let Some(uv) = uv {
-        attributes.insert(Valid(json::mesh::Semantic::TexCoords(0)), uv);
-    }
-    attributes.insert(Valid(json::mesh::Semantic::Joints(0)), joints0);
-    attributes.insert(Valid(json::mesh::Semantic::Weights(0)), weights0);
-
-    // one primitive and material per part
+    // one primitive and material per part, over the part's own vertices (in head order)
     let parts: Vec<(String, std::ops::Range<usize>)> = if head.parts.is_empty() {
         vec![("skin".to_string(), 0..head.faces.len())]
     } else {
@@ -333,8 +304,56 @@ fn build_glb(
         if faces.is_empty() {
             continue;
         }
-        let flat: Vec<u32> = faces.iter().flatten().copied().collect();
-        let (bytes, ct) = if n <= u16::MAX as usize + 1 {
+        let mut verts: Vec<u32> = faces.iter().flatten().copied().collect();
+        verts.sort_unstable();
+        verts.dedup();
+        let mut local = vec![u32::MAX; n];
+        for (k, &v) in verts.iter().enumerate() {
+            local[v as usize] = k as u32;
+        }
+        let m = verts.len();
+        let gather = |data: &[f32], width: usize| -> Vec<f32> {
+            verts.iter().flat_map(|&v| data[v as usize * width..(v as usize + 1) * width].iter().copied()).collect()
+        };
+        let position = doc.vec3(&format!("{name} POSITION"), &gather(base, 3), vertex, true);
+        let normal = doc.vec3(&format!("{name} NORMAL"), &gather(&normals, 3), vertex, false);
+        let mut attributes = std::collections::BTreeMap::new();
+        attributes.insert(Valid(json::mesh::Semantic::Positions), position);
+        attributes.insert(Valid(json::mesh::Semantic::Normals), normal);
+        if let Some(uv) = &uvs {
+            let v = doc.view(f32_bytes(&gather(uv.as_slice().expect("standard layout"), 2)), vertex);
+            let acc = doc.accessor(
+                v,
+                m,
+                json::accessor::ComponentType::F32,
+                json::accessor::Type::Vec2,
+                None,
+                None,
+                &format!("{name} TEXCOORD_0"),
+            );
+            attributes.insert(Valid(json::mesh::Semantic::TexCoords(0)), acc);
+        }
+        let ji: Vec<u8> = verts.iter().flat_map(|&v| joint_idx[v as usize * 4..v as usize * 4 + 4].iter().copied()).collect();
+        let v = doc.view(ji, vertex);
+        let joints0 =
+            doc.accessor(v, m, json::accessor::ComponentType::U8, json::accessor::Type::Vec4, None, None, &format!("{name} JOINTS_0"));
+        let v = doc.view(f32_bytes(&gather(&joint_w, 4)), vertex);
+        let weights0 =
+            doc.accessor(v, m, json::accessor::ComponentType::F32, json::accessor::Type::Vec4, None, None, &format!("{name} WEIGHTS_0"));
+        attributes.insert(Valid(json::mesh::Semantic::Joints(0)), joints0);
+        attributes.insert(Valid(json::mesh::Semantic::Weights(0)), weights0);
+        let targets: Vec<json::mesh::MorphTarget> = deltas
+            .iter()
+            .zip(&morph.names)
+            .map(|(d, target)| {
+                let d = d.as_standard_layout();
+                let positions = doc.morph_vec3(&format!("{name} {target}"), &gather(d.as_slice().expect("standard layout"), 3));
+                json::mesh::MorphTarget { positions: Some(positions), normals: None, tangents: None }
+            })
+            .collect();
+
+        let flat: Vec<u32> = faces.iter().flatten().map(|&i| local[i as usize]).collect();
+        let (bytes, ct) = if m <= u16::MAX as usize + 1 {
             (flat.iter().flat_map(|&i| (i as u16).to_le_bytes()).collect(), json::accessor::ComponentType::U16)
         } else {
             (flat.iter().flat_map(|&i| i.to_le_bytes()).collect(), json::accessor::ComponentType::U32)
@@ -344,17 +363,17 @@ fn build_glb(
         let look = material(&mut doc, head, &name, &mut images);
         let material = doc.root.push(look);
         primitives.push(json::mesh::Primitive {
-            attributes: attributes.clone(),
+            attributes,
             extensions: None,
-            extras: None,
+            extras: Some(raw(serde_json::json!({ "vertices": verts }).to_string())?),
             indices: Some(indices),
             material: Some(material),
             mode: Valid(json::mesh::Mode::Triangles),
-            targets: if targets.is_empty() { None } else { Some(targets.clone()) },
+            targets: if targets.is_empty() { None } else { Some(targets) },
         });
     }
 
-    let target_names = serde_json::json!({ "targetNames": morph.names }).to_string();
+    let target_names = serde_json::json!({ "targetNames": morph.names, "vertexCount": n }).to_string();
     let mesh_name = if head.name.is_empty() { "head".to_string() } else { head.name.clone() };
     let mesh = doc.root.push(json::Mesh {
         extensions: None,

@@ -264,6 +264,38 @@ mod tests {
     }
 
     #[test]
+    fn materials_and_textures_round_trip_and_are_checked() {
+        let mut head = toy_head();
+        // a 1×1 PNG (only its signature is checked here; engines decode it)
+        let png: Vec<u8> = b"\x89PNG\r\n\x1a\nrest".to_vec();
+        head.textures.insert("skin".into(), png.clone());
+        let skin = head.parts[0].name.clone();
+        head.materials.push(Material {
+            part: skin.clone(),
+            base_color: [1.0; 4],
+            roughness: 0.5,
+            metallic: 0.0,
+            texture: Some("skin".into()),
+        });
+        let back = HeadModel::from_bytes(&head.to_bytes().unwrap(), "toy").unwrap();
+        assert_eq!(back.materials, head.materials);
+        assert_eq!(back.textures["skin"], png);
+        assert_eq!(back.texture(&back.material(&skin)), Some(png.as_slice()));
+        // a part without a stored material gets one by its name
+        let eye = back.parts.iter().find(|p| p.name.contains("eye")).unwrap();
+        assert!(back.material(&eye.name).texture.is_none());
+        let mut missing = head.clone();
+        missing.textures.clear();
+        assert!(missing.validate().unwrap_err().contains("does not carry"));
+        let mut not_png = head.clone();
+        not_png.textures.insert("skin".into(), b"GIF89a".to_vec());
+        assert!(not_png.validate().unwrap_err().contains("not a PNG"));
+        let mut stray = head.clone();
+        stray.materials[0].part = "wings".into();
+        assert!(stray.validate().unwrap_err().contains("wings"));
+    }
+
+    #[test]
     fn bad_files_are_clear_errors() {
         let e = HeadModel::from_bytes(b"", "x.vhead").unwrap_err().to_string();
         assert!(e.contains("x.vhead") && e.contains("empty"), "{e}");
