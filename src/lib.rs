@@ -360,13 +360,21 @@ mod tests {
         let gltf_mesh = app.world().resource::<Assets<GltfMesh>>().get(&gltf.meshes[0]).unwrap();
         assert_eq!(gltf_mesh.primitives.len(), head.parts.len());
         let meshes = app.world().resource::<Assets<Mesh>>();
-        for p in &gltf_mesh.primitives {
+        // each primitive holds only its part's vertices (Bevy would copy a shared set, with all
+        // its morph targets, into every primitive)
+        let mut total = 0;
+        for (p, part) in gltf_mesh.primitives.iter().zip(&head.parts) {
             let mesh = meshes.get(&p.mesh).unwrap();
-            assert_eq!(mesh.count_vertices(), head.vertex_count());
-            assert_eq!(mesh.morph_targets().map(Vec::len), Some(voca::CODE_DIM * head.vertex_count()));
+            let mut verts: Vec<u32> = head.faces[part.first_face..part.first_face + part.face_count].iter().flatten().copied().collect();
+            verts.sort_unstable();
+            verts.dedup();
+            assert_eq!(mesh.count_vertices(), verts.len(), "part {}", part.name);
+            total += verts.len();
+            assert_eq!(mesh.morph_targets().map(Vec::len), Some(voca::CODE_DIM * verts.len()));
             let names = mesh.morph_target_names().unwrap();
             assert_eq!((names.len(), names[0].as_str()), (voca::CODE_DIM, "voca_code_00"));
         }
+        assert!(total <= head.vertex_count());
 
         // spawn the scene and play the clip on the player the loader put on the head node
         app.world_mut().spawn(WorldAssetRoot(scene));

@@ -120,8 +120,16 @@ fn bakes_to_glb_with_code_or_arkit_targets() {
     assert_eq!(v["animations"][0]["name"], "speech");
     let input = v["animations"][0]["samplers"][0]["input"].as_u64().unwrap() as usize;
     assert_eq!(v["accessors"][input]["count"], 60);
-    let position = v["meshes"][0]["primitives"][0]["attributes"]["POSITION"].as_u64().unwrap() as usize;
-    assert_eq!(v["accessors"][position]["count"], toy_head().vertex_count());
+    // each primitive holds its part's vertices, listed in head order in its extras
+    assert_eq!(v["meshes"][0]["extras"]["vertexCount"], toy_head().vertex_count());
+    let mut covered = 0;
+    for prim in v["meshes"][0]["primitives"].as_array().unwrap() {
+        let position = prim["attributes"]["POSITION"].as_u64().unwrap() as usize;
+        let verts = prim["extras"]["vertices"].as_array().unwrap();
+        assert_eq!(v["accessors"][position]["count"], verts.len());
+        covered += verts.len();
+    }
+    assert_eq!(covered, toy_head().vertex_count());
     assert_eq!(v["skins"][0]["joints"].as_array().unwrap().len(), 5);
 
     // a batch in glb with ARKit targets
