@@ -33,6 +33,8 @@ struct Dialogue {
     screenshot: Option<(String, f32)>,
     elapsed: f32,
     frames: u32,
+    /// The frame the screenshot was asked for.
+    shot_frame: Option<u32>,
 }
 
 #[derive(Component)]
@@ -70,6 +72,7 @@ fn main() {
             screenshot: screenshot.map(|s| (s, after)),
             elapsed: 0.0,
             frames: 0,
+            shot_frame: None,
         })
         .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.2)))
         .add_systems(Startup, setup)
@@ -97,7 +100,10 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, mut dialogue: ResMut<
             .id();
         dialogue.npcs.push(id);
     }
-    commands.spawn((Camera3d::default(), Transform::from_xyz(0.0, FACE_Y + 0.02, 1.05).looking_at(Vec3::new(0.0, FACE_Y - 0.02, 0.1), Vec3::Y)));
+    commands.spawn((
+        Camera3d::default(),
+        Transform::from_xyz(0.0, FACE_Y + 0.02, 1.05).looking_at(Vec3::new(0.0, FACE_Y - 0.02, 0.1), Vec3::Y),
+    ));
     commands.spawn((
         DirectionalLight { illuminance: 9000.0, shadow_maps_enabled: false, ..default() },
         Transform::from_xyz(0.6, FACE_Y + 0.6, 1.5).looking_at(Vec3::new(0.0, FACE_Y, 0.0), Vec3::Y),
@@ -161,8 +167,10 @@ fn screenshot_after(mut commands: Commands, time: Res<Time>, mut dialogue: ResMu
     dialogue.elapsed += time.delta_secs();
     if before < after && dialogue.elapsed >= after {
         commands.spawn(Screenshot::primary_window()).observe(save_to_disk(path));
+        dialogue.shot_frame = Some(dialogue.frames);
     }
-    if dialogue.elapsed >= after + 0.5 {
+    // the capture is read back and written a few frames later (frames are slow in software)
+    if dialogue.shot_frame.is_some_and(|f| dialogue.frames >= f + 30) {
         exit.write(AppExit::Success);
     }
 }
