@@ -78,6 +78,14 @@ impl AssetLoader for HeadLoader {
     }
 }
 
+/// Reads a RON asset: its path (for messages) and its value.
+async fn read_ron<T: serde::de::DeserializeOwned>(reader: &mut dyn Reader, ctx: &LoadContext<'_>) -> Result<(String, T), VocaAssetError> {
+    let (path, bytes) = read_all(reader, ctx).await?;
+    let text = std::str::from_utf8(&bytes).map_err(|_| VocaAssetError::Invalid(format!("{path}: not UTF-8 text")))?;
+    let value = ron::from_str(text).map_err(|e| VocaAssetError::Invalid(format!("{path}: {e}")))?;
+    Ok((path, value))
+}
+
 /// A named speaking-style preset, loaded from a `.style.ron` file:
 /// `(name: "calm", weights: (0.5, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0))`.
 #[derive(Asset, TypePath, Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -98,9 +106,7 @@ impl AssetLoader for StylePresetLoader {
     type Error = VocaAssetError;
 
     async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<StylePreset, VocaAssetError> {
-        let (path, bytes) = read_all(reader, ctx).await?;
-        let text = std::str::from_utf8(&bytes).map_err(|_| VocaAssetError::Invalid(format!("{path}: not UTF-8 text")))?;
-        let preset: StylePreset = ron::from_str(text).map_err(|e| VocaAssetError::Invalid(format!("{path}: {e}")))?;
+        let (path, preset): (String, StylePreset) = read_ron(reader, ctx).await?;
         voca::net::StyleMix::new(&preset.weights).map_err(|e| VocaAssetError::Invalid(format!("{path}: {e}")))?;
         Ok(preset)
     }
@@ -130,9 +136,7 @@ impl AssetLoader for ArkitMappingLoader {
     type Error = VocaAssetError;
 
     async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<ArkitMapping, VocaAssetError> {
-        let (path, bytes) = read_all(reader, ctx).await?;
-        let text = std::str::from_utf8(&bytes).map_err(|_| VocaAssetError::Invalid(format!("{path}: not UTF-8 text")))?;
-        ron::from_str(text).map_err(|e| VocaAssetError::Invalid(format!("{path}: {e}")))
+        Ok(read_ron(reader, ctx).await?.1)
     }
 
     fn extensions(&self) -> &[&str] {

@@ -1,7 +1,7 @@
 //! Assembling the head: cut, parts, vertex order, UV seams, skinning, joints, bases, landmarks.
 //!
 //! Vertex order: the skin's vertices (in base-mesh order), then each further part's vertices
-//! (base-mesh order, a generated pupil vertex last in its eye), then the UV-seam duplicates.
+//! (base-mesh order, or the generator's for generated parts), then the UV-seam duplicates.
 //! Faces are grouped by part in the same order. All loops run over sorted data, so the same
 //! input gives the same head, bit for bit.
 
@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use anyhow::{Context, Result, bail};
 use glam::DVec3;
 use ndarray::{Array2, Array3};
-use voca::head::{Basis, HeadModel, Joints, Material, NUM_JOINTS, Part, srgb_to_linear};
+use voca::head::{Basis, HeadModel, Joints, Material, NUM_JOINTS, Part};
 
 use crate::config::{Config, Generate, PartSpec, Skinning, joint};
 use crate::cut::{Cut, cut_head};
@@ -47,7 +47,7 @@ pub struct Report {
     /// Largest constraint residual of the joint regressor fit.
     pub regressor_residual: f64,
     /// The base-mesh vertex of each head vertex before seam duplicates (`None` for generated
-    /// pupil vertices).
+    /// vertices).
     pub base_vertex: Vec<Option<u32>>,
     /// Each head vertex before seam duplicates as a weighted sum of base-mesh vertices (a single
     /// vertex of weight one for vertices taken from the mesh; affine stencils over the helpers
@@ -110,7 +110,6 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
         skinning: Skinning::Fold { fallback: joint::NECK },
         moved_by: None,
         follows_jaw: false,
-        pupil: false,
         generate: None,
         look: None,
         offset: None,
@@ -197,9 +196,6 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
             if let Some(centre) = poles.1 {
                 centres.push((pi, centre));
             }
-        } else if part_specs[pi].pupil {
-            let pupil = add_pupil(&mut out, &mut part, pi, obj)?;
-            pupils.push((pi, pupil));
         }
         polys.push(part);
     }
@@ -416,11 +412,7 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
             continue;
         }
         if let Some(pn) = eye_part {
-            let rows: Vec<usize> = (0..n_orig).filter(|&i| part_specs[out[i].part].name == pn && out[i].stencil.len() == 1).collect();
-            for &i in &rows {
-                regressor[[k, i]] = 1.0 / rows.len() as f32;
-            }
-            continue;
+            bail!("the head needs a generated eyeball part named `{pn}`");
         }
         let support: Vec<usize> =
             (0..n_orig).filter(|&i| still[i] && matches!(part_specs[out[i].part].name.as_str(), "skin" | "teeth_upper")).collect();
@@ -461,7 +453,7 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
     let jaw_weight: Vec<f64> = w_orig.iter().map(|r| r[joint::JAW]).collect();
     let pupil_of = |name: &str| {
         let pupil = format!("{name}_pupil");
-        pupils.iter().find(|(pi, _)| part_specs[*pi].name == name || part_specs[*pi].name == pupil).map(|&(_, v)| v)
+        pupils.iter().find(|(pi, _)| part_specs[*pi].name == pupil).map(|&(_, v)| v)
     };
     let (Some(pl), Some(pr)) = (pupil_of("eye_left"), pupil_of("eye_right")) else {
         bail!("the head needs eyeball parts named `eye_left` and `eye_right`");
@@ -487,13 +479,7 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
             if p.name == "skin" && !textures.is_empty() {
                 Material { part: p.name.clone(), base_color: [1.0; 4], roughness: 0.5, metallic: 0.0, texture: Some("skin".into()) }
             } else if let Some((c, roughness)) = p.look {
-                Material {
-                    part: p.name.clone(),
-                    base_color: [srgb_to_linear(c[0]), srgb_to_linear(c[1]), srgb_to_linear(c[2]), 1.0],
-                    roughness,
-                    metallic: 0.0,
-                    texture: None,
-                }
+                Material::srgb(&p.name, c, roughness)
             } else {
                 Material::for_part_name(&p.name)
             }
@@ -560,62 +546,6 @@ pub fn fold_weights(src: &Source, cfg: &Config, n_obj: usize) -> Result<Vec<[f64
         }
     }
     Ok(out)
-}
-
-/// Adds a vertex at the pupil centre of an eyeball part. The front of an eyeball is either a
-/// flat cap of polygons (all their corners in the plane of the eye's largest z) or a single
-/// front-most vertex. A cap is replaced by a fan of triangles round a new centre vertex, which
-/// follows every displacement as the mean of the cap's corners; a front vertex is used as is.
-fn add_pupil(out: &mut Vec<OutVertex>, part: &mut Vec<Vec<Corner>>, pi: usize, obj: &crate::obj::ObjMesh) -> Result<u32> {
-    let z = |c: &Corner| {
-        let s = &out[c.v as usize].stencil;
-        obj.positions[s[0].0 as usize][2]
-    };
-    let corners: Vec<&Corner> = part.iter().flatten().collect();
-    if corners.is_empty() {
-        bail!("an eyeball part has no faces");
-    }
-    let zmax = corners.iter().map(|c| z(c)).fold(f64::MIN, f64::max);
-    let zmin = corners.iter().map(|c| z(c)).fold(f64::MAX, f64::min);
-    let tol = (zmax - zmin) * 1e-4;
-    let cap: Vec<usize> = (0..part.len()).filter(|&f| part[f].iter().all(|c| z(c) >= zmax - tol)).collect();
-    if cap.is_empty() {
-        let front = corners.iter().filter(|c| z(c) >= zmax - tol).map(|c| c.v).min().expect("a corner at zmax");
-        return Ok(front);
-    }
-    let cap_polys: Vec<Vec<u32>> = cap.iter().map(|&f| part[f].iter().map(|c| c.v).collect()).collect();
-    let loops = crate::topo::boundary_loops(cap_polys.iter().map(Vec::as_slice));
-    if loops.len() != 1 {
-        bail!("the front cap of an eyeball has {} boundary loops", loops.len());
-    }
-    let ring = &loops[0];
-    let mut cap_verts: Vec<u32> = cap.iter().flat_map(|&f| part[f].iter().map(|c| c.v)).collect();
-    cap_verts.sort_unstable();
-    cap_verts.dedup();
-    // corner texture coordinates of each cap vertex (from the cap's faces)
-    let uv_at = |v: u32| cap.iter().flat_map(|&f| part[f].iter()).find(|c| c.v == v).and_then(|c| c.uv);
-    let w = 1.0 / cap_verts.len() as f64;
-    let stencil: Vec<(u32, f64)> = cap_verts.iter().map(|&v| (out[v as usize].stencil[0].0, w)).collect();
-    let uv = if cap_verts.iter().all(|&v| uv_at(v).is_some()) {
-        let mut s = [0.0f64; 2];
-        for &v in &cap_verts {
-            let u = uv_at(v).expect("checked");
-            s[0] += u[0] as f64 * w;
-            s[1] += u[1] as f64 * w;
-        }
-        Some([s[0] as f32, s[1] as f32])
-    } else {
-        None
-    };
-    let centre = out.len() as u32;
-    out.push(OutVertex { stencil, part: pi, jaw_share: 1.0 });
-    let corner_of = |v: u32| *cap.iter().flat_map(|&f| part[f].iter()).find(|c| c.v == v).expect("cap corner");
-    let fan: Vec<Vec<Corner>> =
-        (0..ring.len()).map(|k| vec![corner_of(ring[k]), corner_of(ring[(k + 1) % ring.len()]), Corner { v: centre, uv }]).collect();
-    let mut kept: Vec<Vec<Corner>> = (0..part.len()).filter(|f| !cap.contains(f)).map(|f| part[f].clone()).collect();
-    kept.extend(fan);
-    *part = kept;
-    Ok(centre)
 }
 
 /// Adds the vertices of a generated part ([`crate::generate`]), each following the part's

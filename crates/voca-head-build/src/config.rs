@@ -70,9 +70,6 @@ pub struct PartSpec {
     /// Whether the part must follow `jawOpen` (the jaw motion is transferred to it when the
     /// shape leaves it still).
     pub follows_jaw: bool,
-    /// Whether the part is an eyeball (or the pupil layer of a generated one), which gets a
-    /// pupil-centre vertex and landmark.
-    pub pupil: bool,
     /// Material: sRGB base colour and roughness (`None`: chosen by the part's name), and whether
     /// the skin texture colours it.
     pub look: Option<([f32; 3], f32)>,
@@ -224,14 +221,13 @@ impl Config {
     pub fn base() -> Config {
         use joint::*;
         let s = |x: &str| x.to_string();
-        let part = |name: &str, groups: &[&str], skinning, moved_by: Option<Vec<String>>, follows_jaw, pupil| PartSpec {
+        let part = |name: &str, groups: &[&str], skinning, moved_by: Option<Vec<String>>, follows_jaw| PartSpec {
             name: s(name),
             groups: groups.iter().map(|g| s(g)).collect(),
             generate: None,
             skinning,
             moved_by,
             follows_jaw,
-            pupil,
             look: None,
             offset: None,
         };
@@ -244,7 +240,7 @@ impl Config {
         // is three generated layers fitted to the helper eye, coloured after MakeHuman's
         // procedural eye material (eye_settings.default.json: white, iris, pupil)
         for (side, group, j) in [("eye_left", "helper-l-eye", EYE_L), ("eye_right", "helper-r-eye", EYE_R)] {
-            let eye = part(side, &[group], Skinning::Rigid(j), None, false, false);
+            let eye = part(side, &[group], Skinning::Rigid(j), None, false);
             parts.push(generated(eye.clone(), Generate::Eye(EyeLayer::Sclera), Some(([0.92, 0.90, 0.88], 0.12))));
             parts.push(generated(
                 PartSpec { name: format!("{side}_iris"), ..eye.clone() },
@@ -252,21 +248,20 @@ impl Config {
                 Some((IRIS_SRGB, 0.12)),
             ));
             parts.push(generated(
-                PartSpec { name: format!("{side}_pupil"), pupil: true, ..eye },
+                PartSpec { name: format!("{side}_pupil"), ..eye },
                 Generate::Eye(EyeLayer::Pupil),
                 Some(([0.015, 0.015, 0.02], 0.08)),
             ));
         }
         // the upper teeth and gum are part of the skull and no expression moves them
-        let upper = part("teeth_upper", &["helper-upper-teeth"], Skinning::Rigid(NECK), Some(vec![]), false, false);
+        let upper = part("teeth_upper", &["helper-upper-teeth"], Skinning::Rigid(NECK), Some(vec![]), false);
         parts.push(generated(upper.clone(), Generate::Teeth { upper: true }, Some(([0.93, 0.91, 0.84], 0.25))));
         parts.push(generated(
             PartSpec { name: s("gums_upper"), ..upper },
             Generate::Gums { upper: true },
             Some(([0.78, 0.42, 0.43], 0.45)),
         ));
-        let lower =
-            part("teeth_lower", &["helper-lower-teeth", "helper-upper-teeth"], Skinning::Rigid(JAW), Some(jaw.clone()), true, false);
+        let lower = part("teeth_lower", &["helper-lower-teeth", "helper-upper-teeth"], Skinning::Rigid(JAW), Some(jaw.clone()), true);
         parts.push(generated(lower.clone(), Generate::Teeth { upper: false }, Some(([0.93, 0.91, 0.84], 0.25))));
         parts.push(generated(
             PartSpec { name: s("gums_lower"), ..lower },
@@ -279,18 +274,11 @@ impl Config {
         parts.push(PartSpec {
             look: Some(([0.72, 0.36, 0.37], 0.45)),
             offset: Some([0.0, -0.008, -0.003]),
-            ..part("tongue", &["helper-tongue"], Skinning::Fold { fallback: JAW }, Some(tongue), true, false)
+            ..part("tongue", &["helper-tongue"], Skinning::Fold { fallback: JAW }, Some(tongue), true)
         });
         // the mouth interior: dark, its floor with the jaw
         parts.push(generated(
-            part(
-                "mouth_interior",
-                &["helper-upper-teeth", "helper-lower-teeth", "helper-tongue"],
-                Skinning::JawBlend,
-                Some(jaw),
-                true,
-                false,
-            ),
+            part("mouth_interior", &["helper-upper-teeth", "helper-lower-teeth", "helper-tongue"], Skinning::JawBlend, Some(jaw), true),
             Generate::MouthInterior,
             Some(([0.16, 0.045, 0.045], 0.85)),
         ));

@@ -63,14 +63,7 @@ impl BakedClip {
     /// `.glb` animation is), into `out` (length `K`); zero before the start and after the end.
     pub fn sample_into(&self, t: f32, out: &mut [f32]) {
         out.iter_mut().for_each(|w| *w = 0.0);
-        let n = self.frames();
-        if n == 0 || !t.is_finite() || t < 0.0 || t > self.duration {
-            return;
-        }
-        let x = (t * self.fps).min((n - 1) as f32);
-        let i0 = x.floor() as usize;
-        let i1 = (i0 + 1).min(n - 1);
-        let a = x - i0 as f32;
+        let Some((i0, i1, a)) = crate::anim::frame_pair(t, self.fps, self.duration, self.frames()) else { return };
         for (k, w) in out.iter_mut().enumerate().take(self.weights.ncols()) {
             *w = (1.0 - a) * self.weights[[i0, k]] + a * self.weights[[i1, k]];
         }

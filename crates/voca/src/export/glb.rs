@@ -530,6 +530,19 @@ fn material(doc: &mut Doc, head: &HeadModel, part: &str, images: &mut Vec<(Strin
     }
 }
 
+/// Per-component smallest and largest values of packed VEC3 data.
+fn bounds3(values: &[f32]) -> ([f32; 3], [f32; 3]) {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for v in values.chunks_exact(3) {
+        for c in 0..3 {
+            lo[c] = lo[c].min(v[c]);
+            hi[c] = hi[c].max(v[c]);
+        }
+    }
+    (lo, hi)
+}
+
 /// Area-weighted vertex normals `[N·3]` of the head at `positions` (outward for
 /// counter-clockwise faces), summed over the copies of a vertex split at UV seams so that
 /// shading does not break along them.
@@ -647,14 +660,7 @@ impl Doc {
     fn vec3(&mut self, name: &str, values: &[f32], target: Option<json::buffer::Target>, bounds: bool) -> json::Index<json::Accessor> {
         let count = values.len() / 3;
         let (min, max) = if bounds {
-            let mut lo = [f32::INFINITY; 3];
-            let mut hi = [f32::NEG_INFINITY; 3];
-            for v in values.chunks_exact(3) {
-                for c in 0..3 {
-                    lo[c] = lo[c].min(v[c]);
-                    hi[c] = hi[c].max(v[c]);
-                }
-            }
+            let (lo, hi) = bounds3(values);
             (Some(serde_json::json!(lo)), Some(serde_json::json!(hi)))
         } else {
             (None, None)
@@ -676,14 +682,7 @@ impl Doc {
         }
         // a shape that moves nothing still needs one sparse entry (a zero)
         let moved = if moved.is_empty() { vec![0] } else { moved };
-        let mut lo = [0.0f32; 3];
-        let mut hi = [0.0f32; 3];
-        for v in values.chunks_exact(3) {
-            for c in 0..3 {
-                lo[c] = lo[c].min(v[c]);
-                hi[c] = hi[c].max(v[c]);
-            }
-        }
+        let (lo, hi) = bounds3(values);
         let (index_bytes, index_type) = if index_size == 2 {
             (moved.iter().flat_map(|&i| (i as u16).to_le_bytes()).collect::<Vec<u8>>(), json::accessor::ComponentType::U16)
         } else {

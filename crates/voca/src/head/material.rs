@@ -55,8 +55,13 @@ impl Material {
             // a light skin tone
             ([0.87, 0.68, 0.57], 0.55)
         };
+        Material::srgb(name, srgb, roughness)
+    }
+
+    /// An opaque, untextured, non-metallic material of an sRGB colour.
+    pub fn srgb(part: &str, srgb: [f32; 3], roughness: f32) -> Material {
         Material {
-            part: name.to_string(),
+            part: part.to_string(),
             base_color: [srgb_to_linear(srgb[0]), srgb_to_linear(srgb[1]), srgb_to_linear(srgb[2]), 1.0],
             roughness,
             metallic: 0.0,
