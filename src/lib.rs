@@ -234,6 +234,7 @@ mod tests {
             TransformPlugin,
             WorldSerializationPlugin,
             MeshPlugin,
+            bevy::image::ImagePlugin::default(),
             AnimationPlugin,
             GltfPlugin::default(),
         ));
@@ -326,6 +327,81 @@ mod tests {
             }
         }
         assert!(weights[0].iter().any(|v| *v > 0.0), "the face moves: {:?}", weights[0]);
+    }
+
+    #[test]
+    fn the_shipped_remeshed_character_talks_through_its_mapping_file() {
+        use std::sync::Arc;
+
+        use bevy::mesh::morph::MorphWeights;
+        use bevy::world_serialization::WorldAssetRoot;
+
+        use crate::arkit::{ArkitBinding, ArkitFace};
+        use crate::talk::{FaceCode, LineState, SpeechClock, VoiceLine};
+
+        // the character `voca-head-build --character` wrote: another topology, eight shapes
+        // renamed, two missing, one of its own; loaded by Bevy's glTF loader
+        let root = env!("CARGO_MANIFEST_DIR");
+        let bytes = std::fs::read(format!("{root}/assets/characters/remeshed.glb")).unwrap();
+        let mapping: assets::ArkitMapping =
+            ron::from_str(&std::fs::read_to_string(format!("{root}/assets/characters/remeshed.arkit.ron")).unwrap()).unwrap();
+        assert_eq!(mapping.names.get("jawOpen").map(String::as_str), Some("Jaw_Open"));
+        let head = voca::head::HeadModel::load(format!("{root}/assets/heads/default.vhead")).unwrap();
+        let arkit_names = head.expression.names.clone();
+        let model = crate::tests_talk::model_with(head.vertex_count(), arkit_names.clone(), 17);
+        let (mut app, handle) = gltf_app(bytes, true);
+        let scene = app.world().resource::<Assets<bevy::gltf::Gltf>>().get(&handle).unwrap().default_scene.clone().unwrap();
+        let model = app.world_mut().resource_mut::<Assets<assets::VocaModelAsset>>().add(assets::VocaModelAsset(Arc::new(model)));
+        let mapping = app.world_mut().resource_mut::<Assets<assets::ArkitMapping>>().add(mapping);
+        let samples: Vec<f32> = (0..16000).map(|i| 0.3 * (i as f32 * 0.06).sin() * ((i / 2000) % 2) as f32).collect();
+        let audio = app.world_mut().resource_mut::<Assets<bevy_kira_audio::AudioSource>>().add(crate::tests_talk::sound(&samples));
+        let character = app
+            .world_mut()
+            .spawn((WorldAssetRoot(scene), ArkitFace { model, mapping: Some(mapping) }, VoiceLine { audio, instance: None }))
+            .id();
+        let mut bound = false;
+        for _ in 0..3000 {
+            app.update();
+            let ready = matches!(app.world().get::<LineState>(character), Some(LineState::Ready { .. }));
+            if ready && app.world().get::<ArkitBinding>(character).is_some() {
+                bound = true;
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+        assert!(bound, "the character was bound and its line became ready");
+        let b = app.world().get::<ArkitBinding>(character).unwrap().clone();
+        let mut expect: Vec<String> = arkit_names.iter().filter(|n| !["tongueOut", "cheekPuff"].contains(&n.as_str())).cloned().collect();
+        expect.sort();
+        assert_eq!(b.matched, expect, "50 shapes found, the renamed ones through the mapping");
+        assert_eq!(b.unmatched, vec!["Brows_Raise".to_string()], "the character's own shape is left alone");
+
+        app.world_mut().get_mut::<SpeechClock>(character).unwrap().running = true;
+        for _ in 0..40 {
+            app.update();
+        }
+        let code = app.world().get::<FaceCode>(character).unwrap().clone();
+        assert!(code.activity > 0.99);
+        let m = &app.world().resource::<Assets<assets::VocaModelAsset>>().iter().next().unwrap().1.0;
+        let arkit = m.decode_arkit(ndarray::ArrayView1::from(code.code.as_slice()));
+        let jaw = arkit_names.iter().position(|n| n == "jawOpen").unwrap();
+        // the renamed `Jaw_Open` target carries the model's jawOpen, on every primitive that has it
+        let world = app.world_mut();
+        let mut checked = 0;
+        let mut names_of = Vec::new();
+        for w in world.query::<&MorphWeights>().iter(world) {
+            names_of.push((w.weights().to_vec(), w.first_mesh().cloned()));
+        }
+        let meshes = app.world().resource::<Assets<Mesh>>();
+        for (weights, mesh) in names_of {
+            let Some(names) = mesh.and_then(|m| meshes.get(&m)).and_then(|m| m.morph_target_names().map(|n| n.to_vec())) else { continue };
+            let k = names.iter().position(|n| n == "Jaw_Open").expect("a Jaw_Open target");
+            assert!((weights[k] - arkit[jaw].clamp(0.0, 1.0)).abs() < 1e-4, "Jaw_Open {} vs jawOpen {}", weights[k], arkit[jaw]);
+            let own = names.iter().position(|n| n == "Brows_Raise").unwrap();
+            assert_eq!(weights[own], 0.0);
+            checked += 1;
+        }
+        assert!(checked > 0, "the character's morph weights were found");
     }
 
     #[test]

@@ -42,6 +42,7 @@
 //! 7. **Landmarks** ([`landmarks`]) found by geometry on the skin and the pupils.
 
 pub mod build;
+pub mod character;
 pub mod config;
 pub mod cut;
 pub mod generate;

@@ -28,9 +28,14 @@ fn main() -> Result<()> {
             "--carry-model" => carry = Some(args.next().context("--carry-model needs a model")?.into()),
             "--old-head" => old_head = Some(args.next().context("--old-head needs a head file")?.into()),
             "--model-out" => model_out = Some(args.next().context("--model-out needs a file")?.into()),
+            "--character" => {
+                let head: PathBuf = args.next().context("--character needs a head file and an output .glb")?.into();
+                let out: PathBuf = args.next().context("--character needs an output .glb")?.into();
+                return write_character(&head, &out);
+            }
             "-h" | "--help" => {
                 println!(
-                    "usage: voca-head-build [--anny DIR] [--out FILE]\n  DIR: the unzipped anny 0.6.2 wheel (default $VOCA_ANNY_DIR)\n  FILE: default assets/heads/default.vhead"
+                    "usage: voca-head-build [--anny DIR] [--out FILE]\n       voca-head-build --character HEAD OUT.glb   (the remeshed ARKit character and OUT.arkit.ron)\n  DIR: the unzipped anny 0.6.2 wheel (default $VOCA_ANNY_DIR)\n  FILE: default assets/heads/default.vhead"
                 );
                 return Ok(());
             }
@@ -95,5 +100,20 @@ fn main() -> Result<()> {
             h.vertex_count()
         );
     }
+    Ok(())
+}
+
+/// Writes the remeshed character ([`voca_head_build::character`]) of `head` to `out` and its
+/// mapping file beside it (`NAME.arkit.ron`).
+fn write_character(head: &std::path::Path, out: &std::path::Path) -> Result<()> {
+    let h = voca::head::HeadModel::load(head)?;
+    let (glb, ron) = voca_head_build::character::character_files(&h)?;
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    std::fs::write(out, &glb).with_context(|| format!("writing {}", out.display()))?;
+    let map = out.with_extension("arkit.ron");
+    std::fs::write(&map, ron).with_context(|| format!("writing {}", map.display()))?;
+    println!("wrote {} ({:.2} MB) and {}", out.display(), glb.len() as f64 / 1e6, map.display());
     Ok(())
 }

@@ -93,6 +93,10 @@ enum Command {
         /// this many vertices).
         #[arg(long, default_value_t = 0.0)]
         gap_weight: f32,
+        /// Weight of the closure term (the gap vector's squared error in metres on the frames
+        /// where the teacher's lips are sealed, averaged over all frames).
+        #[arg(long, default_value_t = 0.0)]
+        closure_weight: f32,
         /// Start from this model's weights (fine-tuning) instead of the PCA initialisation.
         #[arg(long)]
         init: Option<PathBuf>,
@@ -222,7 +226,8 @@ fn eval_command(
         synth.len(),
         head.name
     );
-    let pipes: Vec<_> = models.iter().map(|m| pipeline(m).with_context(|| format!("loading {}", m.display()))).collect::<anyhow::Result<_>>()?;
+    let pipes: Vec<_> =
+        models.iter().map(|m| pipeline(m).with_context(|| format!("loading {}", m.display()))).collect::<anyhow::Result<_>>()?;
     let mut reports = Vec::new();
     for (m, p) in models.iter().zip(&pipes) {
         let t = std::time::Instant::now();
@@ -291,7 +296,10 @@ fn eval_command(
     println!("\n## Per real clip ({})\n", reports[0].face);
     println!("| clip | closures | openness r | lag | width r | lag |\n|---|---|---|---|---|---|");
     for c in &reports[0].real_clips {
-        println!("| {} | {}/{} | {:.3} | {:+} | {:.3} | {:+} |", c.name, c.closures_hit, c.closures, c.openness_r, c.openness_lag, c.width_r, c.width_lag);
+        println!(
+            "| {} | {}/{} | {:.3} | {:+} | {:.3} | {:+} |",
+            c.name, c.closures_hit, c.closures, c.openness_r, c.openness_lag, c.width_r, c.width_lag
+        );
     }
     if let Some(path) = json {
         #[derive(serde::Serialize)]
@@ -328,6 +336,7 @@ fn main() -> anyhow::Result<()> {
             lip_weight,
             augment,
             gap_weight,
+            closure_weight,
             init,
         } => {
             let aug: &[Split] = if augment > 0.0 { &[Split::Train] } else { &[] };
@@ -350,6 +359,7 @@ fn main() -> anyhow::Result<()> {
                 lip_weight,
                 augment_prob: augment,
                 gap_weight,
+                closure_weight,
                 init,
             };
             let report = train(&ds, &head, &targets, &cfg)?;
@@ -367,7 +377,9 @@ fn main() -> anyhow::Result<()> {
                 report.model.display()
             );
         }
-        Command::Eval { model, head, real, corpus, synthetic, json } => eval_command(&model, &head, &real, corpus.as_deref(), synthetic, json.as_deref())?,
+        Command::Eval { model, head, real, corpus, synthetic, json } => {
+            eval_command(&model, &head, &real, corpus.as_deref(), synthetic, json.as_deref())?
+        }
         Command::Pca { corpus } => {
             let (ds, _head, targets) = load(&corpus, &[Split::Train, Split::Val], &[])?;
             let w = ds.weight_rows(Split::Train);

@@ -65,6 +65,10 @@ pub struct TrainConfig {
     /// Weight of the lip-gap term: the squared error of the vector from `lip_lower_inner` to
     /// `lip_upper_inner` (a whole frame's error counts as that many vertices), 0 for none.
     pub gap_weight: f32,
+    /// Weight of the closure term: the lip-gap vector's squared error again, on the frames where
+    /// the teacher's lips are sealed ([`CLOSED_GAP`]) only, so that /p b m/ closures are not
+    /// traded for the average frame; 0 for none.
+    pub closure_weight: f32,
     /// Start from this model's weights instead of the PCA initialisation (fine-tuning).
     pub init: Option<PathBuf>,
 }
@@ -89,6 +93,7 @@ impl Default for TrainConfig {
             lip_weight: 1.0,
             augment_prob: 0.5,
             gap_weight: 0.0,
+            closure_weight: 0.0,
             init: None,
         }
     }
@@ -207,7 +212,14 @@ pub struct LossFn {
     scale: Option<Vec<f32>>,
     /// Lip-gap term: positions in the moving vertices of the upper and lower inner lip, weight.
     gap: Option<(usize, usize, f32)>,
+    /// Closure term: the same positions, the template's gap vector (upper minus lower inner lip,
+    /// metres), weight.
+    closure: Option<(usize, usize, [f32; 3], f32)>,
 }
+
+/// A teacher frame whose inner-lip gap is below this (metres) counts as sealed for the closure
+/// term: the teacher's closure solve brings the landmarks to within a fraction of a millimetre.
+pub const CLOSED_GAP: f32 = 1e-3;
 
 impl LossFn {
     /// For a target map and velocity weight, every vertex weighted alike.
@@ -218,19 +230,36 @@ impl LossFn {
             velocity_weight,
             scale: None,
             gap: None,
+            closure: None,
         }
+    }
+
+    /// The positions of the inner-lip landmarks among the moving vertices (`None` when the lips
+    /// do not move).
+    fn lip_pair(targets: &Targets, head: &HeadModel) -> anyhow::Result<Option<(usize, usize)>> {
+        let pos = |name: &str| -> anyhow::Result<Option<usize>> {
+            let v = head.landmark(name)?;
+            Ok(targets.moving.iter().position(|&m| m == v))
+        };
+        Ok(pos("lip_upper_inner")?.zip(pos("lip_lower_inner")?))
     }
 
     /// Adds the lip-gap term with `weight` (nothing when 0, or when the lips do not move).
     pub fn with_gap(mut self, targets: &Targets, head: &HeadModel, weight: f32) -> anyhow::Result<Self> {
         if weight > 0.0 {
-            let pos = |name: &str| -> anyhow::Result<Option<usize>> {
-                let v = head.landmark(name)?;
-                Ok(targets.moving.iter().position(|&m| m == v))
-            };
-            if let (Some(u), Some(l)) = (pos("lip_upper_inner")?, pos("lip_lower_inner")?) {
-                self.gap = Some((u, l, weight));
-            }
+            self.gap = Self::lip_pair(targets, head)?.map(|(u, l)| (u, l, weight));
+        }
+        Ok(self)
+    }
+
+    /// Adds the closure term with `weight` (nothing when 0, or when the lips do not move): the
+    /// gap vector's squared error in metres, on the frames whose teacher gap is below
+    /// [`CLOSED_GAP`], averaged over all frames.
+    pub fn with_closure(mut self, targets: &Targets, head: &HeadModel, weight: f32) -> anyhow::Result<Self> {
+        if weight > 0.0 {
+            let rest = |name: &str| -> anyhow::Result<ndarray::Array1<f32>> { Ok(head.template.row(head.landmark(name)?).to_owned()) };
+            let r = rest("lip_upper_inner")? - rest("lip_lower_inner")?;
+            self.closure = Self::lip_pair(targets, head)?.map(|(u, l)| (u, l, [r[0], r[1], r[2]], weight));
         }
         Ok(self)
     }
@@ -258,20 +287,26 @@ impl LossFn {
         let basis = Tensor::<2>::from_data(TensorData::new(self.basis.iter().copied().collect::<Vec<_>>(), [k, m3]), device);
         let mut target = weights.matmul(basis);
         let mut pred = pred;
+        let gap_of = |x: &Tensor<2>, u: usize, l: usize| x.clone().narrow(1, u * 3, 3) - x.clone().narrow(1, l * 3, 3);
+        // before the lip weights scale the coordinates, so the threshold is in metres
+        let closure_term = self.closure.map(|(u, l, rest, w)| {
+            let tg = gap_of(&target, u, l);
+            let rest = Tensor::<1>::from_data(TensorData::new(rest.to_vec(), [3]), device).unsqueeze_dim::<2>(0);
+            let sealed = (tg.clone() + rest).square().sum_dim(1).lower_elem(CLOSED_GAP * CLOSED_GAP).float();
+            ((gap_of(&pred, u, l) - tg).square().sum_dim(1) * sealed).mean().mul_scalar(w)
+        });
         if let Some(sc) = &self.scale {
             let sc = Tensor::<1>::from_data(TensorData::new(sc.clone(), [m3]), device).unsqueeze_dim::<2>(0);
             pred = pred * sc.clone();
             target = target * sc;
         }
-        let gap_term = self.gap.map(|(u, l, w)| {
-            let gap = |x: &Tensor<2>| x.clone().narrow(1, u * 3, 3) - x.clone().narrow(1, l * 3, 3);
-            (gap(&pred) - gap(&target)).square().sum_dim(1).mean().mul_scalar(w)
-        });
-        let rec = reconstruction_loss(pred.reshape([batch.seqs, batch.len, m3]), target.reshape([batch.seqs, batch.len, m3]), self.velocity_weight);
-        match gap_term {
-            Some(g) => rec + g,
-            None => rec,
-        }
+        let gap_term = self.gap.map(|(u, l, w)| (gap_of(&pred, u, l) - gap_of(&target, u, l)).square().sum_dim(1).mean().mul_scalar(w));
+        let rec = reconstruction_loss(
+            pred.reshape([batch.seqs, batch.len, m3]),
+            target.reshape([batch.seqs, batch.len, m3]),
+            self.velocity_weight,
+        );
+        [gap_term, closure_term].into_iter().flatten().fold(rec, |acc, t| acc + t)
     }
 }
 
@@ -378,7 +413,7 @@ pub fn train(ds: &Dataset, head: &HeadModel, targets: &Targets, cfg: &TrainConfi
     let device = Device::flex().autodiff();
     let plain = Device::flex();
     let description = format!(
-        "VOCA trained on the synthetic corpus {} ({} encoder); {} samples planned, batch {}, lr {}, lip weight {}, gap weight {}{}",
+        "VOCA trained on the synthetic corpus {} ({} encoder); {} samples planned, batch {}, lr {}, lip weight {}, gap weight {}, closure weight {}{}",
         ds.dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
         ds.encoder,
         cfg.samples,
@@ -386,6 +421,7 @@ pub fn train(ds: &Dataset, head: &HeadModel, targets: &Targets, cfg: &TrainConfi
         cfg.lr,
         cfg.lip_weight,
         cfg.gap_weight,
+        cfg.closure_weight,
         cfg.init.as_ref().map(|p| format!(", fine-tuned from {}", p.display())).unwrap_or_default()
     );
     let meta = model_meta(ds, head, &description);
@@ -423,11 +459,10 @@ pub fn train(ds: &Dataset, head: &HeadModel, targets: &Targets, cfg: &TrainConfi
     let mut net = VocaNet::from_weights(&w0, &device).map_err(|e| anyhow::anyhow!(e))?;
     let mut optim = AdamConfig::new().init();
     let lips = head.lip_region().map_err(|e| anyhow::anyhow!("the lip weight needs the lip region: {e}"))?;
-    let loss_fn = LossFn::new(targets, cfg.velocity_weight).with_vertex_weight(targets, &lips, cfg.lip_weight).with_gap(
-        targets,
-        head,
-        cfg.gap_weight,
-    )?;
+    let loss_fn = LossFn::new(targets, cfg.velocity_weight)
+        .with_vertex_weight(targets, &lips, cfg.lip_weight)
+        .with_gap(targets, head, cfg.gap_weight)?
+        .with_closure(targets, head, cfg.closure_weight)?;
     let mut aug_rng = SplitMix(cfg.seed ^ 0xA116_0000 ^ state.steps);
 
     let mut train_seqs = ds.sequences(Split::Train, cfg.seq_len);

@@ -93,3 +93,57 @@ fn a_short_run_trains_exports_and_runs_in_tract_as_in_burn() {
     assert_eq!(report2.state.samples, 64 * 16);
     assert_eq!(report2.curve.len(), 1);
 }
+
+#[test]
+fn the_closure_term_weighs_the_gap_error_on_sealed_teacher_frames_only() {
+    use crate::train::{CLOSED_GAP, LossFn};
+    let dir = tempfile::tempdir().unwrap();
+    write_corpus(dir.path(), [2, 1, 0]);
+    let ds = Dataset::load(dir.path(), &LogMel::new(LogMelConfig::default()), &[Split::Train, Split::Val], None).unwrap();
+    let head = toy_head();
+    let targets = Targets::new(&head, &ds.manifest.arkit_names, 0.0).unwrap();
+    let device = Device::flex();
+    let meta = crate::train::model_meta(&ds, &head, "closure test");
+    let net = VocaNet::init(meta, 7, &device).unwrap();
+    let mut batch = Batch::gather(&ds, &ds.sequences(Split::Train, 2)[..16], 2);
+    // every other sequence sealed: mouthClose 1 brings the toy head's inner lips together
+    let close = ds.manifest.arkit_names.iter().position(|n| n == "mouthClose").unwrap();
+    for r in 0..batch.weights.nrows() {
+        if (r / 2) % 2 == 0 {
+            batch.weights.row_mut(r).fill(0.0);
+            batch.weights[[r, close]] = 1.0;
+        }
+    }
+    let plain = LossFn::new(&targets, 10.0).loss(&net, &batch, &device).into_scalar::<f32>();
+    let weight = 1000.0;
+    let with = LossFn::new(&targets, 10.0).with_closure(&targets, &head, weight).unwrap().loss(&net, &batch, &device).into_scalar::<f32>();
+
+    // the same term by hand: absolute gap vectors of the teacher and of the network
+    let (u, l) = (head.landmark("lip_upper_inner").unwrap(), head.landmark("lip_lower_inner").unwrap());
+    let offsets = net
+        .decode(net.forward(features_tensor(&batch.windows, &device), style_one_hot(&batch.styles, &device)))
+        .into_data()
+        .try_into_vec::<f32>()
+        .unwrap();
+    let n3 = head.vertex_count() * 3;
+    let full = targets.basis.clone();
+    let mut sum = 0f64;
+    let mut sealed = 0;
+    for r in 0..batch.weights.nrows() {
+        let teacher = batch.weights.row(r).dot(&full);
+        let at = |v: usize, c: usize| targets.moving.iter().position(|&m| m == v).map(|p| teacher[p * 3 + c]).unwrap_or(0.0);
+        let gap_t: Vec<f32> = (0..3).map(|c| head.template[[u, c]] - head.template[[l, c]] + at(u, c) - at(l, c)).collect();
+        let gap_p: Vec<f32> = (0..3)
+            .map(|c| head.template[[u, c]] - head.template[[l, c]] + offsets[r * n3 + u * 3 + c] - offsets[r * n3 + l * 3 + c])
+            .collect();
+        if gap_t.iter().map(|x| x * x).sum::<f32>() < CLOSED_GAP * CLOSED_GAP {
+            sealed += 1;
+            sum += gap_t.iter().zip(&gap_p).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>();
+        }
+    }
+    assert_eq!(sealed, batch.weights.nrows() / 2, "only the sealed rows count");
+    let expected = weight as f64 * sum / batch.weights.nrows() as f64;
+    println!("closure term {} expected {expected}", with - plain);
+    assert!(expected > 0.0);
+    assert!(((with - plain) as f64 - expected).abs() <= 1e-3 * expected, "closure term {} against {expected}", with - plain);
+}

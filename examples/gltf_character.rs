@@ -1,0 +1,190 @@
+//! A glTF character that is not in the model's topology speaks through its ARKit shapes.
+//!
+//! ```sh
+//! cargo run --example gltf_character -- [--character characters/remeshed.glb]
+//!                                       [--mapping characters/remeshed.arkit.ron | --no-mapping]
+//!                                       [--model models/voca-default.onnx] [--line voice/demo.wav]
+//!                                       [--screenshot OUT.png --at SECONDS]
+//! ```
+//!
+//! The character (`assets/characters/remeshed.glb`, written by
+//! `voca-head-build --character`) is the default head remeshed by Loop subdivision: 32 717
+//! vertices against the model's 8421, so the model's vertex output cannot drive it. It has
+//! ARKit blendshapes instead, eight of them under other names (`Jaw_Open`, `Mouth_Close`, …),
+//! two missing (`tongueOut`, `cheekPuff`) and one of its own (`Brows_Raise`). Bevy's glTF loader
+//! loads it as any other scene; [`ArkitFace`] writes the model's ARKit-52 output into its morph
+//! targets by name, through the mapping file for the renamed ones, and logs what matched.
+//! `--no-mapping` shows what happens without the file: the jaw and lip shapes under other
+//! names stay still.
+//!
+//! With `--screenshot`, the line is driven by a fixed clock instead of the sound card: the face
+//! is posed at `--at` seconds into the line, a PNG is written, and the app exits.
+
+use bevy::camera::primitives::Aabb;
+use bevy::prelude::*;
+use bevy::render::view::screenshot::{Screenshot, save_to_disk};
+use bevy::world_serialization::WorldAssetRoot;
+use bevy_kira_audio::prelude::*;
+use bevy_voca::prelude::*;
+use bevy_voca::talk::LineState;
+
+#[derive(Resource, Clone, Debug)]
+struct Args {
+    character: String,
+    mapping: Option<String>,
+    model: String,
+    line: String,
+    screenshot: Option<String>,
+    at: f32,
+}
+
+fn parse_args() -> Args {
+    let mut a = Args {
+        character: "characters/remeshed.glb".into(),
+        mapping: Some("characters/remeshed.arkit.ron".into()),
+        model: "models/voca-default.onnx".into(),
+        line: "voice/demo.wav".into(),
+        screenshot: None,
+        at: 0.0,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(k) = it.next() {
+        let mut v = || it.next().unwrap_or_default();
+        match k.as_str() {
+            "--character" => a.character = v(),
+            "--mapping" => a.mapping = Some(v()),
+            "--no-mapping" => a.mapping = None,
+            "--model" => a.model = v(),
+            "--line" => a.line = v(),
+            "--screenshot" => a.screenshot = Some(v()),
+            "--at" => a.at = v().parse().unwrap_or(0.0),
+            other => eprintln!("gltf_character: unknown argument {other}"),
+        }
+    }
+    a
+}
+
+fn main() {
+    App::new()
+        .add_plugins((
+            DefaultPlugins.set(WindowPlugin {
+                primary_window: Some(Window {
+                    title: "bevy_voca: glTF character".into(),
+                    resolution: (960u32, 720u32).into(),
+                    ..default()
+                }),
+                ..default()
+            }),
+            AudioPlugin,
+            VocaPlugin::default(),
+        ))
+        .insert_resource(parse_args())
+        .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.2)))
+        .add_systems(Startup, setup)
+        .add_systems(Update, (frame_camera, report_binding, screenshot_when_ready))
+        .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.reason))
+        .run();
+}
+
+#[derive(Component)]
+struct Character;
+
+fn setup(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>, args: Res<Args>) {
+    let line: Handle<AudioSource> = assets.load(args.line.clone());
+    let instance = if args.screenshot.is_none() { Some(audio.play(line.clone()).handle()) } else { None };
+    commands.spawn((
+        Character,
+        WorldAssetRoot(assets.load(GltfAssetLabel::Scene(0).from_asset(args.character.clone()))),
+        ArkitFace { model: assets.load(args.model.clone()), mapping: args.mapping.clone().map(|m| assets.load(m)) },
+        VoiceLine { audio: line, instance },
+        SpeechClock { time: args.at, running: false },
+    ));
+    commands.spawn((Camera3d::default(), Transform::from_xyz(0.0, 0.7, 0.6).looking_at(Vec3::new(0.0, 0.68, 0.0), Vec3::Y)));
+    commands.spawn((
+        DirectionalLight { illuminance: 9000.0, shadow_maps_enabled: false, ..default() },
+        Transform::from_xyz(0.6, 1.3, 1.5).looking_at(Vec3::new(0.0, 0.68, 0.0), Vec3::Y),
+    ));
+    commands.spawn((
+        PointLight { intensity: 60_000.0, range: 5.0, shadow_maps_enabled: false, ..default() },
+        Transform::from_xyz(-0.8, 0.8, 0.8),
+    ));
+    commands.insert_resource(GlobalAmbientLight { brightness: 250.0, ..default() });
+}
+
+/// Frames the face once the character's meshes are placed: from the front and a little to its
+/// left, at the height of the mouth, from the bounds of its meshes (any character, no landmarks).
+fn frame_camera(
+    meshes: Query<(&Aabb, &GlobalTransform), With<Mesh3d>>,
+    mut camera: Query<&mut Transform, With<Camera3d>>,
+    mut done: Local<bool>,
+) {
+    if *done || meshes.is_empty() {
+        return;
+    }
+    let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
+    for (aabb, at) in &meshes {
+        for corner in [aabb.min(), aabb.max()] {
+            let p = at.transform_point(corner.into());
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+    }
+    let size = hi - lo;
+    if size.y <= 0.0 {
+        return;
+    }
+    // the mouth: a little below the middle of a head-and-neck, just behind its front
+    let target = Vec3::new((lo.x + hi.x) / 2.0, lo.y + 0.375 * size.y, hi.z - 0.25 * size.z);
+    let from = target + Quat::from_rotation_y(0.3) * Vec3::new(0.0, 0.01, 1.6 * size.y);
+    if let Ok(mut cam) = camera.single_mut() {
+        *cam = Transform::from_translation(from).looking_at(target, Vec3::Y);
+    }
+    *done = true;
+}
+
+/// Says once which morph targets the model drives.
+fn report_binding(faces: Query<&ArkitBinding, (With<Character>, Added<ArkitBinding>)>) {
+    for b in &faces {
+        println!("driven ARKit shapes ({}): {}", b.matched.len(), b.matched.join(" "));
+        println!("morph targets nothing drives: {:?}", b.unmatched);
+    }
+}
+
+/// With `--screenshot`: holds the clock at `--at`, waits until the line is ready and the
+/// renderer has had time to compile its pipelines, then saves a PNG and exits.
+fn screenshot_when_ready(
+    mut commands: Commands,
+    args: Res<Args>,
+    mut character: Query<(Option<&LineState>, Option<&ArkitBinding>, &mut SpeechClock), With<Character>>,
+    mut frames: Local<u32>,
+    mut waited: Local<u32>,
+    mut exit: MessageWriter<AppExit>,
+) {
+    let Some(path) = args.screenshot.clone() else { return };
+    *waited += 1;
+    let Ok((state, binding, mut clock)) = character.single_mut() else { return };
+    clock.time = args.at;
+    match (state, binding) {
+        (Some(LineState::Failed(why)), _) => {
+            error!("the line failed, no screenshot: {why}");
+            exit.write(AppExit::error());
+            return;
+        }
+        (Some(LineState::Ready { .. }), Some(_)) => {}
+        _ => {
+            if *waited > 6000 {
+                error!("the character or its line was not ready after {} frames", *waited);
+                exit.write(AppExit::error());
+            }
+            return;
+        }
+    }
+    *frames += 1;
+    if *frames == 120 {
+        commands.spawn(Screenshot::primary_window()).observe(save_to_disk(path));
+    }
+    // frames are slow in software rendering: leave time for the capture to be written
+    if *frames == 150 {
+        exit.write(AppExit::Success);
+    }
+}
