@@ -481,3 +481,24 @@ fn arkit_faces_drive_morph_targets_by_name_with_a_mapping_file() {
     assert!((w[1] - expect[1].clamp(0.0, 1.0) * code.activity).abs() < 1e-5);
     assert_eq!(w[2], 0.5, "an unmatched target is left to its owner");
 }
+
+#[test]
+fn the_face_moves_on_the_first_frame_the_line_plays() {
+    // latency: once the clip is ready, the frame in which the line starts already moves the face
+    let Setup { mut app, model, head } = setup(true, None);
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.5)));
+    let e = app.world_mut().spawn((TalkingHead { model, head }, VoiceLine { audio, instance: None })).id();
+    assert!(update_until(&mut app, |a| is_ready(a, e)), "the clip becomes ready");
+    for _ in 0..3 {
+        app.update();
+    }
+    assert!(app.world().get::<MorphWeights>(e).unwrap().weights().iter().all(|w| *w == 0.0), "neutral while waiting");
+    // start 0.3 s in, where the test line is voiced
+    *app.world_mut().get_mut::<SpeechClock>(e).unwrap() = SpeechClock { time: 0.3, running: true };
+    app.update();
+    let w = app.world().get::<MorphWeights>(e).unwrap().weights().to_vec();
+    let face = app.world().get::<FaceCode>(e).unwrap().clone();
+    assert!(face.activity > 0.0, "blending in has begun");
+    assert!(w.iter().take(voca::CODE_DIM).any(|x| x.abs() > 1e-6), "the face moved in the first frame: {:?}", &w[..8]);
+    assert!(seen(&app).contains(&"started".to_string()), "SpeechStarted in the same frame");
+}
