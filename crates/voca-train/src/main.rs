@@ -101,6 +101,21 @@ enum Command {
         #[arg(long)]
         init: Option<PathBuf>,
     },
+    /// Runs a model file in tract and its weights in burn on a corpus split (every frame, all
+    /// styles) and reports the largest differences of codes, offsets and ARKit weights.
+    CheckExport {
+        #[command(flatten)]
+        corpus: CorpusArgs,
+        /// The model file.
+        #[arg(long)]
+        model: PathBuf,
+        /// Split: `train`, `val` or `test`.
+        #[arg(long, default_value = "val")]
+        split: String,
+        /// Decode offsets and ARKit weights on every this many frames (codes on all).
+        #[arg(long, default_value_t = 10)]
+        every: usize,
+    },
     /// Evaluates models against the template and loudness baselines on real speech (with
     /// forced-aligned phones) and on the corpus's held-out voices; prints a markdown report.
     Eval {
@@ -375,6 +390,29 @@ fn main() -> anyhow::Result<()> {
                 st.best_val.map(|v| format!("{v:.4e}")).unwrap_or("-".into()),
                 st.best_samples,
                 report.model.display()
+            );
+        }
+        Command::CheckExport { corpus, model, split, every } => {
+            let split = match split.as_str() {
+                "train" => Split::Train,
+                "val" => Split::Val,
+                "test" => Split::Test,
+                other => anyhow::bail!("unknown split `{other}` (train, val or test)"),
+            };
+            let (ds, _head, _targets) = load(&corpus, &[split], &[])?;
+            let t = std::time::Instant::now();
+            let c = voca_train::train::check_export(&model, &ds, every)?;
+            println!(
+                "{}: tract vs burn on {} {split:?} clips, {} frames × 8 styles ({:.1} s): codes {:.2e}, offsets {:.2e} m, ARKit {:.2e} (offsets and ARKit on every {}th frame); {}",
+                model.display(),
+                c.clips,
+                c.frames,
+                t.elapsed().as_secs_f64(),
+                c.codes,
+                c.offsets,
+                c.arkit,
+                c.every,
+                if c.worst() <= 1e-4 { "within 1e-4" } else { "NOT within 1e-4" }
             );
         }
         Command::Eval { model, head, real, corpus, synthetic, json } => {

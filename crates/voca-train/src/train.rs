@@ -569,3 +569,76 @@ fn log(cfg: &TrainConfig, msg: &str) {
         eprintln!("{msg}");
     }
 }
+
+/// How far an exported model, run by tract, is from the same weights run by burn.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct ExportCheck {
+    /// Clips compared.
+    pub clips: usize,
+    /// Frames compared (each in all styles).
+    pub frames: usize,
+    /// Largest absolute difference of the 50-d codes, over every frame and style.
+    pub codes: f32,
+    /// Largest absolute difference of the vertex offsets (metres), on every `every`-th frame.
+    pub offsets: f32,
+    /// Largest absolute difference of the ARKit weights, on the same frames.
+    pub arkit: f32,
+    /// The decoded frames' spacing.
+    pub every: usize,
+}
+
+impl ExportCheck {
+    /// The largest of the three differences.
+    pub fn worst(&self) -> f32 {
+        self.codes.max(self.offsets).max(self.arkit)
+    }
+}
+
+/// Runs the model file at `model` in tract and its weights in burn on every clip of `ds` (all
+/// styles), compares codes on every frame and offsets and ARKit weights on every `every`-th.
+pub fn check_export(model: &Path, ds: &Dataset, every: usize) -> anyhow::Result<ExportCheck> {
+    let bytes = std::fs::read(model).with_context(|| format!("reading {}", model.display()))?;
+    let tract = voca::net::VocaModel::from_bytes(&bytes, &model.display().to_string()).with_context(|| format!("loading {} in tract", model.display()))?;
+    let w = VocaWeights::from_onnx_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
+    let device = Device::flex();
+    let net = VocaNet::from_weights(&w, &device).map_err(|e| anyhow::anyhow!(e))?;
+    if let Some(clip) = ds.clips.first() {
+        let d = clip.windows.dim();
+        ensure!(tract.meta().feature_dim == d, "the model reads {}-d features, the dataset has {d}", tract.meta().feature_dim);
+    }
+    let every = every.max(1);
+    let n3 = tract.meta().vertex_count * 3;
+    let na = tract.meta().arkit_names.len();
+    let mut c = ExportCheck { every, ..Default::default() };
+    let diff = |a: &[f32], b: &[f32], worst: &mut f32| {
+        for (x, y) in a.iter().zip(b) {
+            *worst = worst.max((x - y).abs());
+        }
+    };
+    for clip in &ds.clips {
+        let frames = clip.frames();
+        let expected = tract.codes(&clip.windows)?;
+        let feats = features_tensor(&clip.windows.windows(), &device);
+        for k in 0..crate::NUM_STYLES {
+            let code = net.forward(feats.clone(), style_one_hot(&vec![k; frames], &device));
+            let got = code.clone().into_data().try_into_vec::<f32>().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            let want: Vec<f32> = expected.slice(s![.., k, ..]).iter().copied().collect();
+            diff(&got, &want, &mut c.codes);
+            let picked: Vec<usize> = (0..frames).step_by(every).collect();
+            let idx = Tensor::<1, Int>::from_data(TensorData::new(picked.iter().map(|&f| f as i64).collect::<Vec<_>>(), [picked.len()]), &device);
+            let sub = code.select(0, idx);
+            let offsets = net.decode(sub.clone()).into_data().try_into_vec::<f32>().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            let arkit = net.decode_arkit(sub).map(|a| a.into_data().try_into_vec::<f32>().unwrap_or_default());
+            for (j, &f) in picked.iter().enumerate() {
+                let cf = expected.slice(s![f, k, ..]);
+                diff(tract.decode_offsets(cf).as_slice().unwrap_or(&[]), &offsets[j * n3..(j + 1) * n3], &mut c.offsets);
+                if let Some(a) = &arkit {
+                    diff(tract.decode_arkit(cf).as_slice().unwrap_or(&[]), &a[j * na..(j + 1) * na], &mut c.arkit);
+                }
+            }
+        }
+        c.clips += 1;
+        c.frames += frames;
+    }
+    Ok(c)
+}

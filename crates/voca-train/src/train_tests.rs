@@ -73,6 +73,10 @@ fn a_short_run_trains_exports_and_runs_in_tract_as_in_burn() {
     }
     println!("exported model vs burn: {worst:e}");
     assert!(worst <= 1e-4, "tract and burn differ by {worst}");
+    // the same comparison as `voca-train check-export` makes on a corpus's validation split
+    let check = crate::train::check_export(&report.model, &ds, 1).unwrap();
+    assert_eq!(check.clips, ds.clips.len());
+    assert!(check.worst() <= 1e-4 && check.worst() >= worst * 0.5, "{check:?} against {worst}");
 
     // the ARKit head was fitted: it predicts the teacher's weights better than their mean
     let frames: Vec<_> = ds.sequences(Split::Train, 1);
