@@ -4,6 +4,7 @@
 //! cargo run --example gltf_character -- [--character characters/remeshed.glb]
 //!                                       [--mapping characters/remeshed.arkit.ron | --no-mapping]
 //!                                       [--model models/voca-default.onnx] [--line voice/demo.wav]
+//!                                       [--baked voice/demo.arkit.vcurve]
 //!                                       [--screenshot OUT.png --at SECONDS]
 //! ```
 //!
@@ -15,7 +16,9 @@
 //! loads it as any other scene; [`ArkitFace`] writes the model's ARKit-52 output into its morph
 //! targets by name, through the mapping file for the renamed ones, and logs what matched.
 //! `--no-mapping` shows what happens without the file: the jaw and lip shapes under other
-//! names stay still.
+//! names stay still. `--baked` plays a line baked to ARKit curves
+//! (`voca bake voice/demo.wav -o voice/demo.arkit.vcurve --targets arkit`, 16 kB) with no model
+//! at all.
 //!
 //! With `--screenshot`, the line is driven by a fixed clock instead of the sound card: the face
 //! is posed at `--at` seconds into the line, a PNG is written, and the app exits.
@@ -36,6 +39,7 @@ struct Args {
     line: String,
     screenshot: Option<String>,
     at: f32,
+    baked: Option<String>,
 }
 
 fn parse_args() -> Args {
@@ -46,6 +50,7 @@ fn parse_args() -> Args {
         line: "voice/demo.wav".into(),
         screenshot: None,
         at: 0.0,
+        baked: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
@@ -58,6 +63,7 @@ fn parse_args() -> Args {
             "--line" => a.line = v(),
             "--screenshot" => a.screenshot = Some(v()),
             "--at" => a.at = v().parse().unwrap_or(0.0),
+            "--baked" => a.baked = Some(v()),
             other => eprintln!("gltf_character: unknown argument {other}"),
         }
     }
@@ -92,13 +98,18 @@ struct Character;
 fn setup(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>, args: Res<Args>) {
     let line: Handle<AudioSource> = assets.load(args.line.clone());
     let instance = if args.screenshot.is_none() { Some(audio.play(line.clone()).handle()) } else { None };
-    commands.spawn((
+    // ARKit curves need no model
+    let model = if args.baked.is_some() { Handle::default() } else { assets.load(args.model.clone()) };
+    let mut character = commands.spawn((
         Character,
         WorldAssetRoot(assets.load(GltfAssetLabel::Scene(0).from_asset(args.character.clone()))),
-        ArkitFace { model: assets.load(args.model.clone()), mapping: args.mapping.clone().map(|m| assets.load(m)) },
+        ArkitFace { model, mapping: args.mapping.clone().map(|m| assets.load(m)) },
         VoiceLine { audio: line, instance },
         SpeechClock { time: args.at, running: false },
     ));
+    if let Some(path) = &args.baked {
+        character.insert(BakedLine(assets.load::<BakedClip>(path.clone())));
+    }
     commands.spawn((Camera3d::default(), Transform::from_xyz(0.0, 0.7, 0.6).looking_at(Vec3::new(0.0, 0.68, 0.0), Vec3::Y)));
     commands.spawn((
         DirectionalLight { illuminance: 9000.0, shadow_maps_enabled: false, ..default() },

@@ -20,8 +20,8 @@ use bevy::ecs::schedule::SingleThreadedExecutor;
 use bevy::mesh::skinning::SkinnedMeshInverseBindposes;
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
-use bevy_kira_audio::prelude::{AudioSource, Frame, StaticSoundData, StaticSoundSettings};
 use bevy_kira_audio::AudioPlugin;
+use bevy_kira_audio::prelude::{AudioSource, Frame, StaticSoundData, StaticSoundSettings};
 use bevy_voca::prelude::*;
 use bevy_voca::talk::{FaceBuilt, LineState};
 
@@ -109,7 +109,9 @@ fn headless(a: &Args) {
     app.edit_schedule(Update, |s| {
         s.set_executor(SingleThreadedExecutor::new());
     });
-    app.init_resource::<Span>().add_systems(Update, (loop_lines, span_start).chain().before(VocaSystems)).add_systems(Update, span_end.after(VocaSystems));
+    app.init_resource::<Span>()
+        .add_systems(Update, (loop_lines, span_start).chain().before(VocaSystems))
+        .add_systems(Update, span_end.after(VocaSystems));
     let model = app.world_mut().resource_mut::<Assets<VocaModelAsset>>().add(VocaModelAsset(Arc::new(model)));
     let head = app.world_mut().resource_mut::<Assets<HeadAsset>>().add(HeadAsset(Arc::new(head)));
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&line.samples, line.sample_rate));
@@ -149,7 +151,9 @@ fn headless(a: &Args) {
         })
         .collect();
     let t_build = wait(&mut app, "all heads", |app| {
-        heads.iter().all(|&e| app.world().get::<FaceBuilt>(e).is_some() && matches!(app.world().get::<LineState>(e), Some(LineState::Ready { .. })))
+        heads
+            .iter()
+            .all(|&e| app.world().get::<FaceBuilt>(e).is_some() && matches!(app.world().get::<LineState>(e), Some(LineState::Ready { .. })))
     });
     // stagger the clocks so the heads are at different points of the line
     for (i, &e) in heads.iter().enumerate() {
@@ -164,14 +168,22 @@ fn headless(a: &Args) {
         app.update();
     }
     let total = t.elapsed();
-    let talking = heads.iter().filter(|&&e| app.world().get::<FaceCode>(e).is_some_and(|f| f.activity > 0.5 && f.code.iter().any(|c| *c != 0.0))).count();
+    let talking = heads
+        .iter()
+        .filter(|&&e| app.world().get::<FaceCode>(e).is_some_and(|f| f.activity > 0.5 && f.code.iter().any(|c| *c != 0.0)))
+        .count();
     assert!(talking * 10 >= a.heads * 9, "only {talking} of {} heads are talking", a.heads);
     let mut spans = std::mem::take(&mut app.world_mut().resource_mut::<Span>().spans);
     spans.sort();
     let ms = |d: Duration| d.as_secs_f64() * 1e3;
     let mean = spans.iter().sum::<Duration>() / spans.len().max(1) as u32;
     let budget = 1000.0 / 60.0;
-    println!("{} heads built and ready in {:.2} s; {} frames measured, {talking} heads talking at the end", a.heads, t_build.as_secs_f64(), spans.len());
+    println!(
+        "{} heads built and ready in {:.2} s; {} frames measured, {talking} heads talking at the end",
+        a.heads,
+        t_build.as_secs_f64(),
+        spans.len()
+    );
     println!(
         "plugin systems per frame: median {:.3} ms, mean {:.3} ms, p95 {:.3} ms = {:.1} % (median) of a 60 fps frame ({budget:.2} ms), one core",
         ms(spans[spans.len() / 2]),
@@ -221,6 +233,10 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, n: Res<HeadCount>) {
         ));
     }
     let h = (n.0 / cols.max(1)) as f32 * 0.4;
-    commands.spawn((Camera3d::default(), Transform::from_xyz(0.0, h / 2.0, cols as f32 * 0.35 + 0.5).looking_at(Vec3::new(0.0, h / 2.0, 0.0), Vec3::Y)));
-    commands.spawn((DirectionalLight { illuminance: 9000.0, ..default() }, Transform::from_xyz(1.0, 2.0, 2.0).looking_at(Vec3::ZERO, Vec3::Y)));
+    commands.spawn((
+        Camera3d::default(),
+        Transform::from_xyz(0.0, h / 2.0, cols as f32 * 0.35 + 0.5).looking_at(Vec3::new(0.0, h / 2.0, 0.0), Vec3::Y),
+    ));
+    commands
+        .spawn((DirectionalLight { illuminance: 9000.0, ..default() }, Transform::from_xyz(1.0, 2.0, 2.0).looking_at(Vec3::ZERO, Vec3::Y)));
 }

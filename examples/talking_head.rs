@@ -7,7 +7,9 @@
 //! ```
 //!
 //! `--baked` plays the line from its bake (`voca bake voice/demo.wav -o voice/demo.glb`) with
-//! no model loaded: no inference, and the style is the one it was baked in.
+//! no model loaded: no inference, and the style is the one it was baked in. `--baked
+//! voice/demo.vcurve` plays the line's curve file (32 kB against the `.glb`'s 3.6 MB) through the
+//! model's decoder: the model is loaded, but nothing is inferred.
 //!
 //! A bevy_egui panel (shown unless taking a screenshot; `--panel` shows it then too) mixes the 8
 //! styles, sets identity shapes, head pose and gaze, plays, pauses and seeks the line, and plots
@@ -96,8 +98,10 @@ struct Speaker;
 fn setup(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>, args: Res<Args>) {
     let line: Handle<AudioSource> = assets.load(args.line.clone());
     let instance = if args.screenshot.is_none() { Some(audio.play(line.clone()).handle()) } else { None };
-    // a baked line needs no model: the face is built from the bake's own targets
-    let model = if args.baked.is_some() { Handle::default() } else { assets.load(args.model.clone()) };
+    // a baked .glb needs no model (the face is built from the bake's own targets); a curve file
+    // plays through the model's decoder
+    let glb = args.baked.as_ref().is_some_and(|p| !p.ends_with(".vcurve"));
+    let model = if glb { Handle::default() } else { assets.load(args.model.clone()) };
     let mut speaker = commands.spawn((
         Speaker,
         TalkingHead { model, head: assets.load(args.head.clone()) },

@@ -145,8 +145,10 @@ impl AssetLoader for ArkitMappingLoader {
 }
 
 /// A baked voice line: the face motion `voca bake … -o line.glb` wrote, read back from the
-/// bake's `.glb` (its morph targets and the weights of its `speech` animation). Played through
-/// a [`crate::talk::BakedLine`], it needs no model and no inference at run time.
+/// bake's `.glb` (its morph targets and the weights of its `speech` animation), or the weights
+/// alone from a curve file (`voca bake … -o line.vcurve`, [`voca::curves`]). Played through a
+/// [`crate::talk::BakedLine`], it needs no inference at run time; a `.glb` needs no model
+/// either, code curves play through the head's model's decoder, ARKit curves need nothing.
 ///
 /// Load it by type, so the path stays the one Bevy's glTF loader also reads:
 /// `let clip: Handle<BakedClip> = assets.load("voice/line.glb");`
@@ -167,8 +169,9 @@ impl BakedClip {
     }
 }
 
-/// Loads [`BakedClip`] from `.glb` bakes. It claims no extension of its own that Bevy's glTF
-/// loader uses (only `.voca.glb`), so ask for the type: `assets.load::<BakedClip>("x.glb")`.
+/// Loads [`BakedClip`] from `.glb` bakes and `.vcurve` curve files. It claims no extension
+/// that Bevy's glTF loader uses (only `.voca.glb` and `.vcurve`), so ask for the type:
+/// `assets.load::<BakedClip>("x.glb")`.
 #[derive(Default, TypePath)]
 pub struct BakedClipLoader;
 
@@ -179,11 +182,12 @@ impl AssetLoader for BakedClipLoader {
 
     async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<BakedClip, VocaAssetError> {
         let (path, bytes) = read_all(reader, ctx).await?;
-        let clip = voca::baked::BakedClip::from_glb(&bytes, &path).map_err(|e| VocaAssetError::Invalid(e.to_string()))?;
-        Ok(BakedClip::new(clip))
+        let curves = path.to_ascii_lowercase().ends_with(".vcurve");
+        let clip = if curves { voca::curves::read_curves(&bytes, &path) } else { voca::baked::BakedClip::from_glb(&bytes, &path) };
+        Ok(BakedClip::new(clip.map_err(|e| VocaAssetError::Invalid(e.to_string()))?))
     }
 
     fn extensions(&self) -> &[&str] {
-        &["voca.glb"]
+        &["voca.glb", "vcurve"]
     }
 }

@@ -319,7 +319,12 @@ fn decoder_matches(model: &voca::net::VocaModel, bake: &voca::baked::BakedClip) 
 fn baked_line_clip(bake: &Arc<voca::baked::BakedClip>) -> LineClip {
     match bake.targets {
         voca::export::MorphTargets::Code => {
-            let codes = ndarray::Array3::from_shape_fn((bake.frames(), voca::NUM_STYLES, voca::CODE_DIM), |(t, _, k)| bake.weights[[t, k]]);
+            // a curve file of all 8 styles keeps them (the style mixes at run time), else the
+            // baked mix fills every style
+            let codes = match &bake.styles {
+                Some(all) => all.clone(),
+                None => ndarray::Array3::from_shape_fn((bake.frames(), voca::NUM_STYLES, voca::CODE_DIM), |(t, _, k)| bake.weights[[t, k]]),
+            };
             let mut clip = CodeClip::new(codes, bake.duration);
             clip.fps = bake.fps;
             LineClip::Codes(Arc::new(clip))
@@ -352,6 +357,16 @@ fn check_baked(
                  (`voca bake` without `--targets arkit`)",
                 b.names.len()
             ));
+        }
+        if !b.has_targets() {
+            // code curves: the model's decoder plays them (loaded, never run)
+            if is_unset(&th.model) {
+                return Err(format!(
+                    "curve file {path} carries no morph targets: a TalkingHead plays it through its model's decoder \
+                     (set `model`; no inference runs), or bake the line to .glb"
+                ));
+            }
+            return curves_fit(b, path, &th.model, models, assets);
         }
         let Some(head) = heads.get(&th.head) else { return Ok(None) };
         if b.vertex_count() != head.0.vertex_count() {
@@ -387,6 +402,32 @@ fn check_baked(
         if models.get(&af.model).is_none() {
             return Ok(None);
         }
+        if !b.has_targets() {
+            return curves_fit(b, path, &af.model, models, assets);
+        }
+    }
+    Ok(Some(()))
+}
+
+/// Whether code curves were baked with `model`'s decoder: `Ok(None)` while it loads.
+fn curves_fit(
+    b: &voca::baked::BakedClip,
+    path: &str,
+    model: &Handle<VocaModelAsset>,
+    models: &Assets<VocaModelAsset>,
+    assets: &AssetServer,
+) -> Result<Option<()>, String> {
+    if load_failed(assets, model.id().untyped()) {
+        return Err(format!("curve file {path} plays through the model's decoder, but model {:?} could not be loaded", model.path()));
+    }
+    let Some(m) = models.get(model) else { return Ok(None) };
+    if b.decoder != Some(m.0.decoder_fingerprint()) {
+        return Err(format!(
+            "curve file {path} was baked with another model (decoder {:016x}), not {:?} ({:016x})",
+            b.decoder.unwrap_or(0),
+            model.path(),
+            m.0.decoder_fingerprint()
+        ));
     }
     Ok(Some(()))
 }

@@ -270,3 +270,117 @@ fn shared_faces_are_rebuilt_when_their_model_or_head_changes() {
     assert_eq!(app.world().resource::<ClipCache>().len(), 1, "the old model's clip was dropped, the new one computed");
     let _ = VocaPlugin::default();
 }
+
+/// Curve-file bytes of `clip` baked by `model` in style 2 (`all_styles`: all 8).
+fn curves(clip: &CodeClip, model: &voca::net::VocaModel, targets: MorphTargets, all_styles: bool) -> Vec<u8> {
+    let settings = BakeSettings { style: StyleMix::one_hot(2).unwrap(), ..Default::default() };
+    voca::curves::clip_curves(clip, model, &settings, targets, all_styles).unwrap()
+}
+
+fn random_clip(frames: usize, seed: u64) -> CodeClip {
+    let mut rng = SplitMix(seed);
+    let codes = ndarray::Array3::from_shape_fn((frames, voca::NUM_STYLES, voca::CODE_DIM), |_| rng.uniform());
+    CodeClip::new(codes, frames as f32 / 60.0)
+}
+
+#[test]
+fn curve_files_play_through_the_models_decoder_with_no_inference() {
+    let h = head();
+    let model = model_for(h.vertex_count());
+    let clip = random_clip(60, 4);
+    let other = model_with(h.vertex_count(), Vec::new(), 99);
+    let files = vec![
+        ("line.vcurve", curves(&clip, &model, MorphTargets::Code, false)),
+        ("all.vcurve", curves(&clip, &model, MorphTargets::Code, true)),
+        ("other.vcurve", curves(&clip, &other, MorphTargets::Code, false)),
+        ("broken.vcurve", b"PK\x03\x04 not a zip".to_vec()),
+    ];
+    let Setup { mut app, model: model_handle, head } = setup_files(true, None, h, files);
+    let loaded = app.world().resource::<Assets<VocaModelAsset>>().get(&model_handle).unwrap().0.decoder_fingerprint();
+    assert_eq!(loaded, model.decoder_fingerprint(), "the test bakes with the app's model");
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.0)));
+    let spawn = |app: &mut App, file: &str, model: Handle<VocaModelAsset>, style: usize| -> Entity {
+        let baked: Handle<BakedClip> = app.world().resource::<AssetServer>().load(file.to_string());
+        let th = TalkingHead { model, head: head.clone() };
+        app.world_mut()
+            .spawn((th, VoiceLine { audio: audio.clone(), instance: None }, BakedLine(baked), SpeakingStyle::one_hot(style)))
+            .id()
+    };
+    let one = spawn(&mut app, "line.vcurve", model_handle.clone(), 5);
+    let all = spawn(&mut app, "all.vcurve", model_handle.clone(), 5);
+    let no_model = spawn(&mut app, "line.vcurve", Handle::default(), 0);
+    let wrong = spawn(&mut app, "other.vcurve", model_handle.clone(), 0);
+    let broken = spawn(&mut app, "broken.vcurve", model_handle.clone(), 0);
+    let failed = |a: &App, e: Entity| matches!(a.world().get::<LineState>(e), Some(LineState::Failed(_)));
+    assert!(
+        update_until(&mut app, |a| is_ready(a, one) && is_ready(a, all) && [no_model, wrong, broken].iter().all(|&e| failed(a, e))),
+        "{:?}",
+        seen(&app)
+    );
+    for (e, why) in [
+        (no_model, "carries no morph targets: a TalkingHead plays it through its model's decoder"),
+        (wrong, "was baked with another model"),
+        (broken, "could not be loaded"),
+    ] {
+        let Some(LineState::Failed(reason)) = app.world().get::<LineState>(e) else { unreachable!() };
+        assert!(reason.contains(why), "{reason}");
+    }
+    assert_eq!(app.world().resource::<ClipCache>().pending(), 0, "no inference ran");
+    assert_eq!(app.world().resource::<ClipCache>().len(), 0);
+    assert!(update_until(&mut app, |a| a.world().get::<FaceBuilt>(one).is_some()));
+    assert_eq!(app.world().get::<FaceBuilt>(one).unwrap().source, Some(FaceSource::Model(model_handle.id())));
+
+    for e in [one, all, no_model] {
+        app.world_mut().get_mut::<SpeechClock>(e).unwrap().running = true;
+    }
+    for _ in 0..30 {
+        app.update();
+    }
+    let t = app.world().get::<SpeechClock>(one).unwrap().time;
+    // one style: the baked style 2, whatever SpeakingStyle says; all styles: SpeakingStyle (5)
+    for (e, style) in [(one, 2), (all, 5)] {
+        let expected = clip.sample(t, &StyleMix::one_hot(style).unwrap());
+        let w = app.world().get::<MorphWeights>(e).unwrap().weights().to_vec();
+        for i in 0..voca::CODE_DIM {
+            assert!((w[i] - expected[i]).abs() < 2e-3, "style {style}, weight {i} at {t} s: {} vs {}", w[i], expected[i]);
+        }
+        assert_eq!(w[voca::CODE_DIM], 1.0, "the bias is on while speaking");
+    }
+    assert!(app.world().get::<MorphWeights>(no_model).unwrap().weights()[..=voca::CODE_DIM].iter().all(|w| *w == 0.0), "neutral");
+}
+
+#[test]
+fn an_arkit_face_plays_arkit_curves_with_no_model() {
+    let names: Vec<String> = voca::head::ARKIT_52.iter().map(|s| s.to_string()).collect();
+    let model = model_with(head().vertex_count(), names, 21);
+    let bytes = curves(&random_clip(60, 8), &model, MorphTargets::Arkit, false);
+    assert!(bytes.len() < 10_000, "an ARKit curve of 1 s is {} bytes", bytes.len());
+    let (mut app, _) = app_without_model(vec![("line.vcurve", bytes.clone())]);
+    let bake = voca::curves::read_curves(&bytes, "line.vcurve").unwrap();
+    let targets: Vec<String> = ["jawOpen", "mouthClose", "mouthFunnel", "mouthSmileLeft", "wrinkle"].map(String::from).to_vec();
+    let mut mesh = Mesh::new(bevy::mesh::PrimitiveTopology::TriangleList, default());
+    mesh.set_morph_target_names(targets.clone());
+    let mesh = app.world_mut().resource_mut::<Assets<Mesh>>().add(mesh);
+    let baked: Handle<BakedClip> = app.world().resource::<AssetServer>().load("line.vcurve");
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.0)));
+    let character = app
+        .world_mut()
+        .spawn((ArkitFace { model: Handle::default(), mapping: None }, VoiceLine { audio, instance: None }, BakedLine(baked)))
+        .id();
+    let node = app.world_mut().spawn((MorphWeights::new(vec![0.0; targets.len()], Some(mesh)).unwrap(), ChildOf(character))).id();
+    assert!(update_until(&mut app, |a| is_ready(a, character) && a.world().get::<ArkitBinding>(character).is_some()), "{:?}", seen(&app));
+    assert_eq!(app.world().get::<ArkitBinding>(character).unwrap().unmatched, vec!["wrinkle".to_string()]);
+    app.world_mut().get_mut::<SpeechClock>(character).unwrap().running = true;
+    for _ in 0..30 {
+        app.update();
+    }
+    let t = app.world().get::<SpeechClock>(character).unwrap().time;
+    let mut expect = vec![0.0; bake.names.len()];
+    bake.sample_into(t, &mut expect);
+    let w = app.world().get::<MorphWeights>(node).unwrap().weights().to_vec();
+    for (k, name) in targets.iter().enumerate() {
+        let want = bake.names.iter().position(|n| n == name).map_or(0.0, |i| expect[i].clamp(0.0, 1.0));
+        assert!((w[k] - want).abs() < 1e-5, "{name} at {t} s: {} vs {want}", w[k]);
+    }
+    assert!(w.iter().any(|x| *x > 0.0), "the face moves: {w:?}");
+}

@@ -40,6 +40,8 @@ enum Format {
     Json,
     /// glTF 2.0 binary: the head with morph targets, a 60 fps `speech` animation and a skin
     Glb,
+    /// curve file: the line's weights only (codes, or ARKit weights with --targets arkit), f16
+    Vcurve,
 }
 
 impl Format {
@@ -48,6 +50,7 @@ impl Format {
             Format::Npy => "npy",
             Format::Json => "json",
             Format::Glb => "glb",
+            Format::Vcurve => "vcurve",
         }
     }
 }
@@ -67,8 +70,8 @@ enum Command {
         /// Audio files, folders (searched recursively for wav/ogg/mp3/flac) or glob patterns.
         #[arg(required = true)]
         inputs: Vec<String>,
-        /// Output file (one input; format by extension: .npy, .json, .glb) or folder (several
-        /// inputs).
+        /// Output file (one input; format by extension: .npy, .json, .glb, .vcurve) or folder
+        /// (several inputs).
         #[arg(short, long)]
         output: PathBuf,
         /// Model file (.onnx).
@@ -89,9 +92,12 @@ enum Command {
         /// Output format when OUT is a folder.
         #[arg(long, value_enum, default_value_t = Format::Npy)]
         format: Format,
-        /// Morph targets of .glb output [default: code].
+        /// Morph targets of .glb and .vcurve output [default: code].
         #[arg(long, value_enum)]
         targets: Option<Targets>,
+        /// Code curves (.vcurve) of all 8 styles, so the style can be mixed at run time.
+        #[arg(long)]
+        all_styles: bool,
         /// Longest accepted voice line, seconds.
         #[arg(long, default_value_t = 600.0)]
         max_seconds: f32,
@@ -152,7 +158,7 @@ enum WhisperCheckStep {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Bake { inputs, output, model, head, style, style_mix, encoder, format, targets, max_seconds, jobs } => {
+        Command::Bake { inputs, output, model, head, style, style_mix, encoder, format, targets, all_styles, max_seconds, jobs } => {
             let style = match (style, style_mix) {
                 (Some(k), _) => StyleMix::one_hot(k).map_err(|e| anyhow!(e)),
                 (None, Some(w)) => StyleMix::new(&w).map_err(|e| anyhow!(e)),
@@ -168,6 +174,7 @@ fn main() -> ExitCode {
                     encoder,
                     format,
                     targets,
+                    all_styles,
                     opts: AudioOptions { max_seconds, ..Default::default() },
                     jobs,
                 })
@@ -199,6 +206,7 @@ struct BakeArgs {
     encoder: Option<String>,
     format: Format,
     targets: Option<Targets>,
+    all_styles: bool,
     opts: AudioOptions,
     jobs: Option<usize>,
 }
@@ -281,12 +289,16 @@ fn bake(args: BakeArgs) -> Result<bool> {
             Some("npy") => Format::Npy,
             Some("json") => Format::Json,
             Some("glb") => Format::Glb,
-            other => bail!("cannot tell the output format from {:?}: use .npy, .json or .glb", other.unwrap_or("")),
+            Some("vcurve") => Format::Vcurve,
+            other => bail!("cannot tell the output format from {:?}: use .npy, .json, .glb or .vcurve", other.unwrap_or("")),
         }
     };
     let ext = single_format.extension();
-    if args.targets.is_some() && single_format != Format::Glb {
-        bail!("--targets applies to .glb output, not .{ext}");
+    if args.targets.is_some() && !matches!(single_format, Format::Glb | Format::Vcurve) {
+        bail!("--targets applies to .glb and .vcurve output, not .{ext}");
+    }
+    if args.all_styles && (single_format != Format::Vcurve || args.targets == Some(Targets::Arkit)) {
+        bail!("--all-styles applies to code curves (.vcurve without --targets arkit)");
     }
     let glb = GlbOptions {
         targets: match args.targets {
@@ -314,6 +326,7 @@ fn bake(args: BakeArgs) -> Result<bool> {
             Format::Npy => vertices_npy(&clip_vertices(&codes, &pipeline.model, &head, &settings)?),
             Format::Json => clip_json(&codes, &pipeline.model, &settings.style)?.into_bytes(),
             Format::Glb => clip_glb(&codes, &pipeline.model, &head, &settings, &glb)?,
+            Format::Vcurve => voca::curves::clip_curves(&codes, &pipeline.model, &settings, glb.targets, args.all_styles)?,
         };
         write_file(&out, &bytes)?;
         Ok(out)

@@ -144,9 +144,43 @@ fn bakes_to_glb_with_code_or_arkit_targets() {
     assert_eq!(v["asset"]["extras"]["voca"]["targets"], "arkit");
     assert!(baked.join("a.glb").exists());
 
-    // --targets only means something for .glb
+    // --targets only means something for .glb and .vcurve
     let o = voca(&f, &["bake", wav.to_str().unwrap(), "-o", f.dir.path().join("x.npy").to_str().unwrap(), "--targets", "arkit"]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--targets applies to .glb"));
+}
+
+#[test]
+fn bakes_to_curve_files_of_one_or_all_styles_or_arkit_weights() {
+    let f = fixture();
+    let wav = f.dir.path().join("line.wav");
+    write_wav(&wav, 1.0, 16000, 1);
+    let glb = f.dir.path().join("line.glb");
+    assert!(voca(&f, &["bake", wav.to_str().unwrap(), "-o", glb.to_str().unwrap(), "--style", "2"]).status.success());
+    let mut sizes = Vec::new();
+    for (name, extra) in [("one.vcurve", &[][..]), ("all.vcurve", &["--all-styles"][..]), ("arkit.vcurve", &["--targets", "arkit"][..])] {
+        let out = f.dir.path().join(name);
+        let mut args = vec!["bake", wav.to_str().unwrap(), "-o", out.to_str().unwrap(), "--style", "2"];
+        args.extend_from_slice(extra);
+        let o = voca(&f, &args);
+        assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+        let c = voca::curves::read_curves(&std::fs::read(&out).unwrap(), name).unwrap();
+        assert_eq!(c.frames(), 60, "{name}");
+        assert_eq!(c.styles.is_some(), name == "all.vcurve");
+        sizes.push(std::fs::metadata(&out).unwrap().len());
+    }
+    // the one-style code curve holds the .glb bake's weights, to f16 precision
+    let g = voca::baked::BakedClip::from_glb(&std::fs::read(&glb).unwrap(), "line.glb").unwrap();
+    let c = voca::curves::read_curves(&std::fs::read(f.dir.path().join("one.vcurve")).unwrap(), "one").unwrap();
+    let worst = g.weights.iter().zip(c.weights.iter()).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+    assert!(worst < 1e-2 * g.weights.iter().fold(1f32, |m, x| m.max(x.abs())), "{worst}");
+    let glb_size = std::fs::metadata(&glb).unwrap().len();
+    assert!(sizes[0] * 10 < glb_size, "a curve file ({} B) is far smaller than the .glb ({glb_size} B)", sizes[0]);
+    // --all-styles is for code curves
+    let o = voca(
+        &f,
+        &["bake", wav.to_str().unwrap(), "-o", f.dir.path().join("x.vcurve").to_str().unwrap(), "--all-styles", "--targets", "arkit"],
+    );
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--all-styles applies to code curves"));
 }
 
 #[test]
@@ -232,7 +266,7 @@ fn clear_errors_for_bad_setups() {
     let o = voca(&f, &["bake", wav.to_str().unwrap(), "-o", out.to_str().unwrap(), "--style-mix", "0,0,0,0,0,0,0,0"]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("sum to zero"));
     let o = voca(&f, &["bake", wav.to_str().unwrap(), "-o", f.dir.path().join("x.mp4").to_str().unwrap()]);
-    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains(".npy, .json or .glb"));
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains(".npy, .json, .glb or .vcurve"));
     // a single missing input is a listed failure
     let o = voca(&f, &["bake", "/no/such/line.wav", "-o", out.to_str().unwrap()]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("/no/such/line.wav"));
@@ -284,4 +318,23 @@ fn the_bundled_demo_bake_is_the_bake_of_the_shipped_defaults() {
     let shipped = root.join("assets/voice/demo.glb");
     assert_eq!(glb_json(&out), glb_json(&shipped), "assets/voice/demo.glb is stale: rebake it with the command above");
     assert_eq!(std::fs::metadata(&out).unwrap().len(), std::fs::metadata(&shipped).unwrap().len());
+
+    // the curve files beside it: `voca bake assets/voice/demo.wav -o assets/voice/demo.vcurve`
+    // (and `-o assets/voice/demo.arkit.vcurve --targets arkit`)
+    for (file, extra) in [("demo.vcurve", &[][..]), ("demo.arkit.vcurve", &["--targets", "arkit"][..])] {
+        let out = dir.path().join(file);
+        let mut args = vec!["bake", "assets/voice/demo.wav", "-o", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let run = Command::new(env!("CARGO_BIN_EXE_voca")).current_dir(&root).args(&args).output().unwrap();
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+        let fresh = voca::curves::read_curves(&std::fs::read(&out).unwrap(), file).unwrap();
+        let shipped = voca::curves::read_curves(&std::fs::read(root.join("assets/voice").join(file)).unwrap(), file).unwrap();
+        assert_eq!(
+            (fresh.names.clone(), fresh.decoder, fresh.frames()),
+            (shipped.names.clone(), shipped.decoder, shipped.frames()),
+            "{file} is stale"
+        );
+        let worst = fresh.weights.iter().zip(shipped.weights.iter()).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+        assert!(worst < 1e-2, "assets/voice/{file} is stale (weights differ by {worst}): rebake it");
+    }
 }

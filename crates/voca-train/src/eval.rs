@@ -283,10 +283,7 @@ pub fn lve_mm2(pred: &ndarray::Array3<f32>, truth: &ndarray::Array3<f32>, lips: 
     let t = pred.shape()[0].min(truth.shape()[0]);
     let mut total = 0.0;
     for f in 0..t {
-        let worst = lips
-            .iter()
-            .map(|&v| (0..3).map(|c| (pred[[f, v, c]] - truth[[f, v, c]]).powi(2)).sum::<f32>())
-            .fold(0.0f32, f32::max);
+        let worst = lips.iter().map(|&v| (0..3).map(|c| (pred[[f, v, c]] - truth[[f, v, c]]).powi(2)).sum::<f32>()).fold(0.0f32, f32::max);
         total += worst as f64;
     }
     1e6 * total / t.max(1) as f64

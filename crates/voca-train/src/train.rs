@@ -598,7 +598,8 @@ impl ExportCheck {
 /// styles), compares codes on every frame and offsets and ARKit weights on every `every`-th.
 pub fn check_export(model: &Path, ds: &Dataset, every: usize) -> anyhow::Result<ExportCheck> {
     let bytes = std::fs::read(model).with_context(|| format!("reading {}", model.display()))?;
-    let tract = voca::net::VocaModel::from_bytes(&bytes, &model.display().to_string()).with_context(|| format!("loading {} in tract", model.display()))?;
+    let tract = voca::net::VocaModel::from_bytes(&bytes, &model.display().to_string())
+        .with_context(|| format!("loading {} in tract", model.display()))?;
     let w = VocaWeights::from_onnx_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
     let device = Device::flex();
     let net = VocaNet::from_weights(&w, &device).map_err(|e| anyhow::anyhow!(e))?;
@@ -625,7 +626,8 @@ pub fn check_export(model: &Path, ds: &Dataset, every: usize) -> anyhow::Result<
             let want: Vec<f32> = expected.slice(s![.., k, ..]).iter().copied().collect();
             diff(&got, &want, &mut c.codes);
             let picked: Vec<usize> = (0..frames).step_by(every).collect();
-            let idx = Tensor::<1, Int>::from_data(TensorData::new(picked.iter().map(|&f| f as i64).collect::<Vec<_>>(), [picked.len()]), &device);
+            let idx =
+                Tensor::<1, Int>::from_data(TensorData::new(picked.iter().map(|&f| f as i64).collect::<Vec<_>>(), [picked.len()]), &device);
             let sub = code.select(0, idx);
             let offsets = net.decode(sub.clone()).into_data().try_into_vec::<f32>().map_err(|e| anyhow::anyhow!("{e:?}"))?;
             let arkit = net.decode_arkit(sub).map(|a| a.into_data().try_into_vec::<f32>().unwrap_or_default());

@@ -46,12 +46,23 @@ pub struct BakedClip {
     pub shape: Vec<f32>,
     /// Name of the head the line was baked on.
     pub head: String,
+    /// For a curve file's code curves ([`crate::curves`]), which carry no targets: the
+    /// [`crate::net::VocaModel::decoder_fingerprint`] of the model whose decoder plays them.
+    pub decoder: Option<u64>,
+    /// For a curve file baked with all 8 styles: their codes `[T, 8, 50]` (`weights` is then
+    /// the baked mix of them).
+    pub styles: Option<Array3<f32>>,
 }
 
 impl BakedClip {
     /// Number of frames.
     pub fn frames(&self) -> usize {
         self.weights.nrows()
+    }
+
+    /// Whether the bake carries its morph targets (a `.glb`), or weights only (a curve file).
+    pub fn has_targets(&self) -> bool {
+        self.deltas.dim().0 > 0
     }
 
     /// Number of vertices of the baked mesh.
@@ -320,6 +331,8 @@ impl Doc<'_> {
             style_weights: floats_of(&voca["style_weights"]),
             shape: floats_of(&voca["shape"]),
             head: voca["head"].as_str().unwrap_or_default().to_string(),
+            decoder: None,
+            styles: None,
         })
     }
 }

@@ -16,6 +16,7 @@
 pub mod anim;
 pub mod audio;
 pub mod baked;
+pub mod curves;
 pub mod export;
 pub mod features;
 pub mod head;

@@ -68,6 +68,7 @@ pub struct VocaModel {
     name: String,
     plan: Arc<TypedRunnableModel>,
     decoder: LinearLayer,
+    decoder_fingerprint: u64,
     arkit: LinearLayer,
     jaw: LinearLayer,
 }
@@ -112,7 +113,8 @@ impl VocaModel {
             .map_err(tract_err)?;
         let VocaWeights { meta, decoder, arkit, jaw, .. } = w;
         let jaw = if meta.has_jaw { jaw } else { LinearLayer::zeros(0, CODE_DIM) };
-        Ok(VocaModel { meta, name: name.into(), plan, decoder, arkit, jaw })
+        let decoder_fingerprint = fingerprint(&decoder);
+        Ok(VocaModel { meta, name: name.into(), plan, decoder, decoder_fingerprint, arkit, jaw })
     }
 
     /// What the model says about itself.
@@ -192,4 +194,26 @@ impl VocaModel {
     pub fn decoder(&self) -> &LinearLayer {
         &self.decoder
     }
+
+    /// A 64-bit fingerprint of the decoder (FNV-1a over the bits of its shape, weights and
+    /// bias), computed at load: curve files ([`crate::curves`]) name the decoder they need.
+    pub fn decoder_fingerprint(&self) -> u64 {
+        self.decoder_fingerprint
+    }
+}
+
+fn fingerprint(layer: &LinearLayer) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |x: u32| {
+        for b in x.to_le_bytes() {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    eat(layer.in_features as u32);
+    eat(layer.out_features as u32);
+    for x in layer.weight.iter().chain(&layer.bias) {
+        eat(x.to_bits());
+    }
+    h
 }
