@@ -34,8 +34,9 @@ pub const STYLE_BLEND_SECONDS: f32 = 0.3;
 /// A head that talks: which model and head to use. Spawning it alone is enough; the other
 /// components are filled in.
 ///
-/// A head that speaks only baked lines ([`BakedLine`]) needs no model: leave `model` as
-/// `Handle::default()` and its face is built from the bake's own morph targets.
+/// A head that speaks only baked `.glb` lines ([`BakedLine`]) needs no model: leave `model` as
+/// `Handle::default()` and its face is built from the bake's own morph targets. Curve files
+/// need the model for its decoder.
 #[derive(Component, Reflect, Clone, Debug, Default)]
 #[reflect(Component)]
 #[require(SpeakingStyle, FaceShape, SpeechClock, FaceCode, HeadPose, Transform, Visibility)]
@@ -95,14 +96,17 @@ pub struct VoiceLine {
     pub instance: Option<Handle<AudioInstance>>,
 }
 
-/// The baked motion of a head's [`VoiceLine`] (a `.glb` from `voca bake`, loaded as a
-/// [`BakedClip`]): with it the line plays from the bake, with no model and no inference. The
-/// clock, the events, the blend to neutral, pose and idle life are those of an inferred line.
+/// The baked motion of a head's [`VoiceLine`] (a `.glb` or a `.vcurve` curve file from
+/// `voca bake`, loaded as a [`BakedClip`]): with it the line plays from the bake, with no
+/// inference. The clock, the events, the blend to neutral, pose and idle life are those of an
+/// inferred line.
 ///
 /// A [`TalkingHead`] plays bakes of the model's code targets (`voca bake line.wav -o line.glb`)
-/// made on a head of its topology; an [`crate::arkit::ArkitFace`] plays bakes made with
-/// `--targets arkit`. A baked line speaks in the style it was baked in ([`SpeakingStyle`] does
-/// not change it). Insert or replace it together with the [`VoiceLine`].
+/// made on a head of its topology, with no model; code curves (`-o line.vcurve`) play through
+/// its model's decoder (the model must be set; it is not run). An [`crate::arkit::ArkitFace`]
+/// plays bakes and curves made with `--targets arkit`, with no model. A baked line speaks in
+/// the style it was baked in ([`SpeakingStyle`] does not change it), except curves baked with
+/// `--all-styles`, which keep all 8. Insert or replace it together with the [`VoiceLine`].
 #[derive(Component, Reflect, Clone, Debug, Default)]
 #[reflect(Component)]
 pub struct BakedLine(pub Handle<BakedClip>);
