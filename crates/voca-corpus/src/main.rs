@@ -69,6 +69,19 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Renders the teacher again over a corpus into a new folder (audio, phones and cached
+    /// features linked, not remade), after a change of the teacher.
+    Reteach {
+        /// Source corpus folder.
+        #[arg(long)]
+        corpus: PathBuf,
+        /// New corpus folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Seal every bilabial for at least this many seconds (default: as the phone allows).
+        #[arg(long, default_value_t = 0.0)]
+        min_bilabial_seal: f64,
+    },
     /// Exports a subset of a corpus to the VOCASET layout (vertices at 60 fps, audio, templates,
     /// (subject, sentence) → frame range; subject = style).
     Export {
@@ -185,6 +198,19 @@ fn main() -> anyhow::Result<()> {
             let phones = out.with_extension("phones.tsv");
             std::fs::write(&phones, voca_corpus::timing::to_tsv(&c.phones))?;
             println!("{}: {} frames × {} styles; {}", out.display(), c.gap_mm[0].len(), c.styles.len(), phones.display());
+        }
+        Command::Reteach { corpus, out, min_bilabial_seal } => {
+            let t = std::time::Instant::now();
+            let teacher =
+                voca_corpus::teacher::Teacher::new(&voca_corpus::teacher::default_head()?)?.with_min_bilabial_seal(min_bilabial_seal);
+            let m = voca_corpus::corpus::reteach(&corpus, &out, &teacher)?;
+            let renderings: usize = m.utterances.iter().map(|u| u.styles.len()).sum();
+            println!(
+                "{}: {} utterances, {renderings} renderings taught again in {:.1} s",
+                out.display(),
+                m.utterances.len(),
+                t.elapsed().as_secs_f64()
+            );
         }
         Command::Export { corpus, out, splits, styles, speakers, languages, limit } => {
             let items = |s: &str| -> Vec<String> { s.split(',').map(str::trim).filter(|x| !x.is_empty()).map(String::from).collect() };

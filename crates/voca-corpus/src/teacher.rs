@@ -101,8 +101,10 @@ impl Seal {
 /// The seals of an utterance. The lips meet half the style's lead before the phone starts (the
 /// movement towards them starts a ramp earlier, so the lips lead by up to the full lead) and part
 /// at the release, three quarters into the phone (a stop's burst), moved earlier by half the lead
-/// but never before the phone's middle: the lips are sealed at every bilabial's middle.
-fn seals(phones: &[PhoneSeg], style: &Style) -> Vec<Seal> {
+/// but never before the phone's middle: the lips are sealed at every bilabial's middle. A
+/// bilabial seal shorter than `min_seal` seconds is lengthened, half on each side but never
+/// released after the phone's end (the rest goes before the contact).
+fn seals(phones: &[PhoneSeg], style: &Style, min_seal: f64) -> Vec<Seal> {
     let lead = f64::from(style.lead_s);
     let smooth = f64::from(style.smoothness_s);
     phones
@@ -110,8 +112,13 @@ fn seals(phones: &[PhoneSeg], style: &Style) -> Vec<Seal> {
         .filter(|p| p.phone.is_bilabial() || p.phone.class() == Class::Labiodental)
         .map(|p| {
             let tuck = !p.phone.is_bilabial();
-            let contact = p.start - 0.5 * lead;
-            let release = (p.end - 0.25 * p.duration() - 0.5 * lead).max(p.mid() + 0.5 / FPS).min(p.end).max(contact);
+            let mut contact = p.start - 0.5 * lead;
+            let mut release = (p.end - 0.25 * p.duration() - 0.5 * lead).max(p.mid() + 0.5 / FPS).min(p.end).max(contact);
+            let short = min_seal - (release - contact);
+            if !tuck && short > 0.0 {
+                release = (release + 0.5 * short).min(p.end.max(release));
+                contact = release - min_seal;
+            }
             let amount = if tuck { 0.8 + 0.2 * style.amplitude } else { 1.0 };
             Seal { contact, release, ramp_in: smooth, ramp_out: 0.6 * smooth, amount, tuck }
         })
@@ -247,6 +254,8 @@ pub struct Teacher {
     ddelta: [[f32; 3]; NUM_WEIGHTS],
     /// Every phone's parts with calibrated jaw targets, in [`Phone::ALL`] order.
     parts: Vec<Vec<Part>>,
+    /// Shortest complete bilabial seal, seconds (0: a seal lasts as its phone allows).
+    min_bilabial_seal_s: f64,
 }
 
 /// Index of an ARKit name in [`ARKIT_52`].
@@ -261,6 +270,14 @@ pub fn default_head() -> anyhow::Result<HeadModel> {
 }
 
 impl Teacher {
+    /// The same teacher with every bilabial sealed for at least `seconds` (synthesisers give
+    /// /b/ and /p/ acoustic segments of 30–40 ms in fast speech, shorter than the lips stay
+    /// shut). The shipped corpus uses none; `voca-corpus reteach --min-bilabial-seal` tries it.
+    pub fn with_min_bilabial_seal(mut self, seconds: f64) -> Self {
+        self.min_bilabial_seal_s = seconds.max(0.0);
+        self
+    }
+
     /// A teacher for a head whose expression basis has all 52 ARKit shapes.
     pub fn new(head: &HeadModel) -> anyhow::Result<Self> {
         let mut idx = [0usize; NUM_WEIGHTS];
@@ -275,7 +292,7 @@ impl Teacher {
             let shape = head.expression.data.index_axis(Axis(0), e);
             ddelta[k] = std::array::from_fn(|c| (shape[[u, c]] - shape[[l, c]]) * 1000.0);
         }
-        let mut teacher = Teacher { idx, delta0, ddelta, parts: Vec::new() };
+        let mut teacher = Teacher { idx, delta0, ddelta, parts: Vec::new(), min_bilabial_seal_s: 0.0 };
         teacher.parts = Phone::ALL.iter().map(|&p| phone_parts(p).into_iter().map(|part| teacher.calibrate(part)).collect()).collect();
         Ok(teacher)
     }
@@ -344,7 +361,7 @@ impl Teacher {
     /// `voca::net::frame_count(duration)` frames, frame `i` at `i / 60` s.
     pub fn render(&self, phones: &[PhoneSeg], duration: f64, style: &Style) -> Vec<Weights> {
         let gestures = self.gestures(phones, style);
-        let seals = seals(phones, style);
+        let seals = seals(phones, style, self.min_bilabial_seal_s);
         let n = voca::net::frame_count(duration as f32);
         let mut out = Vec::with_capacity(n);
         let reach = 0.6;
@@ -605,5 +622,30 @@ mod tests {
         let jaw = arkit("jawOpen");
         let onset = |f: &[Weights]| f.iter().position(|w| w[jaw] > 0.2).unwrap();
         assert_eq!(onset(&late) - onset(&early), 3, "50 ms is 3 frames");
+    }
+
+    #[test]
+    fn a_short_bilabial_is_sealed_for_the_shortest_seal_and_released_within_it() {
+        const MIN_BILABIAL_SEAL_S: f64 = 0.05;
+        let plain = Teacher::for_default_head().unwrap();
+        let t = plain.clone().with_min_bilabial_seal(MIN_BILABIAL_SEAL_S);
+        // "clubs": a 30 ms /b/ between a vowel and /z/
+        let p =
+            seg(&[(0.0, 0.3, Phone::Sil), (0.3, 0.5, Phone::AH), (0.5, 0.53, Phone::B), (0.53, 0.65, Phone::Z), (0.65, 1.0, Phone::Sil)]);
+        let f = t.render(&p, 1.0, &default_styles()[0]);
+        let sealed: Vec<usize> = (0..f.len()).filter(|&i| t.lip_gap_mm(&f[i]) < 0.5).collect();
+        let dur = (sealed.last().unwrap() - sealed.first().unwrap() + 1) as f64 / FPS;
+        assert!(dur >= MIN_BILABIAL_SEAL_S - 1.0 / FPS, "sealed for {dur:.3} s: frames {sealed:?}");
+        assert!(*sealed.last().unwrap() as f64 / FPS <= 0.53 + 0.5 / FPS, "released by the end of the /b/: {sealed:?}");
+        // without the option the seal is as long as the phone allows: shorter
+        let f0 = plain.render(&p, 1.0, &default_styles()[0]);
+        let n0 = (0..f0.len()).filter(|&i| plain.lip_gap_mm(&f0[i]) < 0.5).count();
+        assert!(n0 < sealed.len(), "{n0} vs {} sealed frames", sealed.len());
+        // a long /m/ keeps its own timing
+        let long =
+            seg(&[(0.0, 0.3, Phone::Sil), (0.3, 0.5, Phone::AA), (0.5, 0.65, Phone::M), (0.65, 0.9, Phone::AA), (0.9, 1.2, Phone::Sil)]);
+        let g = t.render(&long, 1.2, &default_styles()[0]);
+        let n = (0..g.len()).filter(|&i| t.lip_gap_mm(&g[i]) < 0.5).count();
+        assert!(n as f64 / FPS > 0.06, "{n} sealed frames");
     }
 }

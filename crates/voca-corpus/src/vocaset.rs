@@ -520,6 +520,27 @@ mod tests {
     }
 
     #[test]
+    fn reteach_renders_every_rendering_again_and_links_the_rest() {
+        let head = teacher::default_head().unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let (src, out) = (tmp.path().join("corpus"), tmp.path().join("again"));
+        let m = tiny_corpus(&src, &head);
+        std::fs::create_dir_all(src.join("features/logmel80")).unwrap();
+        std::fs::write(src.join("features/logmel80/u000000.npy"), b"cached").unwrap();
+        let again = corpus::reteach(&src, &out, &Teacher::new(&head).unwrap()).unwrap();
+        assert_eq!(again, m, "the same manifest");
+        for u in &m.utterances {
+            for r in &u.styles {
+                assert_eq!(std::fs::read(src.join(&r.weights)).unwrap(), std::fs::read(out.join(&r.weights)).unwrap(), "{}", r.weights);
+            }
+            assert_eq!(std::fs::read(src.join(&u.audio)).unwrap(), std::fs::read(out.join(&u.audio)).unwrap());
+            assert!(out.join(&u.phones).exists());
+        }
+        assert_eq!(std::fs::read(out.join("features/logmel80/u000000.npy")).unwrap(), b"cached", "cached features come along");
+        assert!(corpus::reteach(&src, &src, &Teacher::new(&head).unwrap()).is_err(), "never over its own source");
+    }
+
+    #[test]
     fn export_and_reader_round_trip_vertices_audio_templates_and_index() {
         let head = teacher::default_head().unwrap();
         let tmp = tempfile::tempdir().unwrap();
