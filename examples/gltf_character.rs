@@ -163,6 +163,7 @@ fn report_binding(faces: Query<&ArkitBinding, (With<Character>, Added<ArkitBindi
 
 /// With `--screenshot`: holds the clock at `--at`, waits until the line is ready and the
 /// renderer has had time to compile its pipelines, then saves a PNG and exits.
+#[allow(clippy::type_complexity)]
 fn screenshot_when_ready(
     mut commands: Commands,
     args: Res<Args>,

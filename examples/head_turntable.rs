@@ -35,7 +35,7 @@ struct Shot {
 const SHOTS: [Shot; 12] = [
     Shot { name: "neutral", weights: &[], yaw: 0.0, jaw: 0.0, eyes: 0.0, close: false },
     Shot { name: "neutral_three_quarter", weights: &[], yaw: 0.65, jaw: 0.0, eyes: 0.0, close: false },
-    Shot { name: "neutral_profile", weights: &[], yaw: 1.5708, jaw: 0.0, eyes: 0.0, close: false },
+    Shot { name: "neutral_profile", weights: &[], yaw: std::f32::consts::FRAC_PI_2, jaw: 0.0, eyes: 0.0, close: false },
     Shot { name: "jawOpen", weights: &[("jawOpen", 1.0)], yaw: 0.0, jaw: 0.0, eyes: 0.0, close: false },
     Shot { name: "jawOpen_mouth", weights: &[("jawOpen", 0.8)], yaw: 0.45, jaw: 0.0, eyes: 0.0, close: true },
     Shot { name: "mouthFunnel", weights: &[("mouthFunnel", 1.0)], yaw: 0.0, jaw: 0.0, eyes: 0.0, close: false },

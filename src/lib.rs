@@ -423,7 +423,7 @@ mod tests {
         let codes = ndarray::Array3::from_shape_fn((frames, voca::NUM_STYLES, voca::CODE_DIM), |_| rng.uniform());
         let clip = CodeClip::new(codes, frames as f32 / 60.0);
         let style = StyleMix::one_hot(2).unwrap();
-        let settings = BakeSettings { style: style.clone(), ..Default::default() };
+        let settings = BakeSettings { style, ..Default::default() };
         let bytes = clip_glb(&clip, &model, &head, &settings, &GlbOptions::default()).unwrap();
 
         let (mut app, handle) = gltf_app(bytes, false);

@@ -372,6 +372,50 @@ pub fn generate(opts: &Options, sentences: &BTreeMap<String, Vec<String>>) -> an
     Ok(manifest)
 }
 
+/// Renders the teacher again over an existing corpus: the same utterances, audio, phones and
+/// cached features (hard-linked, or copied where links cannot be made) in `out`, with new
+/// weights from `teacher` for every rendering. For a change of the teacher alone, this skips
+/// the speech synthesis and the feature extraction.
+pub fn reteach(src: &Path, out: &Path, teacher: &Teacher) -> anyhow::Result<Manifest> {
+    let manifest = Manifest::load(src)?;
+    anyhow::ensure!(
+        src.canonicalize()? != out.canonicalize().unwrap_or_else(|_| out.to_path_buf()),
+        "reteach writes a new corpus: OUT must differ from the source"
+    );
+    // every file but the weights and the manifest, linked into place
+    let mut stack = vec![PathBuf::new()];
+    while let Some(rel) = stack.pop() {
+        std::fs::create_dir_all(out.join(&rel))?;
+        for e in std::fs::read_dir(src.join(&rel)).with_context(|| format!("reading {}", src.join(&rel).display()))? {
+            let e = e?;
+            let r = rel.join(e.file_name());
+            if r == Path::new("arkit") || r == Path::new("manifest.json") {
+                continue;
+            }
+            if e.file_type()?.is_dir() {
+                stack.push(r);
+            } else if !out.join(&r).exists() && std::fs::hard_link(e.path(), out.join(&r)).is_err() {
+                std::fs::copy(e.path(), out.join(&r)).with_context(|| format!("copying {}", r.display()))?;
+            }
+        }
+    }
+    std::fs::create_dir_all(out.join("arkit"))?;
+    manifest.utterances.par_iter().try_for_each(|u| -> anyhow::Result<()> {
+        let text = std::fs::read_to_string(src.join(&u.phones)).with_context(|| format!("reading {}", u.phones))?;
+        let phones = timing::from_tsv(&text)?;
+        for r in &u.styles {
+            let style = manifest.styles.get(r.index).with_context(|| format!("{}: style {} not in the manifest", u.id, r.index))?;
+            let w = teacher.render(&phones, u.duration_s, style);
+            anyhow::ensure!(w.len() == u.frames, "{}: {} frames rendered, the manifest says {}", u.id, w.len(), u.frames);
+            let flat: Vec<f32> = w.iter().flatten().copied().collect();
+            std::fs::write(out.join(&r.weights), voca::npy::encode(&[w.len(), NUM_WEIGHTS], &flat))?;
+        }
+        Ok(())
+    })?;
+    std::fs::write(out.join("manifest.json"), serde_json::to_string_pretty(&manifest)?)?;
+    Ok(manifest)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -446,46 +490,3 @@ mod tests {
     }
 }
 
-/// Renders the teacher again over an existing corpus: the same utterances, audio, phones and
-/// cached features (hard-linked, or copied where links cannot be made) in `out`, with new
-/// weights from `teacher` for every rendering. For a change of the teacher alone, this skips
-/// the speech synthesis and the feature extraction.
-pub fn reteach(src: &Path, out: &Path, teacher: &Teacher) -> anyhow::Result<Manifest> {
-    let manifest = Manifest::load(src)?;
-    anyhow::ensure!(
-        src.canonicalize()? != out.canonicalize().unwrap_or_else(|_| out.to_path_buf()),
-        "reteach writes a new corpus: OUT must differ from the source"
-    );
-    // every file but the weights and the manifest, linked into place
-    let mut stack = vec![PathBuf::new()];
-    while let Some(rel) = stack.pop() {
-        std::fs::create_dir_all(out.join(&rel))?;
-        for e in std::fs::read_dir(src.join(&rel)).with_context(|| format!("reading {}", src.join(&rel).display()))? {
-            let e = e?;
-            let r = rel.join(e.file_name());
-            if r == Path::new("arkit") || r == Path::new("manifest.json") {
-                continue;
-            }
-            if e.file_type()?.is_dir() {
-                stack.push(r);
-            } else if !out.join(&r).exists() && std::fs::hard_link(e.path(), out.join(&r)).is_err() {
-                std::fs::copy(e.path(), out.join(&r)).with_context(|| format!("copying {}", r.display()))?;
-            }
-        }
-    }
-    std::fs::create_dir_all(out.join("arkit"))?;
-    manifest.utterances.par_iter().try_for_each(|u| -> anyhow::Result<()> {
-        let text = std::fs::read_to_string(src.join(&u.phones)).with_context(|| format!("reading {}", u.phones))?;
-        let phones = timing::from_tsv(&text)?;
-        for r in &u.styles {
-            let style = manifest.styles.get(r.index).with_context(|| format!("{}: style {} not in the manifest", u.id, r.index))?;
-            let w = teacher.render(&phones, u.duration_s, style);
-            anyhow::ensure!(w.len() == u.frames, "{}: {} frames rendered, the manifest says {}", u.id, w.len(), u.frames);
-            let flat: Vec<f32> = w.iter().flatten().copied().collect();
-            std::fs::write(out.join(&r.weights), voca::npy::encode(&[w.len(), NUM_WEIGHTS], &flat))?;
-        }
-        Ok(())
-    })?;
-    std::fs::write(out.join("manifest.json"), serde_json::to_string_pretty(&manifest)?)?;
-    Ok(manifest)
-}

@@ -125,8 +125,8 @@ pub fn loop_subdivide(n: usize, faces: &[[u32; 3]], seam_source: &[u32]) -> Resu
     for f in faces {
         for i in 0..3 {
             let e = key(f[i], f[(i + 1) % 3]);
-            if !edge_vertex.contains_key(&e) {
-                edge_vertex.insert(e, u32::MAX);
+            if let std::collections::hash_map::Entry::Vacant(slot) = edge_vertex.entry(e) {
+                slot.insert(u32::MAX);
                 edges.push(e);
             }
         }

@@ -151,7 +151,7 @@ pub fn read_curves(bytes: &[u8], name: &str) -> Result<BakedClip, BakeReadError>
         "arkit" => MorphTargets::Arkit,
         other => return Err(fail(format!("targets `{other}`, not `code` or `arkit`"))),
     };
-    if !(m.fps.is_finite() && m.fps > 0.0) || !(m.duration.is_finite() && m.duration >= 0.0) {
+    if !(m.fps.is_finite() && m.fps > 0.0 && m.duration.is_finite() && m.duration >= 0.0) {
         return Err(fail(format!("fps {} or duration {} is not valid", m.fps, m.duration)));
     }
     let raw = npz.get("weights").map_err(|e| fail(e.to_string()))?;
@@ -230,7 +230,7 @@ mod tests {
         let m = model(4);
         let c = clip(90);
         let style = StyleMix::new(&[0.25, 0.0, 0.75, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
-        let settings = BakeSettings { style: style.clone(), ..Default::default() };
+        let settings = BakeSettings { style, ..Default::default() };
         let bytes = clip_curves(&c, &m, &settings, MorphTargets::Code, false).unwrap();
         assert_eq!(bytes, clip_curves(&c, &m, &settings, MorphTargets::Code, false).unwrap(), "deterministic");
         let b = read_curves(&bytes, "line.vcurve").unwrap();

@@ -476,7 +476,8 @@ impl HeadModel {
             _ => {}
         }
         for m in &self.materials {
-            if !self.parts.iter().any(|p| p.name == m.part) && !(self.parts.is_empty() && m.part == "skin") {
+            let known = self.parts.iter().any(|p| p.name == m.part) || (self.parts.is_empty() && m.part == "skin");
+            if !known {
                 return Err(format!("material for part `{}`, which the head does not have", m.part));
             }
             if let Some(t) = &m.texture {
