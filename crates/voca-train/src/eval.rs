@@ -84,6 +84,9 @@ pub struct Curves {
 pub enum Face<'a> {
     /// A model through the core's pipeline (tract), as users run it.
     Model(&'a Pipeline),
+    /// The same model's ARKit-52 output, clamped to [0, 1] as the plugin writes it, through the
+    /// head's ARKit shapes: what a character driven by ARKit names shows.
+    Arkit(&'a Pipeline),
     /// No motion: the template.
     Template,
     /// `jawOpen = scale · clamp(RMS / RMS₉₅, 0, 1)`.
@@ -98,6 +101,7 @@ impl Face<'_> {
     pub fn name(&self) -> &'static str {
         match self {
             Face::Model(_) => "model",
+            Face::Arkit(_) => "ARKit output",
             Face::Template => "template",
             Face::Loudness { .. } => "loudness jaw",
         }
@@ -139,6 +143,26 @@ pub fn displacements(face: &Face, head: &HeadModel, audio: &AudioClip, style: &S
         Face::Model(p) => {
             let clip = p.run(audio)?;
             p.model.decode_clip(&clip.mixed(style))
+        }
+        Face::Arkit(p) => {
+            let clip = p.run(audio)?;
+            let mixed = clip.mixed(style);
+            let shapes: Vec<Option<usize>> = p.model.meta().arkit_names.iter().map(|a| head.expression.index(a)).collect();
+            anyhow::ensure!(shapes.iter().any(Option::is_some), "none of the model's ARKit names is a shape of head `{}`", head.name);
+            let mut out = ndarray::Array3::zeros((mixed.nrows(), n, 3));
+            for (t, code) in mixed.outer_iter().enumerate() {
+                let w = p.model.decode_arkit(code.as_standard_layout().view());
+                let mut frame = out.index_axis_mut(Axis(0), t);
+                for (j, k) in shapes.iter().enumerate() {
+                    let c = w[j].clamp(0.0, 1.0);
+                    if let Some(k) = k
+                        && c != 0.0
+                    {
+                        frame.scaled_add(c, &head.expression.data.index_axis(Axis(0), *k));
+                    }
+                }
+            }
+            out
         }
         Face::Template => ndarray::Array3::zeros((frames, n, 3)),
         Face::Loudness { scale } => {

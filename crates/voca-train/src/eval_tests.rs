@@ -137,3 +137,18 @@ fn the_shipped_model_lip_syncs_real_speech_better_than_loudness() {
     assert!(m.openness_r > l.openness_r + 0.05 && m.width_r > l.width_r + 0.1);
     assert!(m.closure_rate > l.closure_rate, "closures {:?} vs {:?}", m.closures, l.closures);
 }
+
+#[test]
+fn the_shipped_models_arkit_output_lip_syncs_real_speech_too() {
+    // what a character driven by ARKit names shows (the plugin's ArkitFace, `--targets arkit`)
+    let Some(clips) = real_clips() else { return };
+    let head = HeadModel::load(root().join("assets/heads/default.vhead")).unwrap();
+    let p = pipeline(&root().join("assets/models/voca-default.onnx")).unwrap();
+    let arkit = evaluate_face(&Face::Arkit(&p), &head, &[], &clips, &[]).unwrap();
+    let loud = evaluate_face(&Face::Loudness { scale: 0.25 }, &head, &[], &clips, &[]).unwrap();
+    let (a, l) = (&arkit.real, &loud.real);
+    println!("ARKit output {a:?}");
+    assert!(a.openness_r >= 0.75 && a.width_r >= 0.6, "{a:?}");
+    assert!((-3.0..=1.0).contains(&a.openness_lag), "lag {}", a.openness_lag);
+    assert!(a.closure_rate >= 0.8 && a.closure_rate > l.closure_rate, "closures {:?}", a.closures);
+}

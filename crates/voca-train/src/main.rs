@@ -251,6 +251,13 @@ fn eval_command(
         eprintln!("evaluated {} in {:.1} s", r.face, t.elapsed().as_secs_f64());
         reports.push(r);
     }
+    if !pipes[0].model.meta().arkit_names.is_empty() {
+        let t = std::time::Instant::now();
+        let mut r = evaluate_face(&Face::Arkit(&pipes[0]), &head, &names, &real, &synth)?;
+        r.face = format!("{}, ARKit output", reports[0].face);
+        eprintln!("evaluated {} in {:.1} s", r.face, t.elapsed().as_secs_f64());
+        reports.push(r);
+    }
     reports.push(evaluate_face(&Face::Loudness { scale }, &head, &names, &real, &synth)?);
     reports.push(evaluate_face(&Face::Template, &head, &names, &real, &synth)?);
     let teacher = (!synth.is_empty()).then(|| evaluate_teacher(&head, &names, &synth)).transpose()?;
