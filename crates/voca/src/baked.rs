@@ -83,18 +83,8 @@ impl BakedClip {
     /// A 64-bit fingerprint of the targets and the base (FNV-1a over their bits): two bakes of
     /// one model on one head have the same fingerprint, so their faces can share meshes.
     pub fn targets_fingerprint(&self) -> u64 {
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        let mut eat = |x: u32| {
-            for b in x.to_le_bytes() {
-                h ^= b as u64;
-                h = h.wrapping_mul(0x0100_0000_01b3);
-            }
-        };
-        eat(self.names.len() as u32);
-        for x in self.deltas.iter().chain(self.base.iter()) {
-            eat(x.to_bits());
-        }
-        h
+        let bits = self.deltas.iter().chain(self.base.iter()).map(|x| x.to_bits());
+        crate::fingerprint(std::iter::once(self.names.len() as u32).chain(bits))
     }
 
     /// Reads a `.glb` bake; `name` (the file's path) is used in error messages.

@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::anim::CodeClip;
 use crate::baked::{BakeReadError, BakedClip};
 use crate::export::{BakeSettings, ExportError, MorphTargets};
-use crate::net::VocaModel;
+use crate::net::{StyleMix, VocaModel};
 use crate::npy::{Npz, NpzWriter};
 
 /// The `format` field of a curve file's metadata.
@@ -174,11 +174,7 @@ pub fn read_curves(bytes: &[u8], name: &str) -> Result<BakedClip, BakeReadError>
     let w = w.into_shape_with_order((m.frames, s, k)).map_err(|e| fail(e.to_string()))?;
     let weights: Array2<f32> = if m.all_styles {
         // the baked mix, for players that take one curve
-        let mut out = Array2::zeros((m.frames, k));
-        for (j, &sw) in m.style_weights.iter().enumerate().take(s) {
-            out.scaled_add(sw, &w.index_axis(Axis(1), j));
-        }
-        out
+        StyleMix::new(&m.style_weights).map_err(|e| fail(format!("style weights: {e}")))?.mix(w.view())
     } else {
         w.index_axis(Axis(1), 0).to_owned()
     };
@@ -201,7 +197,7 @@ pub fn read_curves(bytes: &[u8], name: &str) -> Result<BakedClip, BakeReadError>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::net::{ModelMeta, SplitMix, StyleMix, VocaWeights};
+    use crate::net::{ModelMeta, SplitMix, VocaWeights};
 
     fn model(arkit: usize) -> VocaModel {
         let meta = ModelMeta {

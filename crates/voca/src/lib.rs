@@ -44,3 +44,9 @@ pub const WINDOW: usize = 16;
 pub const NUM_STYLES: usize = 8;
 /// Size of the latent code the encoder produces.
 pub const CODE_DIM: usize = 50;
+
+/// A 64-bit FNV-1a hash of 32-bit words (each as its 4 little-endian bytes): the fingerprints
+/// of bake targets and model decoders.
+pub(crate) fn fingerprint(words: impl IntoIterator<Item = u32>) -> u64 {
+    words.into_iter().flat_map(u32::to_le_bytes).fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
+}

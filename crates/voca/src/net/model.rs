@@ -203,17 +203,6 @@ impl VocaModel {
 }
 
 fn fingerprint(layer: &LinearLayer) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    let mut eat = |x: u32| {
-        for b in x.to_le_bytes() {
-            h ^= b as u64;
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        }
-    };
-    eat(layer.in_features as u32);
-    eat(layer.out_features as u32);
-    for x in layer.weight.iter().chain(&layer.bias) {
-        eat(x.to_bits());
-    }
-    h
+    let shape = [layer.in_features as u32, layer.out_features as u32];
+    crate::fingerprint(shape.into_iter().chain(layer.weight.iter().chain(&layer.bias).map(|x| x.to_bits())))
 }
