@@ -489,4 +489,3 @@ mod tests {
         assert!(back.samples.iter().zip(&s).all(|(a, b)| (a - b).abs() < 1e-3));
     }
 }
-

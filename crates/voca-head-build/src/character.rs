@@ -14,7 +14,7 @@
 //! seam keeps its own texture coordinates. Texture coordinates are interpolated linearly (edge
 //! midpoints), skin weights by the stencils (they stay convex).
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, HashSet};
 
 use anyhow::{Context, Result, ensure};
 use ndarray::{Array2, Array3, Axis};
@@ -121,20 +121,11 @@ pub fn loop_subdivide(n: usize, faces: &[[u32; 3]], seam_source: &[u32]) -> Resu
     let mut welded_vertex: HashMap<(u32, u32), u32> = HashMap::new();
     // the edges of the unwelded mesh in face order; a welded edge's root is its own all-root
     // edge when it has one, else the first seen
-    let mut edges: Vec<(u32, u32)> = Vec::new();
-    for f in faces {
-        for i in 0..3 {
-            let e = key(f[i], f[(i + 1) % 3]);
-            if let std::collections::hash_map::Entry::Vacant(slot) = edge_vertex.entry(e) {
-                slot.insert(u32::MAX);
-                edges.push(e);
-            }
-        }
-    }
-    let is_root_edge = |e: &(u32, u32)| root(e.0) == e.0 && root(e.1) == e.1;
-    edges.sort_by_key(|e| !is_root_edge(e));
-    let order = edges.clone();
-    for e in order {
+    let mut seen = HashSet::new();
+    let mut edges: Vec<(u32, u32)> =
+        faces.iter().flat_map(|f| (0..3).map(move |i| key(f[i], f[(i + 1) % 3]))).filter(|e| seen.insert(*e)).collect();
+    edges.sort_by_key(|e| !(root(e.0) == e.0 && root(e.1) == e.1));
+    for e in edges {
         let id = stencils.len() as u32;
         edge_vertex.insert(e, id);
         stencils.push(edge_stencil(e.0, e.1));
