@@ -277,7 +277,7 @@ mod tests {
         use voca::head::synthetic::TOY_EXPRESSIONS;
 
         use crate::arkit::{ArkitBinding, ArkitFace};
-        use crate::talk::{FaceCode, LineState, SpeechClock, VoiceLine};
+        use crate::talk::{FaceCode, SpeechClock, VoiceLine};
 
         // a character: the toy head as glTF with its ARKit-named shapes (not the model's decoder)
         let head = voca::head::synthetic::toy_head();
@@ -293,16 +293,9 @@ mod tests {
         let audio = app.world_mut().resource_mut::<Assets<bevy_kira_audio::AudioSource>>().add(sound);
         let character =
             app.world_mut().spawn((WorldAssetRoot(scene), ArkitFace { model, mapping: None }, VoiceLine { audio, instance: None })).id();
-        let mut bound = false;
-        for _ in 0..2000 {
-            app.update();
-            let ready = matches!(app.world().get::<LineState>(character), Some(LineState::Ready { .. }));
-            if ready && app.world().get::<ArkitBinding>(character).is_some() {
-                bound = true;
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(2));
-        }
+        let bound = crate::tests_talk::update_until(&mut app, |a| {
+            crate::tests_talk::is_ready(a, character) && a.world().get::<ArkitBinding>(character).is_some()
+        });
         assert!(bound, "the character was bound and its line became ready");
         let b = app.world().get::<ArkitBinding>(character).unwrap().clone();
         let mut expect: Vec<String> = TOY_EXPRESSIONS.iter().map(|s| s.to_string()).collect();
@@ -337,7 +330,7 @@ mod tests {
         use bevy::world_serialization::WorldAssetRoot;
 
         use crate::arkit::{ArkitBinding, ArkitFace};
-        use crate::talk::{FaceCode, LineState, SpeechClock, VoiceLine};
+        use crate::talk::{FaceCode, SpeechClock, VoiceLine};
 
         // the character `voca-head-build --character` wrote: another topology, eight shapes
         // renamed, two missing, one of its own; loaded by Bevy's glTF loader
@@ -359,16 +352,9 @@ mod tests {
             .world_mut()
             .spawn((WorldAssetRoot(scene), ArkitFace { model, mapping: Some(mapping) }, VoiceLine { audio, instance: None }))
             .id();
-        let mut bound = false;
-        for _ in 0..3000 {
-            app.update();
-            let ready = matches!(app.world().get::<LineState>(character), Some(LineState::Ready { .. }));
-            if ready && app.world().get::<ArkitBinding>(character).is_some() {
-                bound = true;
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(2));
-        }
+        let bound = crate::tests_talk::update_until(&mut app, |a| {
+            crate::tests_talk::is_ready(a, character) && a.world().get::<ArkitBinding>(character).is_some()
+        });
         assert!(bound, "the character was bound and its line became ready");
         let b = app.world().get::<ArkitBinding>(character).unwrap().clone();
         let mut expect: Vec<String> = arkit_names.iter().filter(|n| !["tongueOut", "cheekPuff"].contains(&n.as_str())).cloned().collect();

@@ -22,9 +22,7 @@ use crate::{SpeakingStyle, VocaPlugin};
 /// and the code clip they came from.
 fn bake(head: &voca::head::HeadModel, frames: usize, targets: MorphTargets, arkit: Vec<String>) -> (Vec<u8>, CodeClip) {
     let model = if arkit.is_empty() { model_for(head.vertex_count()) } else { model_with(head.vertex_count(), arkit, 21) };
-    let mut rng = SplitMix(9);
-    let codes = ndarray::Array3::from_shape_fn((frames, voca::NUM_STYLES, voca::CODE_DIM), |_| rng.uniform() * 2.0 - 1.0);
-    let clip = CodeClip::new(codes, frames as f32 / 60.0);
+    let clip = random_clip(frames, 9);
     let settings = BakeSettings { style: StyleMix::one_hot(2).unwrap(), ..Default::default() };
     let bytes = clip_glb(&clip, &model, head, &settings, &GlbOptions { targets, ..Default::default() }).unwrap();
     (bytes, clip)
@@ -40,6 +38,31 @@ fn app_without_model(files: Vec<(&str, Vec<u8>)>) -> (App, Handle<HeadAsset>) {
     app.world_mut().resource_mut::<Assets<VocaModelAsset>>().remove(&model);
     assert_eq!(app.world().resource::<Assets<VocaModelAsset>>().len(), 0);
     (app, head)
+}
+
+/// Plays the baked ARKit line `file` (one of the app's files) on a character with no model
+/// whose one mesh has the morph targets `targets`: waits until it is bound and the line is
+/// ready, runs the clock for 30 frames, and returns the binding, the clock and the weights.
+fn play_on_arkit_character(app: &mut App, file: &str, targets: &[String], mapping: Option<ArkitMapping>) -> (ArkitBinding, f32, Vec<f32>) {
+    let mut mesh = Mesh::new(bevy::mesh::PrimitiveTopology::TriangleList, default());
+    mesh.set_morph_target_names(targets.to_vec());
+    let mesh = app.world_mut().resource_mut::<Assets<Mesh>>().add(mesh);
+    let mapping = mapping.map(|m| app.world_mut().resource_mut::<Assets<ArkitMapping>>().add(m));
+    let baked: Handle<BakedClip> = app.world().resource::<AssetServer>().load(file.to_string());
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.0)));
+    let character = app
+        .world_mut()
+        .spawn((ArkitFace { model: Handle::default(), mapping }, VoiceLine { audio, instance: None }, BakedLine(baked)))
+        .id();
+    let node = app.world_mut().spawn((MorphWeights::new(vec![0.0; targets.len()], Some(mesh)).unwrap(), ChildOf(character))).id();
+    assert!(update_until(app, |a| is_ready(a, character) && a.world().get::<ArkitBinding>(character).is_some()), "{:?}", seen(app));
+    let binding = app.world().get::<ArkitBinding>(character).unwrap().clone();
+    app.world_mut().get_mut::<SpeechClock>(character).unwrap().running = true;
+    for _ in 0..30 {
+        app.update();
+    }
+    let t = app.world().get::<SpeechClock>(character).unwrap().time;
+    (binding, t, app.world().get::<MorphWeights>(node).unwrap().weights().to_vec())
 }
 
 #[test]
@@ -165,32 +188,14 @@ fn an_arkit_face_plays_a_baked_arkit_line_with_no_model() {
     // a character whose mesh names two shapes its own way, and one shape ARKit does not have
     let mut targets: Vec<String> = vec!["Jaw_Open".into(), "mouthClose".into(), "Mouth_Funnel".into(), "wrinkle".into()];
     targets.extend(["mouthSmileLeft", "mouthSmileRight", "eyeBlinkLeft"].map(String::from));
-    let mut mesh = Mesh::new(bevy::mesh::PrimitiveTopology::TriangleList, default());
-    mesh.set_morph_target_names(targets.clone());
-    let mesh = app.world_mut().resource_mut::<Assets<Mesh>>().add(mesh);
     let mapping = ArkitMapping {
         names: [("jawOpen", "Jaw_Open"), ("mouthFunnel", "Mouth_Funnel")].iter().map(|(a, b)| (a.to_string(), b.to_string())).collect(),
     };
-    let mapping = app.world_mut().resource_mut::<Assets<ArkitMapping>>().add(mapping);
-    let baked: Handle<BakedClip> = app.world().resource::<AssetServer>().load("line.glb");
-    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.0)));
-    let character = app
-        .world_mut()
-        .spawn((ArkitFace { model: Handle::default(), mapping: Some(mapping) }, VoiceLine { audio, instance: None }, BakedLine(baked)))
-        .id();
-    let node = app.world_mut().spawn((MorphWeights::new(vec![0.0; targets.len()], Some(mesh)).unwrap(), ChildOf(character))).id();
-    assert!(update_until(&mut app, |a| is_ready(a, character) && a.world().get::<ArkitBinding>(character).is_some()));
-    let binding = app.world().get::<ArkitBinding>(character).unwrap().clone();
+    let (binding, t, w) = play_on_arkit_character(&mut app, "line.glb", &targets, Some(mapping));
     assert_eq!(binding.unmatched, vec!["wrinkle".to_string()]);
     assert!(binding.matched.contains(&"jawOpen".to_string()) && binding.matched.contains(&"mouthFunnel".to_string()));
-    app.world_mut().get_mut::<SpeechClock>(character).unwrap().running = true;
-    for _ in 0..30 {
-        app.update();
-    }
-    let t = app.world().get::<SpeechClock>(character).unwrap().time;
     let mut expect = vec![0.0; bake.names.len()];
     bake.sample_into(t, &mut expect);
-    let w = app.world().get::<MorphWeights>(node).unwrap().weights().to_vec();
     for (k, name) in targets.iter().enumerate() {
         let arkit = match name.as_str() {
             "Jaw_Open" => "jawOpen",
@@ -358,26 +363,10 @@ fn an_arkit_face_plays_arkit_curves_with_no_model() {
     let (mut app, _) = app_without_model(vec![("line.vcurve", bytes.clone())]);
     let bake = voca::curves::read_curves(&bytes, "line.vcurve").unwrap();
     let targets: Vec<String> = ["jawOpen", "mouthClose", "mouthFunnel", "mouthSmileLeft", "wrinkle"].map(String::from).to_vec();
-    let mut mesh = Mesh::new(bevy::mesh::PrimitiveTopology::TriangleList, default());
-    mesh.set_morph_target_names(targets.clone());
-    let mesh = app.world_mut().resource_mut::<Assets<Mesh>>().add(mesh);
-    let baked: Handle<BakedClip> = app.world().resource::<AssetServer>().load("line.vcurve");
-    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.0)));
-    let character = app
-        .world_mut()
-        .spawn((ArkitFace { model: Handle::default(), mapping: None }, VoiceLine { audio, instance: None }, BakedLine(baked)))
-        .id();
-    let node = app.world_mut().spawn((MorphWeights::new(vec![0.0; targets.len()], Some(mesh)).unwrap(), ChildOf(character))).id();
-    assert!(update_until(&mut app, |a| is_ready(a, character) && a.world().get::<ArkitBinding>(character).is_some()), "{:?}", seen(&app));
-    assert_eq!(app.world().get::<ArkitBinding>(character).unwrap().unmatched, vec!["wrinkle".to_string()]);
-    app.world_mut().get_mut::<SpeechClock>(character).unwrap().running = true;
-    for _ in 0..30 {
-        app.update();
-    }
-    let t = app.world().get::<SpeechClock>(character).unwrap().time;
+    let (binding, t, w) = play_on_arkit_character(&mut app, "line.vcurve", &targets, None);
+    assert_eq!(binding.unmatched, vec!["wrinkle".to_string()]);
     let mut expect = vec![0.0; bake.names.len()];
     bake.sample_into(t, &mut expect);
-    let w = app.world().get::<MorphWeights>(node).unwrap().weights().to_vec();
     for (k, name) in targets.iter().enumerate() {
         let want = bake.names.iter().position(|n| n == name).map_or(0.0, |i| expect[i].clamp(0.0, 1.0));
         assert!((w[k] - want).abs() < 1e-5, "{name} at {t} s: {} vs {want}", w[k]);
