@@ -312,9 +312,7 @@ fn build_glb(
             local[v as usize] = k as u32;
         }
         let m = verts.len();
-        let gather = |data: &[f32], width: usize| -> Vec<f32> {
-            verts.iter().flat_map(|&v| data[v as usize * width..(v as usize + 1) * width].iter().copied()).collect()
-        };
+        let gather = |data: &[f32], width: usize| gather_rows(&verts, data, width);
         let position = doc.vec3(&format!("{name} POSITION"), &gather(base, 3), vertex, true);
         let normal = doc.vec3(&format!("{name} NORMAL"), &gather(&normals, 3), vertex, false);
         let mut attributes = std::collections::BTreeMap::new();
@@ -333,8 +331,7 @@ fn build_glb(
             );
             attributes.insert(Valid(json::mesh::Semantic::TexCoords(0)), acc);
         }
-        let ji: Vec<u8> = verts.iter().flat_map(|&v| joint_idx[v as usize * 4..v as usize * 4 + 4].iter().copied()).collect();
-        let v = doc.view(ji, vertex);
+        let v = doc.view(gather_rows(&verts, &joint_idx, 4), vertex);
         let joints0 =
             doc.accessor(v, m, json::accessor::ComponentType::U8, json::accessor::Type::Vec4, None, None, &format!("{name} JOINTS_0"));
         let v = doc.view(f32_bytes(&gather(&joint_w, 4)), vertex);
@@ -528,6 +525,11 @@ fn material(doc: &mut Doc, head: &HeadModel, part: &str, images: &mut Vec<(Strin
         },
         ..Default::default()
     }
+}
+
+/// The rows (of `width` values) of `data` for the vertices `verts`, in that order.
+fn gather_rows<T: Copy>(verts: &[u32], data: &[T], width: usize) -> Vec<T> {
+    verts.iter().flat_map(|&v| data[v as usize * width..(v as usize + 1) * width].iter().copied()).collect()
 }
 
 /// Per-component smallest and largest values of packed VEC3 data.
