@@ -6,10 +6,14 @@ clip, `eval/real/<name>.phones.tsv` in the corpus's phone format (a `start_s end
 one tab-separated line per phone: the 39 ARPAbet phones in lower case, `sil` for silence and
 noise), which the evaluation reads like the corpus's own phone files.
 
-Needs `pip install pocketsphinx==5.1.1` (it bundles the en-us acoustic model and dictionary).
+Needs `pip install pocketsphinx==5.1.1` (it bundles the en-us acoustic model and dictionary), and
+`sox` for clips that are not 16 kHz mono WAV (pocketsphinx's raw 16 kHz files, 8 kHz codec2
+examples, 48 kHz ALSA samples): those are converted to 16 kHz for the aligner only; the
+evaluation reads the original file.
 Usage: python3 tools/align/align.py [eval/real]
 """
 import os
+import subprocess
 import sys
 import wave
 
@@ -17,10 +21,20 @@ from pocketsphinx import Decoder
 
 
 def read_pcm16(path):
-    with wave.open(path, "rb") as w:
-        if w.getnchannels() != 1 or w.getsampwidth() != 2 or w.getframerate() != 16000:
-            raise SystemExit(f"{path}: needs 16 kHz mono 16-bit PCM")
-        return w.readframes(w.getnframes())
+    """16 kHz mono 16-bit PCM of a clip: `.raw` files are pocketsphinx's headerless 16 kHz
+    little-endian 16-bit mono; other rates and formats go through sox."""
+    if path.endswith(".raw"):
+        with open(path, "rb") as f:
+            return f.read()
+    try:
+        with wave.open(path, "rb") as w:
+            if w.getnchannels() == 1 and w.getsampwidth() == 2 and w.getframerate() == 16000:
+                return w.readframes(w.getnframes())
+    except wave.Error:
+        pass  # e.g. an A-law WAV: sox reads it
+    return subprocess.run(
+        ["sox", "-D", path, "-t", "raw", "-r", "16000", "-e", "signed", "-b", "16", "-c", "1", "-"],
+        capture_output=True, check=True).stdout
 
 
 def align(pcm, text):
