@@ -64,11 +64,24 @@ pub fn load_real(dir: &Path) -> anyhow::Result<(Vec<PhonedClip>, Vec<String>)> {
             missing.push(format!("{} ({})", cols[0], audio_path.display()));
             continue;
         }
-        let audio = AudioClip::load(&audio_path, &AudioOptions::default())?;
+        let audio = load_recording(&audio_path)?;
         let phones = load_tsv(&dir.join(format!("{}.phones.tsv", cols[0])))?;
         clips.push(PhonedClip { name: cols[0].to_string(), language: "en".into(), audio, phones });
     }
     Ok((clips, missing))
+}
+
+/// A recording in any format the core reads, or a headerless `.raw` file: pocketsphinx's test
+/// recordings are 16 kHz little-endian 16-bit mono without a header.
+fn load_recording(path: &Path) -> anyhow::Result<AudioClip> {
+    let opts = AudioOptions::default();
+    if path.extension().is_some_and(|e| e == "raw") {
+        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        ensure!(bytes.len() % 2 == 0, "{}: odd byte count for 16-bit samples", path.display());
+        let samples: Vec<f32> = bytes.chunks_exact(2).map(|b| i16::from_le_bytes([b[0], b[1]]) as f32 / 32768.0).collect();
+        return Ok(AudioClip::from_interleaved(&samples, 1, 16_000, &opts)?);
+    }
+    Ok(AudioClip::load(path, &opts)?)
 }
 
 /// Lip gap and mouth width per 60 fps frame, metres.
@@ -197,18 +210,24 @@ pub fn counted_bilabials(phones: &[PhoneSeg]) -> impl Iterator<Item = &PhoneSeg>
 /// Bilabial closures `(hits, total)`: each of the [`counted_bilabials`] is a hit when, within it
 /// (±1 frame), the gap falls to ≤ 25 % of the clip's 95th-percentile gap.
 pub fn closure_hits(gap: &[f32], phones: &[PhoneSeg]) -> (usize, usize) {
-    let limit = CLOSURE_SHARE * percentile(gap, 0.95);
+    let shares = bilabial_shares(gap, phones);
+    (shares.iter().filter(|&&s| s <= CLOSURE_SHARE).count(), shares.len())
+}
+
+/// For each of the [`counted_bilabials`], the narrowest gap within it (±1 frame) as a share of
+/// the clip's 95th-percentile gap: a hit is a share of at most [`CLOSURE_SHARE`]. The shares show
+/// how far each bilabial is from the threshold, on either side.
+pub fn bilabial_shares(gap: &[f32], phones: &[PhoneSeg]) -> Vec<f32> {
+    let p95 = percentile(gap, 0.95);
     let fps = FPS as f64;
-    let (mut hits, mut total) = (0, 0);
-    for p in counted_bilabials(phones) {
-        total += 1;
-        let a = ((p.start * fps).floor() as isize - 1).max(0) as usize;
-        let b = (((p.end * fps).ceil() as usize) + 1).min(gap.len().saturating_sub(1));
-        if a <= b && gap[a..=b].iter().any(|&g| g <= limit) {
-            hits += 1;
-        }
-    }
-    (hits, total)
+    counted_bilabials(phones)
+        .map(|p| {
+            let a = ((p.start * fps).floor() as isize - 1).max(0) as usize;
+            let b = (((p.end * fps).ceil() as usize) + 1).min(gap.len().saturating_sub(1));
+            let narrowest = if a <= b { gap[a..=b].iter().copied().fold(f32::INFINITY, f32::min) } else { f32::INFINITY };
+            if p95 > 0.0 { narrowest / p95 } else { f32::INFINITY }
+        })
+        .collect()
 }
 
 /// Metrics of one clip.
@@ -230,12 +249,17 @@ pub struct ClipScore {
     pub width_r: f64,
     /// Its lag.
     pub width_lag: i32,
+    /// Each counted bilabial's narrowest gap as a share of the clip's 95th-percentile gap
+    /// ([`bilabial_shares`]; a hit is ≤ 0.25).
+    pub bilabial_shares: Vec<f32>,
 }
 
 /// Scores curves against a clip's phones.
 pub fn score(name: &str, language: &str, c: &Curves, phones: &[PhoneSeg]) -> ClipScore {
     let frames = c.gap.len();
-    let (closures_hit, closures) = closure_hits(&c.gap, phones);
+    let bilabial_shares = bilabial_shares(&c.gap, phones);
+    let closures = bilabial_shares.len();
+    let closures_hit = bilabial_shares.iter().filter(|&&s| s <= CLOSURE_SHARE).count();
     let (openness_lag, openness_r) = best_lag(&c.gap, &openness_curve(phones, frames));
     let (width_lag, width_r) = best_lag(&c.width, &spreading_curve(phones, frames));
     let fix = |r: f64| if r.is_finite() && r > -1.5 { r } else { 0.0 };
@@ -248,6 +272,7 @@ pub fn score(name: &str, language: &str, c: &Curves, phones: &[PhoneSeg]) -> Cli
         openness_lag,
         width_r: fix(width_r),
         width_lag,
+        bilabial_shares,
     }
 }
 
@@ -456,7 +481,9 @@ pub fn evaluate_face(
         let d = displacements(face, head, &c.audio, &StyleMix::default())?;
         real_clips.push(score(&c.name, &c.language, &curves(head, &d)?, &c.phones));
     }
-    let mut by_lang: std::collections::BTreeMap<String, (Vec<ClipScore>, Vec<f64>, Vec<f64>)> = Default::default();
+    // per language: the clip scores, LVEs and FDDs
+    type LangScores = (Vec<ClipScore>, Vec<f64>, Vec<f64>);
+    let mut by_lang: std::collections::BTreeMap<String, LangScores> = Default::default();
     for s in synthetic {
         for (style, w) in &s.renderings {
             let d = displacements(face, head, &s.clip.audio, &StyleMix::one_hot(*style)?)?;

@@ -40,6 +40,30 @@ fn a_closure_is_hit_only_when_the_gap_dips_inside_the_bilabial() {
     let mut late = vec![0.010f32; 60];
     late[37] = 0.001;
     assert_eq!(closure_hits(&late, &phones), (1, 1));
+    // the shares say how near each bilabial came: 20 % and 40 % of the 95th percentile
+    let near = |g: &[f32]| bilabial_shares(g, &phones).iter().map(|s| (s * 100.0).round()).collect::<Vec<_>>();
+    assert_eq!(near(&dip), [20.0]);
+    assert_eq!(near(&shallow), [40.0]);
+}
+
+#[test]
+fn headerless_raw_recordings_are_read_as_16_khz_mono() {
+    // pocketsphinx's test recordings: 16 kHz little-endian 16-bit samples, no header
+    let dir = tempfile::tempdir().unwrap();
+    let pcm: Vec<u8> = (0..16_000).flat_map(|i| (((i as f32 * 0.05).sin() * 8000.0) as i16).to_le_bytes()).collect();
+    std::fs::write(dir.path().join("tone.raw"), &pcm).unwrap();
+    std::fs::write(dir.path().join("tone.phones.tsv"), "start_s\tend_s\tphone\n0.00\t1.00\taa\n").unwrap();
+    let list = format!("tone\t{}\tah\n", dir.path().join("tone.raw").display());
+    std::fs::write(dir.path().join("clips.tsv"), list).unwrap();
+    let (clips, missing) = load_real(dir.path()).unwrap();
+    assert!(missing.is_empty());
+    assert_eq!(clips[0].audio.sample_rate, 16_000);
+    assert!((clips[0].audio.duration() - 1.0).abs() < 1e-3, "{}", clips[0].audio.duration());
+    assert!((clips[0].audio.samples[20] - (1.0f32).sin() * 8000.0 / 32768.0).abs() < 1e-3);
+    // an odd byte count is a clear error, not a shifted signal
+    std::fs::write(dir.path().join("tone.raw"), &pcm[..101]).unwrap();
+    let err = load_real(dir.path()).unwrap_err().to_string();
+    assert!(err.contains("odd byte count"), "{err}");
 }
 
 #[test]
@@ -99,7 +123,7 @@ fn baselines_on_the_toy_head_behave_as_their_names_say() {
 fn real_clips() -> Option<Vec<PhonedClip>> {
     let (clips, missing) = load_real(&root().join("eval/real")).unwrap();
     if !missing.is_empty() {
-        eprintln!("SKIPPED: real recordings not installed (apt-get install pocketsphinx-testdata): {missing:?}");
+        eprintln!("SKIPPED: real recordings not installed (apt-get install pocketsphinx-testdata codec2-examples alsa-utils): {missing:?}");
         return None;
     }
     Some(clips)
@@ -108,9 +132,13 @@ fn real_clips() -> Option<Vec<PhonedClip>> {
 #[test]
 fn forced_alignments_of_the_real_clips_are_complete_and_plausible() {
     let Some(clips) = real_clips() else { return };
-    assert_eq!(clips.len(), 10);
+    assert_eq!(clips.len(), 26);
     let bilabials: usize = clips.iter().map(|c| counted_bilabials(&c.phones).count()).sum();
-    assert_eq!(bilabials, 34, "bilabials of at least 30 ms in the aligned phones");
+    assert_eq!(bilabials, 43, "bilabials of at least 30 ms in the aligned phones");
+    // three sources at three rates: 16 kHz (and pocketsphinx's headerless .raw), 8 kHz, 48 kHz
+    for (prefix, n) in [("librivox-", 5), ("cards-", 5), ("pocketsphinx-", 2), ("codec2-", 6), ("alsa-", 8)] {
+        assert_eq!(clips.iter().filter(|c| c.name.starts_with(prefix)).count(), n, "{prefix} clips");
+    }
     let head = HeadModel::load(root().join("assets/heads/default.vhead")).unwrap();
     for c in &clips {
         let last = c.phones.last().unwrap().end;
@@ -136,6 +164,9 @@ fn the_shipped_model_lip_syncs_real_speech_better_than_loudness() {
     assert!((-3.0..=1.0).contains(&m.openness_lag), "lag {}", m.openness_lag);
     assert!(m.openness_r > l.openness_r + 0.05 && m.width_r > l.width_r + 0.1);
     assert!(m.closure_rate > l.closure_rate, "closures {:?} vs {:?}", m.closures, l.closures);
+    // the acceptance target on the 43 bilabials (measured 41/43; the nearest hit is at 0.24 of
+    // the 0.25 threshold, far above any float difference between machines)
+    assert!(m.closure_rate >= 0.95, "closures {:?}", m.closures);
 }
 
 #[test]

@@ -231,12 +231,16 @@ fn eval_command(
         }
         None => (Vec::new(), Vec::new()),
     };
-    let scale = if synth.is_empty() { 0.5 } else { fit_loudness_scale(&names, &synth) };
+    let (scale, scale_from) = if synth.is_empty() {
+        (0.5, "fixed: no corpus to fit it on; the baseline's figures vary with it")
+    } else {
+        (fit_loudness_scale(&names, &synth), "least squares against the teacher's jawOpen")
+    };
     let real_s: f32 = real.iter().map(|c| c.audio.duration()).sum();
     let bilabials: usize = real.iter().map(|c| counted_bilabials(&c.phones).count()).sum();
     println!("# Evaluation\n");
     println!(
-        "Real speech: {} clips, {real_s:.1} s, {bilabials} bilabials of ≥ 30 ms; held-out synthetic: {} utterances; head `{}`; loudness jaw scale {scale:.3} (least squares against the teacher's jawOpen).\n",
+        "Real speech: {} clips, {real_s:.1} s, {bilabials} bilabials of ≥ 30 ms; held-out synthetic: {} utterances; head `{}`; loudness jaw scale {scale:.3} ({scale_from}).\n",
         real.len(),
         synth.len(),
         head.name
@@ -316,11 +320,21 @@ fn eval_command(
         if (per[lo]..=per[hi]).contains(&mix) { "between" } else { "OUTSIDE" }
     );
     println!("\n## Per real clip ({})\n", reports[0].face);
-    println!("| clip | closures | openness r | lag | width r | lag |\n|---|---|---|---|---|---|");
+    println!(
+        "| clip | closures | narrowest gap / p95 at each bilabial (hit ≤ 0.25) | openness r | lag | width r | lag |\n|---|---|---|---|---|---|---|"
+    );
     for c in &reports[0].real_clips {
+        let shares: Vec<String> = c.bilabial_shares.iter().map(|s| format!("{s:.2}")).collect();
         println!(
-            "| {} | {}/{} | {:.3} | {:+} | {:.3} | {:+} |",
-            c.name, c.closures_hit, c.closures, c.openness_r, c.openness_lag, c.width_r, c.width_lag
+            "| {} | {}/{} | {} | {:.3} | {:+} | {:.3} | {:+} |",
+            c.name,
+            c.closures_hit,
+            c.closures,
+            if shares.is_empty() { "—".to_string() } else { shares.join(" ") },
+            c.openness_r,
+            c.openness_lag,
+            c.width_r,
+            c.width_lag
         );
     }
     if let Some(path) = json {
