@@ -154,6 +154,7 @@ fn frame_camera(
 
 /// With `--screenshot`: waits until the face is built and the renderer has had time to compile
 /// its pipelines, then saves a PNG and exits.
+#[allow(clippy::type_complexity)] // a Bevy system's queries
 fn screenshot_when_ready(
     mut commands: Commands,
     args: Res<Args>,
@@ -209,7 +210,7 @@ struct Panel {
 }
 
 /// The bevy_egui panel: style mix, identity, pose and gaze, playback, a live lip-distance plot.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, clippy::type_complexity)] // a Bevy system's parameters
 fn panel(
     mut contexts: bevy_egui::EguiContexts,
     args: Res<Args>,
@@ -339,11 +340,11 @@ fn panel(
         if changed {
             pose.neck = Some(Quat::from_euler(EulerRot::YXZ, state.yaw, state.pitch, 0.0));
         }
-        if g0 || g1 {
-            if let Ok(n) = head.landmark("nose_tip") {
-                let nose = Vec3::new(head.template[[n, 0]], head.template[[n, 1]], head.template[[n, 2]]);
-                pose.gaze = Some(nose + Vec3::new(state.gaze[0], state.gaze[1], 0.42));
-            }
+        if (g0 || g1)
+            && let Ok(n) = head.landmark("nose_tip")
+        {
+            let nose = Vec3::new(head.template[[n, 0]], head.template[[n, 1]], head.template[[n, 2]]);
+            pose.gaze = Some(nose + Vec3::new(state.gaze[0], state.gaze[1], 0.42));
         }
         ui.separator();
         ui.label("lip distance (mm), last 4 s");

@@ -64,7 +64,8 @@ fn descendants(e: Entity, children: &Query<&Children>, out: &mut Vec<Entity>) {
 }
 
 /// Binds new [`ArkitFace`]s once their meshes' morph-target names are known.
-#[allow(clippy::type_complexity)]
+// a Bevy system: its parameters are what it reads and writes
+#[allow(clippy::type_complexity, clippy::too_many_arguments)]
 pub(crate) fn bind_arkit(
     mut commands: Commands,
     faces: Query<(Entity, &ArkitFace, Option<&BakedLine>), Without<ArkitBinding>>,

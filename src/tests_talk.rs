@@ -323,10 +323,10 @@ fn head_pose_and_gaze_drive_the_joints_like_the_core_skinning() {
     let eye_r = app.world().get::<Transform>(fj.entities[4]).unwrap().rotation;
     let core = head_model
         .skinning_transforms(&fj.rest, &voca::head::Pose { rotations: [global_rot, neck, jaw, eye_l, eye_r], translation: Vec3::ZERO });
-    for k in 0..voca::head::NUM_JOINTS {
+    for (k, core) in core.iter().enumerate() {
         // Bevy's joint matrix = joint global transform × inverse bind pose
         let bevy = app.world().get::<GlobalTransform>(fj.entities[k]).unwrap().to_matrix() * Mat4::from_translation(-fj.rest[k]);
-        assert!(bevy.abs_diff_eq(core[k], 1e-5), "joint {k}: {bevy:?} vs {core:?}", core = core[k]);
+        assert!(bevy.abs_diff_eq(*core, 1e-5), "joint {k}: {bevy:?} vs {core:?}");
     }
 
     // gaze: both eyes turn toward a target to the left and up

@@ -548,6 +548,9 @@ pub fn fold_weights(src: &Source, cfg: &Config, n_obj: usize) -> Result<Vec<[f64
     Ok(out)
 }
 
+/// A generated part's front pole (a vertex index) and its centre (weights over vertices).
+type Poles = (Option<u32>, Option<Vec<(u32, f64)>>);
+
 /// Adds the vertices of a generated part ([`crate::generate`]), each following the part's
 /// helper groups through an affine stencil, and returns its polygons, its front pole (a
 /// pupil's centre) and the weights of its centre (an eyeball's white). Generated vertices get the texture coordinate (0, 0) (their materials are plain).
@@ -559,7 +562,7 @@ fn add_generated(
     helper_of: &BTreeMap<String, Vec<u32>>,
     obj: &crate::obj::ObjMesh,
     scale: f64,
-) -> Result<(Vec<Vec<Corner>>, (Option<u32>, Option<Vec<(u32, f64)>>))> {
+) -> Result<(Vec<Vec<Corner>>, Poles)> {
     use crate::generate::{self as generate, Bounds};
     let helper = |k: usize| -> Result<Vec<(u32, DVec3)>> {
         let name = spec.groups.get(k).with_context(|| format!("part `{}` needs {} helper groups", spec.name, k + 1))?;
