@@ -100,6 +100,9 @@ pub enum Face<'a> {
     /// The same model's ARKit-52 output, clamped to [0, 1] as the plugin writes it, through the
     /// head's ARKit shapes: what a character driven by ARKit names shows.
     Arkit(&'a Pipeline),
+    /// The model run as a stream ([`voca::stream::SpeechStream`]): the audio arrives in 0.1 s
+    /// pieces and each frame is handed out a fixed delay behind the sound.
+    Streamed(&'a Pipeline, voca::stream::StreamOptions),
     /// No motion: the template.
     Template,
     /// `jawOpen = scale · clamp(RMS / RMS₉₅, 0, 1)`.
@@ -115,6 +118,7 @@ impl Face<'_> {
         match self {
             Face::Model(_) => "model",
             Face::Arkit(_) => "ARKit output",
+            Face::Streamed(..) => "streamed",
             Face::Template => "template",
             Face::Loudness { .. } => "loudness jaw",
         }
@@ -176,6 +180,17 @@ pub fn displacements(face: &Face, head: &HeadModel, audio: &AudioClip, style: &S
                 }
             }
             out
+        }
+        Face::Streamed(p, opts) => {
+            let mut stream = voca::stream::SpeechStream::new(*opts)?;
+            let mut parts = Vec::new();
+            for piece in audio.samples.chunks(voca::SAMPLE_RATE as usize / 10) {
+                parts.push(stream.push(p, piece)?);
+            }
+            parts.push(stream.finish(p)?);
+            let views: Vec<_> = parts.iter().map(|a| a.view()).collect();
+            let codes = ndarray::concatenate(Axis(0), &views)?;
+            p.model.decode_clip(&voca::anim::CodeClip::new(codes, audio.duration()).mixed(style))
         }
         Face::Template => ndarray::Array3::zeros((frames, n, 3)),
         Face::Loudness { scale } => {

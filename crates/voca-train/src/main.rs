@@ -262,6 +262,15 @@ fn eval_command(
         eprintln!("evaluated {} in {:.1} s", r.face, t.elapsed().as_secs_f64());
         reports.push(r);
     }
+    {
+        let t = std::time::Instant::now();
+        let opts = voca::stream::StreamOptions::default();
+        let delay = voca::stream::SpeechStream::new(opts)?.delay_s();
+        let mut r = evaluate_face(&Face::Streamed(&pipes[0], opts), &head, &names, &real, &synth)?;
+        r.face = format!("{}, streamed ({delay:.1} s behind the sound)", reports[0].face);
+        eprintln!("evaluated {} in {:.1} s", r.face, t.elapsed().as_secs_f64());
+        reports.push(r);
+    }
     reports.push(evaluate_face(&Face::Loudness { scale }, &head, &names, &real, &synth)?);
     reports.push(evaluate_face(&Face::Template, &head, &names, &real, &synth)?);
     let teacher = (!synth.is_empty()).then(|| evaluate_teacher(&head, &names, &synth)).transpose()?;

@@ -23,6 +23,7 @@ pub mod head;
 pub mod net;
 pub mod npy;
 pub mod pipeline;
+pub mod stream;
 
 /// The types most users touch.
 pub mod prelude {

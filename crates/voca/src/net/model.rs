@@ -124,6 +124,16 @@ impl VocaModel {
 
     /// Runs the encoder on all windows for all 8 styles: codes `[T, 8, 50]`.
     pub fn codes(&self, windows: &FrameWindows) -> Result<Array3<f32>, ModelError> {
+        self.codes_range(windows, 0..windows.len())
+    }
+
+    /// Codes `[frames.len(), 8, 50]` of the windows centred on `frames` only (each window still
+    /// reads its neighbours): what streaming needs from a window of audio.
+    ///
+    /// # Panics
+    /// If `frames` reaches past the windows.
+    pub fn codes_range(&self, windows: &FrameWindows, frames: std::ops::Range<usize>) -> Result<Array3<f32>, ModelError> {
+        assert!(frames.end <= windows.len(), "frames {frames:?} past the {} windows", windows.len());
         let d = self.meta.feature_dim;
         if windows.dim() != d {
             return Err(ModelError::FeatureDim {
@@ -133,13 +143,13 @@ impl VocaModel {
                 got: windows.dim(),
             });
         }
-        let t = windows.len();
+        let (first, t) = (frames.start, frames.len());
         let mut codes = Array3::zeros((t, NUM_STYLES, CODE_DIM));
         for start in (0..t).step_by(BATCH_FRAMES) {
             let count = BATCH_FRAMES.min(t - start);
             let mut feats = ndarray::Array4::<f32>::zeros((count, WINDOW, 1, d));
             for f in 0..count {
-                windows.window_into(start + f, feats.slice_mut(s![f, .., 0, ..]));
+                windows.window_into(first + start + f, feats.slice_mut(s![f, .., 0, ..]));
             }
             let out = self
                 .plan

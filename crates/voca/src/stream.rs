@@ -1,0 +1,242 @@
+//! Streaming inference: codes from audio that arrives in pieces (a TTS engine or the network),
+//! a fixed short delay behind the sound.
+//!
+//! The speech encoder is not causal (Whisper attends over its whole input) and the network reads
+//! W = 16 frames around each output frame, so a frame is final only once some audio after it has
+//! arrived. [`SpeechStream`] runs the pipeline in fixed steps of [`StreamOptions::hop_s`] over the
+//! last [`StreamOptions::context_s`] seconds of audio and hands out each 60 fps frame once, as
+//! soon as [`StreamOptions::lookahead_s`] of audio after it is in:
+//!
+//! - the frames handed out never change, and frame `j` always describes the audio around
+//!   `j / 60` s of the stream: the face cannot drift from the sound, however long the stream;
+//! - the steps sit at fixed positions in the stream, so the output does not depend on how the
+//!   caller cuts the audio (one sample at a time or a second at a time give the same codes);
+//! - [`SpeechStream::finish`] ends the stream and hands out the rest, so a finished stream has
+//!   exactly the frames of the whole clip run at once ([`crate::net::frame_count`]).
+//!
+//! A player that starts the sound [`SpeechStream::delay_s`] after its first samples arrived
+//! always has the face's frame for what it plays (plus the time one step takes to compute).
+//!
+//! ```no_run
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use voca::prelude::*;
+//! use voca::stream::{SpeechStream, StreamOptions};
+//!
+//! let pipeline = Pipeline::for_model(VocaModel::load("assets/models/voca-default.onnx")?)?;
+//! let mut stream = SpeechStream::new(StreamOptions::default())?;
+//! # let chunks: Vec<Vec<f32>> = Vec::new();
+//! for chunk in chunks {
+//!     // 16 kHz mono samples, any chunk size
+//!     let codes = stream.push(&pipeline, &chunk)?; // [new frames, 8 styles, 50]
+//!     # let _ = codes;
+//! }
+//! let rest = stream.finish(&pipeline)?;
+//! # let _ = rest;
+//! # Ok(())
+//! # }
+//! ```
+
+use std::ops::Range;
+
+use ndarray::{Array3, Axis, concatenate};
+use thiserror::Error;
+
+use crate::audio::AudioClip;
+use crate::features::FeatureError;
+use crate::net::{FrameWindows, ModelError, frame_count};
+use crate::pipeline::{Pipeline, PipelineError};
+use crate::{CODE_DIM, FPS, NUM_STYLES, SAMPLE_RATE, WINDOW};
+
+/// Samples per 0.1 s: the grid on which both the encoder's 50 fps frames and the 60 fps output
+/// frames start together, so a step's window starts on it.
+const GRID: usize = SAMPLE_RATE as usize / 10;
+
+/// How a [`SpeechStream`] trades delay against agreement with the whole clip run at once.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StreamOptions {
+    /// Audio between two steps, seconds (rounded to 0.1 s; default 0.2).
+    pub hop_s: f32,
+    /// Audio before the newest frames that each step re-reads, seconds (default 3.0): the
+    /// encoder's view of the past. Each step's cost grows with it.
+    pub context_s: f32,
+    /// Audio after a frame that must have arrived before the frame is handed out, seconds
+    /// (default 0.3; at least the network's half window, 8/60 s).
+    pub lookahead_s: f32,
+}
+
+impl Default for StreamOptions {
+    fn default() -> Self {
+        Self { hop_s: 0.2, context_s: 3.0, lookahead_s: 0.3 }
+    }
+}
+
+/// Why a stream refused its input or its options.
+#[derive(Debug, Error)]
+pub enum StreamError {
+    /// The options cannot work.
+    #[error("stream options: {0}")]
+    Options(String),
+    /// A sample is NaN or infinite.
+    #[error("stream input: sample {index} of the stream is {value}, not a finite number")]
+    NotFinite {
+        /// Index of the sample in the whole stream.
+        index: usize,
+        /// The value.
+        value: f32,
+    },
+    /// Audio after [`SpeechStream::finish`].
+    #[error("stream input: the stream is finished; start a new one")]
+    Finished,
+    /// The pipeline failed on a step.
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
+}
+
+impl From<FeatureError> for StreamError {
+    fn from(e: FeatureError) -> Self {
+        StreamError::Pipeline(e.into())
+    }
+}
+
+impl From<ModelError> for StreamError {
+    fn from(e: ModelError) -> Self {
+        StreamError::Pipeline(e.into())
+    }
+}
+
+/// Codes of a stream of 16 kHz mono audio, frame by frame as they become final (module docs).
+#[derive(Clone, Debug)]
+pub struct SpeechStream {
+    hop: usize,
+    context: usize,
+    lookahead: usize,
+    /// The samples from `buf_start` on.
+    buf: Vec<f32>,
+    buf_start: usize,
+    /// Samples received.
+    received: usize,
+    /// End of the next step, samples.
+    next_step: usize,
+    /// Frames handed out.
+    emitted: usize,
+    finished: bool,
+}
+
+impl SpeechStream {
+    /// A new stream.
+    pub fn new(opts: StreamOptions) -> Result<Self, StreamError> {
+        let sr = SAMPLE_RATE as f32;
+        let finite = [opts.hop_s, opts.context_s, opts.lookahead_s].iter().all(|v| v.is_finite());
+        if !finite {
+            return Err(StreamError::Options(format!("{opts:?} has a value that is not a number")));
+        }
+        let hop = ((opts.hop_s * 10.0).round().max(1.0) as usize) * GRID;
+        let lookahead = (opts.lookahead_s * sr).round() as usize;
+        let context = (opts.context_s * sr).round() as usize;
+        let half_window = (WINDOW / 2) as f32 / FPS;
+        if opts.lookahead_s < half_window {
+            return Err(StreamError::Options(format!(
+                "lookahead {} s is shorter than the network's half window ({half_window:.3} s)",
+                opts.lookahead_s
+            )));
+        }
+        if context < hop + lookahead + GRID * 5 {
+            return Err(StreamError::Options(format!(
+                "context {} s must exceed hop + lookahead + 0.5 s ({:.1} s)",
+                opts.context_s,
+                (hop + lookahead) as f32 / sr + 0.5
+            )));
+        }
+        Ok(Self { hop, context, lookahead, buf: Vec::new(), buf_start: 0, received: 0, next_step: hop, emitted: 0, finished: false })
+    }
+
+    /// The longest time between a sample arriving and the frame that shows it being handed out,
+    /// seconds, not counting computation: a step's hop plus the lookahead.
+    pub fn delay_s(&self) -> f32 {
+        (self.hop + self.lookahead) as f32 / SAMPLE_RATE as f32
+    }
+
+    /// Frames handed out so far; the next frame handed out is this one.
+    pub fn frames_emitted(&self) -> usize {
+        self.emitted
+    }
+
+    /// Seconds of audio received.
+    pub fn seconds_received(&self) -> f32 {
+        self.received as f32 / SAMPLE_RATE as f32
+    }
+
+    /// Adds 16 kHz mono samples and returns the codes `[n, 8, 50]` of the frames that became
+    /// final (often none). Non-finite samples are refused and the stream is left as it was.
+    pub fn push(&mut self, pipeline: &Pipeline, samples: &[f32]) -> Result<Array3<f32>, StreamError> {
+        if self.finished {
+            return Err(StreamError::Finished);
+        }
+        if let Some(i) = samples.iter().position(|s| !s.is_finite()) {
+            return Err(StreamError::NotFinite { index: self.received + i, value: samples[i] });
+        }
+        self.buf.extend_from_slice(samples);
+        self.received += samples.len();
+        let mut out = Vec::new();
+        while self.next_step + self.lookahead <= self.received {
+            let end = self.next_step + self.lookahead;
+            let last = ((self.next_step as f32 / SAMPLE_RATE as f32) * FPS).floor() as usize;
+            out.push(self.step(pipeline, end, last)?);
+            self.next_step += self.hop;
+            self.forget();
+        }
+        Ok(stack(out))
+    }
+
+    /// Ends the stream: the codes of every frame not yet handed out, up to the frame count of
+    /// the whole clip ([`frame_count`]).
+    pub fn finish(&mut self, pipeline: &Pipeline) -> Result<Array3<f32>, StreamError> {
+        if self.finished {
+            return Err(StreamError::Finished);
+        }
+        self.finished = true;
+        if self.received == 0 {
+            return Ok(Array3::zeros((0, NUM_STYLES, CODE_DIM)));
+        }
+        let total = frame_count(self.seconds_received());
+        if self.emitted >= total {
+            return Ok(Array3::zeros((0, NUM_STYLES, CODE_DIM)));
+        }
+        self.step(pipeline, self.received, total)
+    }
+
+    /// One step: encodes the audio from `end − context` (on the 0.1 s grid) to `end` and returns
+    /// the codes of frames `emitted..last`.
+    fn step(&mut self, pipeline: &Pipeline, end: usize, last: usize) -> Result<Array3<f32>, StreamError> {
+        let start = (end.saturating_sub(self.context) / GRID * GRID).max(self.buf_start);
+        let clip = AudioClip::new(self.buf[start - self.buf_start..end - self.buf_start].to_vec(), SAMPLE_RATE);
+        let features = pipeline.encoder.encode(&clip)?;
+        let windows = FrameWindows::from_features(&features);
+        let first = start / GRID * 6; // 60 fps frames per 0.1 s
+        let last = last.min(first + windows.len());
+        if last <= self.emitted {
+            return Ok(Array3::zeros((0, NUM_STYLES, CODE_DIM)));
+        }
+        let local: Range<usize> = self.emitted - first..last - first;
+        let codes = pipeline.model.codes_range(&windows, local)?;
+        self.emitted = last;
+        Ok(codes)
+    }
+
+    /// Drops samples no future step reads.
+    fn forget(&mut self) {
+        let keep_from = (self.next_step + self.lookahead).saturating_sub(self.context) / GRID * GRID;
+        if keep_from > self.buf_start + self.context {
+            self.buf.drain(..keep_from - self.buf_start);
+            self.buf_start = keep_from;
+        }
+    }
+}
+
+fn stack(parts: Vec<Array3<f32>>) -> Array3<f32> {
+    if parts.is_empty() {
+        return Array3::zeros((0, NUM_STYLES, CODE_DIM));
+    }
+    let views: Vec<_> = parts.iter().map(|p| p.view()).collect();
+    concatenate(Axis(0), &views).expect("code blocks share their shape")
+}

@@ -1,0 +1,127 @@
+//! Streaming inference with the shipped model and encoder: the stream agrees with the whole clip
+//! run at once, hands out every frame once, whatever the chunk sizes, and refuses bad input.
+
+use std::path::PathBuf;
+
+use ndarray::{Array2, Array3, Axis, concatenate};
+use voca::audio::{AudioClip, AudioOptions};
+use voca::net::{StyleMix, VocaModel};
+use voca::pipeline::Pipeline;
+use voca::stream::{SpeechStream, StreamError, StreamOptions};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn pipeline() -> Pipeline {
+    Pipeline::for_model(VocaModel::load(root().join("assets/models/voca-default.onnx")).unwrap()).unwrap()
+}
+
+fn demo() -> AudioClip {
+    AudioClip::load(root().join("assets/voice/demo.wav"), &AudioOptions::default()).unwrap()
+}
+
+/// Streams `samples` in chunks of `chunk` samples and returns every code handed out.
+fn stream(p: &Pipeline, opts: StreamOptions, samples: &[f32], chunk: usize) -> (Array3<f32>, Vec<usize>) {
+    let mut s = SpeechStream::new(opts).unwrap();
+    let mut parts = Vec::new();
+    let mut counts = Vec::new();
+    for c in samples.chunks(chunk) {
+        let out = s.push(p, c).unwrap();
+        counts.push(out.len_of(Axis(0)));
+        parts.push(out);
+    }
+    parts.push(s.finish(p).unwrap());
+    let views: Vec<_> = parts.iter().map(|a| a.view()).collect();
+    (concatenate(Axis(0), &views).unwrap(), counts)
+}
+
+/// The neutral style's lip-relevant motion: the decoded codes' offsets, flattened per frame.
+fn motion(p: &Pipeline, codes: &Array3<f32>) -> Array2<f32> {
+    let mixed = voca::anim::CodeClip::new(codes.clone(), 0.0).mixed(&StyleMix::default());
+    let d = p.model.decode_clip(&mixed);
+    let n = d.len_of(Axis(0));
+    let len = d.len() / n.max(1);
+    d.into_shape_with_order((n, len)).unwrap()
+}
+
+#[test]
+fn a_streamed_line_agrees_with_the_whole_line_and_has_its_frames() {
+    let p = pipeline();
+    let clip = demo();
+    let whole = p.run(&clip).unwrap().codes;
+    let (streamed, counts) = stream(&p, StreamOptions::default(), &clip.samples, 3200);
+    assert_eq!(streamed.dim(), whole.dim(), "a finished stream has the whole clip's frames");
+    // frames come out as the audio comes in, not all at the end
+    let during: usize = counts.iter().sum();
+    assert!(during as f32 > 0.85 * whole.len_of(Axis(0)) as f32, "{during} of {} frames before finish", whole.len_of(Axis(0)));
+    // the vertex motion: relative error over the line, and per-frame agreement
+    let (a, b) = (motion(&p, &streamed), motion(&p, &whole));
+    let err = (&a - &b).mapv(|v| v * v).sum().sqrt() / b.mapv(|v| v * v).sum().sqrt();
+    println!("relative motion error, streamed against whole: {err:.4}");
+    assert!(err < 0.15, "relative error {err}");
+    // the first frame comes out as soon as the stated delay of audio is in
+    let mut s = SpeechStream::new(StreamOptions::default()).unwrap();
+    let delay = (s.delay_s() * 16_000.0).round() as usize;
+    assert_eq!(s.push(&p, &clip.samples[..delay - 1]).unwrap().len_of(Axis(0)), 0);
+    assert!(s.push(&p, &clip.samples[delay - 1..delay]).unwrap().len_of(Axis(0)) > 0, "a frame after {} s", s.delay_s());
+}
+
+#[test]
+fn the_codes_do_not_depend_on_how_the_audio_is_cut() {
+    let p = pipeline();
+    let clip = demo();
+    let samples = &clip.samples[..16_000 * 3];
+    let (a, _) = stream(&p, StreamOptions::default(), samples, 1_000);
+    let (b, _) = stream(&p, StreamOptions::default(), samples, 7_777);
+    let (c, _) = stream(&p, StreamOptions::default(), samples, samples.len());
+    assert_eq!(a, b);
+    assert_eq!(a, c);
+}
+
+#[test]
+fn a_long_stream_keeps_a_bounded_window_and_stays_in_step() {
+    // 30 s of speech (the demo line five times): frames keep their place in time
+    let p = pipeline();
+    let clip = demo();
+    let long: Vec<f32> = (0..5).flat_map(|_| clip.samples.iter().copied()).collect();
+    let mut s = SpeechStream::new(StreamOptions::default()).unwrap();
+    let mut emitted = 0;
+    for c in long.chunks(4_000) {
+        emitted += s.push(&p, c).unwrap().len_of(Axis(0));
+        // never ahead of the audio, never behind it by more than the stated delay
+        let t = s.seconds_received();
+        assert!(emitted as f32 / 60.0 <= t + 1e-3, "{emitted} frames after {t} s");
+        assert!(emitted as f32 / 60.0 >= t - s.delay_s() - 4_000.0 / 16_000.0 - 1.0 / 60.0, "{emitted} frames after {t} s");
+    }
+    emitted += s.finish(&p).unwrap().len_of(Axis(0));
+    assert_eq!(emitted, voca::net::frame_count(long.len() as f32 / 16_000.0));
+}
+
+#[test]
+fn bad_input_and_bad_options_are_refused_clearly() {
+    let p = pipeline();
+    let mut s = SpeechStream::new(StreamOptions::default()).unwrap();
+    s.push(&p, &[0.0; 100]).unwrap();
+    let err = s.push(&p, &[0.1, f32::NAN]).unwrap_err();
+    assert!(matches!(err, StreamError::NotFinite { index: 101, .. }), "{err}");
+    assert!(err.to_string().contains("sample 101"), "{err}");
+    // the refused chunk left nothing behind: the stream goes on
+    assert!((s.seconds_received() - 100.0 / 16_000.0).abs() < 1e-9);
+    s.push(&p, &[0.0; 100]).unwrap();
+    assert!(s.finish(&p).is_ok());
+    assert!(matches!(s.push(&p, &[0.0]), Err(StreamError::Finished)));
+    assert!(matches!(s.finish(&p), Err(StreamError::Finished)));
+    // an empty stream has no frames
+    let mut e = SpeechStream::new(StreamOptions::default()).unwrap();
+    assert_eq!(e.finish(&p).unwrap().len_of(Axis(0)), 0);
+    // options that cannot work
+    for bad in [
+        StreamOptions { lookahead_s: 0.05, ..Default::default() },
+        StreamOptions { context_s: 0.6, ..Default::default() },
+        StreamOptions { hop_s: f32::NAN, ..Default::default() },
+    ] {
+        let err = SpeechStream::new(bad).unwrap_err();
+        assert!(matches!(err, StreamError::Options(_)), "{bad:?}: {err}");
+    }
+}
