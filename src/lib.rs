@@ -29,6 +29,7 @@ use serde::{Deserialize, Serialize};
 pub mod arkit;
 pub mod assets;
 pub mod talk;
+pub mod voice_stream;
 
 pub use voca;
 
@@ -41,6 +42,7 @@ pub mod prelude {
         BakedLine, ClipCache, FaceCode, FaceShape, HeadPose, IdleLife, SpeechClock, SpeechFailed, SpeechFinished, SpeechReady,
         SpeechStarted, TalkingHead, VoiceLine,
     };
+    pub use crate::voice_stream::VoiceStream;
     pub use crate::{SpeakingStyle, StyleFromPreset, VocaPlugin, VocaSettings, VocaSystems};
 }
 
@@ -166,7 +168,9 @@ impl Plugin for VocaPlugin {
                     apply_style_presets,
                     talk::refresh_changed_assets,
                     talk::reset_lines,
+                    voice_stream::reset_streams,
                     talk::run_lines,
+                    voice_stream::run_streams,
                     talk::advance_clocks,
                     talk::sample_faces,
                     talk::idle_life,
@@ -184,6 +188,8 @@ impl Plugin for VocaPlugin {
 
 #[cfg(test)]
 mod tests_baked;
+#[cfg(test)]
+mod tests_stream;
 #[cfg(test)]
 mod tests_talk;
 

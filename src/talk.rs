@@ -246,6 +246,11 @@ impl ClipCache {
     pub fn pending(&self) -> usize {
         self.pending.len()
     }
+
+    /// The speech encoders loaded so far, by name (shared with the tasks).
+    pub(crate) fn encoders(&self) -> Arc<Mutex<HashMap<String, Arc<dyn SpeechEncoder>>>> {
+        self.encoders.clone()
+    }
 }
 
 /// Marks a head whose face meshes have been built (or could not be).
@@ -290,7 +295,7 @@ fn interleave(frames: &[bevy_kira_audio::prelude::Frame]) -> Vec<f32> {
 }
 
 /// Whether an asset's load has failed (missing file, bad data).
-fn load_failed(assets: &AssetServer, id: UntypedAssetId) -> bool {
+pub(crate) fn load_failed(assets: &AssetServer, id: UntypedAssetId) -> bool {
     load_error(assets, id).is_some()
 }
 

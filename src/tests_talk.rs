@@ -65,7 +65,7 @@ pub(crate) struct Setup {
     pub(crate) head: Handle<HeadAsset>,
 }
 
-fn setup(with_meshes: bool, model_vertices: Option<usize>) -> Setup {
+pub(crate) fn setup(with_meshes: bool, model_vertices: Option<usize>) -> Setup {
     setup_with(with_meshes, model_vertices, synthetic::generate(10, 12))
 }
 

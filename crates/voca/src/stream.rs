@@ -42,8 +42,8 @@ use ndarray::{Array3, Axis, concatenate};
 use thiserror::Error;
 
 use crate::audio::AudioClip;
-use crate::features::FeatureError;
-use crate::net::{FrameWindows, ModelError, frame_count};
+use crate::features::{FeatureError, SpeechEncoder};
+use crate::net::{FrameWindows, ModelError, VocaModel, frame_count};
 use crate::pipeline::{Pipeline, PipelineError};
 use crate::{CODE_DIM, FPS, NUM_STYLES, SAMPLE_RATE, WINDOW};
 
@@ -169,6 +169,12 @@ impl SpeechStream {
     /// Adds 16 kHz mono samples and returns the codes `[n, 8, 50]` of the frames that became
     /// final (often none). Non-finite samples are refused and the stream is left as it was.
     pub fn push(&mut self, pipeline: &Pipeline, samples: &[f32]) -> Result<Array3<f32>, StreamError> {
+        self.push_with(&*pipeline.encoder, &pipeline.model, samples)
+    }
+
+    /// [`SpeechStream::push`] with an encoder and a model held apart (they must agree, as
+    /// [`Pipeline::new`] checks).
+    pub fn push_with(&mut self, encoder: &dyn SpeechEncoder, model: &VocaModel, samples: &[f32]) -> Result<Array3<f32>, StreamError> {
         if self.finished {
             return Err(StreamError::Finished);
         }
@@ -181,7 +187,7 @@ impl SpeechStream {
         while self.next_step + self.lookahead <= self.received {
             let end = self.next_step + self.lookahead;
             let last = ((self.next_step as f32 / SAMPLE_RATE as f32) * FPS).floor() as usize;
-            out.push(self.step(pipeline, end, last)?);
+            out.push(self.step(encoder, model, end, last)?);
             self.next_step += self.hop;
             self.forget();
         }
@@ -191,6 +197,11 @@ impl SpeechStream {
     /// Ends the stream: the codes of every frame not yet handed out, up to the frame count of
     /// the whole clip ([`frame_count`]).
     pub fn finish(&mut self, pipeline: &Pipeline) -> Result<Array3<f32>, StreamError> {
+        self.finish_with(&*pipeline.encoder, &pipeline.model)
+    }
+
+    /// [`SpeechStream::finish`] with an encoder and a model held apart.
+    pub fn finish_with(&mut self, encoder: &dyn SpeechEncoder, model: &VocaModel) -> Result<Array3<f32>, StreamError> {
         if self.finished {
             return Err(StreamError::Finished);
         }
@@ -202,15 +213,15 @@ impl SpeechStream {
         if self.emitted >= total {
             return Ok(Array3::zeros((0, NUM_STYLES, CODE_DIM)));
         }
-        self.step(pipeline, self.received, total)
+        self.step(encoder, model, self.received, total)
     }
 
     /// One step: encodes the audio from `end − context` (on the 0.1 s grid) to `end` and returns
     /// the codes of frames `emitted..last`.
-    fn step(&mut self, pipeline: &Pipeline, end: usize, last: usize) -> Result<Array3<f32>, StreamError> {
+    fn step(&mut self, encoder: &dyn SpeechEncoder, model: &VocaModel, end: usize, last: usize) -> Result<Array3<f32>, StreamError> {
         let start = (end.saturating_sub(self.context) / GRID * GRID).max(self.buf_start);
         let clip = AudioClip::new(self.buf[start - self.buf_start..end - self.buf_start].to_vec(), SAMPLE_RATE);
-        let features = pipeline.encoder.encode(&clip)?;
+        let features = encoder.encode(&clip)?;
         let windows = FrameWindows::from_features(&features);
         let first = start / GRID * 6; // 60 fps frames per 0.1 s
         let last = last.min(first + windows.len());
@@ -218,7 +229,7 @@ impl SpeechStream {
             return Ok(Array3::zeros((0, NUM_STYLES, CODE_DIM)));
         }
         let local: Range<usize> = self.emitted - first..last - first;
-        let codes = pipeline.model.codes_range(&windows, local)?;
+        let codes = model.codes_range(&windows, local)?;
         self.emitted = last;
         Ok(codes)
     }

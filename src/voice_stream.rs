@@ -1,0 +1,245 @@
+//! Streamed voice lines: audio that arrives in pieces (a TTS engine, the network) drives a head
+//! a fixed delay behind the sound, through the core's [`voca::stream::SpeechStream`].
+//!
+//! Insert a [`VoiceStream`] on a [`crate::talk::TalkingHead`] (or an
+//! [`crate::arkit::ArkitFace`]) instead of a [`crate::talk::VoiceLine`], keep a clone, and push
+//! 16 kHz mono samples into it as they come, from any thread; call [`VoiceStream::finish`] after
+//! the last. The plugin runs the stream off the main thread. [`crate::talk::SpeechReady`] fires
+//! once the first frames are out, [`VoiceStream::delay_s`] after the first audio arrived plus one
+//! step's computation. Start the sound then, and the head's [`crate::talk::SpeechClock`] with it
+//! (`running = true`, or set its `time` from the sound's position each frame). The frames never
+//! move in time, so the face follows the clock and cannot drift from the sound. If the clock
+//! runs ahead of the frames (the audio arrives slower than real time), the face holds its last
+//! frame, a warning is logged, and it catches up when frames arrive.
+//!
+//! Bad samples (NaN or infinite) or a failing model end the line with
+//! [`crate::talk::SpeechFailed`] and a neutral face.
+
+use std::sync::{Arc, Mutex, MutexGuard};
+
+use bevy::prelude::*;
+use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
+use ndarray::{Array3, Axis, concatenate};
+use voca::anim::CodeClip;
+use voca::features::{SpeechEncoder, encoder_by_name};
+use voca::stream::{SpeechStream, StreamOptions};
+use voca::{CODE_DIM, FPS, NUM_STYLES};
+
+use crate::assets::VocaModelAsset;
+use crate::talk::{ClipCache, LineClip, LineState, SpeechClock, SpeechFailed, SpeechReady};
+
+/// A voice line that arrives in pieces. Clones share the same stream: keep one to push into.
+#[derive(Component, Clone, Debug)]
+pub struct VoiceStream {
+    input: Arc<Mutex<StreamInput>>,
+    options: StreamOptions,
+}
+
+#[derive(Debug, Default)]
+struct StreamInput {
+    pending: Vec<f32>,
+    received: usize,
+    finished: bool,
+}
+
+impl Default for VoiceStream {
+    fn default() -> Self {
+        Self::new(StreamOptions::default())
+    }
+}
+
+impl VoiceStream {
+    /// A new, empty stream with these options ([`StreamOptions::default`]: 0.5 s behind the
+    /// sound).
+    pub fn new(options: StreamOptions) -> Self {
+        Self { input: Arc::default(), options }
+    }
+
+    fn input(&self) -> MutexGuard<'_, StreamInput> {
+        // a thread that panicked while pushing cannot leave the samples half-written
+        self.input.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+    }
+
+    /// Adds 16 kHz mono samples (use [`voca::audio::resample`] for other rates). Samples pushed
+    /// after [`VoiceStream::finish`] are ignored with a warning.
+    pub fn push(&self, samples: &[f32]) {
+        let mut input = self.input();
+        if input.finished {
+            warn!("voice stream: {} samples pushed after finish() are ignored", samples.len());
+            return;
+        }
+        input.pending.extend_from_slice(samples);
+        input.received += samples.len();
+    }
+
+    /// Marks the end of the line: the last frames are computed and
+    /// [`crate::talk::SpeechFinished`] fires when the clock passes the end.
+    pub fn finish(&self) {
+        self.input().finished = true;
+    }
+
+    /// Seconds of audio pushed so far.
+    pub fn seconds_received(&self) -> f32 {
+        self.input().received as f32 / voca::SAMPLE_RATE as f32
+    }
+
+    /// The options.
+    pub fn options(&self) -> StreamOptions {
+        self.options
+    }
+
+    /// How far behind the sound the frames are handed out, seconds (not counting computation).
+    pub fn delay_s(&self) -> f32 {
+        SpeechStream::new(self.options).map(|s| s.delay_s()).unwrap_or(f32::NAN)
+    }
+}
+
+type StepResult = Result<(SpeechStream, Array3<f32>, bool), String>;
+
+/// The plugin's side of a [`VoiceStream`]: the core stream, the codes so far, the running step.
+#[derive(Component)]
+pub(crate) struct StreamRun {
+    stream: Option<SpeechStream>,
+    codes: Array3<f32>,
+    task: Option<Task<StepResult>>,
+    done: bool,
+    starved: bool,
+}
+
+/// A new or replaced stream starts from the beginning.
+pub(crate) fn reset_streams(mut commands: Commands, mut heads: Query<(Entity, &VoiceStream, &mut SpeechClock), Changed<VoiceStream>>) {
+    for (entity, voice, mut clock) in &mut heads {
+        clock.time = 0.0;
+        let run = match SpeechStream::new(voice.options) {
+            Ok(stream) => {
+                commands.entity(entity).insert(LineState::Waiting);
+                StreamRun { stream: Some(stream), codes: Array3::zeros((0, NUM_STYLES, CODE_DIM)), task: None, done: false, starved: false }
+            }
+            Err(e) => {
+                let reason = format!("voice stream: {e}");
+                warn!("talking head {entity}: {reason}; the face stays neutral");
+                commands.entity(entity).insert(LineState::Failed(reason.clone()));
+                commands.trigger(SpeechFailed { entity, reason });
+                StreamRun { stream: None, codes: Array3::zeros((0, NUM_STYLES, CODE_DIM)), task: None, done: true, starved: false }
+            }
+        };
+        commands.entity(entity).insert(run);
+    }
+}
+
+fn encoder_for(cache: &ClipCache, name: &str) -> Result<Arc<dyn SpeechEncoder>, String> {
+    let encoders = cache.encoders();
+    let cached = encoders.lock().map_err(|_| "encoder cache poisoned".to_string())?.get(name).cloned();
+    match cached {
+        Some(e) => Ok(e),
+        None => {
+            let e: Arc<dyn SpeechEncoder> = Arc::from(encoder_by_name(name).map_err(|e| e.to_string())?);
+            encoders.lock().map_err(|_| "encoder cache poisoned".to_string())?.insert(name.to_string(), e.clone());
+            Ok(e)
+        }
+    }
+}
+
+fn fail(commands: &mut Commands, entity: Entity, state: &mut LineState, run: &mut StreamRun, reason: String) {
+    warn!("talking head {entity}: {reason}; the face stays neutral");
+    *state = LineState::Failed(reason.clone());
+    run.done = true;
+    commands.trigger(SpeechFailed { entity, reason });
+}
+
+/// Runs one step at a time per stream off the main thread, and hands the frames to the head.
+#[allow(clippy::type_complexity)] // a Bevy system's query
+pub(crate) fn run_streams(
+    mut commands: Commands,
+    cache: Res<ClipCache>,
+    models: Res<Assets<VocaModelAsset>>,
+    assets: Res<AssetServer>,
+    mut heads: Query<(
+        Entity,
+        AnyOf<(&crate::talk::TalkingHead, &crate::arkit::ArkitFace)>,
+        &VoiceStream,
+        &mut StreamRun,
+        &mut LineState,
+        &SpeechClock,
+    )>,
+) {
+    for (entity, (talking, arkit), voice, mut run, mut state, clock) in &mut heads {
+        if matches!(*state, LineState::Failed(_)) {
+            continue;
+        }
+        // a finished step: its frames join the line
+        if let Some(task) = run.task.as_mut()
+            && let Some(result) = check_ready(task)
+        {
+            run.task = None;
+            match result {
+                Ok((stream, new, finished)) => {
+                    run.stream = Some(stream);
+                    run.done = finished;
+                    if new.len_of(Axis(0)) > 0 || finished {
+                        let codes = concatenate(Axis(0), &[run.codes.view(), new.view()]).expect("code blocks share their shape");
+                        run.codes = codes;
+                        let frames = run.codes.len_of(Axis(0));
+                        let duration = if finished { frames as f32 / FPS } else { f32::INFINITY };
+                        let clip = LineClip::Codes(Arc::new(CodeClip::new(run.codes.clone(), duration)));
+                        match &mut *state {
+                            LineState::Ready { clip: c, .. } => *c = clip,
+                            _ => {
+                                commands.trigger(SpeechReady { entity, duration });
+                                *state = LineState::Ready { clip, started: false, finished: false };
+                            }
+                        }
+                    }
+                }
+                Err(reason) => {
+                    fail(&mut commands, entity, &mut state, &mut run, reason);
+                    continue;
+                }
+            }
+        }
+        // the clock ahead of the frames: say so once
+        let have = run.codes.len_of(Axis(0)) as f32 / FPS;
+        if !run.done && !run.starved && clock.time > have + 0.1 {
+            run.starved = true;
+            warn!("talking head {entity}: the voice stream is {:.2} s behind the clock; the face holds its last frame", clock.time - have);
+        }
+        if run.task.is_some() || run.done {
+            continue;
+        }
+        // the next step, when there is new audio or the end
+        let Some(model_handle) = talking.map(|t| &t.model).or(arkit.map(|a| &a.model)) else { continue };
+        if crate::talk::is_unset(model_handle) {
+            fail(&mut commands, entity, &mut state, &mut run, "a voice stream needs the head's model".into());
+            continue;
+        }
+        if crate::talk::load_failed(&assets, model_handle.id().untyped()) {
+            fail(&mut commands, entity, &mut state, &mut run, format!("model {:?} could not be loaded", model_handle.path()));
+            continue;
+        }
+        let Some(model) = models.get(model_handle) else { continue };
+        let (samples, finished) = {
+            let mut input = voice.input();
+            (std::mem::take(&mut input.pending), input.finished)
+        };
+        if samples.is_empty() && !finished {
+            continue;
+        }
+        let encoder = match encoder_for(&cache, &model.0.meta().encoder) {
+            Ok(e) => e,
+            Err(reason) => {
+                fail(&mut commands, entity, &mut state, &mut run, reason);
+                continue;
+            }
+        };
+        let Some(mut stream) = run.stream.take() else { continue };
+        let model = model.0.clone();
+        run.task = Some(AsyncComputeTaskPool::get().spawn(async move {
+            let mut out = stream.push_with(&*encoder, &model, &samples).map_err(|e| format!("voice stream: {e}"))?;
+            if finished {
+                let rest = stream.finish_with(&*encoder, &model).map_err(|e| format!("voice stream: {e}"))?;
+                out = concatenate(Axis(0), &[out.view(), rest.view()]).expect("code blocks share their shape");
+            }
+            Ok((stream, out, finished))
+        }));
+    }
+}
