@@ -586,11 +586,11 @@ pub(crate) fn reset_lines(
 pub(crate) fn advance_clocks(
     time: Res<Time>,
     instances: Option<Res<Assets<AudioInstance>>>,
-    mut heads: Query<(&mut SpeechClock, Option<&VoiceLine>)>,
+    mut heads: Query<(&mut SpeechClock, Option<&VoiceLine>, Option<&crate::voice_stream::VoiceStream>)>,
 ) {
-    for (mut clock, line) in &mut heads {
-        let instance = line.and_then(|l| l.instance.as_ref());
-        match (instance, instances.as_ref()) {
+    for (mut clock, line, stream) in &mut heads {
+        let instance = line.and_then(|l| l.instance.clone()).or_else(|| stream.and_then(|s| s.instance()));
+        match (instance.as_ref(), instances.as_ref()) {
             (Some(h), Some(instances)) => {
                 if let Some(pos) = instances.get(h).and_then(|i| i.state().position()) {
                     clock.time = pos as f32;

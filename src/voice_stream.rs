@@ -6,8 +6,9 @@
 //! 16 kHz mono samples into it as they come, from any thread; call [`VoiceStream::finish`] after
 //! the last. The plugin runs the stream off the main thread. [`crate::talk::SpeechReady`] fires
 //! once the first frames are out, [`VoiceStream::delay_s`] after the first audio arrived plus one
-//! step's computation. Start the sound then, and the head's [`crate::talk::SpeechClock`] with it
-//! (`running = true`, or set its `time` from the sound's position each frame). The frames never
+//! step's computation. Start the sound then, and hand its instance to [`VoiceStream::follow`]:
+//! the head's [`crate::talk::SpeechClock`] follows the sound's position from then on (without a
+//! sound instance, set the clock's `running` or its `time` yourself). The frames never
 //! move in time, so the face follows the clock and cannot drift from the sound. If the clock
 //! runs ahead of the frames (the audio arrives slower than real time), the face holds its last
 //! frame, a warning is logged, and it catches up when frames arrive.
@@ -19,6 +20,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
+use bevy_kira_audio::AudioInstance;
 use ndarray::{Array3, Axis, concatenate};
 use voca::anim::CodeClip;
 use voca::features::{SpeechEncoder, encoder_by_name};
@@ -40,6 +42,7 @@ struct StreamInput {
     pending: Vec<f32>,
     received: usize,
     finished: bool,
+    instance: Option<Handle<AudioInstance>>,
 }
 
 impl Default for VoiceStream {
@@ -76,6 +79,17 @@ impl VoiceStream {
     /// [`crate::talk::SpeechFinished`] fires when the clock passes the end.
     pub fn finish(&self) {
         self.input().finished = true;
+    }
+
+    /// The playing sound whose position drives the head's clock from now on (as a
+    /// [`crate::talk::VoiceLine`]'s instance does): set it when the sound starts.
+    pub fn follow(&self, instance: Handle<AudioInstance>) {
+        self.input().instance = Some(instance);
+    }
+
+    /// The sound set by [`VoiceStream::follow`].
+    pub fn instance(&self) -> Option<Handle<AudioInstance>> {
+        self.input().instance.clone()
     }
 
     /// Seconds of audio pushed so far.

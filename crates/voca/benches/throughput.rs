@@ -2,7 +2,8 @@
 //!
 //! `cargo bench -p voca --bench throughput` prints, side by side in one run:
 //! features alone, features + network to the codes of all 8 styles, and decoding codes to
-//! vertices (style mix, linear decoder, head in zero pose, and with skinning).
+//! vertices (style mix, linear decoder, head in zero pose, and with skinning); with the shipped
+//! Whisper encoder, the same clips whole and streamed (`voca::stream`).
 //! The network is an untrained one of the paper's exact shape; speed does not depend on
 //! the weights.
 
@@ -16,6 +17,7 @@ use voca::head::{Pose, synthetic};
 use voca::net::onnx::Precision;
 use voca::net::{FrameWindows, ModelMeta, StyleMix, VocaModel, VocaWeights};
 use voca::pipeline::Pipeline;
+use voca::stream::{SpeechStream, StreamOptions};
 
 fn speechlike(secs: f32) -> AudioClip {
     let n = (secs * 16000.0) as usize;
@@ -120,6 +122,15 @@ fn whisper(budget: Duration, quick: bool, head: &voca::head::HeadModel) {
             black_box(pipeline.run(&clip).unwrap());
         });
         row("whisper features + network → codes", secs, d);
+        // the same clip as a stream (0.1 s pieces, default options: 0.2 s steps over 3 s)
+        let d = time(budget, || {
+            let mut stream = SpeechStream::new(StreamOptions::default()).expect("default options");
+            for piece in clip.samples.chunks(1600) {
+                black_box(stream.push(&pipeline, piece).unwrap());
+            }
+            black_box(stream.finish(&pipeline).unwrap());
+        });
+        row("  the same, streamed (0.2 s steps over 3 s)", secs, d);
         if quick {
             break;
         }

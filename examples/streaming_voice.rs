@@ -1,0 +1,205 @@
+//! The default head speaks a line that arrives in pieces, as from a streaming TTS engine or the
+//! network: a [`VoiceStream`] instead of a [`VoiceLine`].
+//!
+//! ```sh
+//! cargo run --example streaming_voice -- [--line voice/demo.wav] [--pace 1.0]
+//!                                        [--screenshot OUT.png --at SECONDS]
+//! ```
+//!
+//! A thread stands in for the synthesiser: it reads the line and pushes it in 0.1 s pieces at
+//! `--pace` × real time (1.0: exactly as fast as it plays, the hardest case for a stream). When
+//! the first frames are out ([`SpeechReady`], half a second of audio after the first piece), the
+//! sound starts through bevy_kira_audio and the face follows its position. The log reports how
+//! long after the first audio the face was ready. With `--screenshot` no sound is played: the
+//! face is held at `--at` seconds once the stream has reached it, and a PNG is written.
+
+use std::time::{Duration, Instant};
+
+use bevy::prelude::*;
+use bevy::render::view::screenshot::{Screenshot, save_to_disk};
+use bevy_kira_audio::prelude::*;
+use bevy_voca::prelude::*;
+use bevy_voca::talk::LineState;
+
+#[derive(Resource, Clone, Debug)]
+struct Args {
+    line: String,
+    pace: f32,
+    screenshot: Option<String>,
+    at: f32,
+}
+
+fn parse_args() -> Args {
+    let mut a = Args { line: "voice/demo.wav".into(), pace: 1.0, screenshot: None, at: 1.0 };
+    let mut it = std::env::args().skip(1);
+    while let Some(k) = it.next() {
+        let mut v = || it.next().unwrap_or_default();
+        match k.as_str() {
+            "--line" => a.line = v(),
+            "--pace" => a.pace = v().parse().unwrap_or(1.0),
+            "--screenshot" => a.screenshot = Some(v()),
+            "--at" => a.at = v().parse().unwrap_or(1.0),
+            other => eprintln!("streaming_voice: unknown argument {other}"),
+        }
+    }
+    a
+}
+
+/// When the first piece was pushed.
+#[derive(Resource)]
+struct StreamStart(Instant);
+
+#[derive(Component)]
+struct Speaker;
+
+fn main() {
+    let args = parse_args();
+    App::new()
+        .add_plugins((
+            DefaultPlugins.set(WindowPlugin {
+                primary_window: Some(Window {
+                    title: "bevy_voca: streaming voice".into(),
+                    resolution: (960u32, 720u32).into(),
+                    ..default()
+                }),
+                ..default()
+            }),
+            AudioPlugin,
+            VocaPlugin::default(),
+        ))
+        .insert_resource(args)
+        .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.2)))
+        .add_systems(Startup, setup)
+        .add_systems(Update, (frame_camera, screenshot_when_ready))
+        .add_observer(start_the_sound)
+        .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.reason))
+        .add_observer(|_: On<SpeechFinished>| info!("the streamed line has ended"))
+        .run();
+}
+
+fn setup(mut commands: Commands, assets: Res<AssetServer>, args: Res<Args>) {
+    let voice = VoiceStream::default();
+    commands.spawn((
+        Speaker,
+        TalkingHead { model: assets.load("models/voca-default.onnx"), head: assets.load("heads/default.vhead") },
+        voice.clone(),
+        SpeechClock::default(),
+        HeadPose { neck: Some(Quat::IDENTITY), ..default() },
+        IdleLife::default(),
+    ));
+    // the "synthesiser": the line's samples, pushed in 0.1 s pieces at the chosen pace
+    let root = std::env::var("BEVY_ASSET_ROOT").map(std::path::PathBuf::from).unwrap_or_default().join("assets");
+    let path = root.join(&args.line);
+    let pace = if args.screenshot.is_some() { 4.0 } else { args.pace.max(0.1) };
+    commands.insert_resource(StreamStart(Instant::now()));
+    std::thread::spawn(move || match voca::audio::AudioClip::load(&path, &voca::audio::AudioOptions::default()) {
+        Ok(clip) => {
+            let piece = voca::SAMPLE_RATE as usize / 10;
+            let t0 = Instant::now();
+            for (k, chunk) in clip.samples.chunks(piece).enumerate() {
+                // never ahead of the pace: piece k is pushed at k × 0.1 s / pace
+                let due = Duration::from_secs_f32(k as f32 * 0.1 / pace);
+                std::thread::sleep(due.saturating_sub(t0.elapsed()));
+                voice.push(chunk);
+            }
+            voice.finish();
+        }
+        Err(e) => {
+            error!("streaming_voice: {e}");
+            voice.finish();
+        }
+    });
+    commands.spawn((Camera3d::default(), Transform::from_xyz(0.0, 1.6, 1.0).looking_at(Vec3::new(0.0, 1.6, 0.0), Vec3::Y)));
+    commands.spawn((
+        DirectionalLight { illuminance: 9000.0, shadow_maps_enabled: false, ..default() },
+        Transform::from_xyz(0.6, 2.2, 1.5).looking_at(Vec3::new(0.0, 1.6, 0.0), Vec3::Y),
+    ));
+    commands.spawn((
+        PointLight { intensity: 60_000.0, range: 5.0, shadow_maps_enabled: false, ..default() },
+        Transform::from_xyz(-0.8, 1.7, 0.8),
+    ));
+    commands.insert_resource(GlobalAmbientLight { brightness: 250.0, ..default() });
+}
+
+/// The first frames are out: the sound starts, and the face follows its position.
+fn start_the_sound(
+    e: On<SpeechReady>,
+    args: Res<Args>,
+    start: Res<StreamStart>,
+    assets: Res<AssetServer>,
+    audio: Res<Audio>,
+    voices: Query<&VoiceStream>,
+) {
+    info!("the face is ready {:.2} s after the first audio arrived", start.0.elapsed().as_secs_f32());
+    if args.screenshot.is_some() {
+        return;
+    }
+    let Ok(voice) = voices.get(e.entity) else { return };
+    // the same line as a sound (a streaming game plays the synthesiser's audio here)
+    let instance = audio.play(assets.load::<AudioSource>(args.line.clone())).handle();
+    voice.follow(instance);
+}
+
+/// Frames the face once the head has loaded: the camera looks at the mouth from the front.
+fn frame_camera(
+    heads: Query<&TalkingHead, With<Speaker>>,
+    head_assets: Res<Assets<HeadAsset>>,
+    mut camera: Query<&mut Transform, With<Camera3d>>,
+    mut pose: Query<&mut HeadPose, With<Speaker>>,
+    mut done: Local<bool>,
+) {
+    if *done {
+        return;
+    }
+    let Ok(th) = heads.single() else { return };
+    let Some(head) = head_assets.get(&th.head) else { return };
+    let Ok(i) = head.0.landmark("nose_tip") else { return };
+    let nose = Vec3::new(head.0.template[[i, 0]], head.0.template[[i, 1]], head.0.template[[i, 2]]);
+    let target = nose - Vec3::new(0.0, 0.02, 0.06);
+    if let Ok(mut cam) = camera.single_mut() {
+        *cam = Transform::from_translation(target + Vec3::new(0.0, 0.01, 0.42)).looking_at(target, Vec3::Y);
+    }
+    if let Ok(mut p) = pose.single_mut() {
+        p.gaze = Some(target + Vec3::new(0.0, 0.0, 0.42));
+    }
+    *done = true;
+}
+
+/// With `--screenshot`: once the stream's frames reach `--at`, holds the face there, lets the
+/// renderer settle, saves a PNG and exits.
+fn screenshot_when_ready(
+    mut commands: Commands,
+    args: Res<Args>,
+    mut heads: Query<(&LineState, &mut SpeechClock), With<Speaker>>,
+    mut frames: Local<u32>,
+    mut waited: Local<u32>,
+    mut exit: MessageWriter<AppExit>,
+) {
+    let Some(path) = args.screenshot.clone() else { return };
+    *waited += 1;
+    let Ok((state, mut clock)) = heads.single_mut() else { return };
+    let reached = match state {
+        LineState::Ready { clip, .. } => clip.codes().is_some_and(|c| c.frames() as f32 / 60.0 > args.at),
+        LineState::Failed(why) => {
+            error!("the stream failed, no screenshot: {why}");
+            exit.write(AppExit::error());
+            return;
+        }
+        LineState::Waiting => false,
+    };
+    if !reached {
+        if *waited > 6000 {
+            error!("the stream did not reach {} s after {} frames", args.at, *waited);
+            exit.write(AppExit::error());
+        }
+        return;
+    }
+    clock.time = args.at;
+    *frames += 1;
+    if *frames == 120 {
+        commands.spawn(Screenshot::primary_window()).observe(save_to_disk(path));
+    }
+    if *frames == 130 {
+        exit.write(AppExit::Success);
+    }
+}
