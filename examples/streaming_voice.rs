@@ -70,7 +70,7 @@ fn main() {
         .insert_resource(args)
         .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.2)))
         .add_systems(Startup, setup)
-        .add_systems(Update, (frame_camera, screenshot_when_ready))
+        .add_systems(Update, (frame_camera, screenshot_when_ready, report))
         .add_observer(start_the_sound)
         .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.reason))
         .add_observer(|_: On<SpeechFinished>| info!("the streamed line has ended"))
@@ -138,6 +138,25 @@ fn start_the_sound(
     // the same line as a sound (a streaming game plays the synthesiser's audio here)
     let instance = audio.play(assets.load::<AudioSource>(args.line.clone())).handle();
     voice.follow(instance);
+}
+
+/// Once a second: where the sound is, how far the face's frames reach, how much audio is in.
+fn report(time: Res<Time>, heads: Query<(&SpeechClock, &LineState, &VoiceStream), With<Speaker>>, mut next: Local<f32>) {
+    if time.elapsed_secs() < *next {
+        return;
+    }
+    *next = time.elapsed_secs() + 1.0;
+    let Ok((clock, state, voice)) = heads.single() else { return };
+    let frames = match state {
+        LineState::Ready { clip, .. } => clip.codes().map_or(0, |c| c.frames()),
+        _ => 0,
+    };
+    info!(
+        "sound at {:.2} s, face frames up to {:.2} s, audio received {:.2} s",
+        clock.time,
+        frames as f32 / 60.0,
+        voice.seconds_received()
+    );
 }
 
 /// Frames the face once the head has loaded: the camera looks at the mouth from the front.

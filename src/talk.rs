@@ -17,7 +17,7 @@ use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
 use bevy::mesh::{Indices, PrimitiveTopology};
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
-use bevy_kira_audio::{AudioInstance, AudioSource};
+use bevy_kira_audio::{AudioInstance, AudioSource, PlaybackState};
 use voca::anim::CodeClip;
 use voca::audio::{AudioClip, AudioOptions};
 use voca::features::{SpeechEncoder, encoder_by_name};
@@ -583,17 +583,23 @@ pub(crate) fn reset_lines(
 
 /// Advances the clocks: from the audio instance's playback position where there is one
 /// (so pause, seek and frame drops keep lips and sound together), else with game time.
+#[allow(clippy::type_complexity)] // a Bevy system's query
 pub(crate) fn advance_clocks(
     time: Res<Time>,
     instances: Option<Res<Assets<AudioInstance>>>,
-    mut heads: Query<(&mut SpeechClock, Option<&VoiceLine>, Option<&crate::voice_stream::VoiceStream>)>,
+    mut heads: Query<(&mut SpeechClock, Option<&VoiceLine>, Option<&crate::voice_stream::VoiceStream>, Option<&LineState>)>,
 ) {
-    for (mut clock, line, stream) in &mut heads {
+    for (mut clock, line, stream, state) in &mut heads {
         let instance = line.and_then(|l| l.instance.clone()).or_else(|| stream.and_then(|s| s.instance()));
         match (instance.as_ref(), instances.as_ref()) {
             (Some(h), Some(instances)) => {
-                if let Some(pos) = instances.get(h).and_then(|i| i.state().position()) {
-                    clock.time = pos as f32;
+                let playback = instances.get(h).map_or(PlaybackState::Stopped, |i| i.state());
+                let duration = match state {
+                    Some(LineState::Ready { clip, .. }) => Some(clip.duration()),
+                    _ => None,
+                };
+                if let Some(t) = clock_from_playback(&playback, clock.time, duration) {
+                    clock.time = t;
                 }
             }
             _ => {
@@ -602,6 +608,20 @@ pub(crate) fn advance_clocks(
                 }
             }
         }
+    }
+}
+
+/// The clock time a sound's playback state gives: its position while it plays, pauses or fades;
+/// once it has stopped after playing (the sound ended, or was stopped), one frame past the end
+/// of the line, so the line finishes and the face returns to neutral; nothing while it waits
+/// to start, or while a streamed line's end is not known yet.
+pub(crate) fn clock_from_playback(playback: &PlaybackState, clock: f32, duration: Option<f32>) -> Option<f32> {
+    if let Some(position) = playback.position() {
+        return Some(position as f32);
+    }
+    match playback {
+        PlaybackState::Stopped if clock > 0.0 => duration.filter(|d| d.is_finite() && clock <= *d).map(|d| d + 1.0 / voca::FPS),
+        _ => None,
     }
 }
 

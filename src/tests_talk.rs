@@ -502,3 +502,35 @@ fn the_face_moves_on_the_first_frame_the_line_plays() {
     assert!(w.iter().take(voca::CODE_DIM).any(|x| x.abs() > 1e-6), "the face moved in the first frame: {:?}", &w[..8]);
     assert!(seen(&app).contains(&"started".to_string()), "SpeechStarted in the same frame");
 }
+
+#[test]
+fn a_sound_that_ends_finishes_its_line_instead_of_freezing_the_face() {
+    use bevy_kira_audio::PlaybackState;
+    // playing, paused or fading: the clock is the sound's position
+    for state in
+        [PlaybackState::Playing { position: 1.25 }, PlaybackState::Paused { position: 1.25 }, PlaybackState::Stopping { position: 1.25 }]
+    {
+        assert_eq!(clock_from_playback(&state, 1.0, Some(3.0)), Some(1.25), "{state:?}");
+    }
+    // queued: the line waits at its start
+    assert_eq!(clock_from_playback(&PlaybackState::Queued, 0.0, Some(3.0)), None);
+    // stopped after playing (the last position the sound reported was 2.9 s of a 3 s line):
+    // just past the end, so the line finishes and the face blends to neutral
+    let t = clock_from_playback(&PlaybackState::Stopped, 2.9, Some(3.0)).unwrap();
+    assert!(t > 3.0 && t < 3.1, "{t}");
+    assert_eq!(clock_from_playback(&PlaybackState::Stopped, t, Some(3.0)), None, "past the end it stays put");
+    // a sound that never started, or a stream whose end is not known yet: no change
+    assert_eq!(clock_from_playback(&PlaybackState::Stopped, 0.0, Some(3.0)), None);
+    assert_eq!(clock_from_playback(&PlaybackState::Stopped, 2.0, Some(f32::INFINITY)), None);
+    assert_eq!(clock_from_playback(&PlaybackState::Stopped, 2.0, None), None);
+    // and the line ends with its events: a clock just past the end finishes it
+    let Setup { mut app, model, head } = setup(false, None);
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.0)));
+    let e = app.world_mut().spawn((TalkingHead { model, head }, VoiceLine { audio, instance: None })).id();
+    assert!(update_until(&mut app, |a| is_ready(a, e)));
+    app.world_mut().get_mut::<SpeechClock>(e).unwrap().time = 0.95;
+    app.update();
+    app.world_mut().get_mut::<SpeechClock>(e).unwrap().time = t - 2.0; // 3 s line above; this one lasts 1 s
+    app.update();
+    assert!(seen(&app).contains(&"finished".to_string()), "{:?}", seen(&app));
+}
