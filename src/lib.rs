@@ -44,6 +44,7 @@ pub mod prelude {
     };
     pub use crate::voice_stream::VoiceStream;
     pub use crate::{SpeakingStyle, StyleFromPreset, VocaPlugin, VocaSettings, VocaSystems};
+    pub use voca::stream::StreamOptions;
 }
 
 /// Plugin settings: which model and head to use by default.

@@ -3,7 +3,8 @@
 //!
 //! Insert a [`VoiceStream`] on a [`crate::talk::TalkingHead`] (or an
 //! [`crate::arkit::ArkitFace`]) instead of a [`crate::talk::VoiceLine`], keep a clone, and push
-//! 16 kHz mono samples into it as they come, from any thread; call [`VoiceStream::finish`] after
+//! mono samples (16 kHz, or the rate set in its [`StreamOptions`]) into it as they come, from
+//! any thread; call [`VoiceStream::finish`] after
 //! the last. The plugin runs the stream off the main thread. [`crate::talk::SpeechReady`] fires
 //! once the first frames are out, [`VoiceStream::delay_s`] after the first audio arrived plus one
 //! step's computation. Start the sound then, and hand its instance to [`VoiceStream::follow`]:
@@ -63,8 +64,9 @@ impl VoiceStream {
         self.input.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
     }
 
-    /// Adds 16 kHz mono samples (use [`voca::audio::resample`] for other rates). Samples pushed
-    /// after [`VoiceStream::finish`] are ignored with a warning.
+    /// Adds mono samples at the options' [`StreamOptions::sample_rate`] (16 kHz unless set:
+    /// `VoiceStream::new(StreamOptions { sample_rate: 22_050, ..default() })` for a 22.05 kHz
+    /// synthesiser). Samples pushed after [`VoiceStream::finish`] are ignored with a warning.
     pub fn push(&self, samples: &[f32]) {
         let mut input = self.input();
         if input.finished {
@@ -94,7 +96,7 @@ impl VoiceStream {
 
     /// Seconds of audio pushed so far.
     pub fn seconds_received(&self) -> f32 {
-        self.input().received as f32 / voca::SAMPLE_RATE as f32
+        (self.input().received as f64 / f64::from(self.options.sample_rate.max(1))) as f32
     }
 
     /// The options.

@@ -26,7 +26,7 @@
 //! let mut stream = SpeechStream::new(StreamOptions::default())?;
 //! # let chunks: Vec<Vec<f32>> = Vec::new();
 //! for chunk in chunks {
-//!     // 16 kHz mono samples, any chunk size
+//!     // mono samples at the options' rate (16 kHz by default), any chunk size
 //!     let codes = stream.push(&pipeline, &chunk)?; // [new frames, 8 styles, 50]
 //!     # let _ = codes;
 //! }
@@ -41,7 +41,7 @@ use std::ops::Range;
 use ndarray::{Array3, Axis, concatenate};
 use thiserror::Error;
 
-use crate::audio::AudioClip;
+use crate::audio::{AudioClip, resample};
 use crate::features::{FeatureError, SpeechEncoder};
 use crate::net::{FrameWindows, ModelError, VocaModel, frame_count};
 use crate::pipeline::{Pipeline, PipelineError};
@@ -62,11 +62,15 @@ pub struct StreamOptions {
     /// Audio after a frame that must have arrived before the frame is handed out, seconds
     /// (default 0.3; at least the network's half window, 8/60 s).
     pub lookahead_s: f32,
+    /// Sample rate of the pushed audio, Hz (default 16 000; any multiple of 10 Hz up to
+    /// 384 kHz, e.g. a TTS engine's 22 050 or 24 000). Each step resamples its window to the
+    /// model's 16 kHz, so the stream needs no resampler state of its own.
+    pub sample_rate: u32,
 }
 
 impl Default for StreamOptions {
     fn default() -> Self {
-        Self { hop_s: 0.2, context_s: 3.0, lookahead_s: 0.3 }
+        Self { hop_s: 0.2, context_s: 3.0, lookahead_s: 0.3, sample_rate: SAMPLE_RATE }
     }
 }
 
@@ -104,16 +108,18 @@ impl From<ModelError> for StreamError {
     }
 }
 
-/// Codes of a stream of 16 kHz mono audio, frame by frame as they become final (module docs).
+/// Codes of a stream of mono audio, frame by frame as they become final (module docs).
 #[derive(Clone, Debug)]
 pub struct SpeechStream {
     hop: usize,
     context: usize,
     lookahead: usize,
-    /// The samples from `buf_start` on.
+    /// Sample rate of the input.
+    rate: u32,
+    /// The input samples from `buf_start` (a 16 kHz position on the 0.1 s grid) on.
     buf: Vec<f32>,
     buf_start: usize,
-    /// Samples received.
+    /// Input samples received.
     received: usize,
     /// End of the next step, samples.
     next_step: usize,
@@ -140,6 +146,10 @@ impl SpeechStream {
                 opts.lookahead_s
             )));
         }
+        let rate = opts.sample_rate;
+        if rate == 0 || !rate.is_multiple_of(10) || rate > 384_000 {
+            return Err(StreamError::Options(format!("sample rate {rate} Hz: expected a multiple of 10 Hz up to 384 kHz")));
+        }
         if context < hop + lookahead + GRID * 5 {
             return Err(StreamError::Options(format!(
                 "context {} s must exceed hop + lookahead + 0.5 s ({:.1} s)",
@@ -147,7 +157,7 @@ impl SpeechStream {
                 (hop + lookahead) as f32 / sr + 0.5
             )));
         }
-        Ok(Self { hop, context, lookahead, buf: Vec::new(), buf_start: 0, received: 0, next_step: hop, emitted: 0, finished: false })
+        Ok(Self { hop, context, lookahead, rate, buf: Vec::new(), buf_start: 0, received: 0, next_step: hop, emitted: 0, finished: false })
     }
 
     /// The longest time between a sample arriving and the frame that shows it being handed out,
@@ -163,10 +173,21 @@ impl SpeechStream {
 
     /// Seconds of audio received.
     pub fn seconds_received(&self) -> f32 {
-        self.received as f32 / SAMPLE_RATE as f32
+        (self.received as f64 / f64::from(self.rate)) as f32
     }
 
-    /// Adds 16 kHz mono samples and returns the codes `[n, 8, 50]` of the frames that became
+    /// The input sample at a 16 kHz position on the 0.1 s grid (exact: the rate is a multiple
+    /// of 10 Hz).
+    fn input_index(&self, at: usize) -> usize {
+        (at as u64 * u64::from(self.rate) / u64::from(SAMPLE_RATE)) as usize
+    }
+
+    /// Input received, as 16 kHz samples.
+    fn received_16k(&self) -> usize {
+        (self.received as u64 * u64::from(SAMPLE_RATE) / u64::from(self.rate)) as usize
+    }
+
+    /// Adds mono samples (at [`StreamOptions::sample_rate`]) and returns the codes `[n, 8, 50]` of the frames that became
     /// final (often none). Non-finite samples are refused and the stream is left as it was.
     pub fn push(&mut self, pipeline: &Pipeline, samples: &[f32]) -> Result<Array3<f32>, StreamError> {
         self.push_with(&*pipeline.encoder, &pipeline.model, samples)
@@ -184,10 +205,11 @@ impl SpeechStream {
         self.buf.extend_from_slice(samples);
         self.received += samples.len();
         let mut out = Vec::new();
-        while self.next_step + self.lookahead <= self.received {
+        while self.next_step + self.lookahead <= self.received_16k() {
             let end = self.next_step + self.lookahead;
             let last = ((self.next_step as f32 / SAMPLE_RATE as f32) * FPS).floor() as usize;
-            out.push(self.step(encoder, model, end, last)?);
+            let end_in = self.input_index(end);
+            out.push(self.step(encoder, model, end, end_in, last)?);
             self.next_step += self.hop;
             self.forget();
         }
@@ -213,14 +235,25 @@ impl SpeechStream {
         if self.emitted >= total {
             return Ok(Array3::zeros((0, NUM_STYLES, CODE_DIM)));
         }
-        self.step(encoder, model, self.received, total)
+        self.step(encoder, model, self.received_16k(), self.received, total)
     }
 
-    /// One step: encodes the audio from `end − context` (on the 0.1 s grid) to `end` and returns
-    /// the codes of frames `emitted..last`.
-    fn step(&mut self, encoder: &dyn SpeechEncoder, model: &VocaModel, end: usize, last: usize) -> Result<Array3<f32>, StreamError> {
+    /// One step: encodes the audio from `end − context` (16 kHz positions, the start on the
+    /// 0.1 s grid) to `end` (input sample `end_in`) and returns the codes of frames
+    /// `emitted..last`.
+    fn step(
+        &mut self,
+        encoder: &dyn SpeechEncoder,
+        model: &VocaModel,
+        end: usize,
+        end_in: usize,
+        last: usize,
+    ) -> Result<Array3<f32>, StreamError> {
         let start = (end.saturating_sub(self.context) / GRID * GRID).max(self.buf_start);
-        let clip = AudioClip::new(self.buf[start - self.buf_start..end - self.buf_start].to_vec(), SAMPLE_RATE);
+        let (from, base) = (self.input_index(start), self.input_index(self.buf_start));
+        let window = &self.buf[from - base..end_in - base];
+        let samples = if self.rate == SAMPLE_RATE { window.to_vec() } else { resample(window, self.rate, SAMPLE_RATE) };
+        let clip = AudioClip::new(samples, SAMPLE_RATE);
         let features = encoder.encode(&clip)?;
         let windows = FrameWindows::from_features(&features);
         let first = start / GRID * 6; // 60 fps frames per 0.1 s
@@ -238,7 +271,8 @@ impl SpeechStream {
     fn forget(&mut self) {
         let keep_from = (self.next_step + self.lookahead).saturating_sub(self.context) / GRID * GRID;
         if keep_from > self.buf_start + self.context {
-            self.buf.drain(..keep_from - self.buf_start);
+            let drop = self.input_index(keep_from) - self.input_index(self.buf_start);
+            self.buf.drain(..drop);
             self.buf_start = keep_from;
         }
     }

@@ -80,6 +80,27 @@ fn the_codes_do_not_depend_on_how_the_audio_is_cut() {
 }
 
 #[test]
+fn a_stream_at_a_synthesisers_rate_agrees_with_the_same_audio_at_16_khz() {
+    // TTS engines often speak at 22.05 or 24 kHz: each step resamples its own window
+    let p = pipeline();
+    let clip = demo();
+    let at16 = &clip.samples[..16_000 * 3];
+    let (reference, _) = stream(&p, StreamOptions::default(), at16, 1_600);
+    for rate in [22_050u32, 24_000, 48_000] {
+        let samples = voca::audio::resample(at16, 16_000, rate);
+        let opts = StreamOptions { sample_rate: rate, ..Default::default() };
+        let (codes, _) = stream(&p, opts, &samples, rate as usize / 10);
+        assert_eq!(codes.dim(), reference.dim(), "{rate} Hz: the same frames");
+        let err = (&codes - &reference).mapv(|v| v * v).sum().sqrt() / reference.mapv(|v| v * v).sum().sqrt();
+        println!("{rate} Hz against 16 kHz: relative code error {err:.4}");
+        assert!(err < 0.01, "{rate} Hz: relative code error {err}");
+        // and the chunking still does not matter
+        let (again, _) = stream(&p, opts, &samples, 5_000);
+        assert_eq!(again, codes, "{rate} Hz");
+    }
+}
+
+#[test]
 fn a_long_stream_keeps_a_bounded_window_and_stays_in_step() {
     // 30 s of speech (the demo line five times): frames keep their place in time
     let p = pipeline();
@@ -120,6 +141,8 @@ fn bad_input_and_bad_options_are_refused_clearly() {
         StreamOptions { lookahead_s: 0.05, ..Default::default() },
         StreamOptions { context_s: 0.6, ..Default::default() },
         StreamOptions { hop_s: f32::NAN, ..Default::default() },
+        StreamOptions { sample_rate: 0, ..Default::default() },
+        StreamOptions { sample_rate: 22_051, ..Default::default() },
     ] {
         let err = SpeechStream::new(bad).unwrap_err();
         assert!(matches!(err, StreamError::Options(_)), "{bad:?}: {err}");
