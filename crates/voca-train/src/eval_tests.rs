@@ -1,5 +1,6 @@
 //! The evaluation's definitions on hand-made curves, the baselines on the toy head, and the
-//! shipped model on the real recordings (when Debian's `pocketsphinx-testdata` is installed).
+//! shipped model on the real recordings (when Debian's `pocketsphinx-testdata`, `codec2-examples` and
+//! `alsa-utils` are installed).
 
 use std::path::PathBuf;
 
