@@ -4,6 +4,8 @@
 //! pause between the sentences, and checks in the images that the mouth is open only at the
 //! vowel. Skips, saying why, where `xvfb-run` is not installed (`.ci/run` installs it).
 //!
+//! The same two moments of the line streamed through `examples/streaming_voice`, with the model.
+//!
 //! `VOCA_SCREENSHOT_DIR=docs/img cargo test --test screenshot` also keeps the PNGs there.
 
 use std::path::{Path, PathBuf};
@@ -33,10 +35,33 @@ fn moment(p: &[(f64, f64, String)], keep: impl Fn(usize, &str) -> bool) -> f64 {
     0.5 * (s + e)
 }
 
-fn example_binary() -> PathBuf {
-    // target/<profile>/deps/screenshot-… → target/<profile>/examples/talking_head
+fn example_binary(name: &str) -> PathBuf {
+    // target/<profile>/deps/screenshot-… → target/<profile>/examples/<name>
     let exe = std::env::current_exe().unwrap();
-    exe.parent().unwrap().parent().unwrap().join("examples").join(format!("talking_head{}", std::env::consts::EXE_SUFFIX))
+    exe.parent().unwrap().parent().unwrap().join("examples").join(format!("{name}{}", std::env::consts::EXE_SUFFIX))
+}
+
+/// Runs an example under Xvfb with `args`, which make it write `png`, and counts the mouth pixels.
+fn shoot(bin: &Path, args: &[&str], png: &Path, what: &str) -> usize {
+    let run = Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1280x720x24"])
+        .arg(bin)
+        .args(args)
+        .args(["--screenshot", png.to_str().unwrap()])
+        .env("BEVY_ASSET_ROOT", root())
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success() && png.exists(),
+        "{what}: the example failed: {}",
+        String::from_utf8_lossy(&run.stderr).lines().rev().take(20).collect::<Vec<_>>().join("\n")
+    );
+    let n = mouth_pixels(png);
+    println!("{what}: {n} mouth pixels");
+    if let Ok(dir) = std::env::var("VOCA_SCREENSHOT_DIR") {
+        std::fs::copy(png, Path::new(&dir).join(png.file_name().unwrap())).unwrap();
+    }
+    n
 }
 
 /// Pixels in the mouth box that an open mouth shows: the teeth and the dark interior. (Pink is
@@ -73,7 +98,7 @@ fn the_mouth_opens_on_the_vowel_and_closes_on_the_bilabial_and_in_the_pause() {
         eprintln!("SKIPPED: xvfb-run is not installed (apt-get install xvfb mesa-vulkan-drivers)");
         return;
     }
-    let bin = example_binary();
+    let bin = example_binary("talking_head");
     assert!(bin.exists(), "{} not built (cargo test builds the examples)", bin.display());
     let p = phones(&root().join("assets/voice/demo.phones.tsv"));
     let last = p.len() - 1;
@@ -86,24 +111,8 @@ fn the_mouth_opens_on_the_vowel_and_closes_on_the_bilabial_and_in_the_pause() {
     let mut counts = Vec::new();
     for (name, at) in shots {
         let png = out.join(format!("talking_head_{name}.png"));
-        let run = Command::new("xvfb-run")
-            .args(["-a", "-s", "-screen 0 1280x720x24"])
-            .arg(&bin)
-            .args(["--baked", "voice/demo.glb", "--screenshot", png.to_str().unwrap(), "--at", &format!("{at:.3}")])
-            .env("BEVY_ASSET_ROOT", root())
-            .output()
-            .unwrap();
-        assert!(
-            run.status.success() && png.exists(),
-            "{name} at {at:.3} s: the example failed: {}",
-            String::from_utf8_lossy(&run.stderr).lines().rev().take(20).collect::<Vec<_>>().join("\n")
-        );
-        let n = mouth_pixels(&png);
-        println!("{name} at {at:.3} s: {n} mouth pixels");
-        if let Ok(dir) = std::env::var("VOCA_SCREENSHOT_DIR") {
-            std::fs::copy(&png, Path::new(&dir).join(png.file_name().unwrap())).unwrap();
-        }
-        counts.push(n);
+        let at = format!("{at:.3}");
+        counts.push(shoot(&bin, &["--baked", "voice/demo.glb", "--at", &at], &png, &format!("{name} at {at} s")));
     }
     let (closed, open, pause) = (counts[0], counts[1], counts[2]);
     assert!(open > 2 * closed.max(1), "open vowel {open} vs bilabial {closed} mouth pixels");
@@ -114,4 +123,25 @@ fn tempfile_dir() -> PathBuf {
     let d = std::env::temp_dir().join(format!("voca-screenshot-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
     d
+}
+
+/// The same line streamed (`examples/streaming_voice`: the model runs on 0.1 s pieces as they
+/// arrive): the face shown is built from the stream's frames, and opens on the vowel only.
+#[test]
+fn a_streamed_line_opens_the_mouth_on_the_vowel_and_not_on_the_bilabial() {
+    if Command::new("xvfb-run").arg("--help").output().is_err() {
+        eprintln!("SKIPPED: xvfb-run is not installed (apt-get install xvfb mesa-vulkan-drivers)");
+        return;
+    }
+    let bin = example_binary("streaming_voice");
+    assert!(bin.exists(), "{} not built (cargo test builds the examples)", bin.display());
+    let p = phones(&root().join("assets/voice/demo.phones.tsv"));
+    let out = tempfile_dir();
+    let mut counts = Vec::new();
+    for (name, at) in [("bilabial", moment(&p, |_, ph| matches!(ph, "p" | "b" | "m"))), ("open_vowel", moment(&p, |_, ph| ph == "aa"))] {
+        let png = out.join(format!("streaming_voice_{name}.png"));
+        let at = format!("{at:.3}");
+        counts.push(shoot(&bin, &["--at", &at], &png, &format!("streamed {name} at {at} s")));
+    }
+    assert!(counts[1] > 2 * counts[0].max(1), "open vowel {} vs bilabial {} mouth pixels", counts[1], counts[0]);
 }
