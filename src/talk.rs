@@ -227,7 +227,7 @@ pub struct ClipCache {
     pending: HashMap<ClipKey, Task<Result<CodeClip, String>>>,
     /// Baked lines as played, per baked clip.
     baked: HashMap<AssetId<BakedClip>, LineClip>,
-    encoders: Arc<Mutex<HashMap<String, Arc<dyn SpeechEncoder>>>>,
+    encoders: EncoderCache,
     /// Seconds from request to ready, of the clips computed so far.
     pub ready_seconds: Vec<f32>,
     started: HashMap<ClipKey, Instant>,
@@ -247,8 +247,8 @@ impl ClipCache {
         self.pending.len()
     }
 
-    /// The speech encoders loaded so far, by name (shared with the tasks).
-    pub(crate) fn encoders(&self) -> Arc<Mutex<HashMap<String, Arc<dyn SpeechEncoder>>>> {
+    /// The speech encoders loaded so far (shared with the tasks).
+    pub(crate) fn encoders(&self) -> EncoderCache {
         self.encoders.clone()
     }
 }
@@ -441,28 +441,31 @@ fn curves_fit(
     Ok(Some(()))
 }
 
+/// The speech encoders loaded so far, by name, shared by the inference tasks.
+pub(crate) type EncoderCache = Arc<Mutex<HashMap<String, Arc<dyn SpeechEncoder>>>>;
+
+/// The encoder called `name`, loaded once (on the task that first needs it) and shared after.
+pub(crate) fn cached_encoder(encoders: &EncoderCache, name: &str) -> Result<Arc<dyn SpeechEncoder>, String> {
+    let cached = encoders.lock().map_err(|_| "encoder cache poisoned".to_string())?.get(name).cloned();
+    if let Some(e) = cached {
+        return Ok(e);
+    }
+    let e: Arc<dyn SpeechEncoder> = Arc::from(encoder_by_name(name).map_err(|e| e.to_string())?);
+    encoders.lock().map_err(|_| "encoder cache poisoned".to_string())?.insert(name.to_string(), e.clone());
+    Ok(e)
+}
+
 fn compute_clip(
     frames: Arc<[bevy_kira_audio::prelude::Frame]>,
     range: std::ops::Range<usize>,
     rate: u32,
     max_seconds: f32,
     model: Arc<voca::net::VocaModel>,
-    encoders: Arc<Mutex<HashMap<String, Arc<dyn SpeechEncoder>>>>,
+    encoders: EncoderCache,
 ) -> Result<CodeClip, String> {
     let opts = AudioOptions { max_seconds, ..Default::default() };
     let clip = AudioClip::from_interleaved(&interleave(&frames[range]), 2, rate, &opts).map_err(|e| e.to_string())?;
-    let name = model.meta().encoder.clone();
-    let encoder = {
-        let cached = encoders.lock().map_err(|_| "encoder cache poisoned".to_string())?.get(&name).cloned();
-        match cached {
-            Some(e) => e,
-            None => {
-                let e: Arc<dyn SpeechEncoder> = Arc::from(encoder_by_name(&name).map_err(|e| e.to_string())?);
-                encoders.lock().map_err(|_| "encoder cache poisoned".to_string())?.insert(name, e.clone());
-                e
-            }
-        }
-    };
+    let encoder = cached_encoder(&encoders, &model.meta().encoder)?;
     let features = encoder.encode(&clip).map_err(|e| e.to_string())?;
     let windows = FrameWindows::from_features(&features);
     let codes = model.codes(&windows).map_err(|e| e.to_string())?;

@@ -23,10 +23,9 @@ use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 use bevy_kira_audio::AudioInstance;
 use ndarray::{Array3, Axis, concatenate};
+use voca::FPS;
 use voca::anim::CodeClip;
-use voca::features::{SpeechEncoder, encoder_by_name};
 use voca::stream::{SpeechStream, StreamOptions};
-use voca::{CODE_DIM, FPS, NUM_STYLES};
 
 use crate::assets::VocaModelAsset;
 use crate::talk::{ClipCache, LineClip, LineState, SpeechClock, SpeechFailed, SpeechReady};
@@ -112,11 +111,11 @@ impl VoiceStream {
 
 type StepResult = Result<(SpeechStream, Array3<f32>, bool), String>;
 
-/// The plugin's side of a [`VoiceStream`]: the core stream, the codes so far, the running step.
+/// The plugin's side of a [`VoiceStream`]: the core stream (on the task while a step runs) and
+/// the running step. The frames so far are the line's clip ([`LineState::Ready`]).
 #[derive(Component)]
 pub(crate) struct StreamRun {
     stream: Option<SpeechStream>,
-    codes: Array3<f32>,
     task: Option<Task<StepResult>>,
     done: bool,
     starved: bool,
@@ -129,30 +128,25 @@ pub(crate) fn reset_streams(mut commands: Commands, mut heads: Query<(Entity, &V
         let run = match SpeechStream::new(voice.options) {
             Ok(stream) => {
                 commands.entity(entity).insert(LineState::Waiting);
-                StreamRun { stream: Some(stream), codes: Array3::zeros((0, NUM_STYLES, CODE_DIM)), task: None, done: false, starved: false }
+                StreamRun { stream: Some(stream), task: None, done: false, starved: false }
             }
             Err(e) => {
                 let reason = format!("voice stream: {e}");
                 warn!("talking head {entity}: {reason}; the face stays neutral");
                 commands.entity(entity).insert(LineState::Failed(reason.clone()));
                 commands.trigger(SpeechFailed { entity, reason });
-                StreamRun { stream: None, codes: Array3::zeros((0, NUM_STYLES, CODE_DIM)), task: None, done: true, starved: false }
+                StreamRun { stream: None, task: None, done: true, starved: false }
             }
         };
         commands.entity(entity).insert(run);
     }
 }
 
-fn encoder_for(cache: &ClipCache, name: &str) -> Result<Arc<dyn SpeechEncoder>, String> {
-    let encoders = cache.encoders();
-    let cached = encoders.lock().map_err(|_| "encoder cache poisoned".to_string())?.get(name).cloned();
-    match cached {
-        Some(e) => Ok(e),
-        None => {
-            let e: Arc<dyn SpeechEncoder> = Arc::from(encoder_by_name(name).map_err(|e| e.to_string())?);
-            encoders.lock().map_err(|_| "encoder cache poisoned".to_string())?.insert(name.to_string(), e.clone());
-            Ok(e)
-        }
+/// The frames a streamed line has so far.
+fn frames_so_far(state: &LineState) -> Option<&Arc<CodeClip>> {
+    match state {
+        LineState::Ready { clip, .. } => clip.codes(),
+        _ => None,
     }
 }
 
@@ -193,11 +187,14 @@ pub(crate) fn run_streams(
                     run.stream = Some(stream);
                     run.done = finished;
                     if new.len_of(Axis(0)) > 0 || finished {
-                        let codes = concatenate(Axis(0), &[run.codes.view(), new.view()]).expect("code blocks share their shape");
-                        run.codes = codes;
-                        let frames = run.codes.len_of(Axis(0));
-                        let duration = if finished { frames as f32 / FPS } else { f32::INFINITY };
-                        let clip = LineClip::Codes(Arc::new(CodeClip::new(run.codes.clone(), duration)));
+                        let codes = match frames_so_far(&state) {
+                            Some(so_far) => {
+                                concatenate(Axis(0), &[so_far.codes.view(), new.view()]).expect("code blocks share their shape")
+                            }
+                            None => new,
+                        };
+                        let duration = if finished { codes.len_of(Axis(0)) as f32 / FPS } else { f32::INFINITY };
+                        let clip = LineClip::Codes(Arc::new(CodeClip::new(codes, duration)));
                         match &mut *state {
                             LineState::Ready { clip: c, .. } => *c = clip,
                             _ => {
@@ -214,7 +211,7 @@ pub(crate) fn run_streams(
             }
         }
         // the clock ahead of the frames: say so once
-        let have = run.codes.len_of(Axis(0)) as f32 / FPS;
+        let have = frames_so_far(&state).map_or(0, |c| c.frames()) as f32 / FPS;
         if !run.done && !run.starved && clock.time > have + 0.1 {
             run.starved = true;
             warn!("talking head {entity}: the voice stream is {:.2} s behind the clock; the face holds its last frame", clock.time - have);
@@ -240,21 +237,19 @@ pub(crate) fn run_streams(
         if samples.is_empty() && !finished {
             continue;
         }
-        let encoder = match encoder_for(&cache, &model.0.meta().encoder) {
-            Ok(e) => e,
-            Err(reason) => {
-                fail(&mut commands, entity, &mut state, &mut run, reason);
-                continue;
-            }
-        };
         let Some(mut stream) = run.stream.take() else { continue };
         let model = model.0.clone();
+        let encoders = cache.encoders();
         run.task = Some(AsyncComputeTaskPool::get().spawn(async move {
-            let mut out = stream.push_with(&*encoder, &model, &samples).map_err(|e| format!("voice stream: {e}"))?;
-            if finished {
+            // the encoder loads on the task, as an inferred line's does, not in the frame
+            let encoder = crate::talk::cached_encoder(&encoders, &model.meta().encoder)?;
+            let out = stream.push_with(&*encoder, &model, &samples).map_err(|e| format!("voice stream: {e}"))?;
+            let out = if finished {
                 let rest = stream.finish_with(&*encoder, &model).map_err(|e| format!("voice stream: {e}"))?;
-                out = concatenate(Axis(0), &[out.view(), rest.view()]).expect("code blocks share their shape");
-            }
+                voca::stream::join(&[out, rest])
+            } else {
+                out
+            };
             Ok((stream, out, finished))
         }));
     }

@@ -188,8 +188,7 @@ pub fn displacements(face: &Face, head: &HeadModel, audio: &AudioClip, style: &S
                 parts.push(stream.push(p, piece)?);
             }
             parts.push(stream.finish(p)?);
-            let views: Vec<_> = parts.iter().map(|a| a.view()).collect();
-            let codes = ndarray::concatenate(Axis(0), &views)?;
+            let codes = voca::stream::join(&parts);
             p.model.decode_clip(&voca::anim::CodeClip::new(codes, audio.duration()).mixed(style))
         }
         Face::Template => ndarray::Array3::zeros((frames, n, 3)),

@@ -187,8 +187,9 @@ impl SpeechStream {
         (self.received as u64 * u64::from(SAMPLE_RATE) / u64::from(self.rate)) as usize
     }
 
-    /// Adds mono samples (at [`StreamOptions::sample_rate`]) and returns the codes `[n, 8, 50]` of the frames that became
-    /// final (often none). Non-finite samples are refused and the stream is left as it was.
+    /// Adds mono samples (at [`StreamOptions::sample_rate`]) and returns the codes `[n, 8, 50]`
+    /// of the frames that became final (often none). Non-finite samples are refused and the
+    /// stream is left as it was.
     pub fn push(&mut self, pipeline: &Pipeline, samples: &[f32]) -> Result<Array3<f32>, StreamError> {
         self.push_with(&*pipeline.encoder, &pipeline.model, samples)
     }
@@ -213,7 +214,7 @@ impl SpeechStream {
             self.next_step += self.hop;
             self.forget();
         }
-        Ok(stack(out))
+        Ok(join(&out))
     }
 
     /// Ends the stream: the codes of every frame not yet handed out, up to the frame count of
@@ -229,11 +230,11 @@ impl SpeechStream {
         }
         self.finished = true;
         if self.received == 0 {
-            return Ok(Array3::zeros((0, NUM_STYLES, CODE_DIM)));
+            return Ok(no_codes());
         }
         let total = frame_count(self.seconds_received());
         if self.emitted >= total {
-            return Ok(Array3::zeros((0, NUM_STYLES, CODE_DIM)));
+            return Ok(no_codes());
         }
         self.step(encoder, model, self.received_16k(), self.received, total)
     }
@@ -259,7 +260,7 @@ impl SpeechStream {
         let first = start / GRID * 6; // 60 fps frames per 0.1 s
         let last = last.min(first + windows.len());
         if last <= self.emitted {
-            return Ok(Array3::zeros((0, NUM_STYLES, CODE_DIM)));
+            return Ok(no_codes());
         }
         let local: Range<usize> = self.emitted - first..last - first;
         let codes = model.codes_range(&windows, local)?;
@@ -278,9 +279,15 @@ impl SpeechStream {
     }
 }
 
-fn stack(parts: Vec<Array3<f32>>) -> Array3<f32> {
+/// Codes `[frames, 8, 50]` of no frames.
+pub fn no_codes() -> Array3<f32> {
+    Array3::zeros((0, NUM_STYLES, CODE_DIM))
+}
+
+/// The code blocks a stream handed out, one after the other: `[Σ frames, 8, 50]`.
+pub fn join(parts: &[Array3<f32>]) -> Array3<f32> {
     if parts.is_empty() {
-        return Array3::zeros((0, NUM_STYLES, CODE_DIM));
+        return no_codes();
     }
     let views: Vec<_> = parts.iter().map(|p| p.view()).collect();
     concatenate(Axis(0), &views).expect("code blocks share their shape")
