@@ -225,7 +225,12 @@ pub fn counted_bilabials(phones: &[PhoneSeg]) -> impl Iterator<Item = &PhoneSeg>
 /// (±1 frame), the gap falls to ≤ 25 % of the clip's 95th-percentile gap.
 pub fn closure_hits(gap: &[f32], phones: &[PhoneSeg]) -> (usize, usize) {
     let shares = bilabial_shares(gap, phones);
-    (shares.iter().filter(|&&s| s <= CLOSURE_SHARE).count(), shares.len())
+    (hits(&shares), shares.len())
+}
+
+/// How many of these [`bilabial_shares`] are closures.
+fn hits(shares: &[f32]) -> usize {
+    shares.iter().filter(|&&s| s <= CLOSURE_SHARE).count()
 }
 
 /// For each of the [`counted_bilabials`], the narrowest gap within it (±1 frame) as a share of
@@ -272,8 +277,7 @@ pub struct ClipScore {
 pub fn score(name: &str, language: &str, c: &Curves, phones: &[PhoneSeg]) -> ClipScore {
     let frames = c.gap.len();
     let bilabial_shares = bilabial_shares(&c.gap, phones);
-    let closures = bilabial_shares.len();
-    let closures_hit = bilabial_shares.iter().filter(|&&s| s <= CLOSURE_SHARE).count();
+    let (closures_hit, closures) = (hits(&bilabial_shares), bilabial_shares.len());
     let (openness_lag, openness_r) = best_lag(&c.gap, &openness_curve(phones, frames));
     let (width_lag, width_r) = best_lag(&c.width, &spreading_curve(phones, frames));
     let fix = |r: f64| if r.is_finite() && r > -1.5 { r } else { 0.0 };

@@ -247,30 +247,25 @@ fn eval_command(
     );
     let pipes: Vec<_> =
         models.iter().map(|m| pipeline(m).with_context(|| format!("loading {}", m.display()))).collect::<anyhow::Result<_>>()?;
+    let timed = |face: &Face, name: String| -> anyhow::Result<FaceReport> {
+        let t = std::time::Instant::now();
+        let mut r = evaluate_face(face, &head, &names, &real, &synth)?;
+        r.face = name;
+        eprintln!("evaluated {} in {:.1} s", r.face, t.elapsed().as_secs_f64());
+        Ok(r)
+    };
     let mut reports = Vec::new();
     for (m, p) in models.iter().zip(&pipes) {
-        let t = std::time::Instant::now();
-        let mut r = evaluate_face(&Face::Model(p), &head, &names, &real, &synth)?;
-        r.face = format!("{} ({})", m.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(), p.model.meta().encoder);
-        eprintln!("evaluated {} in {:.1} s", r.face, t.elapsed().as_secs_f64());
-        reports.push(r);
+        let stem = m.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        reports.push(timed(&Face::Model(p), format!("{stem} ({})", p.model.meta().encoder))?);
     }
+    let first = reports[0].face.clone();
     if !pipes[0].model.meta().arkit_names.is_empty() {
-        let t = std::time::Instant::now();
-        let mut r = evaluate_face(&Face::Arkit(&pipes[0]), &head, &names, &real, &synth)?;
-        r.face = format!("{}, ARKit output", reports[0].face);
-        eprintln!("evaluated {} in {:.1} s", r.face, t.elapsed().as_secs_f64());
-        reports.push(r);
+        reports.push(timed(&Face::Arkit(&pipes[0]), format!("{first}, ARKit output"))?);
     }
-    {
-        let t = std::time::Instant::now();
-        let opts = voca::stream::StreamOptions::default();
-        let delay = voca::stream::SpeechStream::new(opts)?.delay_s();
-        let mut r = evaluate_face(&Face::Streamed(&pipes[0], opts), &head, &names, &real, &synth)?;
-        r.face = format!("{}, streamed ({delay:.1} s behind the sound)", reports[0].face);
-        eprintln!("evaluated {} in {:.1} s", r.face, t.elapsed().as_secs_f64());
-        reports.push(r);
-    }
+    let opts = voca::stream::StreamOptions::default();
+    let delay = voca::stream::SpeechStream::new(opts)?.delay_s();
+    reports.push(timed(&Face::Streamed(&pipes[0], opts), format!("{first}, streamed ({delay:.1} s behind the sound)"))?);
     reports.push(evaluate_face(&Face::Loudness { scale }, &head, &names, &real, &synth)?);
     reports.push(evaluate_face(&Face::Template, &head, &names, &real, &synth)?);
     let teacher = (!synth.is_empty()).then(|| evaluate_teacher(&head, &names, &synth)).transpose()?;
