@@ -25,11 +25,11 @@
 
 use bevy::camera::primitives::Aabb;
 use bevy::prelude::*;
-use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy::world_serialization::WorldAssetRoot;
 use bevy_kira_audio::prelude::*;
 use bevy_voca::prelude::*;
-use bevy_voca::talk::LineState;
+
+mod common;
 
 #[derive(Resource, Clone, Debug)]
 struct Args {
@@ -43,34 +43,22 @@ struct Args {
 }
 
 fn parse_args() -> Args {
-    let mut a = Args {
-        character: "characters/remeshed.glb".into(),
-        mapping: Some("characters/remeshed.arkit.ron".into()),
-        model: "models/voca-default.onnx".into(),
-        line: "voice/demo.wav".into(),
-        screenshot: None,
-        at: 0.0,
-        baked: None,
+    let mut args = common::Args::from_env("gltf_character");
+    let a = Args {
+        character: args.string("--character", "characters/remeshed.glb"),
+        mapping: if args.flag("--no-mapping") { None } else { Some(args.string("--mapping", "characters/remeshed.arkit.ron")) },
+        model: args.string("--model", "models/voca-default.onnx"),
+        line: args.string("--line", "voice/demo.wav"),
+        screenshot: args.value("--screenshot"),
+        at: args.parse("--at", 0.0),
+        baked: args.value("--baked"),
     };
-    let mut it = std::env::args().skip(1);
-    while let Some(k) = it.next() {
-        let mut v = || it.next().unwrap_or_default();
-        match k.as_str() {
-            "--character" => a.character = v(),
-            "--mapping" => a.mapping = Some(v()),
-            "--no-mapping" => a.mapping = None,
-            "--model" => a.model = v(),
-            "--line" => a.line = v(),
-            "--screenshot" => a.screenshot = Some(v()),
-            "--at" => a.at = v().parse().unwrap_or(0.0),
-            "--baked" => a.baked = Some(v()),
-            other => eprintln!("gltf_character: unknown argument {other}"),
-        }
-    }
+    args.finish();
     a
 }
 
 fn main() {
+    let args = parse_args();
     App::new()
         .add_plugins((
             DefaultPlugins.set(WindowPlugin {
@@ -83,12 +71,13 @@ fn main() {
             }),
             AudioPlugin,
             VocaPlugin::default(),
+            common::ScreenshotPlugin::new(args.screenshot.clone(), 120),
         ))
-        .insert_resource(parse_args())
+        .insert_resource(args)
         .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.2)))
         .add_systems(Startup, setup)
         .add_systems(Update, (frame_camera, report_binding, screenshot_when_ready))
-        .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.reason))
+        .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.error))
         .run();
 }
 
@@ -99,7 +88,7 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>, ar
     let line: Handle<AudioSource> = assets.load(args.line.clone());
     let instance = if args.screenshot.is_none() { Some(audio.play(line.clone()).handle()) } else { None };
     // ARKit curves need no model
-    let model = if args.baked.is_some() { Handle::default() } else { assets.load(args.model.clone()) };
+    let model = if args.baked.is_some() { None } else { Some(assets.load(args.model.clone())) };
     let mut character = commands.spawn((
         Character,
         WorldAssetRoot(assets.load(GltfAssetLabel::Scene(0).from_asset(args.character.clone()))),
@@ -156,47 +145,26 @@ fn frame_camera(
 /// Says once which morph targets the model drives.
 fn report_binding(faces: Query<&ArkitBinding, (With<Character>, Added<ArkitBinding>)>) {
     for b in &faces {
-        println!("driven ARKit shapes ({}): {}", b.matched.len(), b.matched.join(" "));
-        println!("morph targets nothing drives: {:?}", b.unmatched);
+        println!("driven ARKit shapes ({}): {}", b.matched().len(), b.matched().join(" "));
+        println!("morph targets nothing drives: {:?}", b.unmatched());
     }
 }
 
-/// With `--screenshot`: holds the clock at `--at`, waits until the line is ready and the
-/// renderer has had time to compile its pipelines, then saves a PNG and exits.
-#[allow(clippy::type_complexity)]
+/// With `--screenshot`: holds the clock at `--at`; the scene is ready once the line is and the
+/// character is bound.
 fn screenshot_when_ready(
-    mut commands: Commands,
     args: Res<Args>,
     mut character: Query<(Option<&LineState>, Option<&ArkitBinding>, &mut SpeechClock), With<Character>>,
-    mut frames: Local<u32>,
-    mut waited: Local<u32>,
-    mut exit: MessageWriter<AppExit>,
+    mut ready: ResMut<common::SceneReady>,
+    mut failed: ResMut<common::SceneFailed>,
 ) {
-    let Some(path) = args.screenshot.clone() else { return };
-    *waited += 1;
+    if args.screenshot.is_none() {
+        return;
+    }
     let Ok((state, binding, mut clock)) = character.single_mut() else { return };
     clock.time = args.at;
-    match (state, binding) {
-        (Some(LineState::Failed(why)), _) => {
-            error!("the line failed, no screenshot: {why}");
-            exit.write(AppExit::error());
-            return;
-        }
-        (Some(LineState::Ready { .. }), Some(_)) => {}
-        _ => {
-            if *waited > 6000 {
-                error!("the character or its line was not ready after {} frames", *waited);
-                exit.write(AppExit::error());
-            }
-            return;
-        }
+    if let Some(e) = state.and_then(LineState::error) {
+        failed.0 = Some(format!("the line failed: {e}"));
     }
-    *frames += 1;
-    if *frames == 120 {
-        commands.spawn(Screenshot::primary_window()).observe(save_to_disk(path));
-    }
-    // frames are slow in software rendering: leave time for the capture to be written
-    if *frames == 150 {
-        exit.write(AppExit::Success);
-    }
+    ready.0 = state.is_some_and(LineState::is_ready) && binding.is_some();
 }

@@ -16,6 +16,9 @@ use bevy::mesh::morph::MorphWeights;
 use bevy::prelude::*;
 use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 
+#[expect(dead_code, reason = "the shared helper has more than this example uses")]
+mod common;
+
 /// One shot: what is shown and from where.
 struct Shot {
     /// File stem and caption.
@@ -77,15 +80,9 @@ struct Run {
 }
 
 fn main() {
-    let mut args = Args { out: "out/turntable".into(), sheet: "docs/img/head_contact_sheet.png".into() };
-    let mut it = std::env::args().skip(1);
-    while let Some(a) = it.next() {
-        match a.as_str() {
-            "--out" => args.out = it.next().expect("--out DIR").into(),
-            "--sheet" => args.sheet = it.next().expect("--sheet FILE").into(),
-            other => panic!("unknown argument `{other}` (usage: head_turntable [--out DIR] [--sheet FILE])"),
-        }
-    }
+    let mut cli = common::Args::from_env("head_turntable");
+    let args = Args { out: cli.string("--out", "out/turntable").into(), sheet: cli.string("--sheet", "docs/img/head_contact_sheet.png").into() };
+    cli.finish();
     std::fs::create_dir_all(&args.out).expect("creating the output folder");
     App::new()
         .add_plugins(DefaultPlugins.set(WindowPlugin {
@@ -114,7 +111,6 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>) {
     commands.insert_resource(GlobalAmbientLight { brightness: 250.0, ..default() });
 }
 
-#[allow(clippy::too_many_arguments)]
 fn step(
     mut commands: Commands,
     args: Res<Args>,

@@ -11,9 +11,11 @@
 //! dialogue and exits.
 
 use bevy::prelude::*;
-use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy_kira_audio::prelude::*;
 use bevy_voca::prelude::*;
+
+#[expect(dead_code, reason = "the shared helper has more than this example uses")]
+mod common;
 
 /// Height of the default head's eyes and nose above its origin, metres.
 const FACE_Y: f32 = 0.69;
@@ -30,29 +32,21 @@ struct Dialogue {
     turn: usize,
     started: bool,
     silent: bool,
-    screenshot: Option<(String, f32)>,
+    /// With `--screenshot`: the dialogue time to take it at.
+    screenshot: Option<f32>,
     elapsed: f32,
     frames: u32,
-    /// The frame the screenshot was asked for.
-    shot_frame: Option<u32>,
 }
 
 #[derive(Component)]
 struct Npc(usize);
 
 fn main() {
-    let mut silent = false;
-    let mut screenshot = None;
-    let mut after = 6.0f32;
-    let mut it = std::env::args().skip(1);
-    while let Some(k) = it.next() {
-        match k.as_str() {
-            "--silent" => silent = true,
-            "--screenshot" => screenshot = it.next(),
-            "--after" => after = it.next().and_then(|v| v.parse().ok()).unwrap_or(after),
-            other => eprintln!("npc_dialogue: unknown argument {other}"),
-        }
-    }
+    let mut args = common::Args::from_env("npc_dialogue");
+    let silent = args.flag("--silent");
+    let screenshot = args.value("--screenshot");
+    let after: f32 = args.parse("--after", 6.0);
+    args.finish();
     let silent = silent || screenshot.is_some();
     App::new()
         .add_plugins((
@@ -62,6 +56,7 @@ fn main() {
             }),
             AudioPlugin,
             VocaPlugin::default(),
+            common::ScreenshotPlugin::new(screenshot.clone(), 1),
         ))
         .insert_resource(Dialogue {
             lines: Vec::new(),
@@ -69,16 +64,15 @@ fn main() {
             turn: 0,
             started: false,
             silent,
-            screenshot: screenshot.map(|s| (s, after)),
+            screenshot: screenshot.map(|_| after),
             elapsed: 0.0,
             frames: 0,
-            shot_frame: None,
         })
         .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.2)))
         .add_systems(Startup, setup)
-        .add_systems(Update, (start_when_ready, look_at_speaker.before(VocaSystems), screenshot_after))
+        .add_systems(Update, (start_when_ready, look_at_speaker, screenshot_after))
         .add_observer(next_turn)
-        .add_observer(|e: On<SpeechFailed>| warn!("a line failed: {}", e.reason))
+        .add_observer(|e: On<SpeechFailed>| warn!("a line failed: {}", e.error))
         .run();
 }
 
@@ -91,7 +85,7 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, mut dialogue: ResMut<
             .spawn((
                 Name::new(*name),
                 Npc(i),
-                TalkingHead { model: model.clone(), head: head.clone() },
+                TalkingHead::new(model.clone(), head.clone()),
                 SpeakingStyle::one_hot(*style),
                 HeadPose { neck: Some(Quat::IDENTITY), gaze: Some(Vec3::new(0.0, FACE_Y, 1.5)), ..default() },
                 IdleLife { seed: i as u64 + 7, ..default() },
@@ -153,24 +147,16 @@ fn look_at_speaker(dialogue: Res<Dialogue>, mut npcs: Query<(&Npc, &GlobalTransf
     }
 }
 
-fn screenshot_after(mut commands: Commands, time: Res<Time>, mut dialogue: ResMut<Dialogue>, mut exit: MessageWriter<AppExit>) {
+fn screenshot_after(time: Res<Time>, mut dialogue: ResMut<Dialogue>, mut ready: ResMut<common::SceneReady>) {
     if !dialogue.started {
         return;
     }
-    let Some((path, after)) = dialogue.screenshot.clone() else { return };
+    let Some(after) = dialogue.screenshot else { return };
     // the software renderer needs a few hundred frames to compile its pipelines
     dialogue.frames += 1;
     if dialogue.frames < 300 {
         return;
     }
-    let before = dialogue.elapsed;
     dialogue.elapsed += time.delta_secs();
-    if before < after && dialogue.elapsed >= after {
-        commands.spawn(Screenshot::primary_window()).observe(save_to_disk(path));
-        dialogue.shot_frame = Some(dialogue.frames);
-    }
-    // the capture is read back and written a few frames later (frames are slow in software)
-    if dialogue.shot_frame.is_some_and(|f| dialogue.frames >= f + 30) {
-        exit.write(AppExit::Success);
-    }
+    ready.0 |= dialogue.elapsed >= after;
 }

@@ -16,10 +16,11 @@
 use std::time::{Duration, Instant};
 
 use bevy::prelude::*;
-use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy_kira_audio::prelude::*;
 use bevy_voca::prelude::*;
-use bevy_voca::talk::LineState;
+
+#[expect(dead_code, reason = "the shared helper has more than this example uses")]
+mod common;
 
 #[derive(Resource, Clone, Debug)]
 struct Args {
@@ -30,18 +31,14 @@ struct Args {
 }
 
 fn parse_args() -> Args {
-    let mut a = Args { line: "voice/demo.wav".into(), pace: 1.0, screenshot: None, at: 1.0 };
-    let mut it = std::env::args().skip(1);
-    while let Some(k) = it.next() {
-        let mut v = || it.next().unwrap_or_default();
-        match k.as_str() {
-            "--line" => a.line = v(),
-            "--pace" => a.pace = v().parse().unwrap_or(1.0),
-            "--screenshot" => a.screenshot = Some(v()),
-            "--at" => a.at = v().parse().unwrap_or(1.0),
-            other => eprintln!("streaming_voice: unknown argument {other}"),
-        }
-    }
+    let mut args = common::Args::from_env("streaming_voice");
+    let a = Args {
+        line: args.string("--line", "voice/demo.wav"),
+        pace: args.parse("--pace", 1.0),
+        screenshot: args.value("--screenshot"),
+        at: args.parse("--at", 1.0),
+    };
+    args.finish();
     a
 }
 
@@ -72,7 +69,7 @@ fn main() {
         .add_systems(Startup, setup)
         .add_systems(Update, (frame_camera, screenshot_when_ready, report))
         .add_observer(start_the_sound)
-        .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.reason))
+        .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.error))
         .add_observer(|_: On<SpeechFinished>| info!("the streamed line has ended"))
         .run();
 }
@@ -81,7 +78,7 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, args: Res<Args>) {
     let voice = VoiceStream::default();
     commands.spawn((
         Speaker,
-        TalkingHead { model: assets.load("models/voca-default.onnx"), head: assets.load("heads/default.vhead") },
+        TalkingHead::new(assets.load("models/voca-default.onnx"), assets.load("heads/default.vhead")),
         voice.clone(),
         SpeechClock::default(),
         HeadPose { neck: Some(Quat::IDENTITY), ..default() },
@@ -147,10 +144,7 @@ fn report(time: Res<Time>, heads: Query<(&SpeechClock, &LineState, &VoiceStream)
     }
     *next = time.elapsed_secs() + 1.0;
     let Ok((clock, state, voice)) = heads.single() else { return };
-    let frames = match state {
-        LineState::Ready { clip, .. } => clip.codes().map_or(0, |c| c.frames()),
-        _ => 0,
-    };
+    let frames = state.frames();
     info!(
         "sound at {:.2} s, face frames up to {:.2} s, audio received {:.2} s",
         clock.time,
@@ -184,41 +178,24 @@ fn frame_camera(
     *done = true;
 }
 
-/// With `--screenshot`: once the stream's frames reach `--at`, holds the face there, lets the
-/// renderer settle, saves a PNG and exits.
+/// With `--screenshot`: once the stream's frames reach `--at`, holds the face there; the scene
+/// is then ready.
 fn screenshot_when_ready(
-    mut commands: Commands,
     args: Res<Args>,
     mut heads: Query<(&LineState, &mut SpeechClock), With<Speaker>>,
-    mut frames: Local<u32>,
-    mut waited: Local<u32>,
-    mut exit: MessageWriter<AppExit>,
+    mut ready: ResMut<common::SceneReady>,
+    mut failed: ResMut<common::SceneFailed>,
 ) {
-    let Some(path) = args.screenshot.clone() else { return };
-    *waited += 1;
-    let Ok((state, mut clock)) = heads.single_mut() else { return };
-    let reached = match state {
-        LineState::Ready { clip, .. } => clip.codes().is_some_and(|c| c.frames() as f32 / 60.0 > args.at),
-        LineState::Failed(why) => {
-            error!("the stream failed, no screenshot: {why}");
-            exit.write(AppExit::error());
-            return;
-        }
-        LineState::Waiting => false,
-    };
-    if !reached {
-        if *waited > 6000 {
-            error!("the stream did not reach {} s after {} frames", args.at, *waited);
-            exit.write(AppExit::error());
-        }
+    if args.screenshot.is_none() {
         return;
     }
-    clock.time = args.at;
-    *frames += 1;
-    if *frames == 120 {
-        commands.spawn(Screenshot::primary_window()).observe(save_to_disk(path));
+    let Ok((state, mut clock)) = heads.single_mut() else { return };
+    if let Some(why) = state.error() {
+        failed.0 = Some(format!("the stream failed: {why}"));
+        return;
     }
-    if *frames == 130 {
-        exit.write(AppExit::Success);
+    if ready.0 || state.frames() as f32 / 60.0 > args.at {
+        clock.time = args.at;
+        ready.0 = true;
     }
 }

@@ -22,8 +22,11 @@ use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use bevy_kira_audio::AudioPlugin;
 use bevy_kira_audio::prelude::{AudioSource, Frame, StaticSoundData, StaticSoundSettings};
+use bevy_voca::FaceBuilt;
 use bevy_voca::prelude::*;
-use bevy_voca::talk::{FaceBuilt, LineState};
+
+#[expect(dead_code, reason = "the shared helper has more than this example uses")]
+mod common;
 
 struct Args {
     heads: usize,
@@ -32,16 +35,9 @@ struct Args {
 }
 
 fn args() -> Args {
-    let mut a = Args { heads: 100, frames: 600, headless: false };
-    let mut it = std::env::args().skip(1);
-    while let Some(k) = it.next() {
-        match k.as_str() {
-            "--heads" => a.heads = it.next().and_then(|v| v.parse().ok()).unwrap_or(a.heads),
-            "--frames" => a.frames = it.next().and_then(|v| v.parse().ok()).unwrap_or(a.frames),
-            "--headless" => a.headless = true,
-            other => eprintln!("ignoring argument {other}"),
-        }
-    }
+    let mut args = common::Args::from_env("stress");
+    let a = Args { heads: args.parse("--heads", 100), frames: args.parse("--frames", 600), headless: args.flag("--headless") };
+    args.finish();
     a
 }
 
@@ -78,10 +74,10 @@ fn span_end(mut s: ResMut<Span>) {
 /// Keeps every head talking: a clock past the end of the line starts it again.
 fn loop_lines(mut heads: Query<(&mut SpeechClock, &LineState)>) {
     for (mut clock, state) in &mut heads {
-        if let LineState::Ready { clip, .. } = state
-            && clock.time > clip.duration()
+        if let Some(duration) = state.duration()
+            && clock.time > duration
         {
-            clock.time -= clip.duration();
+            clock.time -= duration;
         }
     }
 }
@@ -106,21 +102,21 @@ fn headless(a: &Args) {
     app.add_plugins((MinimalPlugins, AssetPlugin::default(), TransformPlugin, VocaPlugin::default()));
     app.init_asset::<AudioSource>().init_asset::<Mesh>().init_asset::<StandardMaterial>().init_asset::<SkinnedMeshInverseBindposes>();
     app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 60.0)));
-    app.edit_schedule(Update, |s| {
+    app.edit_schedule(PostUpdate, |s| {
         s.set_executor(SingleThreadedExecutor::new());
     });
     app.init_resource::<Span>()
-        .add_systems(Update, (loop_lines, span_start).chain().before(VocaSystems))
-        .add_systems(Update, span_end.after(VocaSystems));
+        .add_systems(Update, loop_lines)
+        .add_systems(PostUpdate, (span_start.before(VocaSystems::Lines), span_end.after(VocaSystems::Write)));
     let model = app.world_mut().resource_mut::<Assets<VocaModelAsset>>().add(VocaModelAsset(Arc::new(model)));
     let head = app.world_mut().resource_mut::<Assets<HeadAsset>>().add(HeadAsset(Arc::new(head)));
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&line.samples, line.sample_rate));
     let quieter: Vec<f32> = line.samples.iter().map(|s| 0.8 * s).collect();
     let audio2 = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&quieter, line.sample_rate));
-    let ready = |e: Entity| move |app: &mut App| matches!(app.world().get::<LineState>(e), Some(LineState::Ready { .. }));
+    let ready = |e: Entity| move |app: &mut App| app.world().get::<LineState>(e).is_some_and(LineState::is_ready);
 
     // time to ready: the first line also loads the Whisper encoder; the second is a new sound
-    let th = TalkingHead { model: model.clone(), head: head.clone() };
+    let th = TalkingHead::new(model.clone(), head.clone());
     let first = app.world_mut().spawn((th.clone(), VoiceLine { audio: audio.clone(), instance: None })).id();
     let t_first = wait(&mut app, "the first line", ready(first));
     let second = app.world_mut().spawn((th.clone(), VoiceLine { audio: audio2, instance: None })).id();
@@ -153,7 +149,7 @@ fn headless(a: &Args) {
     let t_build = wait(&mut app, "all heads", |app| {
         heads
             .iter()
-            .all(|&e| app.world().get::<FaceBuilt>(e).is_some() && matches!(app.world().get::<LineState>(e), Some(LineState::Ready { .. })))
+            .all(|&e| app.world().get::<FaceBuilt>(e).is_some() && app.world().get::<LineState>(e).is_some_and(LineState::is_ready))
     });
     // stagger the clocks so the heads are at different points of the line
     for (i, &e) in heads.iter().enumerate() {
@@ -210,7 +206,7 @@ fn windowed(a: &Args) {
         .insert_resource(HeadCount(a.heads))
         .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.2)))
         .add_systems(Startup, setup)
-        .add_systems(Update, loop_lines.before(VocaSystems))
+        .add_systems(Update, loop_lines)
         .run();
 }
 
@@ -219,7 +215,7 @@ struct HeadCount(usize);
 
 fn setup(mut commands: Commands, assets: Res<AssetServer>, n: Res<HeadCount>) {
     let line: Handle<AudioSource> = assets.load("voice/demo.wav");
-    let th = TalkingHead { model: assets.load("models/voca-default.onnx"), head: assets.load("heads/default.vhead") };
+    let th = TalkingHead::new(assets.load("models/voca-default.onnx"), assets.load("heads/default.vhead"));
     let cols = (n.0 as f32).sqrt().ceil() as usize;
     for i in 0..n.0 {
         let (x, y) = ((i % cols) as f32 - cols as f32 / 2.0, (i / cols) as f32);

@@ -18,10 +18,11 @@
 //! written once the renderer is ready, and the app exits.
 
 use bevy::prelude::*;
-use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy_kira_audio::prelude::*;
 use bevy_voca::prelude::*;
-use bevy_voca::talk::{FaceBuilt, LineState};
+use bevy_voca::FaceBuilt;
+
+mod common;
 
 #[derive(Resource, Clone, Debug)]
 struct Args {
@@ -37,35 +38,19 @@ struct Args {
 }
 
 fn parse_args() -> Args {
-    let mut a = Args {
-        model: "models/voca-default.onnx".into(),
-        head: "heads/default.vhead".into(),
-        line: "voice/demo.wav".into(),
-        style: 0,
-        screenshot: None,
-        at: 0.0,
-        panel: false,
-        baked: None,
+    let mut args = common::Args::from_env("talking_head");
+    let baked = args.flag("--baked").then(|| args.string("--baked", "voice/demo.glb"));
+    let a = Args {
+        model: args.string("--model", "models/voca-default.onnx"),
+        head: args.string("--head", "heads/default.vhead"),
+        line: args.string("--line", "voice/demo.wav"),
+        style: args.parse("--style", 0),
+        screenshot: args.value("--screenshot"),
+        at: args.parse("--at", 0.0),
+        panel: args.flag("--panel"),
+        baked,
     };
-    let mut it = std::env::args().skip(1).peekable();
-    while let Some(k) = it.next() {
-        if k == "--baked" {
-            let path = it.next_if(|v| !v.starts_with("--")).unwrap_or_else(|| "voice/demo.glb".into());
-            a.baked = Some(path);
-            continue;
-        }
-        let mut v = || it.next().unwrap_or_default();
-        match k.as_str() {
-            "--model" => a.model = v(),
-            "--head" => a.head = v(),
-            "--line" => a.line = v(),
-            "--style" => a.style = v().parse().unwrap_or(0),
-            "--screenshot" => a.screenshot = Some(v()),
-            "--at" => a.at = v().parse().unwrap_or(0.0),
-            "--panel" => a.panel = true,
-            other => eprintln!("talking_head: unknown argument {other}"),
-        }
-    }
+    args.finish();
     a
 }
 
@@ -80,6 +65,7 @@ fn main() {
             }),
             AudioPlugin,
             VocaPlugin::default(),
+            common::ScreenshotPlugin::new(args.screenshot.clone(), 240),
         ))
         .insert_resource(args)
         .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.2)))
@@ -88,7 +74,7 @@ fn main() {
         .init_resource::<Panel>()
         .add_systems(Update, (frame_camera, screenshot_when_ready))
         .add_systems(bevy_egui::EguiPrimaryContextPass, panel)
-        .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.reason))
+        .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.error))
         .run();
 }
 
@@ -101,7 +87,7 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>, ar
     // a baked .glb needs no model (the face is built from the bake's own targets); a curve file
     // plays through the model's decoder
     let glb = args.baked.as_ref().is_some_and(|p| !p.ends_with(".vcurve"));
-    let model = if glb { Handle::default() } else { assets.load(args.model.clone()) };
+    let model = if glb { None } else { Some(assets.load(args.model.clone())) };
     let mut speaker = commands.spawn((
         Speaker,
         TalkingHead { model, head: assets.load(args.head.clone()) },
@@ -152,51 +138,24 @@ fn frame_camera(
     *done = true;
 }
 
-/// With `--screenshot`: waits until the face is built and the renderer has had time to compile
-/// its pipelines, then saves a PNG and exits.
-#[allow(clippy::type_complexity)] // a Bevy system's queries
+/// With `--screenshot`: holds the clock at `--at`; the scene is ready once the face is built
+/// and its line is ready.
 fn screenshot_when_ready(
-    mut commands: Commands,
     args: Res<Args>,
-    mut built: Query<(&FaceBuilt, Option<&LineState>, Option<&bevy::mesh::morph::MorphWeights>, &mut SpeechClock), With<Speaker>>,
-    mut frames: Local<u32>,
-    mut waited: Local<u32>,
-    mut exit: MessageWriter<AppExit>,
+    mut built: Query<(&FaceBuilt, Option<&LineState>, &mut SpeechClock), With<Speaker>>,
+    mut ready: ResMut<common::SceneReady>,
+    mut failed: ResMut<common::SceneFailed>,
 ) {
-    let Some(path) = args.screenshot.clone() else { return };
-    *waited += 1;
-    // a fixed clock: the line is held at `--at` (a new line restarts its clock at 0)
-    if let Ok((_, _, _, mut clock)) = built.single_mut() {
-        clock.time = args.at;
-    }
-    let ready = match built.single() {
-        Ok((_, Some(LineState::Ready { .. }), w, _)) => {
-            if *frames == 239 {
-                debug!("morph weights at the screenshot: {:?}", w.map(|w| w.weights().iter().take(8).copied().collect::<Vec<_>>()));
-            }
-            true
-        }
-        Ok((_, Some(LineState::Failed(why)), _, _)) => {
-            error!("the line failed, no screenshot: {why}");
-            exit.write(AppExit::error());
-            return;
-        }
-        _ => false,
-    };
-    if !ready {
-        if *waited > 6000 {
-            error!("the face or its line was not ready after {} frames", *waited);
-            exit.write(AppExit::error());
-        }
+    if args.screenshot.is_none() {
         return;
     }
-    *frames += 1;
-    if *frames == 240 {
-        commands.spawn(Screenshot::primary_window()).observe(save_to_disk(path));
+    // a fixed clock: the line is held at `--at` (a new line restarts its clock at 0)
+    let Ok((_, state, mut clock)) = built.single_mut() else { return };
+    clock.time = args.at;
+    if let Some(e) = state.and_then(LineState::error) {
+        failed.0 = Some(format!("the line failed: {e}"));
     }
-    if *frames == 250 {
-        exit.write(AppExit::Success);
-    }
+    ready.0 = state.is_some_and(LineState::is_ready);
 }
 
 /// What the panel remembers between frames.
@@ -210,7 +169,6 @@ struct Panel {
 }
 
 /// The bevy_egui panel: style mix, identity, pose and gaze, playback, a live lip-distance plot.
-#[allow(clippy::too_many_arguments, clippy::type_complexity)] // a Bevy system's parameters
 fn panel(
     mut contexts: bevy_egui::EguiContexts,
     args: Res<Args>,
@@ -243,7 +201,7 @@ fn panel(
     };
     let Some(head) = head_assets.get(&th.head) else { return Ok(()) };
     let head = &head.0;
-    let model = models.get(&th.model).map(|m| &m.0);
+    let model = th.model.as_ref().and_then(|h| models.get(h)).map(|m| &m.0);
     let bake = baked.and_then(|b| baked_clips.get(&b.0)).map(|b| &b.clip);
     if model.is_none() && bake.is_none() {
         return Ok(());
@@ -273,10 +231,7 @@ fn panel(
             state.gaps.pop_front();
         }
     }
-    let duration = match line_state {
-        Some(LineState::Ready { clip, .. }) => clip.duration(),
-        _ => 0.0,
-    };
+    let duration = line_state.and_then(LineState::duration).unwrap_or(0.0);
     let ctx = contexts.ctx_mut()?;
     bevy_egui::egui::Window::new("bevy_voca").default_width(260.0).default_pos((8.0, 8.0)).show(ctx, |ui| {
         use bevy_egui::egui;
@@ -323,7 +278,7 @@ fn panel(
         ui.separator();
         // the identity components the face carries as morph targets (Bevy's morph-texture
         // budget limits how many fit beside the 50 code columns)
-        let identity = built.map(|b| b.identity).unwrap_or(0);
+        let identity = built.map(FaceBuilt::identity_count).unwrap_or(0);
         ui.label(format!("identity ({identity} of {} components on this face)", head.shape.len()));
         if shape.coefficients.len() < head.shape.len() {
             shape.coefficients.resize(head.shape.len(), 0.0);

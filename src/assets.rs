@@ -1,10 +1,15 @@
-//! Asset types and loaders for the core's model (`.onnx`) and head (`.vhead`) files.
+//! The core's files as Bevy assets: the model (`.onnx`), the head (`.vhead`) and baked lines
+//! (`.glb` bakes, `.vcurve` curve files), their loaders, and [`VocaAssets`], the system
+//! parameter that the line and face systems read them through.
 
 use std::sync::Arc;
 
 use bevy::asset::io::Reader;
-use bevy::asset::{AssetLoader, LoadContext};
+use bevy::asset::{AssetLoadError, AssetLoader, LoadContext};
+use bevy::ecs::system::SystemParam;
 use bevy::prelude::*;
+
+use crate::error::{AssetLabel, AssetRole, SpeechError};
 
 /// A VOCA network, loaded from its `.onnx` file and run by tract.
 #[derive(Asset, TypePath, Clone, Debug)]
@@ -14,42 +19,26 @@ pub struct VocaModelAsset(pub Arc<voca::net::VocaModel>);
 #[derive(Asset, TypePath, Clone, Debug)]
 pub struct HeadAsset(pub Arc<voca::head::HeadModel>);
 
-/// Why a model or head asset failed to load.
-#[derive(Debug, thiserror::Error)]
-pub enum VocaAssetError {
-    /// Reading the bytes failed.
-    #[error("reading {path}: {source}")]
-    Io {
-        /// Asset path.
-        path: String,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// The file is not a valid model or head; the message says why.
-    #[error("{0}")]
-    Invalid(String),
-}
-
 /// The asset's path and all its bytes.
-async fn read_all(reader: &mut dyn Reader, ctx: &LoadContext<'_>) -> Result<(String, Vec<u8>), VocaAssetError> {
+async fn read_all(reader: &mut dyn Reader, ctx: &LoadContext<'_>) -> Result<(String, Vec<u8>), SpeechError> {
     let path = ctx.path().to_string();
     let mut bytes = Vec::new();
-    reader.read_to_end(&mut bytes).await.map_err(|source| VocaAssetError::Io { path: path.clone(), source })?;
+    reader.read_to_end(&mut bytes).await.map_err(|source| SpeechError::Io { path: path.clone(), source })?;
     Ok((path, bytes))
 }
 
 /// Loads [`VocaModelAsset`] from `.onnx` files written by the project (`voca.onnx` also accepted).
 #[derive(Default, TypePath)]
-pub struct VocaModelLoader;
+pub(crate) struct VocaModelLoader;
 
 impl AssetLoader for VocaModelLoader {
     type Asset = VocaModelAsset;
     type Settings = ();
-    type Error = VocaAssetError;
+    type Error = SpeechError;
 
-    async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<VocaModelAsset, VocaAssetError> {
+    async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<VocaModelAsset, SpeechError> {
         let (path, bytes) = read_all(reader, ctx).await?;
-        let model = voca::net::VocaModel::from_bytes(&bytes, &path).map_err(|e| VocaAssetError::Invalid(e.to_string()))?;
+        let model = voca::net::VocaModel::from_bytes(&bytes, &path)?;
         Ok(VocaModelAsset(Arc::new(model)))
     }
 
@@ -60,16 +49,16 @@ impl AssetLoader for VocaModelLoader {
 
 /// Loads [`HeadAsset`] from `.vhead` files.
 #[derive(Default, TypePath)]
-pub struct HeadLoader;
+pub(crate) struct HeadLoader;
 
 impl AssetLoader for HeadLoader {
     type Asset = HeadAsset;
     type Settings = ();
-    type Error = VocaAssetError;
+    type Error = SpeechError;
 
-    async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<HeadAsset, VocaAssetError> {
+    async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<HeadAsset, SpeechError> {
         let (path, bytes) = read_all(reader, ctx).await?;
-        let head = voca::head::HeadModel::from_bytes(&bytes, &path).map_err(|e| VocaAssetError::Invalid(e.to_string()))?;
+        let head = voca::head::HeadModel::from_bytes(&bytes, &path)?;
         Ok(HeadAsset(Arc::new(head)))
     }
 
@@ -79,75 +68,22 @@ impl AssetLoader for HeadLoader {
 }
 
 /// Reads a RON asset: its path (for messages) and its value.
-async fn read_ron<T: serde::de::DeserializeOwned>(reader: &mut dyn Reader, ctx: &LoadContext<'_>) -> Result<(String, T), VocaAssetError> {
+pub(crate) async fn read_ron<T: serde::de::DeserializeOwned>(
+    reader: &mut dyn Reader,
+    ctx: &LoadContext<'_>,
+) -> Result<(String, T), SpeechError> {
     let (path, bytes) = read_all(reader, ctx).await?;
-    let text = std::str::from_utf8(&bytes).map_err(|_| VocaAssetError::Invalid(format!("{path}: not UTF-8 text")))?;
-    let value = ron::from_str(text).map_err(|e| VocaAssetError::Invalid(format!("{path}: {e}")))?;
-    Ok((path, value))
-}
-
-/// A named speaking-style preset, loaded from a `.style.ron` file:
-/// `(name: "calm", weights: (0.5, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0))`.
-#[derive(Asset, TypePath, Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct StylePreset {
-    /// Display name.
-    pub name: String,
-    /// Weights over the model's 8 styles (normalised when used).
-    pub weights: [f32; voca::NUM_STYLES],
-}
-
-/// Loads [`StylePreset`] from `.style.ron` files.
-#[derive(Default, TypePath)]
-pub struct StylePresetLoader;
-
-impl AssetLoader for StylePresetLoader {
-    type Asset = StylePreset;
-    type Settings = ();
-    type Error = VocaAssetError;
-
-    async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<StylePreset, VocaAssetError> {
-        let (path, preset): (String, StylePreset) = read_ron(reader, ctx).await?;
-        voca::net::StyleMix::new(&preset.weights).map_err(|e| VocaAssetError::Invalid(format!("{path}: {e}")))?;
-        Ok(preset)
-    }
-
-    fn extensions(&self) -> &[&str] {
-        &["style.ron"]
-    }
-}
-
-/// Names of a character's morph targets for ARKit shapes that it spells differently, loaded from
-/// an `.arkit.ron` file: `(names: {"jawOpen": "Mouth_Open", "mouthClose": "Lips_Together"})`.
-/// Shapes not listed are matched by their ARKit name (ignoring case).
-#[derive(Asset, TypePath, Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct ArkitMapping {
-    /// ARKit name → the character's morph-target name.
-    #[serde(default)]
-    pub names: std::collections::BTreeMap<String, String>,
-}
-
-/// Loads [`ArkitMapping`] from `.arkit.ron` files.
-#[derive(Default, TypePath)]
-pub struct ArkitMappingLoader;
-
-impl AssetLoader for ArkitMappingLoader {
-    type Asset = ArkitMapping;
-    type Settings = ();
-    type Error = VocaAssetError;
-
-    async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<ArkitMapping, VocaAssetError> {
-        Ok(read_ron(reader, ctx).await?.1)
-    }
-
-    fn extensions(&self) -> &[&str] {
-        &["arkit.ron"]
+    let Ok(text) = std::str::from_utf8(&bytes) else { return Err(SpeechError::NotText { path }) };
+    match ron::from_str(text) {
+        Ok(value) => Ok((path, value)),
+        Err(source) => Err(SpeechError::Ron { path, source }),
     }
 }
 
 /// A baked voice line: the face motion `voca bake … -o line.glb` wrote, read back from the
 /// bake's `.glb` (its morph targets and the weights of its `speech` animation), or the weights
 /// alone from a curve file (`voca bake … -o line.vcurve`, [`voca::curves`]). Played through a
-/// [`crate::talk::BakedLine`], it needs no inference at run time; a `.glb` needs no model
+/// [`crate::BakedLine`], it needs no inference at run time; a `.glb` needs no model
 /// either, code curves play through the head's model's decoder, ARKit curves need nothing.
 ///
 /// Load it by type, so the path stays the one Bevy's glTF loader also reads:
@@ -173,21 +109,69 @@ impl BakedClip {
 /// that Bevy's glTF loader uses (only `.voca.glb` and `.vcurve`), so ask for the type:
 /// `assets.load::<BakedClip>("x.glb")`.
 #[derive(Default, TypePath)]
-pub struct BakedClipLoader;
+pub(crate) struct BakedClipLoader;
 
 impl AssetLoader for BakedClipLoader {
     type Asset = BakedClip;
     type Settings = ();
-    type Error = VocaAssetError;
+    type Error = SpeechError;
 
-    async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<BakedClip, VocaAssetError> {
+    async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<BakedClip, SpeechError> {
         let (path, bytes) = read_all(reader, ctx).await?;
         let curves = path.to_ascii_lowercase().ends_with(".vcurve");
         let clip = if curves { voca::curves::read_curves(&bytes, &path) } else { voca::baked::BakedClip::from_glb(&bytes, &path) };
-        Ok(BakedClip::new(clip.map_err(|e| VocaAssetError::Invalid(e.to_string()))?))
+        Ok(BakedClip::new(clip?))
     }
 
     fn extensions(&self) -> &[&str] {
         &["voca.glb", "vcurve"]
     }
+}
+
+/// The assets the line and face systems read, and the asset server's word on their loads.
+#[derive(SystemParam)]
+pub(crate) struct VocaAssets<'w> {
+    /// Loaded models.
+    pub(crate) models: Res<'w, Assets<VocaModelAsset>>,
+    /// Loaded heads.
+    pub(crate) heads: Res<'w, Assets<HeadAsset>>,
+    /// Loaded baked lines.
+    pub(crate) baked: Res<'w, Assets<BakedClip>>,
+    /// The asset server.
+    pub(crate) server: Res<'w, AssetServer>,
+}
+
+impl VocaAssets<'_> {
+    /// Why an asset's load failed, if it did (a missing file, bad data).
+    pub(crate) fn load_error<A: Asset>(&self, handle: &Handle<A>) -> Option<Arc<AssetLoadError>> {
+        match self.server.get_load_state(handle.id()) {
+            Some(bevy::asset::LoadState::Failed(e)) => Some(e),
+            _ => None,
+        }
+    }
+
+    /// Whether an asset's load failed.
+    pub(crate) fn failed<A: Asset>(&self, handle: &Handle<A>) -> bool {
+        self.load_error(handle).is_some()
+    }
+
+    /// The error of an asset whose load failed, naming it.
+    pub(crate) fn not_loaded<A: Asset>(&self, role: AssetRole, handle: &Handle<A>) -> Option<SpeechError> {
+        self.load_error(handle).map(|source| SpeechError::NotLoaded { role, path: label(handle), source: Some(source) })
+    }
+}
+
+/// An asset's path for messages.
+pub(crate) fn label<A: Asset>(handle: &Handle<A>) -> AssetLabel {
+    AssetLabel(handle.path().map(|p| p.clone_owned()))
+}
+
+/// The core's assets and their loaders.
+pub(crate) fn plugin(app: &mut App) {
+    app.init_asset::<VocaModelAsset>()
+        .init_asset::<HeadAsset>()
+        .init_asset::<BakedClip>()
+        .init_asset_loader::<VocaModelLoader>()
+        .init_asset_loader::<HeadLoader>()
+        .init_asset_loader::<BakedClipLoader>();
 }

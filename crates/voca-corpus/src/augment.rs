@@ -65,7 +65,7 @@ pub fn white(n: usize, rng: &mut impl Rng) -> Vec<f32> {
 }
 
 /// Pink noise (Paul Kellet's refined filter of white noise), unit RMS.
-#[allow(clippy::excessive_precision)] // the filter's published coefficients
+#[expect(clippy::excessive_precision, reason = "the filter's published coefficients, as printed")]
 pub fn pink(n: usize, rng: &mut impl Rng) -> Vec<f32> {
     let w = white(n, rng);
     let mut b = [0.0f32; 7];

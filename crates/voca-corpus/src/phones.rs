@@ -17,7 +17,7 @@ use std::sync::Mutex;
 use serde::{Deserialize, Serialize};
 
 /// A phone of the unified set: ARPAbet without stress, plus silence.
-#[allow(missing_docs)]
+#[expect(missing_docs, reason = "ARPAbet phone names document themselves")]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub enum Phone {
     /// Silence or pause (between phrases, before and after speech).

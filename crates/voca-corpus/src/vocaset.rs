@@ -275,7 +275,7 @@ impl MappedNpy {
         let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
         // SAFETY: the map is read-only; the file must not be truncated while it is mapped, which a
         // data set on disk is not. Every access below is bounds-checked against the header.
-        #[allow(unsafe_code)]
+        #[expect(unsafe_code, reason = "memory-mapping VOCASET; see SAFETY")]
         let map = unsafe { memmap2::Mmap::map(&file) }.with_context(|| format!("mapping {}", path.display()))?;
         let (offset, shape) = parse_f32_header(&map).with_context(|| format!("{}", path.display()))?;
         let need = shape.iter().product::<usize>() * 4;
@@ -290,7 +290,7 @@ impl MappedNpy {
         let bytes = &self.map[self.offset..self.offset + n * 4];
         // the map is page-aligned and the offset a multiple of 4, so the bytes are aligned f32s
         let (head, body, tail) = {
-            #[allow(unsafe_code)]
+            #[expect(unsafe_code, reason = "memory-mapping VOCASET; see SAFETY")]
             // SAFETY: every bit pattern is a valid f32 and align_to only yields aligned elements.
             unsafe {
                 bytes.align_to::<f32>()

@@ -1,5 +1,6 @@
 //! The generator end to end on a few utterances: files, manifest, splits, determinism.
 
+#[expect(dead_code, reason = "the shared helpers serve several test binaries")]
 mod common;
 
 use std::collections::BTreeMap;

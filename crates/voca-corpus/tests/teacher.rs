@@ -1,6 +1,7 @@
 //! The teacher on real TTS utterances: closures close, open vowels open, styles differ, the lips
 //! lead the sound by 0–50 ms. Lip gaps are measured on the head's vertices.
 
+#[expect(dead_code, reason = "the shared helpers serve several test binaries")]
 mod common;
 
 use voca::head::{FaceParams, HeadModel};

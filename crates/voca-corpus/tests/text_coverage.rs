@@ -1,6 +1,7 @@
 //! The English sentences cover every phone and most consonant–vowel pairs, judged by eSpeak NG's
 //! phonemisation (skips without eSpeak NG).
 
+#[expect(dead_code, reason = "the shared helpers serve several test binaries")]
 mod common;
 
 use voca_corpus::text::{self, Coverage};

@@ -630,7 +630,6 @@ impl Doc {
         })
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn accessor(
         &mut self,
         view: json::Index<json::buffer::View>,

@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 
 use ndarray::{Array3, Axis};
 
-use super::file::{array2, faces_from, fmt_err, to3};
+use super::arrays::{array2, faces_from, fmt_err, to3};
 use super::{Basis, HeadError, HeadModel, JOINT_PARENTS, Joints, NUM_JOINTS, POSE_FEATURES};
 use crate::npy::Npz;
 

@@ -10,6 +10,7 @@
 //! One vertex order everywhere: the order of the head file is the order of every array the
 //! project writes (`.npy`, glTF, model outputs).
 
+mod arrays;
 mod file;
 mod flame;
 mod material;

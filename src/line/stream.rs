@@ -1,21 +1,21 @@
 //! Streamed voice lines: audio that arrives in pieces (a TTS engine, the network) drives a head
 //! a fixed delay behind the sound, through the core's [`voca::stream::SpeechStream`].
 //!
-//! Insert a [`VoiceStream`] on a [`crate::talk::TalkingHead`] (or an
-//! [`crate::arkit::ArkitFace`]) instead of a [`crate::talk::VoiceLine`], keep a clone, and push
+//! Insert a [`VoiceStream`] on a [`crate::TalkingHead`] (or an
+//! [`crate::ArkitFace`]) instead of a [`crate::VoiceLine`], keep a clone, and push
 //! mono samples (16 kHz, or the rate set in its [`StreamOptions`]) into it as they come, from
 //! any thread; call [`VoiceStream::finish`] after
-//! the last. The plugin runs the stream off the main thread. [`crate::talk::SpeechReady`] fires
+//! the last. The plugin runs the stream off the main thread. [`crate::SpeechReady`] fires
 //! once the first frames are out, [`VoiceStream::delay_s`] after the first audio arrived plus one
 //! step's computation. Start the sound then, and hand its instance to [`VoiceStream::follow`]:
-//! the head's [`crate::talk::SpeechClock`] follows the sound's position from then on (without a
+//! the head's [`crate::SpeechClock`] follows the sound's position from then on (without a
 //! sound instance, set the clock's `running` or its `time` yourself). The frames never
 //! move in time, so the face follows the clock and cannot drift from the sound. If the clock
 //! runs ahead of the frames (the audio arrives slower than real time), the face holds its last
 //! frame, a warning is logged, and it catches up when frames arrive.
 //!
 //! Bad samples (NaN or infinite) or a failing model end the line with
-//! [`crate::talk::SpeechFailed`] and a neutral face.
+//! [`crate::SpeechFailed`] and a neutral face.
 
 use std::sync::{Arc, Mutex, MutexGuard};
 
@@ -27,11 +27,15 @@ use voca::FPS;
 use voca::anim::CodeClip;
 use voca::stream::{SpeechStream, StreamOptions};
 
-use crate::assets::VocaModelAsset;
-use crate::talk::{ClipCache, LineClip, LineState, SpeechClock, SpeechFailed, SpeechReady};
+use super::cache::{ClipCache, cached_encoder};
+use super::components::{LineClip, LinePhase, LineState, Plays, SpeechClock, Speaker};
+use super::events::{SpeechReady, fail_line};
+use crate::assets::VocaAssets;
+use crate::error::{AssetRole, SpeechError};
 
 /// A voice line that arrives in pieces. Clones share the same stream: keep one to push into.
-#[derive(Component, Clone, Debug)]
+#[derive(Component, Reflect, Clone, Debug)]
+#[reflect(opaque, Component, Debug, Default)]
 pub struct VoiceStream {
     input: Arc<Mutex<StreamInput>>,
     options: StreamOptions,
@@ -77,13 +81,13 @@ impl VoiceStream {
     }
 
     /// Marks the end of the line: the last frames are computed and
-    /// [`crate::talk::SpeechFinished`] fires when the clock passes the end.
+    /// [`crate::SpeechFinished`] fires when the clock passes the end.
     pub fn finish(&self) {
         self.input().finished = true;
     }
 
     /// The playing sound whose position drives the head's clock from now on (as a
-    /// [`crate::talk::VoiceLine`]'s instance does): set it when the sound starts.
+    /// [`crate::VoiceLine`]'s instance does): set it when the sound starts.
     pub fn follow(&self, instance: Handle<AudioInstance>) {
         self.input().instance = Some(instance);
     }
@@ -109,10 +113,10 @@ impl VoiceStream {
     }
 }
 
-type StepResult = Result<(SpeechStream, Array3<f32>, bool), String>;
+type StepResult = Result<(SpeechStream, Array3<f32>, bool), SpeechError>;
 
 /// The plugin's side of a [`VoiceStream`]: the core stream (on the task while a step runs) and
-/// the running step. The frames so far are the line's clip ([`LineState::Ready`]).
+/// the running step. The frames so far are the line's clip (its [`LineState`]).
 #[derive(Component)]
 pub(crate) struct StreamRun {
     stream: Option<SpeechStream>,
@@ -127,14 +131,13 @@ pub(crate) fn reset_streams(mut commands: Commands, mut heads: Query<(Entity, &V
         clock.time = 0.0;
         let run = match SpeechStream::new(voice.options) {
             Ok(stream) => {
-                commands.entity(entity).insert(LineState::Waiting);
+                commands.entity(entity).insert(LineState::default());
                 StreamRun { stream: Some(stream), task: None, done: false, starved: false }
             }
             Err(e) => {
-                let reason = format!("voice stream: {e}");
-                warn!("talking head {entity}: {reason}; the face stays neutral");
-                commands.entity(entity).insert(LineState::Failed(reason.clone()));
-                commands.trigger(SpeechFailed { entity, reason });
+                let mut state = LineState::default();
+                fail_line(&mut commands, entity, &mut state, SpeechError::from(e));
+                commands.entity(entity).insert(state);
                 StreamRun { stream: None, task: None, done: true, starved: false }
             }
         };
@@ -142,39 +145,21 @@ pub(crate) fn reset_streams(mut commands: Commands, mut heads: Query<(Entity, &V
     }
 }
 
-/// The frames a streamed line has so far.
-fn frames_so_far(state: &LineState) -> Option<&Arc<CodeClip>> {
-    match state {
-        LineState::Ready { clip, .. } => clip.codes(),
-        _ => None,
-    }
-}
-
-fn fail(commands: &mut Commands, entity: Entity, state: &mut LineState, run: &mut StreamRun, reason: String) {
-    warn!("talking head {entity}: {reason}; the face stays neutral");
-    *state = LineState::Failed(reason.clone());
+/// Ends a stream's line with `error`: neutral face, no more steps.
+fn fail(commands: &mut Commands, entity: Entity, state: &mut LineState, run: &mut StreamRun, error: SpeechError) {
     run.done = true;
-    commands.trigger(SpeechFailed { entity, reason });
+    fail_line(commands, entity, state, error);
 }
 
 /// Runs one step at a time per stream off the main thread, and hands the frames to the head.
-#[allow(clippy::type_complexity)] // a Bevy system's query
 pub(crate) fn run_streams(
     mut commands: Commands,
     cache: Res<ClipCache>,
-    models: Res<Assets<VocaModelAsset>>,
-    assets: Res<AssetServer>,
-    mut heads: Query<(
-        Entity,
-        AnyOf<(&crate::talk::TalkingHead, &crate::arkit::ArkitFace)>,
-        &VoiceStream,
-        &mut StreamRun,
-        &mut LineState,
-        &SpeechClock,
-    )>,
+    assets: VocaAssets,
+    mut heads: Query<(Entity, &Speaker, &VoiceStream, &mut StreamRun, &mut LineState, &SpeechClock)>,
 ) {
-    for (entity, (talking, arkit), voice, mut run, mut state, clock) in &mut heads {
-        if matches!(*state, LineState::Failed(_)) {
+    for (entity, speaker, voice, mut run, mut state, clock) in &mut heads {
+        if state.error().is_some() {
             continue;
         }
         // a finished step: its frames join the line
@@ -187,7 +172,7 @@ pub(crate) fn run_streams(
                     run.stream = Some(stream);
                     run.done = finished;
                     if new.len_of(Axis(0)) > 0 || finished {
-                        let codes = match frames_so_far(&state) {
+                        let codes = match state.codes() {
                             Some(so_far) => {
                                 concatenate(Axis(0), &[so_far.codes.view(), new.view()]).expect("code blocks share their shape")
                             }
@@ -195,23 +180,23 @@ pub(crate) fn run_streams(
                         };
                         let duration = if finished { codes.len_of(Axis(0)) as f32 / FPS } else { f32::INFINITY };
                         let clip = LineClip::Codes(Arc::new(CodeClip::new(codes, duration)));
-                        match &mut *state {
-                            LineState::Ready { clip: c, .. } => *c = clip,
+                        match &mut state.0 {
+                            LinePhase::Ready { clip: c, .. } => *c = clip,
                             _ => {
                                 commands.trigger(SpeechReady { entity, duration });
-                                *state = LineState::Ready { clip, started: false, finished: false };
+                                *state = LineState::ready(clip);
                             }
                         }
                     }
                 }
-                Err(reason) => {
-                    fail(&mut commands, entity, &mut state, &mut run, reason);
+                Err(e) => {
+                    fail(&mut commands, entity, &mut state, &mut run, e);
                     continue;
                 }
             }
         }
         // the clock ahead of the frames: say so once
-        let have = frames_so_far(&state).map_or(0, |c| c.frames()) as f32 / FPS;
+        let have = state.frames() as f32 / FPS;
         if !run.done && !run.starved && clock.time > have + 0.1 {
             run.starved = true;
             warn!("talking head {entity}: the voice stream is {:.2} s behind the clock; the face holds its last frame", clock.time - have);
@@ -220,16 +205,18 @@ pub(crate) fn run_streams(
             continue;
         }
         // the next step, when there is new audio or the end
-        let Some(model_handle) = talking.map(|t| &t.model).or(arkit.map(|a| &a.model)) else { continue };
-        if crate::talk::is_unset(model_handle) {
-            fail(&mut commands, entity, &mut state, &mut run, "a voice stream needs the head's model".into());
+        if matches!(speaker.plays, Plays::Unknown) {
+            continue; // the face's module has not described the face yet
+        }
+        let Some(model_handle) = &speaker.model else {
+            fail(&mut commands, entity, &mut state, &mut run, SpeechError::StreamNeedsModel);
+            continue;
+        };
+        if let Some(e) = assets.not_loaded(AssetRole::Model, model_handle) {
+            fail(&mut commands, entity, &mut state, &mut run, e);
             continue;
         }
-        if crate::talk::load_failed(&assets, model_handle.id().untyped()) {
-            fail(&mut commands, entity, &mut state, &mut run, format!("model {:?} could not be loaded", model_handle.path()));
-            continue;
-        }
-        let Some(model) = models.get(model_handle) else { continue };
+        let Some(model) = assets.models.get(model_handle) else { continue };
         let (samples, finished) = {
             let mut input = voice.input();
             (std::mem::take(&mut input.pending), input.finished)
@@ -239,13 +226,13 @@ pub(crate) fn run_streams(
         }
         let Some(mut stream) = run.stream.take() else { continue };
         let model = model.0.clone();
-        let encoders = cache.encoders();
+        let encoders = cache.encoders.clone();
         run.task = Some(AsyncComputeTaskPool::get().spawn(async move {
             // the encoder loads on the task, as an inferred line's does, not in the frame
-            let encoder = crate::talk::cached_encoder(&encoders, &model.meta().encoder)?;
-            let out = stream.push_with(&*encoder, &model, &samples).map_err(|e| format!("voice stream: {e}"))?;
+            let encoder = cached_encoder(&encoders, &model.meta().encoder)?;
+            let out = stream.push_with(&*encoder, &model, &samples)?;
             let out = if finished {
-                let rest = stream.finish_with(&*encoder, &model).map_err(|e| format!("voice stream: {e}"))?;
+                let rest = stream.finish_with(&*encoder, &model)?;
                 voca::stream::join(&[out, rest])
             } else {
                 out

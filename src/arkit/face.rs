@@ -1,9 +1,10 @@
-//! ARKit mode: any glTF character whose morph targets carry ARKit-52 names (a Ready Player Me
-//! style avatar, the default head's `.glb` baked with `--targets arkit`) talks without code.
+//! ARKit characters: any glTF character whose morph targets carry ARKit-52 names (a Ready
+//! Player Me style avatar, the default head's `.glb` baked with `--targets arkit`) talks
+//! without code.
 //!
-//! Put [`ArkitFace`] and a [`crate::talk::VoiceLine`] on the entity that holds the character's
-//! scene. The line runs through the same inference, cache, clock and style blending as a
-//! [`crate::talk::TalkingHead`]; each frame the model's ARKit-52 output for the face's code is
+//! Put [`ArkitFace`] and a [`crate::VoiceLine`] on the entity that holds the character's scene.
+//! The line runs through the same inference, cache, clock and style blending as a
+//! [`crate::TalkingHead`]; each frame the model's ARKit-52 output for the face's code is
 //! written, by morph-target name, into every `MorphWeights` below that entity. Names are
 //! matched as given in an optional [`ArkitMapping`], else by their ARKit name ignoring case;
 //! what matched and what did not is logged once per character.
@@ -11,47 +12,89 @@
 use bevy::mesh::morph::MorphWeights;
 use bevy::prelude::*;
 
-use crate::SpeakingStyle;
-use crate::assets::{ArkitMapping, BakedClip, VocaModelAsset};
-use crate::talk::{BakedLine, FaceCode, LineClip, LineState, SpeechClock};
+use super::mapping::{ArkitMapping, resolve};
+use crate::assets::{BakedClip, VocaAssets, VocaModelAsset};
+use crate::line::{BakedLine, FaceCode, LineClip, LineState, Plays, SpeechClock, Speaker, modified};
+use crate::style::SpeakingStyle;
 
 /// A character driven through its ARKit-named morph targets.
 #[derive(Component, Reflect, Clone, Debug, Default)]
 #[reflect(Component)]
-#[require(SpeakingStyle, SpeechClock, FaceCode)]
+#[require(SpeakingStyle, SpeechClock, FaceCode, Speaker)]
 pub struct ArkitFace {
-    /// The VOCA model (its ARKit head gives the weights); `Handle::default()` for a character
-    /// that speaks only lines baked with `--targets arkit` ([`crate::talk::BakedLine`]).
-    pub model: Handle<VocaModelAsset>,
+    /// The VOCA model (its ARKit head gives the weights); `None` for a character that speaks
+    /// only lines baked with `--targets arkit` ([`crate::BakedLine`]).
+    pub model: Option<Handle<VocaModelAsset>>,
     /// Names for shapes the character spells differently (optional).
     pub mapping: Option<Handle<ArkitMapping>>,
 }
 
 /// Which ARKit output drives which morph target, per `MorphWeights` entity below an
 /// [`ArkitFace`]; made once the character's meshes and the model have loaded.
-#[derive(Component, Clone, Debug, Default)]
+#[derive(Component, Reflect, Clone, Debug, Default)]
+#[reflect(opaque, Component, Debug, Default)]
 pub struct ArkitBinding {
     /// `(entity with MorphWeights, per target: the ARKit output index)`.
-    pub targets: Vec<(Entity, Vec<Option<usize>>)>,
+    pub(crate) targets: Vec<(Entity, Vec<Option<usize>>)>,
     /// ARKit names of the model that found a target.
-    pub matched: Vec<String>,
+    pub(crate) matched: Vec<String>,
     /// Morph-target names that no ARKit output drives.
-    pub unmatched: Vec<String>,
+    pub(crate) unmatched: Vec<String>,
     /// The ARKit names the output indices refer to: the model's, or a baked line's.
-    pub source: Vec<String>,
+    pub(crate) source: Vec<String>,
 }
 
-/// Resolves a character's morph-target names to the model's ARKit outputs: through `mapping`
-/// first, then by ARKit name ignoring case.
-pub fn resolve(target_names: &[String], arkit_names: &[String], mapping: Option<&ArkitMapping>) -> Vec<Option<usize>> {
-    target_names
-        .iter()
-        .map(|t| {
-            let via_map = mapping.and_then(|m| m.names.iter().find(|(_, v)| *v == t).map(|(k, _)| k.as_str()));
-            let name = via_map.unwrap_or(t.as_str());
-            arkit_names.iter().position(|a| a.eq_ignore_ascii_case(name))
-        })
-        .collect()
+impl ArkitBinding {
+    /// The ARKit shapes that found a morph target, sorted.
+    pub fn matched(&self) -> &[String] {
+        &self.matched
+    }
+
+    /// The character's morph targets that no ARKit output drives, sorted.
+    pub fn unmatched(&self) -> &[String] {
+        &self.unmatched
+    }
+}
+
+impl ArkitFace {
+    /// A character whose lines run through `model`.
+    pub fn new(model: Handle<VocaModelAsset>) -> Self {
+        ArkitFace { model: Some(model), mapping: None }
+    }
+
+    /// The same character, its shapes named through `mapping`.
+    pub fn with_mapping(mut self, mapping: Handle<ArkitMapping>) -> Self {
+        self.mapping = Some(mapping);
+        self
+    }
+}
+
+/// Keeps each [`ArkitFace`]'s [`Speaker`] in step with it: its model, and ARKit shapes to play.
+pub(crate) fn describe_arkit_faces(mut faces: Query<(&ArkitFace, &mut Speaker), Changed<ArkitFace>>) {
+    for (face, mut speaker) in &mut faces {
+        *speaker = Speaker { model: face.model.clone(), plays: Plays::Arkit };
+    }
+}
+
+/// A character rebinds when its model or baked line changes (their ARKit names may differ).
+pub(crate) fn reload_bindings(
+    mut commands: Commands,
+    mut model_events: MessageReader<AssetEvent<VocaModelAsset>>,
+    mut baked_events: MessageReader<AssetEvent<BakedClip>>,
+    faces: Query<(Entity, &ArkitFace, Option<&BakedLine>), With<ArkitBinding>>,
+) {
+    let models: Vec<AssetId<VocaModelAsset>> = model_events.read().filter_map(modified).collect();
+    let bakes: Vec<AssetId<BakedClip>> = baked_events.read().filter_map(modified).collect();
+    if models.is_empty() && bakes.is_empty() {
+        return;
+    }
+    for (entity, face, baked) in &faces {
+        let model_changed = face.model.as_ref().is_some_and(|m| models.contains(&m.id()));
+        let bake_changed = baked.is_some_and(|b| bakes.contains(&b.0.id()));
+        if model_changed || bake_changed {
+            commands.entity(entity).remove::<ArkitBinding>();
+        }
+    }
 }
 
 fn descendants(e: Entity, children: &Query<&Children>, out: &mut Vec<Entity>) {
@@ -64,23 +107,21 @@ fn descendants(e: Entity, children: &Query<&Children>, out: &mut Vec<Entity>) {
 }
 
 /// Binds new [`ArkitFace`]s once their meshes' morph-target names are known.
-// a Bevy system: its parameters are what it reads and writes
-#[allow(clippy::type_complexity, clippy::too_many_arguments)]
 pub(crate) fn bind_arkit(
     mut commands: Commands,
     faces: Query<(Entity, &ArkitFace, Option<&BakedLine>), Without<ArkitBinding>>,
     children: Query<&Children>,
     weights: Query<&MorphWeights>,
     meshes: Option<Res<Assets<Mesh>>>,
-    models: Res<Assets<VocaModelAsset>>,
-    baked: Res<Assets<BakedClip>>,
+    assets: VocaAssets,
     mappings: Res<Assets<ArkitMapping>>,
 ) {
     let Some(meshes) = meshes else { return };
     for (entity, face, line) in &faces {
         // the names the weights come under: a baked ARKit line's, else the model's
-        let bake = line.and_then(|l| baked.get(&l.0)).filter(|b| b.clip.targets == voca::export::MorphTargets::Arkit);
-        let (arkit, what): (&Vec<String>, &str) = match (bake, models.get(&face.model)) {
+        let bake = line.and_then(|l| assets.baked.get(&l.0)).filter(|b| b.clip.targets == voca::export::MorphTargets::Arkit);
+        let model = face.model.as_ref().and_then(|m| assets.models.get(m));
+        let (arkit, what): (&Vec<String>, &str) = match (bake, model) {
             (Some(b), _) => (&b.clip.names, "baked line's"),
             (None, Some(m)) => (&m.0.meta().arkit_names, "model's"),
             (None, None) => continue,
@@ -140,8 +181,8 @@ pub(crate) fn write_arkit(
     models: Res<Assets<VocaModelAsset>>,
 ) {
     for (face, code, binding, state) in &faces {
-        let baked_names = match state {
-            Some(LineState::Ready { clip: LineClip::Arkit(b), .. }) => Some(&b.names),
+        let baked_names = match state.and_then(LineState::clip) {
+            Some(LineClip::Arkit(b)) => Some(&b.names),
             _ => None,
         };
         let (names, raw): (Option<&Vec<String>>, Vec<f32>) = if code.activity <= 0.0 {
@@ -151,7 +192,7 @@ pub(crate) fn write_arkit(
         {
             (Some(names), code.arkit.clone())
         } else if code.code.len() == voca::CODE_DIM
-            && let Some(model) = models.get(&face.model)
+            && let Some(model) = face.model.as_ref().and_then(|m| models.get(m))
         {
             let a = model.0.decode_arkit(ndarray::ArrayView1::from(code.code.as_slice()));
             (Some(&model.0.meta().arkit_names), a.to_vec())

@@ -1,0 +1,146 @@
+//! What the examples share: reading their command-line arguments, and taking one screenshot
+//! once the scene is ready (as the screenshot test runs them, under Xvfb).
+//!
+//! ```ignore
+//! mod common;
+//! let mut args = common::Args::from_env("talking_head");
+//! let at: f32 = args.parse("--at", 0.0);
+//! let shot = args.value("--screenshot");
+//! args.finish(); // warns about arguments no one asked for
+//! app.add_plugins(common::ScreenshotPlugin::new(shot, 240));
+//! // …and, in a system of the example, once what is to be shown is in place:
+//! ready.0 = true; // (ResMut<common::SceneReady>)
+//! ```
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::str::FromStr;
+
+use bevy::prelude::*;
+use bevy::render::view::screenshot::{Screenshot, save_to_disk};
+
+/// An example's arguments: `--name value` pairs and bare `--flag`s.
+pub struct Args {
+    example: &'static str,
+    given: BTreeMap<String, Option<String>>,
+    asked: BTreeSet<String>,
+}
+
+impl Args {
+    /// The arguments this process was started with.
+    pub fn from_env(example: &'static str) -> Self {
+        let mut given = BTreeMap::new();
+        let mut it = std::env::args().skip(1).peekable();
+        while let Some(k) = it.next() {
+            let v = it.next_if(|v| !v.starts_with("--"));
+            given.insert(k, v);
+        }
+        Args { example, given, asked: BTreeSet::new() }
+    }
+
+    /// Whether `--name` was given (with or without a value).
+    pub fn flag(&mut self, name: &str) -> bool {
+        self.asked.insert(name.into());
+        self.given.contains_key(name)
+    }
+
+    /// The value after `--name`, if one was given.
+    pub fn value(&mut self, name: &str) -> Option<String> {
+        self.asked.insert(name.into());
+        self.given.get(name).cloned().flatten()
+    }
+
+    /// The value after `--name`, or `default`.
+    pub fn string(&mut self, name: &str, default: &str) -> String {
+        self.value(name).unwrap_or_else(|| default.into())
+    }
+
+    /// `--name` read as a `T`, or `default` (with a warning when the value does not parse).
+    pub fn parse<T: FromStr>(&mut self, name: &str, default: T) -> T {
+        match self.value(name) {
+            Some(v) => v.parse().unwrap_or_else(|_| {
+                eprintln!("{}: `{name} {v}` does not parse; using the default", self.example);
+                default
+            }),
+            None => default,
+        }
+    }
+
+    /// Warns about the arguments no one asked for.
+    pub fn finish(self) {
+        for k in self.given.keys().filter(|k| !self.asked.contains(*k)) {
+            eprintln!("{}: unknown argument {k}", self.example);
+        }
+    }
+}
+
+/// Set by an example once what its screenshot is to show is in place.
+#[derive(Resource, Default)]
+pub struct SceneReady(pub bool);
+
+/// A failure that ends a screenshot run with an error (set by the example).
+#[derive(Resource, Default)]
+pub struct SceneFailed(pub Option<String>);
+
+/// Takes one screenshot to `path` once [`SceneReady`] has held for `frames` frames (the software
+/// renderer needs a few hundred to compile its pipelines), waits for it to be written, and
+/// exits; exits with an error if the scene is not ready after 6000 frames or [`SceneFailed`]
+/// is set. Without a path it only inserts the resources.
+pub struct ScreenshotPlugin {
+    path: Option<String>,
+    frames: u32,
+}
+
+impl ScreenshotPlugin {
+    /// A screenshot to `path` (if any) `frames` frames after the scene is ready.
+    pub fn new(path: Option<String>, frames: u32) -> Self {
+        ScreenshotPlugin { path, frames }
+    }
+}
+
+#[derive(Resource)]
+struct Shot {
+    path: String,
+    frames: u32,
+    ready_for: u32,
+    waited: u32,
+}
+
+impl Plugin for ScreenshotPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<SceneReady>().init_resource::<SceneFailed>();
+        if let Some(path) = &self.path {
+            app.insert_resource(Shot { path: path.clone(), frames: self.frames, ready_for: 0, waited: 0 })
+                .add_systems(Last, take_screenshot);
+        }
+    }
+}
+
+fn take_screenshot(
+    mut commands: Commands,
+    mut shot: ResMut<Shot>,
+    ready: Res<SceneReady>,
+    failed: Res<SceneFailed>,
+    mut exit: MessageWriter<AppExit>,
+) {
+    if let Some(why) = &failed.0 {
+        error!("no screenshot: {why}");
+        exit.write(AppExit::error());
+        return;
+    }
+    shot.waited += 1;
+    if !ready.0 {
+        if shot.waited > 6000 {
+            error!("the scene was not ready after {} frames; no screenshot", shot.waited);
+            exit.write(AppExit::error());
+        }
+        return;
+    }
+    shot.ready_for += 1;
+    if shot.ready_for == shot.frames {
+        commands.spawn(Screenshot::primary_window()).observe(save_to_disk(shot.path.clone()));
+    }
+    // the capture is read back and written a few frames later (frames are slow in software)
+    if shot.ready_for == shot.frames + 30 {
+        exit.write(AppExit::Success);
+    }
+}

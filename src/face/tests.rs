@@ -1,0 +1,229 @@
+//! Headless ECS tests of talking heads' faces: meshes, sharing, rebuilds, pose and idle life.
+
+use std::sync::Arc;
+
+use bevy::mesh::morph::MorphWeights;
+use bevy::mesh::skinning::SkinnedMesh;
+use bevy::prelude::*;
+use bevy_kira_audio::AudioSource;
+
+use super::mesh::SharedFaces;
+use crate::tests::*;
+use crate::*;
+
+
+#[test]
+fn head_pose_and_gaze_drive_the_joints_like_the_core_skinning() {
+    let Setup { mut app, model, head } = setup(true, None);
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(0.5)));
+    let e = app.world_mut().spawn((TalkingHead::new(model, head.clone()), VoiceLine { audio, instance: None })).id();
+    assert!(update_until(&mut app, |a| a.world().get::<FaceBuilt>(e).is_some()));
+    app.update();
+    let fj = app.world().get::<FaceJoints>(e).unwrap().clone();
+    // every face mesh is skinned to the 5 joints
+    let children = app.world().get::<Children>(e).unwrap().to_vec();
+    let skinned = children.iter().filter(|c| app.world().get::<SkinnedMesh>(**c).is_some()).count();
+    assert!(skinned >= 1);
+    // no pose given: the plugin leaves the joints alone (user code or animation may drive them)
+    app.world_mut().get_mut::<Transform>(fj.entities[1]).unwrap().rotation = Quat::from_rotation_x(0.2);
+    app.update();
+    assert_eq!(app.world().get::<Transform>(fj.entities[1]).unwrap().rotation, Quat::from_rotation_x(0.2));
+
+    let neck = Quat::from_rotation_y(0.3);
+    let jaw = Quat::from_rotation_x(0.15);
+    app.world_mut().entity_mut(e).insert(HeadPose { global: None, neck: Some(neck), jaw: Some(jaw), gaze: None });
+    app.update();
+    app.update();
+    let head_model = app.world().resource::<Assets<HeadAsset>>().get(&head).unwrap().0.clone();
+    let global_rot = app.world().get::<Transform>(fj.entities[0]).unwrap().rotation;
+    let eye_l = app.world().get::<Transform>(fj.entities[3]).unwrap().rotation;
+    let eye_r = app.world().get::<Transform>(fj.entities[4]).unwrap().rotation;
+    let core = head_model
+        .skinning_transforms(&fj.rest, &voca::head::Pose { rotations: [global_rot, neck, jaw, eye_l, eye_r], translation: Vec3::ZERO });
+    for (k, core) in core.iter().enumerate() {
+        // Bevy's joint matrix = joint global transform × inverse bind pose
+        let bevy = app.world().get::<GlobalTransform>(fj.entities[k]).unwrap().to_matrix() * Mat4::from_translation(-fj.rest[k]);
+        assert!(bevy.abs_diff_eq(*core, 1e-5), "joint {k}: {bevy:?} vs {core:?}");
+    }
+
+    // gaze: both eyes turn toward a target to the left and up
+    let target = fj.rest[3] + Vec3::new(0.3, 0.1, 1.0);
+    app.world_mut().entity_mut(e).insert(HeadPose { global: None, neck: Some(Quat::IDENTITY), jaw: None, gaze: Some(target) });
+    for _ in 0..3 {
+        app.update();
+    }
+    for k in [3usize, 4] {
+        let g = app.world().get::<GlobalTransform>(fj.entities[k]).unwrap();
+        let forward = g.compute_transform().rotation * Vec3::Z;
+        let want = (target - g.translation()).normalize();
+        assert!(forward.angle_between(want) < 0.02, "eye {k}: {forward} vs {want}");
+    }
+    // a target far to the side is clamped
+    app.world_mut().get_mut::<HeadPose>(e).unwrap().gaze = Some(fj.rest[3] + Vec3::new(5.0, 0.0, 0.1));
+    for _ in 0..3 {
+        app.update();
+    }
+    let r = app.world().get::<Transform>(fj.entities[3]).unwrap().rotation;
+    assert!(r.to_axis_angle().1 <= MAX_GAZE_RADIANS + 1e-4);
+}
+
+#[test]
+fn idle_life_blinks_moves_the_eyes_and_the_head_only_while_speaking() {
+    let default_head = voca::head::HeadModel::load(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/heads/default.vhead")).unwrap();
+    let Setup { mut app, model, head } = setup_with(true, None, default_head);
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(4.0)));
+    let e = app
+        .world_mut()
+        .spawn((
+            TalkingHead::new(model, head),
+            VoiceLine { audio, instance: None },
+            IdleLife { blink_interval: 2.0, seed: 9, ..Default::default() },
+            HeadPose { neck: Some(Quat::IDENTITY), gaze: Some(Vec3::new(0.0, 1.6, 2.0)), ..Default::default() },
+        ))
+        .id();
+    assert!(update_until(&mut app, |a| is_ready(a, e) && a.world().get::<FaceJoints>(e).is_some()));
+    let built = app.world().get::<FaceBuilt>(e).unwrap().clone();
+    let b = built.blink.expect("the default head has ARKit eyelid shapes");
+    let fj = app.world().get::<FaceJoints>(e).unwrap().clone();
+    // 6 s of silence: blinks, eyes move a little, the head stays still
+    let (mut blinks, mut closed, mut was_closed) = (0, 0.0f32, false);
+    let mut eye_rotations = Vec::new();
+    for _ in 0..360 {
+        app.update();
+        let w = app.world().get::<MorphWeights>(e).unwrap().weights()[b];
+        closed = closed.max(w);
+        if w > 0.5 && !was_closed {
+            blinks += 1;
+        }
+        was_closed = w > 0.5;
+        eye_rotations.push(app.world().get::<Transform>(fj.entities[3]).unwrap().rotation);
+        let neck = app.world().get::<Transform>(fj.entities[1]).unwrap().rotation;
+        assert!(neck.abs_diff_eq(Quat::IDENTITY, 1e-6), "no head motion in silence");
+    }
+    assert!((1..=6).contains(&blinks), "{blinks} blinks in 6 s at a 2 s mean interval");
+    assert!(closed > 0.95, "a blink closes the eyes ({closed})");
+    let spread = eye_rotations.iter().map(|r| r.angle_between(eye_rotations[0])).fold(0.0f32, f32::max);
+    assert!(spread > 0.01 && spread < 0.25, "saccades move the eyes a little: {spread}");
+    // speaking: the head moves, subtly
+    app.world_mut().get_mut::<SpeechClock>(e).unwrap().running = true;
+    let mut most = 0.0f32;
+    for _ in 0..120 {
+        app.update();
+        most = most.max(app.world().get::<Transform>(fj.entities[1]).unwrap().rotation.angle_between(Quat::IDENTITY));
+    }
+    assert!(most > 0.005 && most < 0.1, "head motion while speaking: {most} rad");
+}
+
+#[test]
+fn face_mesh_normals_point_out_of_the_head() {
+    let default_head = voca::head::HeadModel::load(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/heads/default.vhead")).unwrap();
+    let Setup { mut app, model, head } = setup_with(true, None, default_head);
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(0.3)));
+    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine { audio, instance: None })).id();
+    assert!(update_until(&mut app, |a| a.world().get::<FaceJoints>(e).is_some()));
+    let children = app.world().get::<Children>(e).unwrap().to_vec();
+    let meshes = app.world().resource::<Assets<Mesh>>();
+    let skin = children
+        .iter()
+        .find(|c| app.world().get::<Name>(**c).is_some_and(|n| n.as_str() == "face:skin"))
+        .and_then(|c| app.world().get::<Mesh3d>(*c))
+        .expect("a skin mesh");
+    let mesh = meshes.get(&skin.0).unwrap();
+    let pos = mesh.attribute(Mesh::ATTRIBUTE_POSITION).unwrap().as_float3().unwrap();
+    let nrm = mesh.attribute(Mesh::ATTRIBUTE_NORMAL).unwrap().as_float3().unwrap();
+    let centre = pos.iter().fold(Vec3::ZERO, |a, p| a + Vec3::from(*p)) / pos.len() as f32;
+    let outward = pos.iter().zip(nrm).filter(|(p, n)| (Vec3::from(**p) - centre).dot(Vec3::from(**n)) > 0.0).count();
+    let frac = outward as f32 / pos.len() as f32;
+    println!("skin normals pointing outward: {frac:.3}");
+    // a centroid test is crude (lips, nostrils, ears and the neck curve inward): 0.74 for the
+    // right normals, 0.04 for inverted ones
+    assert!(frac > 0.6, "skin normals point outward for {frac:.3} of the vertices");
+}
+
+#[test]
+fn heads_of_one_model_and_head_share_their_meshes_but_not_their_joints() {
+    let Setup { mut app, model, head } = setup(true, None);
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(0.5)));
+    let th = TalkingHead::new(model, head);
+    let a = app.world_mut().spawn((th.clone(), VoiceLine { audio: audio.clone(), instance: None })).id();
+    let b = app.world_mut().spawn((th, VoiceLine { audio, instance: None })).id();
+    assert!(update_until(&mut app, |app| app.world().get::<FaceBuilt>(a).is_some() && app.world().get::<FaceBuilt>(b).is_some()));
+    app.update();
+    let meshes = |e: Entity| -> Vec<AssetId<Mesh>> {
+        app.world().get::<Children>(e).unwrap().iter().filter_map(|c| app.world().get::<Mesh3d>(c).map(|m| m.0.id())).collect()
+    };
+    let (ma, mb) = (meshes(a), meshes(b));
+    assert!(!ma.is_empty());
+    assert_eq!(ma, mb, "the same mesh assets");
+    let joints = |e: Entity| app.world().get::<FaceJoints>(e).unwrap().entities;
+    assert_ne!(joints(a), joints(b), "each head has its own joints");
+    assert_eq!(app.world().resource::<Assets<Mesh>>().len(), ma.len(), "built once");
+}
+
+#[test]
+fn shared_faces_are_rebuilt_when_their_model_or_head_changes() {
+    let Setup { mut app, model, head } = setup_files(true, None, head(), Vec::new());
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(0.5)));
+    let th = TalkingHead::new(model.clone(), head.clone());
+    let a = app.world_mut().spawn((th.clone(), VoiceLine { audio: audio.clone(), instance: None })).id();
+    let b = app.world_mut().spawn((th, VoiceLine { audio, instance: None })).id();
+    let ready = |a_: &App, e: Entity| is_ready(a_, e) && a_.world().get::<FaceBuilt>(e).is_some();
+    assert!(update_until(&mut app, |app| ready(app, a) && ready(app, b)));
+    let mesh_of = |app: &App, e: Entity| -> Vec<AssetId<Mesh>> {
+        let built = app.world().get::<FaceBuilt>(e).unwrap();
+        built.parts.iter().map(|p| app.world().get::<Mesh3d>(*p).unwrap().0.id()).collect()
+    };
+    let first_y = |app: &App, e: Entity| -> f32 {
+        let id = mesh_of(app, e)[0];
+        let mesh = app.world().resource::<Assets<Mesh>>().get(id).unwrap();
+        let Some(bevy::mesh::VertexAttributeValues::Float32x3(p)) = mesh.attribute(Mesh::ATTRIBUTE_POSITION) else { panic!() };
+        p[0][1]
+    };
+    let before = mesh_of(&app, a);
+    assert_eq!(before, mesh_of(&app, b));
+    assert_eq!(app.world().resource::<SharedFaces>().len(), 1);
+    let old_parts = app.world().get::<FaceBuilt>(a).unwrap().parts.clone();
+    let y0 = first_y(&app, a);
+
+    // the head asset changes (as a hot reload does): both faces are rebuilt from the new head
+    {
+        let mut heads = app.world_mut().resource_mut::<Assets<HeadAsset>>();
+        let mut h = (*heads.get(&head).unwrap().0).clone();
+        h.template.column_mut(1).mapv_inplace(|y| y + 0.05);
+        *heads.get_mut(&head).unwrap() = HeadAsset(Arc::new(h));
+    }
+    assert!(update_until(&mut app, |app| {
+        [a, b].iter().all(|&e| app.world().get::<FaceBuilt>(e).is_some_and(|f| !f.parts.is_empty() && f.parts != old_parts))
+    }));
+    app.update();
+    let after = mesh_of(&app, a);
+    assert_ne!(after, before, "new meshes");
+    assert_eq!(after, mesh_of(&app, b), "still shared");
+    assert!((first_y(&app, a) - y0 - 0.05).abs() < 1e-5, "the new template is in the mesh");
+    assert_eq!(app.world().resource::<SharedFaces>().len(), 1, "the stale entry was dropped");
+    assert!(old_parts.iter().all(|p| app.world().get_entity(*p).is_err()), "the old face meshes are gone");
+    let joints = app.world().get::<FaceJoints>(a).unwrap().entities;
+    assert_eq!(
+        app.world()
+            .get::<Children>(a)
+            .unwrap()
+            .iter()
+            .filter(|c| app.world().get::<Name>(*c).is_some_and(|n| n.as_str() == "global"))
+            .count(),
+        1
+    );
+    assert!(app.world().get_entity(joints[0]).is_ok());
+
+    // the model changes: the line is computed again and the faces rebuilt
+    let old = mesh_of(&app, a);
+    {
+        let mut models = app.world_mut().resource_mut::<Assets<VocaModelAsset>>();
+        let n = models.get(&model).unwrap().0.meta().vertex_count;
+        *models.get_mut(&model).unwrap() = VocaModelAsset(Arc::new(model_with(n, Vec::new(), 77)));
+    }
+    app.update();
+    assert!(update_until(&mut app, |app| ready(app, a) && ready(app, b) && mesh_of(app, a) != old));
+    assert_eq!(app.world().resource::<SharedFaces>().len(), 1);
+    assert_eq!(app.world().resource::<ClipCache>().len(), 1, "the old model's clip was dropped, the new one computed");
+    let _ = VocaPlugin::default();
+}

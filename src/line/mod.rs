@@ -1,0 +1,55 @@
+//! Voice lines: what a head says and where it is in it.
+//!
+//! ```text
+//!  VoiceLine ──► reset_lines ──► run_lines ──────────────► LineState::ready ──► advance_clocks ──► sample_faces ──► FaceCode
+//!  (+ BakedLine)                  │ cache hit / bake fits      ▲                  (sound position       (clip at the clock,
+//!                                 └─► inference task ──────────┘                   or game time)         style, blend)
+//!  VoiceStream ─► reset_streams ─► run_streams (one step at a time on a task) ─┘
+//! ```
+//!
+//! Lines depend on no face kind: every face component requires [`Speaker`], which its module
+//! fills in (the model, and what its baked lines must fit).
+
+mod baked;
+mod cache;
+mod clock;
+mod components;
+mod events;
+mod infer;
+mod reload;
+mod sample;
+mod stream;
+
+use bevy::prelude::*;
+
+pub use cache::ClipCache;
+pub(crate) use components::{LineClip, Plays, Speaker};
+pub use components::{BakedLine, FaceCode, LineState, SpeechClock, VoiceLine};
+pub(crate) use events::report;
+pub use events::{SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted};
+pub(crate) use reload::modified;
+pub use sample::{BLEND_SECONDS, STYLE_BLEND_SECONDS};
+pub(crate) use sample::sample_faces;
+pub use stream::VoiceStream;
+
+use crate::schedule::VocaSystems;
+
+/// The systems that read a face's [`Speaker`]: a face module fills it in before them.
+#[derive(SystemSet, Debug, Clone, PartialEq, Eq, Hash)]
+pub(crate) struct LineSystems;
+
+/// Voice lines, baked lines and streams: their state, inference, clocks and sampling.
+pub(crate) fn plugin(app: &mut App) {
+    app.init_resource::<ClipCache>()
+        .configure_sets(PostUpdate, LineSystems.in_set(VocaSystems::Lines))
+        .add_systems(
+            PostUpdate,
+            (reload::reload_lines, infer::reset_lines, stream::reset_streams, infer::run_lines, stream::run_streams, clock::advance_clocks)
+                .chain()
+                .in_set(LineSystems),
+        )
+        .add_systems(PostUpdate, sample::sample_faces.in_set(VocaSystems::Sample));
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,73 @@
+//! Sampling: each head's [`FaceCode`] is its line's motion at the clock, in its style, blended
+//! to and from neutral; the started and finished events are sent here.
+
+use bevy::prelude::*;
+
+use super::components::{FaceCode, LineClip, LinePhase, LineState, SpeechClock};
+use super::events::{SpeechFinished, SpeechStarted};
+use crate::style::SpeakingStyle;
+
+/// How fast a face blends to and from neutral, seconds.
+pub const BLEND_SECONDS: f32 = 0.15;
+/// How fast a change of [`SpeakingStyle`] is blended in, seconds.
+pub const STYLE_BLEND_SECONDS: f32 = 0.3;
+
+/// Samples each head's clip at its clock in its style, blending to and from neutral, and
+/// sends started/finished events.
+pub(crate) fn sample_faces(
+    mut commands: Commands,
+    time: Res<Time>,
+    mut heads: Query<(Entity, &SpeechClock, &SpeakingStyle, &mut FaceCode, Option<&mut LineState>)>,
+) {
+    let step = (time.delta_secs() / BLEND_SECONDS).min(1.0);
+    let style_step = (time.delta_secs() / STYLE_BLEND_SECONDS).min(1.0);
+    for (entity, clock, style, mut face, state) in &mut heads {
+        // a style change blends in smoothly: move the weights in use toward the target
+        let target_style = style.mix();
+        if face.style.len() != voca::NUM_STYLES {
+            face.style = target_style.weights().to_vec();
+        } else {
+            for (w, t) in face.style.iter_mut().zip(target_style.weights()) {
+                *w += (t - *w).clamp(-style_step, style_step);
+            }
+        }
+        let mix = voca::net::StyleMix::new(&face.style).unwrap_or(target_style);
+        let mut speaking = false;
+        if let Some(mut state) = state
+            && let LinePhase::Ready { clip, started, finished } = &mut state.0
+        {
+            let t = clock.time;
+            if t > 0.0 && !*started {
+                *started = true;
+                commands.trigger(SpeechStarted { entity });
+            }
+            let duration = clip.duration();
+            if t >= duration && *started && !*finished {
+                *finished = true;
+                commands.trigger(SpeechFinished { entity });
+            }
+            if t <= duration {
+                speaking = *started;
+                match clip {
+                    LineClip::Codes(clip) => {
+                        let code = clip.sample(t.max(0.0), &mix);
+                        face.code.clear();
+                        face.code.extend(code.iter().copied());
+                        face.arkit.clear();
+                    }
+                    LineClip::Arkit(bake) => {
+                        face.code.clear();
+                        face.arkit.resize(bake.names.len(), 0.0);
+                        bake.sample_into(t.max(0.0), &mut face.arkit);
+                    }
+                }
+            }
+        }
+        let target = if speaking { 1.0 } else { 0.0 };
+        face.activity += (target - face.activity).clamp(-step, step);
+        if face.activity <= 0.0 && !speaking {
+            face.code.iter_mut().for_each(|c| *c = 0.0);
+            face.arkit.iter_mut().for_each(|c| *c = 0.0);
+        }
+    }
+}
