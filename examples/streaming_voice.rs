@@ -63,6 +63,7 @@ fn main() {
             }),
             AudioPlugin,
             VocaPlugin::default(),
+            common::ScreenshotPlugin::new(args.screenshot.clone(), 120),
         ))
         .insert_resource(args)
         .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.2)))

@@ -95,7 +95,7 @@ fn mouth_pixels(png_path: &Path) -> usize {
 #[test]
 fn the_mouth_opens_on_the_vowel_and_closes_on_the_bilabial_and_in_the_pause() {
     if Command::new("xvfb-run").arg("--help").output().is_err() {
-        eprintln!("SKIPPED: xvfb-run is not installed (apt-get install xvfb mesa-vulkan-drivers)");
+        bevy_voca::voca::testing::missing("xvfb-run is not installed (apt-get install xvfb mesa-vulkan-drivers)");
         return;
     }
     let bin = example_binary("talking_head");
@@ -130,7 +130,7 @@ fn tempfile_dir() -> PathBuf {
 #[test]
 fn a_streamed_line_opens_the_mouth_on_the_vowel_and_not_on_the_bilabial() {
     if Command::new("xvfb-run").arg("--help").output().is_err() {
-        eprintln!("SKIPPED: xvfb-run is not installed (apt-get install xvfb mesa-vulkan-drivers)");
+        bevy_voca::voca::testing::missing("xvfb-run is not installed (apt-get install xvfb mesa-vulkan-drivers)");
         return;
     }
     let bin = example_binary("streaming_voice");

@@ -220,7 +220,7 @@ fn bakes_are_reproducible() {
 #[test]
 fn real_speech_recording_bakes() {
     if !Path::new(REAL_SPEECH).exists() {
-        eprintln!("skipping: {REAL_SPEECH} not installed (Debian package pocketsphinx-testdata)");
+        voca::testing::missing(format!("{REAL_SPEECH} is not installed (Debian package pocketsphinx-testdata)"));
         return;
     }
     let f = fixture();

@@ -20,7 +20,7 @@ fn options(out: &Path, seed: u64) -> Option<corpus::Options> {
         ids.extend(["espeak-en-us", "espeak-en-us+f2"]);
     }
     if ids.is_empty() {
-        println!("skipping: neither flite nor eSpeak NG is installed");
+        voca::testing::missing("neither flite nor eSpeak NG is installed");
         return None;
     }
     Some(corpus::Options {

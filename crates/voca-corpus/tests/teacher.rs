@@ -50,7 +50,7 @@ fn gap_mm(head: &HeadModel, teacher: &Teacher, w: &Weights) -> f32 {
 fn closures_close_and_open_vowels_open_in_every_style() {
     let utts = utterances();
     if utts.is_empty() {
-        println!("skipping: no TTS engine installed");
+        voca::testing::missing("no TTS engine is installed (flite or eSpeak NG)");
         return;
     }
     let head = default_head().unwrap();
@@ -107,7 +107,7 @@ fn closures_close_and_open_vowels_open_in_every_style() {
 fn lips_lead_the_sound_by_at_most_50_ms() {
     let utts = utterances();
     if utts.is_empty() {
-        println!("skipping: no TTS engine installed");
+        voca::testing::missing("no TTS engine is installed (flite or eSpeak NG)");
         return;
     }
     let teacher = Teacher::for_default_head().unwrap();
@@ -129,7 +129,7 @@ fn lips_lead_the_sound_by_at_most_50_ms() {
 fn rounded_phones_narrow_and_spread_phones_widen_the_mouth() {
     let utts = utterances();
     if utts.is_empty() {
-        println!("skipping: no TTS engine installed");
+        voca::testing::missing("no TTS engine is installed (flite or eSpeak NG)");
         return;
     }
     let head = default_head().unwrap();

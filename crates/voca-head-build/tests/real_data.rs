@@ -35,7 +35,7 @@ fn real() -> Option<&'static (Source, Built)> {
         Some((src, built))
     });
     if r.is_none() {
-        println!("skipped: no unzipped anny 0.6.2 wheel at {} (set VOCA_ANNY_DIR to run this test)", anny_dir().display());
+        voca::testing::missing(format!("no unzipped anny 0.6.2 wheel at {} (set VOCA_ANNY_DIR to run this test)", anny_dir().display()));
     }
     r.as_ref()
 }

@@ -124,7 +124,9 @@ fn baselines_on_the_toy_head_behave_as_their_names_say() {
 fn real_clips() -> Option<Vec<PhonedClip>> {
     let (clips, missing) = load_real(&root().join("eval/real")).unwrap();
     if !missing.is_empty() {
-        eprintln!("SKIPPED: real recordings not installed (apt-get install pocketsphinx-testdata codec2-examples alsa-utils): {missing:?}");
+        voca::testing::missing(format!(
+            "real recordings not installed (apt-get install pocketsphinx-testdata codec2-examples alsa-utils): {missing:?}"
+        ));
         return None;
     }
     Some(clips)

@@ -24,6 +24,8 @@ pub mod net;
 pub mod npy;
 pub mod pipeline;
 pub mod stream;
+#[doc(hidden)]
+pub mod testing;
 
 /// The types most users touch.
 pub mod prelude {

@@ -334,12 +334,12 @@ fn shipped_default_head_bakes_pass_the_khronos_validator() {
     let modules = validator_modules();
     let node_ok = std::process::Command::new("node").arg("--version").output().is_ok_and(|o| o.status.success());
     if !node_ok || !modules.join("gltf-validator/package.json").exists() {
-        eprintln!(
-            "skipping: glTF-Validator not found (node: {node_ok}, {}); install it with \
+        voca::testing::missing(format!(
+            "glTF-Validator not found (node: {node_ok}, {}); install it with \
              `npm install --prefix \"$HOME/.cache/bevy_voca/node\" gltf-validator@2.0.0-dev.3.10` \
              or set VOCA_GLTF_VALIDATOR to its node_modules folder",
             modules.display()
-        );
+        ));
         return;
     }
     let head = HeadModel::load(root.join("assets/heads/default.vhead")).unwrap();

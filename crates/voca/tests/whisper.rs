@@ -241,7 +241,7 @@ fn shipped() -> WhisperEncoder {
 #[test]
 fn shipped_encoder_matches_reference_features_on_real_speech() {
     if !Path::new(REAL_SPEECH).exists() {
-        eprintln!("skipped: {REAL_SPEECH} not found (Debian package pocketsphinx-testdata)");
+        voca::testing::missing(format!("{REAL_SPEECH} not found (Debian package pocketsphinx-testdata)"));
         return;
     }
     let enc = shipped();

@@ -9,7 +9,7 @@ pub fn engines_with(engine: Engine) -> Option<&'static Engines> {
         Some(e)
     } else {
         let why: Vec<_> = e.missing.iter().filter(|m| m.starts_with(engine.name())).cloned().collect();
-        println!("skipping: {} is not installed here ({})", engine.name(), why.join("; "));
+        voca::testing::missing(format!("{} is not installed here ({})", engine.name(), why.join("; ")));
         None
     }
 }
