@@ -76,7 +76,7 @@ pub(crate) async fn read_ron<T: serde::de::DeserializeOwned>(
     let Ok(text) = std::str::from_utf8(&bytes) else { return Err(SpeechError::NotText { path }) };
     match ron::from_str(text) {
         Ok(value) => Ok((path, value)),
-        Err(source) => Err(SpeechError::Ron { path, source }),
+        Err(source) => Err(SpeechError::Ron { path, source: Box::new(source) }),
     }
 }
 

@@ -52,7 +52,7 @@ pub enum SpeechError {
         /// The bake's path.
         path: AssetLabel,
         /// How it does not fit.
-        misfit: BakeMisfit,
+        misfit: Box<BakeMisfit>,
     },
     /// Reading a voice line's samples failed.
     #[error(transparent)]
@@ -94,7 +94,7 @@ pub enum SpeechError {
         /// Asset path.
         path: String,
         /// Why.
-        source: ron::error::SpannedError,
+        source: Box<ron::error::SpannedError>,
     },
     /// A RON asset is not UTF-8 text.
     #[error("{path}: not UTF-8 text")]

@@ -52,7 +52,7 @@ pub(crate) fn baked_line_clip(bake: &Arc<voca::baked::BakedClip>) -> LineClip {
 /// Whether `bake` (at `path`) can be played by the face `speaker` describes.
 pub(crate) fn check_baked(bake: &BakedClip, path: &AssetLabel, speaker: &Speaker, assets: &VocaAssets) -> BakeFit {
     let b = &bake.clip;
-    let misfit = |misfit: BakeMisfit| BakeFit::Misfit(SpeechError::BakedLine { path: path.clone(), misfit });
+    let misfit = |misfit: BakeMisfit| BakeFit::Misfit(SpeechError::BakedLine { path: path.clone(), misfit: Box::new(misfit) });
     let codes = b.targets == MorphTargets::Code;
     if codes && b.names.len() != voca::CODE_DIM {
         return misfit(BakeMisfit::CodeTargets { found: b.names.len() });
@@ -105,7 +105,7 @@ pub(crate) fn check_baked(bake: &BakedClip, path: &AssetLabel, speaker: &Speaker
 
 /// Whether code curves were baked with `model`'s decoder.
 fn curves_fit(b: &voca::baked::BakedClip, path: &AssetLabel, model: &bevy::asset::Handle<VocaModelAsset>, assets: &VocaAssets) -> BakeFit {
-    let misfit = |misfit: BakeMisfit| BakeFit::Misfit(SpeechError::BakedLine { path: path.clone(), misfit });
+    let misfit = |misfit: BakeMisfit| BakeFit::Misfit(SpeechError::BakedLine { path: path.clone(), misfit: Box::new(misfit) });
     if assets.failed(model) {
         return misfit(BakeMisfit::CurvesModelNotLoaded { model: label(model) });
     }
