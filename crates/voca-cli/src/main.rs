@@ -18,6 +18,41 @@ use voca::pipeline::Pipeline;
 
 mod whisper_cmd;
 
+/// `println!` for the command's output: a closed pipe (`voca info x --json | head`) ends the
+/// command quietly with success, as a reader that has seen enough expects.
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout().lock(), $($arg)*) {
+            $crate::output_failed(e);
+        }
+    }};
+}
+pub(crate) use outln;
+
+/// Ends the command after standard output failed: quietly on a closed pipe, else with the error.
+pub(crate) fn output_failed(e: std::io::Error) -> ! {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        std::process::exit(0);
+    }
+    eprintln!("error: writing to standard output: {e}");
+    std::process::exit(1);
+}
+
+/// An error and its causes, each reason said once: a cause whose text the message already
+/// holds (an I/O error a reader quoted) is not repeated.
+fn describe(e: &anyhow::Error) -> String {
+    let mut msg = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.contains(&c) {
+            msg.push_str(": ");
+            msg.push_str(&c);
+        }
+    }
+    msg
+}
+
 /// Default model, relative to the working directory.
 const DEFAULT_MODEL: &str = "assets/models/voca-default.onnx";
 /// Default head, relative to the working directory.
@@ -26,7 +61,15 @@ const DEFAULT_HEAD: &str = "assets/heads/default.vhead";
 const AUDIO_EXTENSIONS: [&str; 4] = ["wav", "ogg", "mp3", "flac"];
 
 #[derive(Parser)]
-#[command(name = "voca", version, about = "Audio-driven 3D face animation (VOCA)")]
+#[command(
+    name = "voca",
+    version,
+    about = "Audio-driven 3D face animation (VOCA)",
+    after_help = "Exit status: 0 when everything asked for was done (output cut short by a closed pipe \
+                  included); 1 when a file could not be read or written, or any voice line of a batch \
+                  failed (each failure named on standard error, the other lines still written); 2 for a \
+                  usage error."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -191,7 +234,7 @@ fn main() -> ExitCode {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::FAILURE,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", describe(&e));
             ExitCode::FAILURE
         }
     }
@@ -335,10 +378,10 @@ fn bake(args: BakeArgs) -> Result<bool> {
         jobs.par_iter().progress_with(bar.clone()).for_each(|job| match run_one(job) {
             Ok(out) => {
                 if !many {
-                    println!("{} -> {}", job.input.display(), out.display());
+                    outln!("{} -> {}", job.input.display(), out.display());
                 }
             }
-            Err(e) => failures.lock().expect("no panics hold the lock").push((job.input.clone(), format!("{e:#}"))),
+            Err(e) => failures.lock().expect("no panics hold the lock").push((job.input.clone(), describe(&e))),
         })
     });
     bar.finish_and_clear();
@@ -346,7 +389,7 @@ fn bake(args: BakeArgs) -> Result<bool> {
     failures.sort();
     let ok = jobs.len() - failures.len();
     if many {
-        println!("baked {ok} of {} voice lines into {}", jobs.len(), args.output.display());
+        outln!("baked {ok} of {} voice lines into {}", jobs.len(), args.output.display());
     }
     if !failures.is_empty() {
         eprintln!("{} failed:", failures.len());
@@ -410,7 +453,7 @@ fn info(path: &Path, json: bool) -> Result<()> {
         })
     };
     if json {
-        println!("{}", serde_json::to_string_pretty(&value)?);
+        outln!("{}", serde_json::to_string_pretty(&value)?);
     } else {
         print_human(&value, 0);
     }
@@ -423,13 +466,13 @@ fn print_human(v: &serde_json::Value, indent: usize) {
         for (k, v) in map {
             match v {
                 serde_json::Value::Object(_) => {
-                    println!("{pad}{k}:");
+                    outln!("{pad}{k}:");
                     print_human(v, indent + 1);
                 }
                 serde_json::Value::Array(a) if a.len() > 8 && a.iter().all(|x| x.is_string()) => {
-                    println!("{pad}{k} ({}): {}", a.len(), a.iter().filter_map(|x| x.as_str()).collect::<Vec<_>>().join(", "));
+                    outln!("{pad}{k} ({}): {}", a.len(), a.iter().filter_map(|x| x.as_str()).collect::<Vec<_>>().join(", "));
                 }
-                _ => println!("{pad}{k}: {v}"),
+                _ => outln!("{pad}{k}: {v}"),
             }
         }
     }

@@ -11,6 +11,8 @@ use voca::features::{ChunkPolicy, SpeechEncoder, WHISPER_TINY_EN, WhisperEncoder
 use voca::net::onnx::Precision;
 use voca::npy;
 
+use crate::outln;
+
 /// Converts a CTranslate2 Whisper model (directory or `model.bin`) to an ONNX encoder.
 pub fn convert(ct2: &Path, output: &Path, f32_weights: bool) -> Result<()> {
     let model = Ct2Model::load(ct2)?;
@@ -24,7 +26,7 @@ pub fn convert(ct2: &Path, output: &Path, f32_weights: bool) -> Result<()> {
     // load it back: the file must run
     let enc = WhisperEncoder::from_bytes(&bytes, &output.display().to_string())?;
     let probe = enc.encode(&AudioClip::new(vec![0.0; 16000], 16000))?;
-    println!(
+    outln!(
         "wrote {} ({:.1} MB, {:?} weights): {} mel bands, width {}, {} heads, {} layers; 1 s of silence -> {} x {} features",
         output.display(),
         bytes.len() as f64 / 1e6,
@@ -51,7 +53,7 @@ pub fn write_chunks(inputs: &[PathBuf], dir: &Path) -> Result<()> {
             let s = &clip.samples[c.samples.clone()];
             let path = dir.join(format!("chunk_{k:03}.audio.npy"));
             std::fs::write(&path, npy::encode(&[s.len()], s)).with_context(|| format!("writing {}", path.display()))?;
-            println!("chunk_{k:03}: {} frames {:?} of {}", c.frames.len(), c.frames, input.display());
+            outln!("chunk_{k:03}: {} frames {:?} of {}", c.frames.len(), c.frames, input.display());
             k += 1;
         }
     }
@@ -87,7 +89,7 @@ pub fn compare(dir: &Path, encoder: &Path, tolerance: f64) -> Result<()> {
         bail!("no chunk_*.audio.npy in {}", dir.display());
     }
     let mut worst = (0f64, 0f64);
-    println!("{:<10} {:>8} {:>12} {:>12} {:>12} {:>12}", "chunk", "frames", "mel rel", "mel max", "feat rel", "feat max");
+    outln!("{:<10} {:>8} {:>12} {:>12} {:>12} {:>12}", "chunk", "frames", "mel rel", "mel max", "feat rel", "feat max");
     for audio in chunks {
         let base = audio.to_string_lossy().trim_end_matches(".audio.npy").to_string();
         let samples = npy::decode(&std::fs::read(&audio)?)?.to_f32().into_iter().collect::<Vec<f32>>();
@@ -104,10 +106,10 @@ pub fn compare(dir: &Path, encoder: &Path, tolerance: f64) -> Result<()> {
         let (mel_rel, mel_max) = errors(mel.view(), ref_mel.view());
         let (feat_rel, feat_max) = errors(feat.view(), ref_feat.view());
         let name = Path::new(&base).file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-        println!("{name:<10} {:>8} {mel_rel:>12.2e} {mel_max:>12.2e} {feat_rel:>12.2e} {feat_max:>12.2e}", feat.nrows());
+        outln!("{name:<10} {:>8} {mel_rel:>12.2e} {mel_max:>12.2e} {feat_rel:>12.2e} {feat_max:>12.2e}", feat.nrows());
         worst = (worst.0.max(mel_rel), worst.1.max(feat_rel));
     }
-    println!("worst relative error: log-mel {:.2e}, features {:.2e} (tolerance {tolerance:.0e})", worst.0, worst.1);
+    outln!("worst relative error: log-mel {:.2e}, features {:.2e} (tolerance {tolerance:.0e})", worst.0, worst.1);
     if worst.0 > tolerance || worst.1 > tolerance {
         bail!("the conversion does not match the reference");
     }

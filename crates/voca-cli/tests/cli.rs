@@ -338,3 +338,46 @@ fn the_bundled_demo_bake_is_the_bake_of_the_shipped_defaults() {
         assert!(worst < 1e-2, "assets/voice/{file} is stale (weights differ by {worst}): rebake it");
     }
 }
+
+#[test]
+fn a_closed_pipe_ends_the_command_quietly() {
+    // `voca info … | head`: the reader is gone before the command writes
+    let f = fixture();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_voca"))
+        .args(["info", f.head.to_str().unwrap(), "--json"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "exit {:?}: {stderr}", out.status.code());
+    assert!(!stderr.contains("panicked") && stderr.trim().is_empty(), "{stderr}");
+}
+
+#[test]
+fn a_missing_file_is_named_once_with_its_reason() {
+    let f = fixture();
+    let missing = f.dir.path().join("no-such-model.onnx");
+    let out = Command::new(env!("CARGO_BIN_EXE_voca")).args(["info", missing.to_str().unwrap()]).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(stderr.matches("no-such-model.onnx").count(), 1, "{stderr}");
+    assert_eq!(stderr.matches("No such file or directory").count(), 1, "{stderr}");
+    // a batch: the failed line is named once, with its reason once
+    let wav = f.dir.path().join("missing.wav");
+    let out = voca(&f, &["bake", wav.to_str().unwrap(), "-o", f.dir.path().join("x.npy").to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(stderr.matches("No such file or directory").count(), 1, "{stderr}");
+}
+
+#[test]
+fn the_exit_codes_are_documented_in_the_help() {
+    let out = Command::new(env!("CARGO_BIN_EXE_voca")).arg("--help").output().unwrap();
+    let help = String::from_utf8_lossy(&out.stdout);
+    assert!(help.contains("Exit status: 0") && help.contains("2 for a usage error"), "{help}");
+    let bad = Command::new(env!("CARGO_BIN_EXE_voca")).arg("--no-such-flag").output().unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+}
