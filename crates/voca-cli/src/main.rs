@@ -53,10 +53,52 @@ fn describe(e: &anyhow::Error) -> String {
     msg
 }
 
-/// Default model, relative to the working directory.
-const DEFAULT_MODEL: &str = "assets/models/voca-default.onnx";
-/// Default head, relative to the working directory.
-const DEFAULT_HEAD: &str = "assets/heads/default.vhead";
+/// The shipped default model, encoder and head, built into the binary (the default
+/// `embedded-assets` feature), so `voca bake line.wav -o line.glb` works from any folder.
+#[cfg(feature = "embedded-assets")]
+mod embedded {
+    pub const MODEL: &[u8] = include_bytes!("../../../assets/models/voca-default.onnx");
+    pub const ENCODER: &[u8] = include_bytes!("../../../assets/encoders/whisper-tiny.en.onnx");
+    pub const HEAD: &[u8] = include_bytes!("../../../assets/heads/default.vhead");
+}
+
+/// The model: `--model`, else `$VOCA_MODEL`, else the built-in default; and its name for messages.
+fn load_model(flag: Option<&Path>) -> Result<(VocaModel, String)> {
+    if let Some(path) = flag.map(Path::to_path_buf).or_else(|| std::env::var_os("VOCA_MODEL").map(PathBuf::from)) {
+        return Ok((VocaModel::load(&path)?, path.display().to_string()));
+    }
+    #[cfg(feature = "embedded-assets")]
+    {
+        let name = "the built-in default model";
+        Ok((VocaModel::from_bytes(embedded::MODEL, name)?, name.to_string()))
+    }
+    #[cfg(not(feature = "embedded-assets"))]
+    bail!("no model: pass --model PATH or set VOCA_MODEL (this voca was built without the embedded-assets feature)")
+}
+
+/// The head: `--head`, else `$VOCA_HEAD`, else the built-in default head.
+fn load_head(flag: Option<&Path>) -> Result<HeadModel> {
+    if let Some(path) = flag.map(Path::to_path_buf).or_else(|| std::env::var_os("VOCA_HEAD").map(PathBuf::from)) {
+        return Ok(HeadModel::load(&path)?);
+    }
+    #[cfg(feature = "embedded-assets")]
+    {
+        Ok(HeadModel::from_bytes(embedded::HEAD, "the built-in default head")?)
+    }
+    #[cfg(not(feature = "embedded-assets"))]
+    bail!("no head: pass --head PATH or set VOCA_HEAD (this voca was built without the embedded-assets feature)")
+}
+
+/// The speech encoder called `name`: the built-in Whisper tiny.en encoder unless
+/// `$VOCA_WHISPER_ONNX` names another file, else as the core finds it.
+fn load_encoder(name: &str) -> Result<Box<dyn voca::features::SpeechEncoder>> {
+    #[cfg(feature = "embedded-assets")]
+    if name == voca::features::WHISPER_TINY_EN && std::env::var_os("VOCA_WHISPER_ONNX").is_none() {
+        let encoder = voca::features::WhisperEncoder::from_bytes(embedded::ENCODER, "the built-in whisper-tiny.en encoder")?;
+        return Ok(Box::new(encoder));
+    }
+    Ok(encoder_by_name(name)?)
+}
 /// Audio file extensions picked up from folders.
 const AUDIO_EXTENSIONS: [&str; 4] = ["wav", "ogg", "mp3", "flac"];
 
@@ -117,12 +159,12 @@ enum Command {
         /// (several inputs).
         #[arg(short, long)]
         output: PathBuf,
-        /// Model file (.onnx).
-        #[arg(long, default_value = DEFAULT_MODEL)]
-        model: PathBuf,
-        /// Head file.
-        #[arg(long, default_value = DEFAULT_HEAD)]
-        head: PathBuf,
+        /// Model file (.onnx); default: $VOCA_MODEL, else the built-in default model.
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Head file; default: $VOCA_HEAD, else the built-in default head.
+        #[arg(long)]
+        head: Option<PathBuf>,
         /// One speaking style, 0–7.
         #[arg(long, conflicts_with = "style_mix")]
         style: Option<usize>,
@@ -243,8 +285,8 @@ fn main() -> ExitCode {
 struct BakeArgs {
     inputs: Vec<String>,
     output: PathBuf,
-    model: PathBuf,
-    head: PathBuf,
+    model: Option<PathBuf>,
+    head: Option<PathBuf>,
     style: StyleMix,
     encoder: Option<String>,
     format: Format,
@@ -310,19 +352,11 @@ fn collect_jobs(inputs: &[String]) -> Result<(Vec<Job>, bool)> {
 }
 
 fn bake(args: BakeArgs) -> Result<bool> {
-    let model = VocaModel::load(&args.model).map_err(|e| {
-        if !args.model.exists() && args.model == Path::new(DEFAULT_MODEL) {
-            anyhow!("{e}\n(the default model is missing; pass --model PATH)")
-        } else {
-            anyhow!(e)
-        }
-    })?;
-    let head = HeadModel::load(&args.head).map_err(|e| anyhow!(e))?;
+    let (model, model_name) = load_model(args.model.as_deref())?;
+    let head = load_head(args.head.as_deref())?;
     check_topology(&model, &head).map_err(|e| anyhow!(e))?;
-    let pipeline = match &args.encoder {
-        Some(name) => Pipeline::new(encoder_by_name(name)?, model)?,
-        None => Pipeline::for_model(model)?,
-    };
+    let encoder = load_encoder(args.encoder.as_deref().unwrap_or(&model.meta().encoder))?;
+    let pipeline = Pipeline::new(encoder, model)?;
     let (jobs, many) = collect_jobs(&args.inputs)?;
     let single_format = if many {
         std::fs::create_dir_all(&args.output).with_context(|| format!("creating {}", args.output.display()))?;
@@ -351,7 +385,7 @@ fn bake(args: BakeArgs) -> Result<bool> {
         ..Default::default()
     };
     if glb.targets == MorphTargets::Arkit && pipeline.model.meta().arkit_names.is_empty() {
-        bail!("--targets arkit needs a model with ARKit expression output; {} has none", args.model.display());
+        bail!("--targets arkit needs a model with ARKit expression output; {model_name} has none");
     }
     let settings = BakeSettings { style: args.style, ..Default::default() };
     let failures = Mutex::new(Vec::<(PathBuf, String)>::new());

@@ -381,3 +381,34 @@ fn the_exit_codes_are_documented_in_the_help() {
     let bad = Command::new(env!("CARGO_BIN_EXE_voca")).arg("--no-such-flag").output().unwrap();
     assert_eq!(bad.status.code(), Some(2));
 }
+
+#[test]
+fn bakes_from_any_folder_with_the_built_in_defaults() {
+    // a folder with no assets in it, and no model, head or encoder named anywhere
+    let dir = tempfile::tempdir().unwrap();
+    let wav = dir.path().join("line.wav");
+    write_wav(&wav, 0.6, 22050, 1);
+    let out = Command::new(env!("CARGO_BIN_EXE_voca"))
+        .current_dir(dir.path())
+        .env_remove("VOCA_MODEL")
+        .env_remove("VOCA_HEAD")
+        .env_remove("VOCA_WHISPER_ONNX")
+        .args(["bake", "line.wav", "-o", "line.glb"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let bytes = std::fs::read(dir.path().join("line.glb")).unwrap();
+    let bake = voca::baked::BakedClip::from_glb(&bytes, "line.glb").unwrap();
+    let shipped = voca::head::HeadModel::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../assets/heads/default.vhead")).unwrap();
+    assert_eq!(bake.vertex_count(), shipped.vertex_count(), "baked on the default head");
+    assert_eq!(bake.frames(), 36, "0.6 s at 60 fps");
+    // the environment overrides the built-in model: a missing file is an error naming it
+    let out = Command::new(env!("CARGO_BIN_EXE_voca"))
+        .current_dir(dir.path())
+        .env("VOCA_MODEL", "/no/such/model.onnx")
+        .args(["bake", "line.wav", "-o", "other.glb"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/no/such/model.onnx"));
+}
