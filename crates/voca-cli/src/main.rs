@@ -1,4 +1,5 @@
 //! `voca`: bake voice lines into face motion, and inspect models and heads.
+#![forbid(unsafe_code)]
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;

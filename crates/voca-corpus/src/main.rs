@@ -1,4 +1,5 @@
 //! `voca-corpus`: writes the synthetic training corpus and its sentence files.
+#![forbid(unsafe_code)]
 
 use std::path::PathBuf;
 

@@ -40,6 +40,7 @@
 //!    head and face modifiers and 4 gender/age macro targets, each with the mean motion of the neck
 //!    ring removed (the head stays on its neck).
 //! 7. **Landmarks** ([`landmarks`]) found by geometry on the skin and the pupils.
+#![deny(unsafe_code)]
 
 pub mod build;
 pub mod character;

@@ -10,6 +10,7 @@
 //!
 //! `DIR` defaults to `$VOCA_ANNY_DIR`; `FILE` to `assets/heads/default.vhead`. The same head is
 //! written as glTF beside it (`FILE` with the extension `.glb`).
+#![forbid(unsafe_code)]
 
 use std::path::PathBuf;
 

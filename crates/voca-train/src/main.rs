@@ -1,4 +1,5 @@
 //! `voca-train`: trains the VOCA network on a corpus written by `voca-corpus`.
+#![forbid(unsafe_code)]
 
 use std::path::PathBuf;
 use std::time::Duration;
