@@ -34,18 +34,9 @@ pub enum SpeechError {
     /// A [`crate::BakedLine`] made from `Handle::default()`.
     #[error("the BakedLine names no baked clip")]
     NoBakedClip,
-    /// The model moves another number of vertices than the head has.
-    #[error("model `{model}` moves {model_vertices} vertices but head `{head}` has {head_vertices}")]
-    ModelDoesNotFitHead {
-        /// The head the model was trained on.
-        model: String,
-        /// Vertices the model moves.
-        model_vertices: usize,
-        /// The head's name.
-        head: String,
-        /// Vertices the head has.
-        head_vertices: usize,
-    },
+    /// The model does not fit the head (it moves another number of vertices).
+    #[error(transparent)]
+    Export(#[from] voca::export::ExportError),
     /// A baked line that this face cannot play.
     #[error("{} {path} {misfit}", misfit.noun())]
     BakedLine {

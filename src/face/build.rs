@@ -52,14 +52,8 @@ pub(crate) fn build_faces(
         let (decoder, source) = if let Some(handle) = model {
             let Some(model) = assets.models.get(handle) else { continue };
             let model = &model.0;
-            if model.meta().vertex_count != head.vertex_count() {
-                let error = SpeechError::ModelDoesNotFitHead {
-                    model: model.meta().head.clone(),
-                    model_vertices: model.meta().vertex_count,
-                    head: head.name.clone(),
-                    head_vertices: head.vertex_count(),
-                };
-                no_face(&mut commands, error);
+            if let Err(e) = voca::export::check_topology(model, head) {
+                no_face(&mut commands, e.into());
                 continue;
             }
             (Decoder::Model(model.decoder()), FaceSource::Model(handle.id()))

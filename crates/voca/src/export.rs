@@ -26,8 +26,10 @@ pub enum ExportError {
         source: std::io::Error,
     },
     /// The model's output does not fit the head.
-    #[error("model outputs offsets for {model} vertices but head `{head}` has {head_vertices}")]
+    #[error("model `{model_head}` moves {model} vertices but head `{head}` has {head_vertices}")]
     Topology {
+        /// The head the model was trained on.
+        model_head: String,
         /// Vertices the model predicts.
         model: usize,
         /// Head name.
@@ -67,6 +69,7 @@ pub struct BakeSettings {
 pub fn check_topology(model: &VocaModel, head: &HeadModel) -> Result<(), ExportError> {
     if model.meta().vertex_count != head.vertex_count() {
         return Err(ExportError::Topology {
+            model_head: model.meta().head.clone(),
             model: model.meta().vertex_count,
             head: head.name.clone(),
             head_vertices: head.vertex_count(),
