@@ -27,6 +27,8 @@ use bevy::camera::primitives::Aabb;
 use bevy::prelude::*;
 use bevy::world_serialization::WorldAssetRoot;
 use bevy_kira_audio::prelude::*;
+// kira's, not bevy_audio's (both preludes have one)
+use bevy_kira_audio::AudioSource;
 use bevy_voca::prelude::*;
 
 mod common;
@@ -93,7 +95,7 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>, ar
         Character,
         WorldAssetRoot(assets.load(GltfAssetLabel::Scene(0).from_asset(args.character.clone()))),
         ArkitFace { model, mapping: args.mapping.clone().map(|m| assets.load(m)) },
-        VoiceLine { audio: line, instance },
+        VoiceLine { audio: line.into(), instance: instance.map(Into::into) },
         SpeechClock { time: args.at, running: false },
     ));
     if let Some(path) = &args.baked {

@@ -12,6 +12,8 @@
 
 use bevy::prelude::*;
 use bevy_kira_audio::prelude::*;
+// kira's, not bevy_audio's (both preludes have one)
+use bevy_kira_audio::AudioSource;
 use bevy_voca::prelude::*;
 
 #[expect(dead_code, reason = "the shared helper has more than this example uses")]
@@ -111,7 +113,7 @@ fn speak(commands: &mut Commands, audio: &Audio, dialogue: &Dialogue) {
     let line = dialogue.lines[dialogue.turn % LINES.len()].clone();
     let instance = (!dialogue.silent).then(|| audio.play(line.clone()).handle());
     let npc = dialogue.npcs[who];
-    commands.entity(npc).insert((VoiceLine { audio: line, instance }, SpeechClock { time: 0.0, running: dialogue.silent }));
+    commands.entity(npc).insert((VoiceLine { audio: line.into(), instance: instance.map(Into::into) }, SpeechClock { time: 0.0, running: dialogue.silent }));
 }
 
 /// Starts the dialogue once the lines have loaded.

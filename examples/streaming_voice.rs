@@ -17,6 +17,8 @@ use std::time::{Duration, Instant};
 
 use bevy::prelude::*;
 use bevy_kira_audio::prelude::*;
+// kira's, not bevy_audio's (both preludes have one)
+use bevy_kira_audio::AudioSource;
 use bevy_voca::prelude::*;
 
 #[expect(dead_code, reason = "the shared helper has more than this example uses")]

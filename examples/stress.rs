@@ -117,9 +117,9 @@ fn headless(a: &Args) {
 
     // time to ready: the first line also loads the Whisper encoder; the second is a new sound
     let th = TalkingHead::new(model.clone(), head.clone());
-    let first = app.world_mut().spawn((th.clone(), VoiceLine { audio: audio.clone(), instance: None })).id();
+    let first = app.world_mut().spawn((th.clone(), VoiceLine::new(audio.clone()))).id();
     let t_first = wait(&mut app, "the first line", ready(first));
-    let second = app.world_mut().spawn((th.clone(), VoiceLine { audio: audio2, instance: None })).id();
+    let second = app.world_mut().spawn((th.clone(), VoiceLine::new(audio2))).id();
     let t_second = wait(&mut app, "the second line", ready(second));
     app.world_mut().entity_mut(first).despawn();
     app.world_mut().entity_mut(second).despawn();
@@ -136,7 +136,7 @@ fn headless(a: &Args) {
             app.world_mut()
                 .spawn((
                     th.clone(),
-                    VoiceLine { audio: audio.clone(), instance: None },
+                    VoiceLine::new(audio.clone()),
                     SpeakingStyle::one_hot(i % 8),
                     SpeechClock { time: 0.0, running: true },
                     HeadPose { neck: Some(Quat::IDENTITY), gaze: Some(Vec3::new(0.0, 1.6, 2.0)), ..default() },
@@ -221,7 +221,7 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, n: Res<HeadCount>) {
         let (x, y) = ((i % cols) as f32 - cols as f32 / 2.0, (i / cols) as f32);
         commands.spawn((
             th.clone(),
-            VoiceLine { audio: line.clone(), instance: None },
+            VoiceLine::new(line.clone()),
             SpeakingStyle::one_hot(i % 8),
             SpeechClock { time: -(i as f32) * 0.173, running: true },
             IdleLife { seed: i as u64 + 1, ..default() },

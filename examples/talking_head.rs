@@ -11,7 +11,7 @@
 //! voice/demo.vcurve` plays the line's curve file (32 kB against the `.glb`'s 3.6 MB) through the
 //! model's decoder: the model is loaded, but nothing is inferred.
 //!
-//! A bevy_egui panel (shown unless taking a screenshot; `--panel` shows it then too) mixes the 8
+//! The inspector panel (`VocaInspectorPlugin`, feature `inspector`; shown unless taking a screenshot; `--panel` shows it then too) mixes the 8
 //! styles, sets identity shapes, head pose and gaze, plays, pauses and seeks the line, and plots
 //! the lip distance live. Asset paths are relative to `assets/`. With `--screenshot`, the line is driven by a fixed
 //! clock instead of the sound card: the face is posed at `--at` seconds into the line, a PNG is
@@ -19,6 +19,8 @@
 
 use bevy::prelude::*;
 use bevy_kira_audio::prelude::*;
+// kira's, not bevy_audio's (both preludes have one)
+use bevy_kira_audio::AudioSource;
 use bevy_voca::prelude::*;
 use bevy_voca::FaceBuilt;
 
@@ -57,6 +59,7 @@ fn parse_args() -> Args {
 fn main() {
     let mut args = parse_args();
     args.panel |= args.screenshot.is_none();
+    let args_panel = args.panel;
     App::new()
         .add_plugins((
             DefaultPlugins.set(WindowPlugin {
@@ -70,16 +73,25 @@ fn main() {
         .insert_resource(args)
         .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.2)))
         .add_systems(Startup, setup)
-        .add_plugins(bevy_egui::EguiPlugin::default())
-        .init_resource::<Panel>()
+        .add_plugins(Inspector(args_panel))
         .add_systems(Update, (frame_camera, screenshot_when_ready))
-        .add_systems(bevy_egui::EguiPrimaryContextPass, panel)
         .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.error))
         .run();
 }
 
 #[derive(Component)]
 struct Speaker;
+
+/// The inspector panel, when it is shown.
+struct Inspector(bool);
+
+impl Plugin for Inspector {
+    fn build(&self, app: &mut App) {
+        if self.0 {
+            app.add_plugins(VocaInspectorPlugin);
+        }
+    }
+}
 
 fn setup(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>, args: Res<Args>) {
     let line: Handle<AudioSource> = assets.load(args.line.clone());
@@ -91,7 +103,7 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>, ar
     let mut speaker = commands.spawn((
         Speaker,
         TalkingHead { model, head: assets.load(args.head.clone()) },
-        VoiceLine { audio: line, instance },
+        VoiceLine { audio: line.into(), instance: instance.map(Into::into) },
         SpeakingStyle::one_hot(args.style),
         SpeechClock { time: args.at, running: false },
         HeadPose { neck: Some(Quat::IDENTITY), gaze: Some(Vec3::new(0.0, 1.6, 3.0)), ..default() },
@@ -156,177 +168,4 @@ fn screenshot_when_ready(
         failed.0 = Some(format!("the line failed: {e}"));
     }
     ready.0 = state.is_some_and(LineState::is_ready);
-}
-
-/// What the panel remembers between frames.
-#[derive(Resource, Default)]
-struct Panel {
-    yaw: f32,
-    pitch: f32,
-    gaze: [f32; 2],
-    /// Lip gap (mm) of the last frames, for the plot.
-    gaps: std::collections::VecDeque<f32>,
-}
-
-/// The bevy_egui panel: style mix, identity, pose and gaze, playback, a live lip-distance plot.
-fn panel(
-    mut contexts: bevy_egui::EguiContexts,
-    args: Res<Args>,
-    mut state: ResMut<Panel>,
-    mut heads: Query<
-        (
-            &TalkingHead,
-            &mut SpeakingStyle,
-            &mut FaceShape,
-            &mut HeadPose,
-            &mut SpeechClock,
-            &FaceCode,
-            &VoiceLine,
-            Option<&LineState>,
-            Option<&FaceBuilt>,
-            Option<&BakedLine>,
-        ),
-        With<Speaker>,
-    >,
-    models: Res<Assets<VocaModelAsset>>,
-    baked_clips: Res<Assets<BakedClip>>,
-    head_assets: Res<Assets<HeadAsset>>,
-    mut instances: ResMut<Assets<AudioInstance>>,
-) -> Result {
-    if !args.panel {
-        return Ok(());
-    }
-    let Ok((th, mut style, mut shape, mut pose, mut clock, code, line, line_state, built, baked)) = heads.single_mut() else {
-        return Ok(());
-    };
-    let Some(head) = head_assets.get(&th.head) else { return Ok(()) };
-    let head = &head.0;
-    let model = th.model.as_ref().and_then(|h| models.get(h)).map(|m| &m.0);
-    let bake = baked.and_then(|b| baked_clips.get(&b.0)).map(|b| &b.clip);
-    if model.is_none() && bake.is_none() {
-        return Ok(());
-    }
-    // the lip gap of this frame, from the code through the decoder rows of the two lip landmarks
-    // (the model's decoder, or the bake's targets and base)
-    if let (Ok(u), Ok(l)) = (head.landmark("lip_upper_inner"), head.landmark("lip_lower_inner")) {
-        let at = |v: usize, k: usize| {
-            let (bias, column): (f32, Box<dyn Fn(usize) -> f32>) = match (model, bake) {
-                (Some(m), _) => {
-                    let dec = m.decoder();
-                    let row = v * 3 + k;
-                    (dec.bias[row], Box::new(move |j| dec.weight[row * voca::CODE_DIM + j]))
-                }
-                (None, Some(b)) => (b.base[[v, k]] - head.template[[v, k]], Box::new(move |j| b.deltas[[j, v, k]])),
-                (None, None) => (0.0, Box::new(|_| 0.0)),
-            };
-            let mut x = head.template[[v, k]] + bias * code.activity;
-            for (j, c) in code.code.iter().enumerate() {
-                x += column(j) * c * code.activity;
-            }
-            x
-        };
-        let d: f32 = (0..3).map(|k| (at(u, k) - at(l, k)).powi(2)).sum::<f32>().sqrt();
-        state.gaps.push_back(1e3 * d);
-        while state.gaps.len() > 240 {
-            state.gaps.pop_front();
-        }
-    }
-    let duration = line_state.and_then(LineState::duration).unwrap_or(0.0);
-    let ctx = contexts.ctx_mut()?;
-    bevy_egui::egui::Window::new("bevy_voca").default_width(260.0).default_pos((8.0, 8.0)).show(ctx, |ui| {
-        use bevy_egui::egui;
-        ui.heading("bevy_voca");
-        ui.label(format!("line: {}  ({duration:.2} s)", args.line));
-        ui.horizontal(|ui| {
-            let instance = line.instance.as_ref().and_then(|h| instances.get_mut(h));
-            let playing = match &instance {
-                Some(i) => matches!(i.state(), PlaybackState::Playing { .. }),
-                None => clock.running,
-            };
-            if ui.button(if playing { "pause" } else { "play" }).clicked() {
-                match instance {
-                    Some(mut i) if playing => i.pause(AudioTween::default()),
-                    Some(mut i) => i.resume(AudioTween::default()),
-                    None => clock.running = !clock.running,
-                }
-            }
-            ui.label(format!("{:.2} s", clock.time));
-        });
-        let mut t = clock.time.clamp(0.0, duration.max(0.01));
-        if ui.add(egui::Slider::new(&mut t, 0.0..=duration.max(0.01)).text("seek")).changed() {
-            clock.time = t;
-            if let Some(mut i) = line.instance.as_ref().and_then(|h| instances.get_mut(h)) {
-                i.seek_to(t as f64);
-            }
-        }
-        ui.separator();
-        match (model, bake) {
-            (Some(model), _) => {
-                ui.label("style mix");
-                for (k, name) in model.meta().styles.iter().enumerate() {
-                    ui.add(egui::Slider::new(&mut style.weights[k], 0.0..=1.0).text(name));
-                }
-            }
-            (None, Some(b)) => {
-                ui.label(format!("baked line, style mix {:?} (fixed at bake time)", b.style_weights));
-            }
-            (None, None) => {}
-        }
-        if style.weights.iter().all(|w| *w <= 0.0) {
-            style.weights[0] = 1.0;
-        }
-        ui.separator();
-        // the identity components the face carries as morph targets (Bevy's morph-texture
-        // budget limits how many fit beside the 50 code columns)
-        let identity = built.map(FaceBuilt::identity_count).unwrap_or(0);
-        ui.label(format!("identity ({identity} of {} components on this face)", head.shape.len()));
-        if shape.coefficients.len() < head.shape.len() {
-            shape.coefficients.resize(head.shape.len(), 0.0);
-        }
-        for (k, name) in head.shape.names.iter().enumerate().take(identity.min(8)) {
-            ui.add(egui::Slider::new(&mut shape.coefficients[k], -1.0..=1.0).text(name));
-        }
-        ui.separator();
-        ui.label("head pose and gaze");
-        let mut changed = ui.add(egui::Slider::new(&mut state.yaw, -0.6..=0.6).text("yaw")).changed();
-        changed |= ui.add(egui::Slider::new(&mut state.pitch, -0.4..=0.4).text("pitch")).changed();
-        let g0 = ui.add(egui::Slider::new(&mut state.gaze[0], -0.3..=0.3).text("gaze x")).changed();
-        let g1 = ui.add(egui::Slider::new(&mut state.gaze[1], -0.2..=0.2).text("gaze y")).changed();
-        if changed {
-            pose.neck = Some(Quat::from_euler(EulerRot::YXZ, state.yaw, state.pitch, 0.0));
-        }
-        if (g0 || g1)
-            && let Ok(n) = head.landmark("nose_tip")
-        {
-            let nose = Vec3::new(head.template[[n, 0]], head.template[[n, 1]], head.template[[n, 2]]);
-            pose.gaze = Some(nose + Vec3::new(state.gaze[0], state.gaze[1], 0.42));
-        }
-        ui.separator();
-        ui.label("lip distance (mm), last 4 s");
-        let (rect, _) = ui.allocate_exact_size(egui::vec2(ui.available_width(), 90.0), egui::Sense::hover());
-        let painter = ui.painter_at(rect);
-        painter.rect_filled(rect, 2.0, egui::Color32::from_gray(30));
-        let top = state.gaps.iter().copied().fold(15.0f32, f32::max);
-        let n = state.gaps.len().max(2);
-        let points: Vec<egui::Pos2> = state
-            .gaps
-            .iter()
-            .enumerate()
-            .map(|(i, g)| {
-                egui::pos2(
-                    rect.left() + rect.width() * i as f32 / (n - 1) as f32,
-                    rect.bottom() - rect.height() * (g / top).clamp(0.0, 1.0),
-                )
-            })
-            .collect();
-        painter.add(egui::Shape::line(points, egui::Stroke::new(1.5, egui::Color32::from_rgb(240, 180, 90))));
-        painter.text(
-            rect.left_top() + egui::vec2(4.0, 2.0),
-            egui::Align2::LEFT_TOP,
-            format!("{top:.0} mm"),
-            egui::FontId::proportional(11.0),
-            egui::Color32::GRAY,
-        );
-    });
-    Ok(())
 }

@@ -11,12 +11,17 @@
 //! use bevy_voca::prelude::*;
 //!
 //! App::new()
-//!     .add_plugins((DefaultPlugins, VocaPlugin::default()))
+//!     .add_plugins((DefaultPlugins, bevy_kira_audio::AudioPlugin, VocaPlugin::default()))
+//!     .add_systems(Startup, |mut commands: Commands, assets: Res<AssetServer>| {
+//!         let line: Handle<bevy_kira_audio::AudioSource> = assets.load(bevy_voca::embedded::DEMO_LINE);
+//!         commands.spawn((TalkingHead::builtin(&assets), VoiceLine::new(line), SpeechClock { time: 0.0, running: true }));
+//!     })
 //!     .run();
 //! ```
 //!
-//! A head talks when it has a [`TalkingHead`] (model and head assets) and a [`VoiceLine`] (a
-//! bevy_kira_audio sound, and optionally its playing instance): the plugin reads the sound's
+//! A head talks when it has a [`TalkingHead`] (model and head assets; [`TalkingHead::builtin`]
+//! for the embedded defaults) and a [`VoiceLine`] (a sound of bevy_kira_audio or of Bevy's own
+//! audio, and optionally its playback, [`Playback`]): the plugin reads the sound's
 //! samples, computes features and the network for all 8 styles on the
 //! [`AsyncComputeTaskPool`](bevy::tasks::AsyncComputeTaskPool), caches the clip per sound and
 //! model, and drives the face from the playback position. A [`BakedLine`] plays a bake instead
@@ -52,8 +57,12 @@ use bevy::prelude::*;
 
 mod arkit;
 mod assets;
+#[cfg(feature = "embedded-assets")]
+pub mod embedded;
 mod error;
 mod face;
+#[cfg(feature = "inspector")]
+mod inspector;
 mod line;
 mod schedule;
 mod settings;
@@ -62,14 +71,21 @@ mod style;
 #[cfg(test)]
 mod tests;
 
+/// The README's code, compiled as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;
+
 pub use arkit::{ArkitBinding, ArkitFace, ArkitMapping};
 pub use assets::{BakedClip, HeadAsset, VocaModelAsset};
 pub use error::{AssetLabel, AssetRole, BakeMisfit, SpeechError};
 pub use face::{FaceBuilt, FaceJoints, FaceShape, HeadPose, IdleLife, MAX_GAZE_RADIANS, TalkingHead};
 pub use line::{
-    BLEND_SECONDS, BakedLine, ClipCache, FaceCode, LineState, STYLE_BLEND_SECONDS, SpeechClock, SpeechFailed, SpeechFinished, SpeechReady,
+    BLEND_SECONDS, BakedLine, ClipCache, FaceCode, LineSound, LineState, Playback, STYLE_BLEND_SECONDS, SpeechClock, SpeechFailed, SpeechFinished, SpeechReady,
     SpeechStarted, VoiceLine, VoiceStream,
 };
+#[cfg(feature = "inspector")]
+pub use inspector::{Inspected, VocaInspectorPlugin};
 pub use schedule::VocaSystems;
 pub use settings::VocaSettings;
 pub use style::{SpeakingStyle, StyleFromPreset, StylePreset};
@@ -79,10 +95,12 @@ pub use voca::stream::StreamOptions;
 /// The types most users touch.
 pub mod prelude {
     pub use crate::{
-        ArkitBinding, ArkitFace, ArkitMapping, BakedClip, BakedLine, FaceCode, FaceShape, HeadAsset, HeadPose, IdleLife, LineState,
+        ArkitBinding, ArkitFace, ArkitMapping, BakedClip, BakedLine, FaceCode, FaceShape, HeadAsset, HeadPose, IdleLife, LineSound, LineState, Playback,
         SpeakingStyle, SpeechClock, SpeechError, SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted, StreamOptions, StyleFromPreset,
         StylePreset, TalkingHead, VocaModelAsset, VocaPlugin, VocaSettings, VocaSystems, VoiceLine, VoiceStream,
     };
+    #[cfg(feature = "inspector")]
+    pub use crate::{Inspected, VocaInspectorPlugin};
 }
 
 /// Adds bevy_voca to an app: its assets and loaders, and the line, face and ARKit systems in
@@ -100,6 +118,8 @@ impl Plugin for VocaPlugin {
         }
         schedule::configure(app);
         assets::plugin(app);
+        #[cfg(feature = "embedded-assets")]
+        embedded::plugin(app);
         style::plugin(app);
         line::plugin(app);
         face::plugin(app);

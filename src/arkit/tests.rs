@@ -20,7 +20,7 @@ fn play_on_arkit_character(app: &mut App, file: &str, targets: &[String], mappin
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.0)));
     let character = app
         .world_mut()
-        .spawn((ArkitFace { model: None, mapping }, VoiceLine { audio, instance: None }, BakedLine(baked)))
+        .spawn((ArkitFace { model: None, mapping }, VoiceLine::new(audio), BakedLine(baked)))
         .id();
     let node = app.world_mut().spawn((MorphWeights::new(vec![0.0; targets.len()], Some(mesh)).unwrap(), ChildOf(character))).id();
     assert!(update_until(app, |a| is_ready(a, character) && a.world().get::<ArkitBinding>(character).is_some()), "{:?}", seen(app));
@@ -50,7 +50,7 @@ fn arkit_faces_drive_morph_targets_by_name_with_a_mapping_file() {
     let mapping = ArkitMapping { names: [("mouthClose".to_string(), "Lips_Together".to_string())].into_iter().collect() };
     let mapping = app.world_mut().resource_mut::<Assets<ArkitMapping>>().add(mapping);
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.0)));
-    let character = app.world_mut().spawn((ArkitFace { model: Some(model), mapping: Some(mapping) }, VoiceLine { audio, instance: None })).id();
+    let character = app.world_mut().spawn((ArkitFace { model: Some(model), mapping: Some(mapping) }, VoiceLine::new(audio))).id();
     let face_mesh = app.world_mut().spawn((MorphWeights::new(vec![0.0, 0.0, 0.5], Some(mesh)).unwrap(), ChildOf(character))).id();
     assert!(update_until(&mut app, |a| is_ready(a, character) && a.world().get::<ArkitBinding>(character).is_some()));
     let b = app.world().get::<ArkitBinding>(character).unwrap().clone();
@@ -146,7 +146,7 @@ fn a_gltf_character_with_arkit_shapes_talks_through_bevys_gltf_loader() {
     let sound = crate::tests::sound(&samples);
     let audio = app.world_mut().resource_mut::<Assets<bevy_kira_audio::AudioSource>>().add(sound);
     let character =
-        app.world_mut().spawn((WorldAssetRoot(scene), ArkitFace { model: Some(model), mapping: None }, VoiceLine { audio, instance: None })).id();
+        app.world_mut().spawn((WorldAssetRoot(scene), ArkitFace { model: Some(model), mapping: None }, VoiceLine::new(audio))).id();
     let bound = crate::tests::update_until(&mut app, |a| {
         crate::tests::is_ready(a, character) && a.world().get::<ArkitBinding>(character).is_some()
     });
@@ -202,7 +202,7 @@ fn the_shipped_remeshed_character_talks_through_its_mapping_file() {
     let audio = app.world_mut().resource_mut::<Assets<bevy_kira_audio::AudioSource>>().add(crate::tests::sound(&samples));
     let character = app
         .world_mut()
-        .spawn((WorldAssetRoot(scene), ArkitFace { model: Some(model), mapping: Some(mapping) }, VoiceLine { audio, instance: None }))
+        .spawn((WorldAssetRoot(scene), ArkitFace { model: Some(model), mapping: Some(mapping) }, VoiceLine::new(audio)))
         .id();
     let bound = crate::tests::update_until(&mut app, |a| {
         crate::tests::is_ready(a, character) && a.world().get::<ArkitBinding>(character).is_some()

@@ -12,10 +12,11 @@ use super::pose::HeadPose;
 /// A head that talks: which model and head to use. Spawning it alone is enough; the other
 /// components are filled in.
 ///
-/// A head that speaks only baked `.glb` lines ([`crate::BakedLine`]) needs no model
+/// [`TalkingHead::builtin`] is the shipped model and head (the `embedded-assets` feature). A
+/// head that speaks only baked `.glb` lines ([`crate::BakedLine`]) needs no model
 /// ([`TalkingHead::without_model`]): its face is built from the bake's own morph targets.
 /// Curve files need the model for its decoder.
-#[derive(Component, Reflect, Clone, Debug, Default)]
+#[derive(Component, Reflect, Clone, Debug)]
 #[reflect(Component)]
 #[require(SpeakingStyle, FaceShape, SpeechClock, FaceCode, HeadPose, Speaker, Transform, Visibility)]
 pub struct TalkingHead {
@@ -29,6 +30,12 @@ impl TalkingHead {
     /// A head whose lines run through `model`.
     pub fn new(model: Handle<VocaModelAsset>, head: Handle<HeadAsset>) -> Self {
         TalkingHead { model: Some(model), head }
+    }
+
+    /// The built-in default model and head ([`crate::embedded`]): no asset file needed.
+    #[cfg(feature = "embedded-assets")]
+    pub fn builtin(assets: &AssetServer) -> Self {
+        TalkingHead::new(assets.load(crate::embedded::MODEL), assets.load(crate::embedded::HEAD))
     }
 
     /// A head with no model, for baked lines only.

@@ -16,7 +16,7 @@ use crate::*;
 fn head_pose_and_gaze_drive_the_joints_like_the_core_skinning() {
     let Setup { mut app, model, head } = setup(true, None);
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(0.5)));
-    let e = app.world_mut().spawn((TalkingHead::new(model, head.clone()), VoiceLine { audio, instance: None })).id();
+    let e = app.world_mut().spawn((TalkingHead::new(model, head.clone()), VoiceLine::new(audio))).id();
     assert!(update_until(&mut app, |a| a.world().get::<FaceBuilt>(e).is_some()));
     app.update();
     let fj = app.world().get::<FaceJoints>(e).unwrap().clone();
@@ -76,7 +76,7 @@ fn idle_life_blinks_moves_the_eyes_and_the_head_only_while_speaking() {
         .world_mut()
         .spawn((
             TalkingHead::new(model, head),
-            VoiceLine { audio, instance: None },
+            VoiceLine::new(audio),
             IdleLife { blink_interval: 2.0, seed: 9, ..Default::default() },
             HeadPose { neck: Some(Quat::IDENTITY), gaze: Some(Vec3::new(0.0, 1.6, 2.0)), ..Default::default() },
         ))
@@ -119,7 +119,7 @@ fn face_mesh_normals_point_out_of_the_head() {
     let default_head = voca::head::HeadModel::load(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/heads/default.vhead")).unwrap();
     let Setup { mut app, model, head } = setup_with(true, None, default_head);
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(0.3)));
-    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine { audio, instance: None })).id();
+    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine::new(audio))).id();
     assert!(update_until(&mut app, |a| a.world().get::<FaceJoints>(e).is_some()));
     let children = app.world().get::<Children>(e).unwrap().to_vec();
     let meshes = app.world().resource::<Assets<Mesh>>();
@@ -145,8 +145,8 @@ fn heads_of_one_model_and_head_share_their_meshes_but_not_their_joints() {
     let Setup { mut app, model, head } = setup(true, None);
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(0.5)));
     let th = TalkingHead::new(model, head);
-    let a = app.world_mut().spawn((th.clone(), VoiceLine { audio: audio.clone(), instance: None })).id();
-    let b = app.world_mut().spawn((th, VoiceLine { audio, instance: None })).id();
+    let a = app.world_mut().spawn((th.clone(), VoiceLine::new(audio.clone()))).id();
+    let b = app.world_mut().spawn((th, VoiceLine::new(audio))).id();
     assert!(update_until(&mut app, |app| app.world().get::<FaceBuilt>(a).is_some() && app.world().get::<FaceBuilt>(b).is_some()));
     app.update();
     let meshes = |e: Entity| -> Vec<AssetId<Mesh>> {
@@ -165,8 +165,8 @@ fn shared_faces_are_rebuilt_when_their_model_or_head_changes() {
     let Setup { mut app, model, head } = setup_files(true, None, head(), Vec::new());
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(0.5)));
     let th = TalkingHead::new(model.clone(), head.clone());
-    let a = app.world_mut().spawn((th.clone(), VoiceLine { audio: audio.clone(), instance: None })).id();
-    let b = app.world_mut().spawn((th, VoiceLine { audio, instance: None })).id();
+    let a = app.world_mut().spawn((th.clone(), VoiceLine::new(audio.clone()))).id();
+    let b = app.world_mut().spawn((th, VoiceLine::new(audio))).id();
     let ready = |a_: &App, e: Entity| is_ready(a_, e) && a_.world().get::<FaceBuilt>(e).is_some();
     assert!(update_until(&mut app, |app| ready(app, a) && ready(app, b)));
     let mesh_of = |app: &App, e: Entity| -> Vec<AssetId<Mesh>> {

@@ -6,18 +6,19 @@ use std::sync::{Arc, Mutex};
 
 use bevy::prelude::*;
 use bevy::tasks::Task;
-use bevy_kira_audio::AudioSource;
+use bevy::asset::UntypedAssetId;
 use voca::anim::CodeClip;
-use voca::audio::{AudioClip, AudioOptions};
+use voca::audio::AudioOptions;
 use voca::features::{SpeechEncoder, encoder_by_name};
 use voca::net::FrameWindows;
 
 use super::components::LineClip;
+use super::sound::SoundSamples;
 use crate::assets::{BakedClip, VocaModelAsset};
 use crate::error::SpeechError;
 
 /// A clip's key: the sound and the model that runs it.
-pub(crate) type ClipKey = (AssetId<AudioSource>, AssetId<VocaModelAsset>);
+pub(crate) type ClipKey = (UntypedAssetId, AssetId<VocaModelAsset>);
 
 /// The speech encoders loaded so far, by name, shared by the inference tasks.
 pub(crate) type EncoderCache = Arc<Mutex<HashMap<String, Arc<dyn SpeechEncoder>>>>;
@@ -56,30 +57,20 @@ pub(crate) fn cached_encoder(encoders: &EncoderCache, name: &str) -> Result<Arc<
     if let Some(e) = cached {
         return Ok(e);
     }
-    let e: Arc<dyn SpeechEncoder> = Arc::from(encoder_by_name(name)?);
+    let e: Arc<dyn SpeechEncoder> = Arc::from(load_encoder(name)?);
     encoders.lock().map_err(|_| SpeechError::EncoderCachePoisoned)?.insert(name.to_string(), e.clone());
     Ok(e)
 }
 
-/// The samples of a kira sound: its frames (shared, not copied), the range it plays, its rate.
-pub(crate) struct SoundSamples {
-    frames: Arc<[bevy_kira_audio::prelude::Frame]>,
-    range: std::ops::Range<usize>,
-    rate: u32,
-}
-
-impl SoundSamples {
-    pub(crate) fn of(source: &AudioSource) -> Self {
-        let data = &source.sound;
-        let n = data.frames.len();
-        let range = data.slice.map_or(0..n, |(a, b)| a.min(n)..b.min(n));
-        SoundSamples { frames: data.frames.clone(), range, rate: data.sample_rate }
+/// The encoder called `name`: with the `embedded-assets` feature, the built-in Whisper tiny.en
+/// unless `$VOCA_WHISPER_ONNX` names another file; else as the core finds it.
+fn load_encoder(name: &str) -> Result<Box<dyn SpeechEncoder>, SpeechError> {
+    #[cfg(feature = "embedded-assets")]
+    if name == voca::features::WHISPER_TINY_EN && std::env::var_os("VOCA_WHISPER_ONNX").is_none() {
+        let bytes = voca_assets::whisper_tiny_en();
+        return Ok(Box::new(voca::features::WhisperEncoder::from_bytes(&bytes, "the built-in whisper-tiny.en encoder")?));
     }
-
-    /// Interleaved stereo samples.
-    fn interleaved(&self) -> Vec<f32> {
-        self.frames[self.range.clone()].iter().flat_map(|f| [f.left, f.right]).collect()
-    }
+    Ok(encoder_by_name(name)?)
 }
 
 /// A line's codes for all 8 styles: decoded, encoded by the model's speech encoder, run
@@ -91,7 +82,7 @@ pub(crate) fn compute_clip(
     encoders: EncoderCache,
 ) -> Result<CodeClip, SpeechError> {
     let opts = AudioOptions { max_seconds, ..Default::default() };
-    let clip = AudioClip::from_interleaved(&sound.interleaved(), 2, sound.rate, &opts)?;
+    let clip = sound.decode(&opts)?;
     let encoder = cached_encoder(&encoders, &model.meta().encoder)?;
     let features = encoder.encode(&clip)?;
     let windows = FrameWindows::from_features(&features);

@@ -5,21 +5,46 @@
 use std::sync::Arc;
 
 use bevy::prelude::*;
-use bevy_kira_audio::{AudioInstance, AudioSource};
 use voca::anim::CodeClip;
 
 use crate::assets::{BakedClip, HeadAsset, VocaModelAsset};
 use crate::error::SpeechError;
 
+use super::sound::{LineSound, Playback};
+
 /// The voice line a head speaks. Insert or replace it to start a line; remove it to stop.
+///
+/// ```no_run
+/// # use bevy::prelude::*;
+/// # use bevy_kira_audio::prelude::*;
+/// # use bevy_voca::prelude::*;
+/// fn speak(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>, head: Single<Entity, With<TalkingHead>>) {
+///     let sound = assets.load("voice/guard.wav");
+///     let playing = audio.play(sound.clone()).handle();
+///     commands.entity(*head).insert(VoiceLine::new(sound).following(playing));
+/// }
+/// ```
 #[derive(Component, Reflect, Clone, Debug)]
 #[reflect(Component)]
 pub struct VoiceLine {
-    /// The sound (WAV, OGG, MP3 or FLAC through bevy_kira_audio).
-    pub audio: Handle<AudioSource>,
-    /// The playing instance whose position drives the face; without one the clock runs on
-    /// game time (or is set by hand).
-    pub instance: Option<Handle<AudioInstance>>,
+    /// The sound (WAV, OGG, MP3 or FLAC, a bevy_kira_audio or a `bevy_audio` asset).
+    pub audio: LineSound,
+    /// The playing sound whose position drives the face. Without one the clock follows the
+    /// head's own `bevy_audio` sink if it has one, else runs on game time (or is set by hand).
+    pub instance: Option<Playback>,
+}
+
+impl VoiceLine {
+    /// A line of this sound, its clock on game time until it follows a playback.
+    pub fn new(audio: impl Into<LineSound>) -> Self {
+        VoiceLine { audio: audio.into(), instance: None }
+    }
+
+    /// The line follows this playing sound (a kira instance, or a `bevy_audio` sink's entity).
+    pub fn following(mut self, playback: impl Into<Playback>) -> Self {
+        self.instance = Some(playback.into());
+        self
+    }
 }
 
 /// The baked motion of a head's [`VoiceLine`] (a `.glb` or a `.vcurve` curve file from

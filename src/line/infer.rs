@@ -5,12 +5,12 @@ use std::sync::Arc;
 
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, futures::check_ready};
-use bevy_kira_audio::AudioSource;
 
 use super::baked::{BakeFit, baked_line_clip, check_baked};
-use super::cache::{ClipCache, ClipKey, SoundSamples, compute_clip};
+use super::cache::{ClipCache, ClipKey, compute_clip};
 use super::components::{BakedLine, LineClip, LineState, Plays, SpeechClock, Speaker, VoiceLine};
 use super::events::{SpeechReady, fail_line};
+use super::sound::Sounds;
 use crate::assets::{VocaAssets, label};
 use crate::error::{AssetRole, SpeechError};
 use crate::settings::VocaSettings;
@@ -45,7 +45,7 @@ pub(crate) fn run_lines(
     mut cache: ResMut<ClipCache>,
     settings: Res<VocaSettings>,
     assets: VocaAssets,
-    sounds: Option<Res<Assets<AudioSource>>>,
+    sounds: Sounds,
     mut heads: Query<(Entity, &Speaker, &VoiceLine, Option<&BakedLine>, &mut LineState)>,
 ) {
     collect_finished(&mut cache);
@@ -78,7 +78,7 @@ pub(crate) fn run_lines(
         if matches!(speaker.plays, Plays::Unknown) {
             continue; // the face's module has not described the face yet
         }
-        if let Some(e) = assets.not_loaded(AssetRole::Sound, &line.audio) {
+        if let Some(e) = sounds.not_loaded(&line.audio) {
             fail_line(&mut commands, entity, &mut state, e);
             continue;
         }
@@ -104,11 +104,10 @@ pub(crate) fn run_lines(
         if cache.pending.contains_key(&key) {
             continue;
         }
-        let (Some(model), Some(sound)) = (assets.models.get(model_handle), sounds.as_ref().and_then(|s| s.get(&line.audio))) else {
+        let (Some(model), Some(sound)) = (assets.models.get(model_handle), sounds.samples(&line.audio)) else {
             continue; // still loading
         };
-        // only the shared frames are handed over: the copy and conversion run on the task
-        let sound = SoundSamples::of(sound);
+        // only the shared samples are handed over: the copy and conversion run on the task
         let model = model.0.clone();
         let encoders = cache.encoders.clone();
         let max = settings.max_line_seconds;

@@ -18,6 +18,7 @@ mod events;
 mod infer;
 mod reload;
 mod sample;
+mod sound;
 mod stream;
 
 use bevy::prelude::*;
@@ -30,6 +31,7 @@ pub use events::{SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted};
 pub(crate) use reload::modified;
 pub use sample::{BLEND_SECONDS, STYLE_BLEND_SECONDS};
 pub(crate) use sample::sample_faces;
+pub use sound::{LineSound, Playback};
 pub use stream::VoiceStream;
 
 use crate::schedule::VocaSystems;

@@ -21,7 +21,6 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
-use bevy_kira_audio::AudioInstance;
 use ndarray::{Array3, Axis, concatenate};
 use voca::FPS;
 use voca::anim::CodeClip;
@@ -30,6 +29,7 @@ use voca::stream::{SpeechStream, StreamOptions};
 use super::cache::{ClipCache, cached_encoder};
 use super::components::{LineClip, LinePhase, LineState, Plays, SpeechClock, Speaker};
 use super::events::{SpeechReady, fail_line};
+use super::sound::Playback;
 use crate::assets::VocaAssets;
 use crate::error::{AssetRole, SpeechError};
 
@@ -46,7 +46,7 @@ struct StreamInput {
     pending: Vec<f32>,
     received: usize,
     finished: bool,
-    instance: Option<Handle<AudioInstance>>,
+    instance: Option<Playback>,
 }
 
 impl Default for VoiceStream {
@@ -87,13 +87,14 @@ impl VoiceStream {
     }
 
     /// The playing sound whose position drives the head's clock from now on (as a
-    /// [`crate::VoiceLine`]'s instance does): set it when the sound starts.
-    pub fn follow(&self, instance: Handle<AudioInstance>) {
-        self.input().instance = Some(instance);
+    /// [`crate::VoiceLine`]'s instance does): set it when the sound starts (a kira instance, or
+    /// a `bevy_audio` sink's entity as [`Playback::Sink`]).
+    pub fn follow(&self, playback: impl Into<Playback>) {
+        self.input().instance = Some(playback.into());
     }
 
     /// The sound set by [`VoiceStream::follow`].
-    pub fn instance(&self) -> Option<Handle<AudioInstance>> {
+    pub fn instance(&self) -> Option<Playback> {
         self.input().instance.clone()
     }
 

@@ -11,6 +11,7 @@ use voca::net::StyleMix;
 use voca::stream::{SpeechStream, StreamOptions};
 
 use super::clock::clock_from_playback;
+use super::sound::kira_state;
 use crate::face::{Decoder, FaceSource, baked_decoder};
 use crate::tests::*;
 use crate::*;
@@ -113,7 +114,7 @@ fn a_stream_with_bad_samples_fails_with_a_neutral_face_and_the_game_goes_on() {
 fn a_line_is_computed_off_thread_cached_and_drives_the_face() {
     let Setup { mut app, model, head } = setup(true, None);
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.5)));
-    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine { audio: audio.clone(), instance: None })).id();
+    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine::new(audio.clone()))).id();
     // required components are filled in
     assert!(app.world().get::<SpeakingStyle>(e).is_some() && app.world().get::<SpeechClock>(e).is_some());
     app.update();
@@ -176,7 +177,7 @@ fn a_line_is_computed_off_thread_cached_and_drives_the_face() {
         let th = app.world().get::<TalkingHead>(e).unwrap();
         (th.model.clone(), th.head.clone())
     };
-    let e2 = app.world_mut().spawn((TalkingHead { model, head }, VoiceLine { audio, instance: None })).id();
+    let e2 = app.world_mut().spawn((TalkingHead { model, head }, VoiceLine::new(audio))).id();
     app.update();
     assert!(is_ready(&app, e2));
     assert_eq!(app.world().resource::<ClipCache>().len(), 1);
@@ -186,7 +187,7 @@ fn a_line_is_computed_off_thread_cached_and_drives_the_face() {
 fn seeking_the_clock_moves_the_face_to_that_moment() {
     let Setup { mut app, model, head } = setup(false, None);
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(2.0)));
-    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine { audio, instance: None })).id();
+    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine::new(audio))).id();
     assert!(update_until(&mut app, |a| is_ready(a, e)));
     let Some(clip) = app.world().get::<LineState>(e).unwrap().codes().cloned() else { panic!() };
     for t in [1.2f32, 0.3, 1.7] {
@@ -207,7 +208,7 @@ fn bad_lines_and_mismatched_models_fail_cleanly_with_a_neutral_face() {
     let mut bad = speech(0.5);
     bad[100] = f32::NAN;
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&bad));
-    let e = app.world_mut().spawn((TalkingHead::new(model.clone(), head.clone()), VoiceLine { audio, instance: None })).id();
+    let e = app.world_mut().spawn((TalkingHead::new(model.clone(), head.clone()), VoiceLine::new(audio))).id();
     assert!(update_until(&mut app, |a| a.world().get::<LineState>(e).is_some_and(|s| s.error().is_some())));
     let failures: Vec<String> = seen(&app).into_iter().filter(|s| s.starts_with("failed")).collect();
     assert_eq!(failures.len(), 1, "{failures:?}");
@@ -220,13 +221,13 @@ fn bad_lines_and_mismatched_models_fail_cleanly_with_a_neutral_face() {
 
     // empty sound
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&[]));
-    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine { audio, instance: None })).id();
+    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine::new(audio))).id();
     assert!(update_until(&mut app, |a| a.world().get::<LineState>(e).is_some_and(|s| s.error().is_some())));
 
     // a model for another topology
     let Setup { mut app, model, head } = setup(false, Some(17));
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(0.5)));
-    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine { audio, instance: None })).id();
+    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine::new(audio))).id();
     app.update();
     app.update();
     let failures: Vec<String> = seen(&app).into_iter().filter(|s| s.starts_with("failed")).collect();
@@ -235,7 +236,7 @@ fn bad_lines_and_mismatched_models_fail_cleanly_with_a_neutral_face() {
     // a missing asset file
     let Setup { mut app, model, head } = setup(false, None);
     let audio: Handle<AudioSource> = app.world().resource::<AssetServer>().load("no/such/line.wav");
-    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine { audio, instance: None })).id();
+    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine::new(audio))).id();
     assert!(update_until(&mut app, |a| a.world().get::<LineState>(e).is_some_and(|s| s.error().is_some())));
 }
 
@@ -246,7 +247,7 @@ fn despawning_mid_inference_and_replacing_lines_is_safe() {
     let short = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.0)));
     let e = app
         .world_mut()
-        .spawn((TalkingHead::new(model.clone(), head.clone()), VoiceLine { audio: long.clone(), instance: None }))
+        .spawn((TalkingHead::new(model.clone(), head.clone()), VoiceLine::new(long.clone())))
         .id();
     app.update();
     app.world_mut().despawn(e);
@@ -254,10 +255,10 @@ fn despawning_mid_inference_and_replacing_lines_is_safe() {
     assert!(update_until(&mut app, |a| a.world().resource::<ClipCache>().pending() == 0));
     assert_eq!(app.world().resource::<ClipCache>().len(), 1);
     // interrupt one line with another: the clock restarts and the new clip is used
-    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine { audio: long, instance: None })).id();
+    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine::new(long))).id();
     assert!(update_until(&mut app, |a| is_ready(a, e)));
     app.world_mut().get_mut::<SpeechClock>(e).unwrap().time = 2.0;
-    app.world_mut().entity_mut(e).insert(VoiceLine { audio: short, instance: None });
+    app.world_mut().entity_mut(e).insert(VoiceLine::new(short));
     app.update();
     assert_eq!(app.world().get::<SpeechClock>(e).unwrap().time, 0.0);
     assert!(update_until(&mut app, |a| is_ready(a, e)));
@@ -270,7 +271,7 @@ fn the_face_moves_on_the_first_frame_the_line_plays() {
     // latency: once the clip is ready, the frame in which the line starts already moves the face
     let Setup { mut app, model, head } = setup(true, None);
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.5)));
-    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine { audio, instance: None })).id();
+    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine::new(audio))).id();
     assert!(update_until(&mut app, |a| is_ready(a, e)), "the clip becomes ready");
     for _ in 0..3 {
         app.update();
@@ -293,23 +294,23 @@ fn a_sound_that_ends_finishes_its_line_instead_of_freezing_the_face() {
     for state in
         [PlaybackState::Playing { position: 1.25 }, PlaybackState::Paused { position: 1.25 }, PlaybackState::Stopping { position: 1.25 }]
     {
-        assert_eq!(clock_from_playback(&state, 1.0, Some(3.0)), Some(1.25), "{state:?}");
+        assert_eq!(clock_from_playback(kira_state(&state), 1.0, Some(3.0)), Some(1.25), "{state:?}");
     }
     // queued: the line waits at its start
-    assert_eq!(clock_from_playback(&PlaybackState::Queued, 0.0, Some(3.0)), None);
+    assert_eq!(clock_from_playback(kira_state(&PlaybackState::Queued), 0.0, Some(3.0)), None);
     // stopped after playing (the last position the sound reported was 2.9 s of a 3 s line):
     // just past the end, so the line finishes and the face blends to neutral
-    let t = clock_from_playback(&PlaybackState::Stopped, 2.9, Some(3.0)).unwrap();
+    let t = clock_from_playback(kira_state(&PlaybackState::Stopped), 2.9, Some(3.0)).unwrap();
     assert!(t > 3.0 && t < 3.1, "{t}");
-    assert_eq!(clock_from_playback(&PlaybackState::Stopped, t, Some(3.0)), None, "past the end it stays put");
+    assert_eq!(clock_from_playback(kira_state(&PlaybackState::Stopped), t, Some(3.0)), None, "past the end it stays put");
     // a sound that never started, or a stream whose end is not known yet: no change
-    assert_eq!(clock_from_playback(&PlaybackState::Stopped, 0.0, Some(3.0)), None);
-    assert_eq!(clock_from_playback(&PlaybackState::Stopped, 2.0, Some(f32::INFINITY)), None);
-    assert_eq!(clock_from_playback(&PlaybackState::Stopped, 2.0, None), None);
+    assert_eq!(clock_from_playback(kira_state(&PlaybackState::Stopped), 0.0, Some(3.0)), None);
+    assert_eq!(clock_from_playback(kira_state(&PlaybackState::Stopped), 2.0, Some(f32::INFINITY)), None);
+    assert_eq!(clock_from_playback(kira_state(&PlaybackState::Stopped), 2.0, None), None);
     // and the line ends with its events: a clock just past the end finishes it
     let Setup { mut app, model, head } = setup(false, None);
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.0)));
-    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine { audio, instance: None })).id();
+    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine::new(audio))).id();
     assert!(update_until(&mut app, |a| is_ready(a, e)));
     app.world_mut().get_mut::<SpeechClock>(e).unwrap().time = 0.95;
     app.update();
@@ -328,7 +329,7 @@ fn a_baked_line_drives_the_face_with_no_model_present() {
         .world_mut()
         .spawn((
             TalkingHead::without_model(head.clone()),
-            VoiceLine { audio, instance: None },
+            VoiceLine::new(audio),
             BakedLine(baked),
             SpeakingStyle::one_hot(5),
             IdleLife::default(),
@@ -399,7 +400,7 @@ fn corrupt_missing_and_misfit_baked_lines_fail_with_a_neutral_face() {
     for (path, _) in cases {
         let baked: Handle<BakedClip> = app.world().resource::<AssetServer>().load(path);
         let th = TalkingHead::without_model(head.clone());
-        heads.push(app.world_mut().spawn((th, VoiceLine { audio: audio.clone(), instance: None }, BakedLine(baked))).id());
+        heads.push(app.world_mut().spawn((th, VoiceLine::new(audio.clone()), BakedLine(baked))).id());
     }
     let failed = |a: &App, e: Entity| a.world().get::<LineState>(e).is_some_and(|s| s.error().is_some());
     assert!(update_until(&mut app, |a| heads.iter().all(|&e| failed(a, e) && a.world().get::<FaceBuilt>(e).is_some())));
@@ -422,7 +423,7 @@ fn corrupt_missing_and_misfit_baked_lines_fail_with_a_neutral_face() {
     // a good baked line afterwards: the face is rebuilt from it and speaks
     let good: Handle<BakedClip> = app.world().resource::<AssetServer>().load("good.glb");
     let e = heads[0];
-    app.world_mut().entity_mut(e).insert((VoiceLine { audio, instance: None }, BakedLine(good)));
+    app.world_mut().entity_mut(e).insert((VoiceLine::new(audio), BakedLine(good)));
     assert!(
         update_until(&mut app, |a| is_ready(a, e)
             && matches!(a.world().get::<FaceBuilt>(e).and_then(|b| b.source), Some(FaceSource::Baked(_)))),
@@ -452,7 +453,7 @@ fn curve_files_play_through_the_models_decoder_with_no_inference() {
         let baked: Handle<BakedClip> = app.world().resource::<AssetServer>().load(file.to_string());
         let th = TalkingHead { model, head: head.clone() };
         app.world_mut()
-            .spawn((th, VoiceLine { audio: audio.clone(), instance: None }, BakedLine(baked), SpeakingStyle::one_hot(style)))
+            .spawn((th, VoiceLine::new(audio.clone()), BakedLine(baked), SpeakingStyle::one_hot(style)))
             .id()
     };
     let one = spawn(&mut app, "line.vcurve", Some(model_handle.clone()), 5);

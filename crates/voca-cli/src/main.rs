@@ -55,12 +55,11 @@ fn describe(e: &anyhow::Error) -> String {
 }
 
 /// The shipped default model, encoder and head, built into the binary (the default
-/// `embedded-assets` feature), so `voca bake line.wav -o line.glb` works from any folder.
+/// `embedded-assets` feature, from the `voca-assets` crate), so `voca bake line.wav -o line.glb`
+/// works from any folder.
 #[cfg(feature = "embedded-assets")]
 mod embedded {
-    pub const MODEL: &[u8] = include_bytes!("../../../assets/models/voca-default.onnx");
-    pub const ENCODER: &[u8] = include_bytes!("../../../assets/encoders/whisper-tiny.en.onnx");
-    pub const HEAD: &[u8] = include_bytes!("../../../assets/heads/default.vhead");
+    pub use voca_assets::{HEAD, MODEL, whisper_tiny_en};
 }
 
 /// The model: `--model`, else `$VOCA_MODEL`, else the built-in default; and its name for messages.
@@ -95,7 +94,7 @@ fn load_head(flag: Option<&Path>) -> Result<HeadModel> {
 fn load_encoder(name: &str) -> Result<Box<dyn voca::features::SpeechEncoder>> {
     #[cfg(feature = "embedded-assets")]
     if name == voca::features::WHISPER_TINY_EN && std::env::var_os("VOCA_WHISPER_ONNX").is_none() {
-        let encoder = voca::features::WhisperEncoder::from_bytes(embedded::ENCODER, "the built-in whisper-tiny.en encoder")?;
+        let encoder = voca::features::WhisperEncoder::from_bytes(&embedded::whisper_tiny_en(), "the built-in whisper-tiny.en encoder")?;
         return Ok(Box::new(encoder));
     }
     Ok(encoder_by_name(name)?)

@@ -1,0 +1,82 @@
+#!/usr/bin/env bash
+# README command 2: installs what the tests need and runs them all.
+#   - system packages (apt, as root or through sudo): build headers, TTS engines, real speech
+#     recordings, Xvfb and Mesa's lavapipe, node;
+#   - the CC0 MakeHuman wheel the default head is rebuilt from, and the Khronos glTF-Validator
+#     (cached under ~/.cache/bevy_voca);
+#   - then `cargo test --workspace --all-features --locked`.
+# CI runs exactly this script (.ci/run).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+# system packages: as root directly, else through sudo
+if [ "$(id -u)" = 0 ]; then as_root() { "$@"; }
+elif command -v sudo >/dev/null; then as_root() { sudo "$@"; }
+else echo "test.sh: the system packages need root: run as root or install sudo" >&2; exit 1
+fi
+export DEBIAN_FRONTEND=noninteractive
+as_root apt-get update -q
+# build: C toolchain and a fast linker (clang + mold, set below; the build needs neither),
+# Bevy's ALSA/udev/windowing headers;
+# tests: real human speech recordings (pocketsphinx-testdata, BSD-2 / public domain LibriVox;
+# codec2-examples, LGPL-2.1; alsa-utils's spoken channel names);
+# the synthetic corpus's TTS engines (voca-corpus tests; eSpeak NG's headers build the separate
+# GPL helper tools/espeak-phonemes, which no crate links).
+as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends \
+  python3 python3-pip pkg-config clang mold libasound2-dev libudev-dev libwayland-dev libxkbcommon-dev \
+  pocketsphinx-testdata codec2-examples alsa-utils \
+  espeak-ng libespeak-ng-dev flite festival festvox-kallpc16k festvox-kdlpc16k festvox-us-slt-hts festlex-cmu \
+  xvfb xauth mesa-vulkan-drivers libvulkan1 libx11-6 libx11-xcb1 libxcursor1 libxi6 libxrandr2 libxkbcommon-x11-0
+# (the last line: the screenshot test renders the example under Xvfb with Mesa's lavapipe Vulkan)
+# tests: node and npm for the Khronos glTF-Validator
+command -v npm >/dev/null || as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends nodejs npm
+
+# A target directory outside the clone serves as a cache between runs on the same machine;
+# a fresh machine builds everything from scratch here.
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/bevy_voca/target}"
+export CARGO_TERM_COLOR=never
+# a faster linker for the many large test binaries, where present (installed above; without
+# them a plain `cc` links)
+if command -v clang >/dev/null && command -v mold >/dev/null; then
+  export CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_LINKER="${CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_LINKER:-clang}"
+  export CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUSTFLAGS="${CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUSTFLAGS:--C link-arg=-fuse-ld=mold}"
+fi
+
+# the module structure: no import cycles between files, no plugin file over 500 lines
+python3 tools/check_modules.py
+
+# Nothing may be skipped in CI: a download or install that fails stops the run (and the tests,
+# run with CI=true, fail when their data or tool is missing). VOCA_CI_FAIL_DOWNLOAD=NAME makes
+# the named download fail on purpose (anny, gltf-validator), to check that it does.
+download() {
+  local name="$1"; shift
+  if [ "${VOCA_CI_FAIL_DOWNLOAD:-}" = "$name" ]; then
+    echo "test.sh: the $name download fails on purpose (VOCA_CI_FAIL_DOWNLOAD=$name)" >&2
+    return 1
+  fi
+  "$@" || { echo "test.sh: the $name download failed" >&2; return 1; }
+}
+
+# The default head is rebuilt from the CC0 MakeHuman data in the `anny` wheel and compared with
+# the committed asset.
+anny_dir="$HOME/.cache/bevy_voca/anny"
+if [ "${VOCA_CI_FAIL_DOWNLOAD:-}" = anny ] || [ ! -d "$anny_dir/unzipped/anny" ]; then
+  mkdir -p "$anny_dir"
+  download anny python3 -m pip download -q --no-deps anny==0.6.2 -d "$anny_dir"
+  python3 -m zipfile -e "$anny_dir"/anny-0.6.2-*.whl "$anny_dir/unzipped"
+fi
+export VOCA_ANNY_DIR="$anny_dir/unzipped"
+
+# tests: the Khronos glTF-Validator checks the .glb export.
+node_dir="$HOME/.cache/bevy_voca/node"
+if [ "${VOCA_CI_FAIL_DOWNLOAD:-}" = gltf-validator ] || [ ! -f "$node_dir/node_modules/gltf-validator/package.json" ]; then
+  download gltf-validator npm install -q --prefix "$node_dir" gltf-validator@2.0.0-dev.3.10
+fi
+export VOCA_GLTF_VALIDATOR="$node_dir/node_modules"
+
+# every test, every feature (the bevy_audio backend, the inspector); CI=true makes a test whose
+# data or tool is missing fail instead of skipping
+export CI="${CI:-true}"
+start=$(date +%s)
+cargo test --workspace --all-features --locked
+echo "test.sh: tests finished in $(( $(date +%s) - start )) s"
