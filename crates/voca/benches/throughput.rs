@@ -1,6 +1,6 @@
 //! Throughput of the core, as multiples of real time on one core.
 //!
-//! `cargo bench -p voca --bench throughput` prints, side by side in one run:
+//! `cargo bench -p voca-core --bench throughput` prints, side by side in one run:
 //! features alone, features + network to the codes of all 8 styles, and decoding codes to
 //! vertices (style mix, linear decoder, head in zero pose, and with skinning); with the shipped
 //! Whisper encoder, the same clips whole and streamed (`voca::stream`).
