@@ -16,6 +16,7 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>) {
     let line = assets.load(bevy_voca::embedded::DEMO_LINE);
     let playing = audio.play(line.clone()).handle();
     commands.spawn((TalkingHead::builtin(&assets), VoiceLine::new(line).following(playing)));
-    commands.spawn((Camera3d::default(), Transform::from_xyz(0.0, 1.62, 0.45).looking_at(Vec3::new(0.0, 1.6, 0.0), Vec3::Y)));
-    commands.spawn((DirectionalLight::default(), Transform::from_xyz(0.5, 2.0, 1.5).looking_at(Vec3::new(0.0, 1.6, 0.0), Vec3::Y)));
+    // the default head's face is about 0.7 m up, facing +z
+    commands.spawn((Camera3d::default(), Transform::from_xyz(0.0, 0.68, 0.53).looking_at(Vec3::new(0.0, 0.67, 0.11), Vec3::Y)));
+    commands.spawn((DirectionalLight::default(), Transform::from_xyz(0.5, 1.2, 1.5).looking_at(Vec3::new(0.0, 0.67, 0.11), Vec3::Y)));
 }
