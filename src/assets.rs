@@ -67,17 +67,14 @@ impl AssetLoader for HeadLoader {
     }
 }
 
-/// Reads a RON asset: its path (for messages) and its value.
-pub(crate) async fn read_ron<T: serde::de::DeserializeOwned>(
+/// Reads a RON asset (a style preset, an ARKit mapping) through the core's reader of its kind.
+pub(crate) async fn read_ron<T>(
     reader: &mut dyn Reader,
     ctx: &LoadContext<'_>,
-) -> Result<(String, T), SpeechError> {
+    read: impl FnOnce(&[u8], &str) -> Result<T, voca::presets::PresetError>,
+) -> Result<T, SpeechError> {
     let (path, bytes) = read_all(reader, ctx).await?;
-    let Ok(text) = std::str::from_utf8(&bytes) else { return Err(SpeechError::NotText { path }) };
-    match ron::from_str(text) {
-        Ok(value) => Ok((path, value)),
-        Err(source) => Err(SpeechError::Ron { path, source: Box::new(source) }),
-    }
+    Ok(read(&bytes, &path)?)
 }
 
 /// A baked voice line: the face motion `voca bake … -o line.glb` wrote, read back from the

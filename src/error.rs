@@ -25,6 +25,15 @@ pub enum SpeechError {
         /// Bevy's reason, when the asset server gave one.
         source: Option<Arc<AssetLoadError>>,
     },
+    /// An asset a line was made from was removed while the line was in use
+    /// (`Assets::remove`); a changed asset restarts the line instead.
+    #[error("{role} {path} was removed while in use")]
+    Removed {
+        /// Which of the head's assets.
+        role: AssetRole,
+        /// Its path.
+        path: AssetLabel,
+    },
     /// The line needs inference but the head has no model.
     #[error("the head has no model and the line no BakedLine")]
     NoModel,
@@ -63,14 +72,10 @@ pub enum SpeechError {
     /// A `.glb` bake or `.vcurve` file is not a bake this library can read.
     #[error(transparent)]
     Bake(#[from] voca::baked::BakeReadError),
-    /// Style weights that are not a convex mix.
-    #[error("{path}: {source}")]
-    Style {
-        /// The preset's path.
-        path: String,
-        /// Why.
-        source: voca::net::StyleError,
-    },
+    /// A style preset (`.style.ron`) or ARKit mapping (`.arkit.ron`) that the core's reader
+    /// refused: not text, not the file's RON, or weights that are not a convex mix.
+    #[error(transparent)]
+    Preset(#[from] voca::presets::PresetError),
     /// Reading an asset's bytes failed.
     #[error("reading {path}: {source}")]
     Io {
@@ -78,20 +83,6 @@ pub enum SpeechError {
         path: String,
         /// Why.
         source: std::io::Error,
-    },
-    /// A RON asset (a style preset, an ARKit mapping) does not parse.
-    #[error("{path}: {source}")]
-    Ron {
-        /// Asset path.
-        path: String,
-        /// Why.
-        source: Box<ron::error::SpannedError>,
-    },
-    /// A RON asset is not UTF-8 text.
-    #[error("{path}: not UTF-8 text")]
-    NotText {
-        /// Asset path.
-        path: String,
     },
     /// A thread panicked while holding the speech-encoder cache.
     #[error("the speech encoder cache was poisoned by a panic")]

@@ -42,7 +42,8 @@ impl SpeakingStyle {
     }
 }
 
-/// A named speaking-style preset, loaded from a `.style.ron` file:
+/// A named speaking-style preset, loaded from a `.style.ron` file (read and checked by
+/// [`voca::presets::StylePreset::from_ron`]):
 /// `(name: "calm", weights: (0.5, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0))`.
 #[derive(Asset, TypePath, Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StylePreset {
@@ -62,11 +63,8 @@ impl AssetLoader for StylePresetLoader {
     type Error = SpeechError;
 
     async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<StylePreset, SpeechError> {
-        let (path, preset): (String, StylePreset) = read_ron(reader, ctx).await?;
-        if let Err(source) = voca::net::StyleMix::new(&preset.weights) {
-            return Err(SpeechError::Style { path, source });
-        }
-        Ok(preset)
+        let preset = read_ron(reader, ctx, voca::presets::StylePreset::from_ron).await?;
+        Ok(StylePreset { name: preset.name, weights: preset.weights })
     }
 
     fn extensions(&self) -> &[&str] {

@@ -10,7 +10,8 @@ use crate::assets::read_ron;
 use crate::error::SpeechError;
 
 /// Names of a character's morph targets for ARKit shapes that it spells differently, loaded from
-/// an `.arkit.ron` file: `(names: {"jawOpen": "Mouth_Open", "mouthClose": "Lips_Together"})`.
+/// an `.arkit.ron` file (read by [`voca::presets::ArkitMapping::from_ron`]):
+/// `(names: {"jawOpen": "Mouth_Open", "mouthClose": "Lips_Together"})`.
 /// Shapes not listed are matched by their ARKit name (ignoring case).
 #[derive(Asset, TypePath, Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct ArkitMapping {
@@ -29,7 +30,8 @@ impl AssetLoader for ArkitMappingLoader {
     type Error = SpeechError;
 
     async fn load(&self, reader: &mut dyn Reader, _: &(), ctx: &mut LoadContext<'_>) -> Result<ArkitMapping, SpeechError> {
-        Ok(read_ron(reader, ctx).await?.1)
+        let mapping = read_ron(reader, ctx, voca::presets::ArkitMapping::from_ron).await?;
+        Ok(ArkitMapping { names: mapping.names })
     }
 
     fn extensions(&self) -> &[&str] {

@@ -1,6 +1,7 @@
 //! Hot reload of faces: a model, head or bake that changed drops the shared meshes made from it
 //! and takes down the faces that used them, so [`super::build::build_faces`] builds them again;
-//! a neutral face is rebuilt once its head has a baked line that fits.
+//! a neutral face is rebuilt once its head has a baked line that fits. A model or head that is
+//! removed drops its shared meshes.
 
 use bevy::mesh::morph::MorphWeights;
 use bevy::prelude::*;
@@ -9,7 +10,7 @@ use super::components::{FaceBuilt, FaceSource, TalkingHead};
 use super::mesh::{SharedFaces, baked_decoder};
 use super::pose::FaceJoints;
 use crate::assets::{BakedClip, HeadAsset, VocaAssets, VocaModelAsset};
-use crate::line::{BakedLine, modified};
+use crate::line::{BakedLine, changed_and_removed, modified};
 
 /// Takes down a head's face (its meshes and joints) so that it is built again.
 fn unbuild_face(commands: &mut Commands, entity: Entity, built: &FaceBuilt, joints: Option<&FaceJoints>) {
@@ -32,13 +33,16 @@ pub(crate) fn reload_faces(
     assets: VocaAssets,
     heads: Query<(Entity, &TalkingHead, Option<&BakedLine>, &FaceBuilt, Option<&FaceJoints>)>,
 ) {
-    let models: Vec<AssetId<VocaModelAsset>> = model_events.read().filter_map(modified).collect();
-    let head_ids: Vec<AssetId<HeadAsset>> = head_events.read().filter_map(modified).collect();
+    let (models, models_gone) = changed_and_removed(&mut model_events);
+    let (head_ids, heads_gone) = changed_and_removed(&mut head_events);
     let bakes: Vec<AssetId<BakedClip>> = baked_events.read().filter_map(modified).collect();
-    for m in &models {
+    // the shared meshes of a removed model or head go too (the faces built from them keep
+    // theirs until they are despawned); those of bakes are keyed by their targets, which the
+    // bakes of one model on one head share
+    for m in models.iter().chain(&models_gone) {
         shared.0.retain(|(source, _), _| *source != FaceSource::Model(*m));
     }
-    for h in &head_ids {
+    for h in head_ids.iter().chain(&heads_gone) {
         shared.0.retain(|(_, head), _| head != h);
     }
     for (entity, th, baked, built, joints) in &heads {

@@ -135,6 +135,11 @@ impl LineState {
         matches!(self.0, LinePhase::Ready { .. })
     }
 
+    /// Whether the line was spoken to its end ([`crate::SpeechFinished`] was sent).
+    pub fn is_finished(&self) -> bool {
+        matches!(self.0, LinePhase::Ready { finished: true, .. })
+    }
+
     /// Why the line failed, if it did.
     pub fn error(&self) -> Option<&Arc<SpeechError>> {
         match &self.0 {

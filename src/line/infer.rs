@@ -26,6 +26,28 @@ pub(crate) fn reset_lines(
     }
 }
 
+/// A line taken off its head (its [`VoiceLine`] or [`crate::VoiceStream`] removed) stops: the
+/// face blends back to neutral and a stream's running step is dropped. No event is sent: the
+/// game stopped it.
+pub(crate) fn stop_lines(
+    mut commands: Commands,
+    mut lines: RemovedComponents<VoiceLine>,
+    mut streams: RemovedComponents<super::stream::VoiceStream>,
+    heads: Query<(Has<VoiceLine>, Has<super::stream::VoiceStream>), With<LineState>>,
+) {
+    let streams: Vec<Entity> = streams.read().collect();
+    for &entity in &streams {
+        if let Ok((_, false)) = heads.get(entity) {
+            commands.entity(entity).remove::<super::stream::StreamRun>();
+        }
+    }
+    for entity in lines.read().chain(streams) {
+        if let Ok((false, false)) = heads.get(entity) {
+            commands.entity(entity).insert(LineState::default());
+        }
+    }
+}
+
 /// Moves finished inference tasks into the cache.
 fn collect_finished(cache: &mut ClipCache) {
     let keys: Vec<ClipKey> = cache.pending.keys().copied().collect();

@@ -28,7 +28,7 @@ pub(crate) use components::{LineClip, Plays, Speaker};
 pub use components::{BakedLine, FaceCode, LineState, SpeechClock, VoiceLine};
 pub(crate) use events::report;
 pub use events::{SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted};
-pub(crate) use reload::modified;
+pub(crate) use reload::{changed_and_removed, modified};
 pub use sample::{BLEND_SECONDS, STYLE_BLEND_SECONDS};
 pub(crate) use sample::sample_faces;
 pub use sound::{LineSound, Playback};
@@ -46,11 +46,16 @@ pub(crate) fn plugin(app: &mut App) {
         .configure_sets(PostUpdate, LineSystems.in_set(VocaSystems::Lines))
         .add_systems(
             PostUpdate,
-            (reload::reload_lines, infer::reset_lines, stream::reset_streams, infer::run_lines, stream::run_streams, clock::advance_clocks)
+            (reload::reload_lines, infer::stop_lines, infer::reset_lines, stream::reset_streams, infer::run_lines, stream::run_streams, clock::advance_clocks)
                 .chain()
                 .in_set(LineSystems),
         )
         .add_systems(PostUpdate, sample::sample_faces.in_set(VocaSystems::Sample));
+    // clips of sounds that are gone are dropped, for each enabled audio backend
+    #[cfg(feature = "kira")]
+    app.add_systems(PostUpdate, reload::forget_sounds::<bevy_kira_audio::AudioSource>.in_set(LineSystems).before(reload::reload_lines));
+    #[cfg(feature = "bevy_audio")]
+    app.add_systems(PostUpdate, reload::forget_sounds::<bevy::audio::AudioSource>.in_set(LineSystems).before(reload::reload_lines));
 }
 
 #[cfg(test)]

@@ -38,6 +38,16 @@ impl From<Handle<bevy::audio::AudioSource>> for LineSound {
 }
 
 impl LineSound {
+    /// The sound's path for messages.
+    pub(crate) fn label(&self) -> crate::error::AssetLabel {
+        match *self {
+            #[cfg(feature = "kira")]
+            LineSound::Kira(ref h) => crate::assets::label(h),
+            #[cfg(feature = "bevy_audio")]
+            LineSound::Bevy(ref h) => crate::assets::label(h),
+        }
+    }
+
     /// The sound's asset id (the clip cache's key: heads speaking one sound share its clip).
     pub fn id(&self) -> UntypedAssetId {
         match *self {
@@ -138,12 +148,7 @@ pub(crate) struct Sounds<'w, 's> {
 impl Sounds<'_, '_> {
     /// The error of a sound whose load failed, naming it.
     pub(crate) fn not_loaded(&self, sound: &LineSound) -> Option<SpeechError> {
-        let (id, path) = match *sound {
-            #[cfg(feature = "kira")]
-            LineSound::Kira(ref h) => (h.id().untyped(), crate::assets::label(h)),
-            #[cfg(feature = "bevy_audio")]
-            LineSound::Bevy(ref h) => (h.id().untyped(), crate::assets::label(h)),
-        };
+        let (id, path) = (sound.id(), sound.label());
         match self.server.get_load_state(id) {
             Some(bevy::asset::LoadState::Failed(source)) => Some(SpeechError::NotLoaded { role: AssetRole::Sound, path, source: Some(source) }),
             _ => None,

@@ -126,6 +126,13 @@ pub(crate) struct StreamRun {
     starved: bool,
 }
 
+impl StreamRun {
+    /// Whether the stream still runs steps on its model (it has not ended or failed).
+    pub(crate) fn needs_model(&self) -> bool {
+        !self.done
+    }
+}
+
 /// A new or replaced stream starts from the beginning.
 pub(crate) fn reset_streams(mut commands: Commands, mut heads: Query<(Entity, &VoiceStream, &mut SpeechClock), Changed<VoiceStream>>) {
     for (entity, voice, mut clock) in &mut heads {

@@ -17,6 +17,8 @@ use voca::head::synthetic;
 use voca::net::onnx::Precision;
 use voca::net::{ModelMeta, SplitMix, StyleMix, VocaModel, VocaWeights};
 
+mod chaos;
+
 use crate::{HeadAsset, LineState, SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted, VocaModelAsset, VocaPlugin};
 
 /// An untrained log-mel network of the paper's shape for `vertices`, with an ARKit head named

@@ -206,7 +206,9 @@ enum Command {
         #[command(subcommand)]
         step: WhisperCheckStep,
     },
-    /// Describe a model (.onnx) or a head file.
+    /// Describe any file the project reads: a model (.onnx), a head (.vhead), a bake (.glb), a
+    /// curve file (.vcurve), a style preset (.style.ron), an ARKit mapping (.arkit.ron) or a
+    /// voice line (.wav, .ogg, .mp3, .flac); each is read by its own reader, as the plugin reads it.
     Info {
         /// The file.
         path: PathBuf,
@@ -436,55 +438,95 @@ fn bake(args: BakeArgs) -> Result<bool> {
     Ok(failures.is_empty())
 }
 
+/// The kinds of file `voca info` describes, by the end of the file's name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum FileKind {
+    Model,
+    Head,
+    Bake,
+    Curves,
+    StylePreset,
+    ArkitMapping,
+    Audio,
+}
+
+impl FileKind {
+    fn of(path: &Path) -> Result<FileKind> {
+        let name = path.file_name().map(|n| n.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+        let kinds = [
+            (".style.ron", FileKind::StylePreset),
+            (".arkit.ron", FileKind::ArkitMapping),
+            (".onnx", FileKind::Model),
+            (".vhead", FileKind::Head),
+            (".glb", FileKind::Bake),
+            (".vcurve", FileKind::Curves),
+        ];
+        if let Some(&(_, kind)) = kinds.iter().find(|(end, _)| name.ends_with(end)) {
+            return Ok(kind);
+        }
+        if is_audio(path) {
+            return Ok(FileKind::Audio);
+        }
+        bail!(
+            "{}: cannot tell what this file is from its name: voca info reads .onnx, .vhead, .glb, .vcurve, \
+             .style.ron, .arkit.ron, .wav, .ogg, .mp3 and .flac",
+            path.display()
+        )
+    }
+}
+
 fn info(path: &Path, json: bool) -> Result<()> {
-    let is_model = path.extension().is_some_and(|e| e == "onnx");
-    let value = if is_model {
-        let m = VocaModel::load(path)?;
-        let meta = m.meta();
-        serde_json::json!({
-            "kind": "model",
-            "path": path.display().to_string(),
-            "inputs": {"features": ["B", voca::WINDOW, 1, meta.feature_dim], "style": ["B", voca::NUM_STYLES]},
-            "outputs": {
-                "code": ["B", voca::CODE_DIM],
-                "offsets": ["B", meta.vertex_count, 3],
-                "arkit": if meta.arkit_names.is_empty() { serde_json::Value::Null } else { serde_json::json!(["B", meta.arkit_names.len()]) },
-                "jaw": if meta.has_jaw { serde_json::json!(["B", 3]) } else { serde_json::Value::Null },
-            },
-            "encoder": meta.encoder,
-            "feature_dim": meta.feature_dim,
-            "feature_fps": meta.feature_fps,
-            "vertex_count": meta.vertex_count,
-            "styles": meta.styles,
-            "arkit_names": meta.arkit_names,
-            "head": meta.head,
-            "description": meta.description,
-        })
-    } else {
-        let h = HeadModel::load(path)?;
-        serde_json::json!({
-            "kind": "head",
-            "path": path.display().to_string(),
-            "name": h.name,
-            "vertex_count": h.vertex_count(),
-            "original_vertex_count": h.original_vertex_count(),
-            "face_count": h.faces.len(),
-            "has_uv": h.uvs.is_some(),
-            "joints": voca::head::JOINT_NAMES,
-            "joint_parents": voca::head::JOINT_PARENTS,
-            "shape_components": h.shape.names,
-            "expression_shapes": h.expression.names,
-            "pose_correctives": h.pose_correctives.is_some(),
-            "landmarks": h.landmarks,
-            "parts": h.parts.iter().map(|p| serde_json::json!({"name": p.name, "faces": p.face_count})).collect::<Vec<_>>(),
-            "materials": h.parts.iter().map(|p| {
-                let m = h.material(&p.name);
-                serde_json::json!({"part": p.name, "base_color": m.base_color, "roughness": m.roughness, "texture": m.texture})
-            }).collect::<Vec<_>>(),
-            "textures": h.textures.iter().map(|(name, png)| serde_json::json!({"name": name, "bytes": png.len()})).collect::<Vec<_>>(),
-            "source": h.source,
-            "license": h.license,
-        })
+    let kind = FileKind::of(path)?;
+    let shown = path.display().to_string();
+    let read = || std::fs::read(path).with_context(|| format!("reading {shown}"));
+    let value = match kind {
+        FileKind::Model => model_info(path)?,
+        FileKind::Head => head_info(path)?,
+        FileKind::Bake | FileKind::Curves => {
+            let bytes = read()?;
+            let clip = if kind == FileKind::Bake {
+                voca::baked::BakedClip::from_glb(&bytes, &shown)?
+            } else {
+                voca::curves::read_curves(&bytes, &shown)?
+            };
+            serde_json::json!({
+                "kind": if kind == FileKind::Bake { "bake" } else { "curves" },
+                "path": shown,
+                "targets": format!("{:?}", clip.targets).to_lowercase(),
+                "target_names": clip.names,
+                "has_targets": clip.has_targets(),
+                "vertex_count": if clip.has_targets() { serde_json::json!(clip.vertex_count()) } else { serde_json::Value::Null },
+                "frames": clip.frames(),
+                "fps": clip.fps,
+                "duration_s": clip.duration,
+                "style_weights": clip.style_weights,
+                "all_styles": clip.styles.is_some(),
+                "shape": clip.shape,
+                "head": clip.head,
+                "decoder": clip.decoder.map(|d| format!("{d:016x}")),
+            })
+        }
+        FileKind::StylePreset => {
+            let p = voca::presets::StylePreset::from_ron(&read()?, &shown)?;
+            let mix = p.mix()?;
+            serde_json::json!({"kind": "style preset", "path": shown, "name": p.name, "weights": p.weights, "mix": mix.weights()})
+        }
+        FileKind::ArkitMapping => {
+            let m = voca::presets::ArkitMapping::from_ron(&read()?, &shown)?;
+            serde_json::json!({"kind": "arkit mapping", "path": shown, "names": m.names})
+        }
+        FileKind::Audio => {
+            let clip = AudioClip::load(path, &AudioOptions::default())?;
+            let peak = clip.samples.iter().fold(0.0f32, |m, s| m.max(s.abs()));
+            serde_json::json!({
+                "kind": "audio",
+                "path": shown,
+                "duration_s": clip.duration(),
+                "sample_rate": clip.sample_rate,
+                "samples": clip.samples.len(),
+                "peak": peak,
+            })
+        }
     };
     if json {
         outln!("{}", serde_json::to_string_pretty(&value)?);
@@ -492,6 +534,57 @@ fn info(path: &Path, json: bool) -> Result<()> {
         print_human(&value, 0);
     }
     Ok(())
+}
+
+fn model_info(path: &Path) -> Result<serde_json::Value> {
+    let m = VocaModel::load(path)?;
+    let meta = m.meta();
+    Ok(serde_json::json!({
+        "kind": "model",
+        "path": path.display().to_string(),
+        "inputs": {"features": ["B", voca::WINDOW, 1, meta.feature_dim], "style": ["B", voca::NUM_STYLES]},
+        "outputs": {
+            "code": ["B", voca::CODE_DIM],
+            "offsets": ["B", meta.vertex_count, 3],
+            "arkit": if meta.arkit_names.is_empty() { serde_json::Value::Null } else { serde_json::json!(["B", meta.arkit_names.len()]) },
+            "jaw": if meta.has_jaw { serde_json::json!(["B", 3]) } else { serde_json::Value::Null },
+        },
+        "encoder": meta.encoder,
+        "feature_dim": meta.feature_dim,
+        "feature_fps": meta.feature_fps,
+        "vertex_count": meta.vertex_count,
+        "styles": meta.styles,
+        "arkit_names": meta.arkit_names,
+        "head": meta.head,
+        "description": meta.description,
+    }))
+}
+
+fn head_info(path: &Path) -> Result<serde_json::Value> {
+    let h = HeadModel::load(path)?;
+    Ok(serde_json::json!({
+        "kind": "head",
+        "path": path.display().to_string(),
+        "name": h.name,
+        "vertex_count": h.vertex_count(),
+        "original_vertex_count": h.original_vertex_count(),
+        "face_count": h.faces.len(),
+        "has_uv": h.uvs.is_some(),
+        "joints": voca::head::JOINT_NAMES,
+        "joint_parents": voca::head::JOINT_PARENTS,
+        "shape_components": h.shape.names,
+        "expression_shapes": h.expression.names,
+        "pose_correctives": h.pose_correctives.is_some(),
+        "landmarks": h.landmarks,
+        "parts": h.parts.iter().map(|p| serde_json::json!({"name": p.name, "faces": p.face_count})).collect::<Vec<_>>(),
+        "materials": h.parts.iter().map(|p| {
+            let m = h.material(&p.name);
+            serde_json::json!({"part": p.name, "base_color": m.base_color, "roughness": m.roughness, "texture": m.texture})
+        }).collect::<Vec<_>>(),
+        "textures": h.textures.iter().map(|(name, png)| serde_json::json!({"name": name, "bytes": png.len()})).collect::<Vec<_>>(),
+        "source": h.source,
+        "license": h.license,
+    }))
 }
 
 fn print_human(v: &serde_json::Value, indent: usize) {

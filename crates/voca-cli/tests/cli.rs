@@ -412,3 +412,161 @@ fn bakes_from_any_folder_with_the_built_in_defaults() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/no/such/model.onnx"));
 }
+
+/// Runs the command under a 3 GiB address-space limit (`prlimit`), at most 30 s; a panic (exit
+/// 101), a signal (an abort on a failed allocation included) or the time running out is the
+/// failure's text.
+fn run_guarded(args: &[&std::ffi::OsStr], what: &str) -> Result<(), String> {
+    let mut child = Command::new("prlimit")
+        .arg(format!("--as={}", 3u64 << 30))
+        .arg("--")
+        .arg(env!("CARGO_BIN_EXE_voca"))
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("prlimit (util-linux) runs");
+    let start = std::time::Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            let mut stderr = String::new();
+            std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+            return match status.code() {
+                Some(0 | 1) => Ok(()),
+                Some(code) => Err(format!("{what}: exit {code}: {stderr}")),
+                None => Err(format!("{what}: killed by a signal ({status}): {stderr}")),
+            };
+        }
+        if start.elapsed() > std::time::Duration::from_secs(30) {
+            child.kill().unwrap();
+            return Err(format!("{what}: still running after 30 s"));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
+#[test]
+fn no_file_of_the_fuzz_corpus_crashes_the_command() {
+    // each corpus file (fuzz/corpus, and the crashes found, fuzz/regressions) given to the
+    // command as a user would: `voca info FILE --json` for every kind, `voca bake` for audio,
+    // `--model` and `--head` for models and heads
+    let f = fixture();
+    let line = f.dir.path().join("line.wav");
+    write_wav(&line, 0.5, 16_000, 1);
+    let fuzz = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz");
+    let out = f.dir.path().join("out.npy");
+    let os = |p: &Path| p.as_os_str().to_owned();
+    let mut failures = Vec::new();
+    let mut runs = 0;
+    for target in ["audio", "vhead", "model", "vcurve", "glb", "style", "arkit"] {
+        let mut inputs: Vec<PathBuf> = ["corpus", "regressions"]
+            .iter()
+            .flat_map(|d| std::fs::read_dir(fuzz.join(d).join(target)).into_iter().flatten())
+            .map(|e| e.unwrap().path())
+            .collect();
+        inputs.sort();
+        assert!(!inputs.is_empty(), "fuzz/corpus/{target} is empty");
+        for input in inputs {
+            let bytes = std::fs::read(&input).unwrap();
+            // the audio target's first byte is the reader's hint: the command takes the extension
+            let (ext, bytes) = match target {
+                "audio" => (["wav", "wav", "ogg", "mp3", "flac", "wav"][bytes.first().copied().unwrap_or(0) as usize % 6], bytes.get(1..).unwrap_or(&[])),
+                "vhead" => ("vhead", &bytes[..]),
+                "model" => ("onnx", &bytes[..]),
+                "style" => ("style.ron", &bytes[..]),
+                "arkit" => ("arkit.ron", &bytes[..]),
+                t => (t, &bytes[..]),
+            };
+            let file = f.dir.path().join(format!("case.{ext}"));
+            std::fs::write(&file, bytes).unwrap();
+            let what = |cmd: &str| format!("{cmd} with {}", input.display());
+            let mut cmds: Vec<(String, Vec<std::ffi::OsString>)> = vec![(what("info --json"), vec!["info".into(), os(&file), "--json".into()])];
+            let bake = |input: &Path, model: &Path, head: &Path| -> Vec<std::ffi::OsString> {
+                vec!["bake".into(), os(input), "-o".into(), os(&out), "--model".into(), os(model), "--head".into(), os(head)]
+            };
+            match target {
+                "audio" => cmds.push((what("bake"), bake(&file, &f.model, &f.head))),
+                "model" => cmds.push((what("bake --model"), bake(&line, &file, &f.head))),
+                "vhead" => cmds.push((what("bake --head"), bake(&line, &f.model, &file))),
+                _ => {}
+            }
+            for (what, args) in cmds {
+                runs += 1;
+                let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+                if let Err(e) = run_guarded(&args, &what) {
+                    failures.push(e);
+                }
+            }
+            let _ = std::fs::remove_file(&file);
+        }
+    }
+    assert!(failures.is_empty(), "{} of {runs} runs failed:\n{}", failures.len(), failures.join("\n"));
+}
+
+/// `VmRSS` and `VmHWM` of process `pid`, kB.
+fn memory_of(pid: u32) -> Option<(u64, u64)> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let field = |name: &str| status.lines().find(|l| l.starts_with(name))?.split_whitespace().nth(1)?.parse().ok();
+    Some((field("VmRSS:")?, field("VmHWM:")?))
+}
+
+/// A batch of 10 000 short voice lines with the shipped model, one of them corrupt: memory stays
+/// bounded as the batch goes (peak at 1 000, 5 000 and 10 000 lines written), the bad line is
+/// named and every other output is written whole. Minutes of CPU, so run by hand, in release:
+/// `cargo test --release -p voca-cli --test cli ten_thousand -- --ignored --nocapture`.
+#[test]
+#[ignore = "10 000 bakes: minutes of CPU"]
+fn ten_thousand_lines_bake_in_bounded_memory_and_a_bad_one_loses_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("lines");
+    for i in 0..10_000 {
+        let path = input.join(format!("{:02}/line{i:05}.wav", i / 500));
+        if i == 5_000 {
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            std::fs::write(&path, b"RIFF\x24\x00\x00\x00WAVEfmt \x10\x00\x00\x00garbage").unwrap();
+        } else {
+            write_wav(&path, 0.25 + (i % 7) as f32 * 0.05, 16_000, 1);
+        }
+    }
+    let out = dir.path().join("out");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_voca"))
+        .args(["bake", input.to_str().unwrap(), "-o", out.to_str().unwrap(), "--format", "vcurve"])
+        .env_remove("VOCA_MODEL")
+        .env_remove("VOCA_HEAD")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let count = |dir: &Path| -> usize {
+        std::fs::read_dir(dir).into_iter().flatten().flatten().map(|e| std::fs::read_dir(e.path()).map(|d| d.count()).unwrap_or(0)).sum()
+    };
+    let start = std::time::Instant::now();
+    let mut checkpoints = vec![1_000usize, 5_000, 9_999];
+    let mut peaks = Vec::new();
+    let mut last = (0, 0);
+    let status = loop {
+        if let Some(m) = memory_of(child.id()) {
+            last = m;
+        }
+        if checkpoints.first().is_some_and(|&c| count(&out) >= c) {
+            let c = checkpoints.remove(0);
+            println!("{c:>5} lines written: RSS {} MB, peak {} MB, {:.0} s", last.0 / 1024, last.1 / 1024, start.elapsed().as_secs_f64());
+            peaks.push(last.1);
+        }
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    assert_eq!(status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("line05000.wav") && stderr.contains("1 failed"), "{stderr}");
+    assert_eq!(count(&out), 9_999, "every other line written");
+    // whole files: each output reads back
+    for e in std::fs::read_dir(out.join("00")).unwrap().flatten() {
+        let bytes = std::fs::read(e.path()).unwrap();
+        voca::curves::read_curves(&bytes, &e.path().display().to_string()).unwrap();
+    }
+    assert!(peaks.len() == 3 && peaks[2] <= peaks[0] + 64 * 1024, "peak memory grew from {} kB to {} kB", peaks[0], peaks[2]);
+}

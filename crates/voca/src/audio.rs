@@ -624,12 +624,15 @@ fn decode(input: &Input<'_>, head: &[u8], hint: Option<&str>, source: &str, opts
     let decoded = match sniff(head) {
         Sniff::Known(Container::Wav) => match decode_wav_hound(input, source, opts)? {
             WavAttempt::Done(decoded) => decoded,
-            WavAttempt::Declined(why) => decode_symphonia(input, Container::Wav, source, opts).map_err(|e| match e {
+            WavAttempt::Declined(why) => {
+                wav_fmt_fits(input, source)?;
+                decode_symphonia(input, Container::Wav, source, opts).map_err(|e| match e {
                 AudioError::Unsupported { source, reason } => {
                     AudioError::Unsupported { reason: format!("{}: {why}; {reason}", describe_wav_format(input)), source }
                 }
                 other => other,
-            })?,
+                })?
+            }
         },
         Sniff::Known(container) => decode_symphonia(input, container, source, opts).map_err(|e| match e {
             AudioError::Unsupported { source, reason } => {
@@ -796,6 +799,22 @@ fn wav_fmt_chunk(input: &Input<'_>) -> Option<Vec<u8>> {
         pos = pos.saturating_add(8).saturating_add(len as usize).saturating_add(len as usize & 1);
     }
     None
+}
+
+/// Refuses a `fmt ` chunk whose frame size (channels × bytes per sample) does not fit 16 bits,
+/// before the third-party WAV reader multiplies them in 16 bits (an overflow panic in builds with
+/// overflow checks, found by fuzzing).
+fn wav_fmt_fits(input: &Input<'_>, source: &str) -> Result<(), AudioError> {
+    let Some(fmt) = wav_fmt_chunk(input).filter(|f| f.len() >= 16) else { return Ok(()) };
+    let channels = u32::from(u16::from_le_bytes([fmt[2], fmt[3]]));
+    let bits = u32::from(u16::from_le_bytes([fmt[14], fmt[15]]));
+    if channels * (bits / 8) > u32::from(u16::MAX) {
+        return Err(AudioError::Unsupported {
+            source: source.to_string(),
+            reason: format!("a WAV frame of {channels} channels of {bits} bits is larger than WAV allows (65 535 bytes)"),
+        });
+    }
+    Ok(())
 }
 
 /// A short description of a WAV file's encoding from its `fmt ` chunk, for error messages.

@@ -157,11 +157,44 @@ pub fn clip_json(clip: &CodeClip, model: &VocaModel, style: &StyleMix) -> Result
     serde_json::to_string(&out).map_err(|e| ExportError::Json(e.to_string()))
 }
 
-/// Writes bytes to a file, creating parent folders.
+/// Writes bytes to a file, creating parent folders. The bytes go to a temporary file beside it
+/// first, renamed over `path` once all are written: a reader (a game hot-reloading its assets)
+/// never sees half a file, and a run cut short leaves the earlier output whole.
 pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ExportError> {
+    use std::io::Write as _;
     let io = |source| ExportError::Io { path: path.display().to_string(), source };
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(io)?;
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(io)?;
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.{}.part", std::process::id()));
+    let written = std::fs::File::create(&tmp).and_then(|mut f| {
+        f.write_all(bytes)?;
+        f.sync_data()
+    });
+    if let Err(e) = written.and_then(|()| std::fs::rename(&tmp, path)) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io(e));
     }
-    std::fs::write(path, bytes).map_err(io)
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_file_is_replaced_whole_and_a_failed_write_leaves_the_old_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("lines/a.glb");
+        write_file(&out, b"first").unwrap();
+        write_file(&out, b"second, longer").unwrap();
+        assert_eq!(std::fs::read(&out).unwrap(), b"second, longer");
+        // a folder where the file should go: the rename fails, the old output and the folder stay
+        let blocked = dir.path().join("lines/b.glb");
+        std::fs::create_dir_all(blocked.join("x")).unwrap();
+        assert!(write_file(&blocked, b"new").is_err());
+        assert!(blocked.join("x").is_dir());
+        let names: Vec<_> = std::fs::read_dir(dir.path().join("lines")).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(names.len(), 2, "no temporary file left behind: {names:?}");
+    }
 }

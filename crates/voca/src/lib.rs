@@ -23,6 +23,7 @@ pub mod head;
 pub mod net;
 pub mod npy;
 pub mod pipeline;
+pub mod presets;
 pub mod stream;
 #[doc(hidden)]
 pub mod testing;

@@ -148,3 +148,54 @@ fn bad_input_and_bad_options_are_refused_clearly() {
         assert!(matches!(err, StreamError::Options(_)), "{bad:?}: {err}");
     }
 }
+
+/// Resident and peak memory of this process, kB (`VmRSS`, `VmHWM` from /proc/self/status).
+fn memory_kb() -> (u64, u64) {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let field = |name: &str| {
+        status.lines().find(|l| l.starts_with(name)).and_then(|l| l.split_whitespace().nth(1)).and_then(|v| v.parse().ok()).unwrap_or(0)
+    };
+    (field("VmRSS:"), field("VmHWM:"))
+}
+
+/// An hour of speech (the demo line over and over) pushed in chunks of random size, as a voice
+/// chat delivers it: every frame is handed out once, frame `j` at `j / 60` s, and memory stays
+/// flat. Minutes of CPU, so run by hand, in release:
+/// `cargo test --release -p voca-core --test stream an_hour -- --ignored --nocapture`.
+#[test]
+#[ignore = "an hour of audio: minutes of CPU"]
+fn an_hour_long_stream_keeps_memory_flat_and_every_frame_in_its_place() {
+    let p = pipeline();
+    let clip = demo();
+    let total = 3600 * 16_000usize;
+    let mut s = SpeechStream::new(StreamOptions::default()).unwrap();
+    let mut rng = voca::net::SplitMix(7);
+    let (mut pushed, mut emitted) = (0usize, 0usize);
+    let mut chunk = Vec::new();
+    let mut checkpoints = vec![60usize, 600, 3600];
+    let mut report = Vec::new();
+    let start = std::time::Instant::now();
+    while pushed < total {
+        let n = (1 + (rng.next_u64() % 16_000) as usize).min(total - pushed);
+        chunk.clear();
+        chunk.extend((pushed..pushed + n).map(|i| clip.samples[i % clip.samples.len()]));
+        let out = s.push(&p, &chunk).unwrap();
+        pushed += n;
+        emitted += out.len_of(Axis(0));
+        // the frames handed out so far are exactly those whose time has come: frame j at j/60 s
+        assert_eq!(emitted, s.frames_emitted());
+        let t = pushed as f64 / 16_000.0;
+        assert!(emitted as f64 / 60.0 <= t + 1e-6, "{emitted} frames after {t} s");
+        assert!(emitted as f64 / 60.0 >= t - f64::from(s.delay_s()) - n as f64 / 16_000.0 - 0.2 - 1.0 / 60.0, "{emitted} frames after {t} s");
+        if checkpoints.first().is_some_and(|&c| t >= c as f64) {
+            let (rss, peak) = memory_kb();
+            report.push((checkpoints.remove(0), rss, peak));
+            println!("{:>5} s of audio: RSS {} MB, peak {} MB, {:.0} s of CPU so far", t as u64, rss / 1024, peak / 1024, start.elapsed().as_secs_f64());
+        }
+    }
+    emitted += s.finish(&p).unwrap().len_of(Axis(0));
+    assert_eq!(emitted, voca::net::frame_count(total as f32 / 16_000.0));
+    let (_, peak_1) = (report[0].1, report[0].2);
+    let peak_60 = report[2].2;
+    assert!(peak_60 <= peak_1 + 32 * 1024, "peak memory grew from {peak_1} kB at 1 min to {peak_60} kB at 60 min");
+}

@@ -60,11 +60,13 @@ impl StyleMix {
         if let Some((index, &value)) = weights.iter().enumerate().find(|(_, w)| !w.is_finite() || **w < 0.0) {
             return Err(StyleError::Weight { index, value });
         }
-        let sum: f32 = weights.iter().sum();
-        if sum <= 0.0 {
+        // scaled by the largest weight first, so that weights near f32::MAX do not sum to infinity
+        let max = weights.iter().copied().fold(0.0f32, f32::max);
+        if max <= 0.0 {
             return Err(StyleError::Zero);
         }
-        Ok(StyleMix(std::array::from_fn(|i| weights[i] / sum)))
+        let sum: f32 = weights.iter().map(|w| w / max).sum();
+        Ok(StyleMix(std::array::from_fn(|i| weights[i] / max / sum)))
     }
 
     /// The weights.
@@ -113,6 +115,11 @@ mod tests {
         let m = StyleMix::new(&[2.0, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
         assert_eq!(m.weights()[..2], [0.5, 0.5]);
         assert_eq!(StyleMix::one_hot(8), Err(StyleError::Index(8)));
+        // weights whose sum overflows f32 still make a convex mix
+        let big = StyleMix::new(&[f32::MAX; 8]).unwrap();
+        assert!(big.weights().iter().all(|w| (w - 0.125).abs() < 1e-6), "{:?}", big.weights());
+        let tiny = StyleMix::new(&[f32::MIN_POSITIVE / 4.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
+        assert_eq!(tiny.weights()[0], 1.0);
     }
 
     #[test]
