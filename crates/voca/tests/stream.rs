@@ -190,7 +190,7 @@ fn an_hour_long_stream_keeps_memory_flat_and_every_frame_in_its_place() {
         if checkpoints.first().is_some_and(|&c| t >= c as f64) {
             let (rss, peak) = memory_kb();
             report.push((checkpoints.remove(0), rss, peak));
-            println!("{:>5} s of audio: RSS {} MB, peak {} MB, {:.0} s of CPU so far", t as u64, rss / 1024, peak / 1024, start.elapsed().as_secs_f64());
+            println!("{:>5} s of audio: RSS {} MB, peak {} MB, {:.0} s of wall time so far", t as u64, rss / 1024, peak / 1024, start.elapsed().as_secs_f64());
         }
     }
     emitted += s.finish(&p).unwrap().len_of(Axis(0));
