@@ -151,7 +151,7 @@ fn the_corpus_and_the_found_crashes_read_without_a_panic() {
     let mut failures = Vec::new();
     for target in TARGETS {
         let corpus = files(&root.join("corpus").join(target));
-        assert!(!corpus.is_empty(), "fuzz/corpus/{target} is empty: see fuzz/README.md (write_the_seed_corpus)");
+        assert!(!corpus.is_empty(), "fuzz/corpus/{target} is empty: VOCA_WRITE_SEEDS=1 cargo test --test fuzz_corpus writes it");
         for path in corpus.iter().chain(&files(&root.join("regressions").join(target))) {
             if let Err(e) = check(target, &path.display().to_string(), &std::fs::read(path).unwrap()) {
                 failures.push(e);
@@ -194,28 +194,31 @@ fn seeded_mutants_of_the_corpus_read_without_a_panic() {
     assert!(failures.is_empty(), "{} mutants failed:\n{}", failures.len(), failures.join("\n"));
 }
 
-fn write(target: &str, name: &str, bytes: &[u8]) {
-    let dir = fuzz_dir().join("corpus").join(target);
+fn write(root: &Path, target: &str, name: &str, bytes: &[u8]) {
+    let dir = root.join(target);
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(dir.join(name), bytes).unwrap();
 }
 
 /// A file and two broken copies: cut at a third, and with its middle byte flipped.
-fn write_with_broken(target: &str, name: &str, bytes: &[u8]) {
-    write(target, name, bytes);
-    write(target, &format!("{name}.cut"), &bytes[..bytes.len() / 3]);
+fn write_with_broken(root: &Path, target: &str, name: &str, bytes: &[u8]) {
+    write(root, target, name, bytes);
+    write(root, target, &format!("{name}.cut"), &bytes[..bytes.len() / 3]);
     let mut flipped = bytes.to_vec();
     let mid = flipped.len() / 2;
     flipped[mid] ^= 0xff;
-    write(target, &format!("{name}.flip"), &flipped);
+    write(root, target, &format!("{name}.flip"), &flipped);
 }
 
-/// Writes the seed corpus (`fuzz/corpus/TARGET/`): valid files of every kind the readers take,
-/// and broken ones (cut short, with sizes that lie). The same code writes the same files:
-/// `cargo test -p voca-core --test fuzz_corpus write_the_seed_corpus -- --ignored`.
+/// The seed corpus (`fuzz/corpus/TARGET/`): valid files of every kind the readers take, and
+/// broken ones (cut short, with sizes that lie). The same code writes the same files, so the test
+/// checks that the committed corpus is what it writes (a format that changed without its seeds
+/// fails here); `VOCA_WRITE_SEEDS=1` writes them into `fuzz/corpus` instead.
 #[test]
-#[ignore = "writes fuzz/corpus; run by hand after a format changes"]
-fn write_the_seed_corpus() {
+fn the_committed_seed_corpus_is_the_one_the_code_writes() {
+    let write_in_place = std::env::var_os("VOCA_WRITE_SEEDS").is_some();
+    let scratch = tempfile::tempdir().unwrap();
+    let root = if write_in_place { fuzz_dir().join("corpus") } else { scratch.path().to_path_buf() };
     // audio: the core's fixtures, each behind the byte that picks its hint
     let hints = [("wav", 1u8), ("ogg", 2), ("mp3", 3), ("flac", 4)];
     let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/audio");
@@ -227,24 +230,24 @@ fn write_the_seed_corpus() {
         let mut bytes = vec![pick];
         // each whole (4 to 20 kB), so the fuzzer starts from files that decode to the end
         bytes.extend_from_slice(&std::fs::read(&path).unwrap());
-        write("audio", path.file_name().unwrap().to_str().unwrap(), &bytes);
+        write(&root, "audio", path.file_name().unwrap().to_str().unwrap(), &bytes);
     }
     // a WAV header whose data chunk claims 4 GiB, one claiming 2^32-1 channels' worth, and raw bytes
     let mut huge = vec![1u8];
     huge.extend_from_slice(b"RIFF\xff\xff\xff\xffWAVEfmt \x10\x00\x00\x00\x01\x00\x01\x00\x80\x3e\x00\x00\x00\x7d\x00\x00\x02\x00\x10\x00data\xf0\xff\xff\xff");
     huge.extend_from_slice(&[0u8; 64]);
-    write("audio", "huge_data_chunk.wav", &huge);
+    write(&root, "audio", "huge_data_chunk.wav", &huge);
     let mut channels = vec![1u8];
     channels.extend_from_slice(b"RIFF\x40\x00\x00\x00WAVEfmt \x10\x00\x00\x00\x01\x00\xff\xff\x80\x3e\x00\x00\x00\x7d\x00\x00\x02\x00\x10\x00data\x10\x00\x00\x00");
     channels.extend_from_slice(&[0u8; 16]);
-    write("audio", "many_channels.wav", &channels);
+    write(&root, "audio", "many_channels.wav", &channels);
     let mut raw = vec![5u8];
     raw.extend((0..2048u32).map(|i| (i.wrapping_mul(2654435761) >> 24) as u8));
-    write("audio", "noise.raw", &raw);
+    write(&root, "audio", "noise.raw", &raw);
 
     // a small head, a model for it, and its bakes
     let head = voca::head::synthetic::generate(4, 6);
-    write_with_broken("vhead", "synthetic.vhead", &head.to_bytes().unwrap());
+    write_with_broken(&root, "vhead", "synthetic.vhead", &head.to_bytes().unwrap());
     let meta = ModelMeta {
         encoder: voca::features::LogMel::NAME.into(),
         feature_dim: 80,
@@ -258,7 +261,7 @@ fn write_the_seed_corpus() {
     };
     let weights = VocaWeights::random(meta, 7);
     for (name, precision) in [("f32.onnx", Precision::F32), ("f16.onnx", Precision::F16)] {
-        write_with_broken("model", name, &weights.to_onnx(precision).unwrap());
+        write_with_broken(&root, "model", name, &weights.to_onnx(precision).unwrap());
     }
     let model = voca::net::VocaModel::from_bytes(&weights.to_onnx(Precision::F16).unwrap(), "seed.onnx").unwrap();
     let mut rng = SplitMix(3);
@@ -267,13 +270,13 @@ fn write_the_seed_corpus() {
     let settings = BakeSettings { style: StyleMix::one_hot(2).unwrap(), ..Default::default() };
     for (name, targets) in [("code", MorphTargets::Code), ("arkit", MorphTargets::Arkit)] {
         let glb = clip_glb(&clip, &model, &head, &settings, &GlbOptions { targets, ..Default::default() }).unwrap();
-        write_with_broken("glb", &format!("{name}.glb"), &glb);
+        write_with_broken(&root, "glb", &format!("{name}.glb"), &glb);
         for all_styles in [false, true] {
             if all_styles && name == "arkit" {
                 continue;
             }
             let curves = voca::curves::clip_curves(&clip, &model, &settings, targets, all_styles).unwrap();
-            write_with_broken("vcurve", &format!("{name}{}.vcurve", if all_styles { "_all" } else { "" }), &curves);
+            write_with_broken(&root, "vcurve", &format!("{name}{}.vcurve", if all_styles { "_all" } else { "" }), &curves);
         }
     }
     // style presets and ARKit mappings: the shipped ones, and hand-written edge cases
@@ -283,16 +286,28 @@ fn write_the_seed_corpus() {
         for path in files {
             let name = path.file_name().unwrap().to_str().unwrap().to_string();
             let target = if name.ends_with(".style.ron") { "style" } else if name.ends_with(".arkit.ron") { "arkit" } else { continue };
-            write_with_broken(target, &name, &std::fs::read(&path).unwrap());
+            write_with_broken(&root, target, &name, &std::fs::read(&path).unwrap());
         }
     }
-    write("style", "zero.style.ron", b"(name: \"zero\", weights: (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))");
-    write("style", "huge.style.ron", b"(name: \"huge\", weights: (3.4e38, 3.4e38, 3.4e38, 3.4e38, 3.4e38, 3.4e38, 3.4e38, 3.4e38))");
-    write("style", "nan.style.ron", b"(name: \"nan\", weights: (NaN, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))");
-    write("style", "short.style.ron", b"(name: \"short\", weights: (1.0, 2.0))");
-    write("style", "deep.style.ron", format!("{}{}", "(".repeat(300), ")".repeat(300)).as_bytes());
-    write("arkit", "empty.arkit.ron", b"()");
-    write("arkit", "escapes.arkit.ron", br#"(names: {"jawOpen": "Mouth\u{41}_Open", "mouthClose": "\"quoted\""})"#);
-    write("arkit", "deep.arkit.ron", format!("(names: {}{})", "[".repeat(300), "]".repeat(300)).as_bytes());
-    println!("seeds written under fuzz/corpus/");
+    write(&root, "style", "zero.style.ron", b"(name: \"zero\", weights: (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))");
+    write(&root, "style", "huge.style.ron", b"(name: \"huge\", weights: (3.4e38, 3.4e38, 3.4e38, 3.4e38, 3.4e38, 3.4e38, 3.4e38, 3.4e38))");
+    write(&root, "style", "nan.style.ron", b"(name: \"nan\", weights: (NaN, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))");
+    write(&root, "style", "short.style.ron", b"(name: \"short\", weights: (1.0, 2.0))");
+    write(&root, "style", "deep.style.ron", format!("{}{}", "(".repeat(300), ")".repeat(300)).as_bytes());
+    write(&root, "arkit", "empty.arkit.ron", b"()");
+    write(&root, "arkit", "escapes.arkit.ron", br#"(names: {"jawOpen": "Mouth\u{41}_Open", "mouthClose": "\"quoted\""})"#);
+    write(&root, "arkit", "deep.arkit.ron", format!("(names: {}{})", "[".repeat(300), "]".repeat(300)).as_bytes());
+    if write_in_place {
+        println!("seeds written under fuzz/corpus/");
+        return;
+    }
+    for target in TARGETS {
+        let made = files(&root.join(target));
+        let committed = files(&fuzz_dir().join("corpus").join(target));
+        let names = |v: &[PathBuf]| v.iter().map(|p| p.file_name().unwrap().to_owned()).collect::<Vec<_>>();
+        assert_eq!(names(&made), names(&committed), "fuzz/corpus/{target}: VOCA_WRITE_SEEDS=1 rewrites it");
+        for (m, c) in made.iter().zip(&committed) {
+            assert!(std::fs::read(m).unwrap() == std::fs::read(c).unwrap(), "{} differs from what the code writes: VOCA_WRITE_SEEDS=1 rewrites it", c.display());
+        }
+    }
 }
