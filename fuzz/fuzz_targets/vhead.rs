@@ -1,8 +1,7 @@
 //! Heads (`.vhead`): the FLAME-format head reader.
+//! The body is `voca::testing::fuzz_input`, which the tests also replay the corpus through.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| {
-    let _ = voca::head::HeadModel::from_bytes(data, "fuzz.vhead");
-});
+fuzz_target!(|data: &[u8]| voca::testing::fuzz_input("vhead", data));

@@ -10,45 +10,14 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use voca::anim::CodeClip;
-use voca::audio::{AudioClip, AudioOptions};
 use voca::export::BakeSettings;
 use voca::export::glb::{GlbOptions, MorphTargets, clip_glb};
 use voca::net::onnx::Precision;
 use voca::net::{ModelMeta, SplitMix, StyleMix, VocaWeights};
+use voca::testing::{FUZZ_TARGETS as TARGETS, fuzz_input};
 
-/// The targets, as in `fuzz/fuzz_targets/`.
-const TARGETS: [&str; 7] = ["audio", "vhead", "model", "vcurve", "glb", "style", "arkit"];
-/// The audio target's first byte picks the reader's hint.
-const HINTS: [Option<&str>; 6] = [None, Some("wav"), Some("ogg"), Some("mp3"), Some("flac"), Some("raw")];
 /// Longest one input may take.
 const PER_INPUT: Duration = Duration::from_secs(30);
-
-/// One input through the target's reader, as the fuzz target runs it.
-fn run_target(target: &str, data: &[u8]) {
-    match target {
-        "audio" => {
-            let Some((&pick, file)) = data.split_first() else { return };
-            let opts = AudioOptions { max_seconds: 30.0, ..Default::default() };
-            if let Ok(clip) = AudioClip::from_bytes(file, HINTS[pick as usize % HINTS.len()], &opts) {
-                assert!(clip.samples.iter().all(|s| s.is_finite()), "non-finite samples out of the reader");
-                assert!(clip.duration() <= 30.5, "a clip over the 30 s cap: {} s", clip.duration());
-            }
-        }
-        "vhead" => drop(voca::head::HeadModel::from_bytes(data, "fuzz.vhead")),
-        "model" => drop(voca::net::VocaModel::from_bytes(data, "fuzz.onnx")),
-        "vcurve" => drop(voca::curves::read_curves(data, "fuzz.vcurve")),
-        "glb" => drop(voca::baked::BakedClip::from_glb(data, "fuzz.glb")),
-        "style" => {
-            if let Ok(preset) = voca::presets::StylePreset::from_ron(data, "fuzz.style.ron") {
-                let mix = preset.mix().expect("a preset that reads has valid weights");
-                let sum: f32 = mix.weights().iter().sum();
-                assert!((sum - 1.0).abs() < 1e-4, "not convex: {:?}", mix.weights());
-            }
-        }
-        "arkit" => drop(voca::presets::ArkitMapping::from_ron(data, "fuzz.arkit.ron")),
-        other => panic!("no target {other}"),
-    }
-}
 
 fn fuzz_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz")
@@ -84,7 +53,7 @@ fn check(target: &str, what: &str, data: &[u8]) -> Result<(), String> {
     count_panics();
     let before = PANICS.with(std::cell::Cell::get);
     let start = Instant::now();
-    let outcome = catch_unwind(AssertUnwindSafe(|| run_target(target, data)));
+    let outcome = catch_unwind(AssertUnwindSafe(|| fuzz_input(target, data)));
     let took = start.elapsed();
     if outcome.is_ok() && PANICS.with(std::cell::Cell::get) != before {
         return Err(format!("{target}: {what} panicked inside the reader (the panic was caught)"));
