@@ -458,7 +458,7 @@ fn no_file_of_the_fuzz_corpus_crashes_the_command() {
     let os = |p: &Path| p.as_os_str().to_owned();
     let mut failures = Vec::new();
     let mut runs = 0;
-    for target in ["audio", "vhead", "model", "vcurve", "glb", "style", "arkit"] {
+    for target in voca::testing::FUZZ_TARGETS {
         let mut inputs: Vec<PathBuf> = ["corpus", "regressions"]
             .iter()
             .flat_map(|d| std::fs::read_dir(fuzz.join(d).join(target)).into_iter().flatten())
