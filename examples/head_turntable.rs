@@ -81,7 +81,8 @@ struct Run {
 
 fn main() {
     let mut cli = common::Args::from_env("head_turntable");
-    let args = Args { out: cli.string("--out", "out/turntable").into(), sheet: cli.string("--sheet", "docs/img/head_contact_sheet.png").into() };
+    let args =
+        Args { out: cli.string("--out", "out/turntable").into(), sheet: cli.string("--sheet", "docs/img/head_contact_sheet.png").into() };
     cli.finish();
     std::fs::create_dir_all(&args.out).expect("creating the output folder");
     App::new()

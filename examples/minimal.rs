@@ -5,10 +5,7 @@ use bevy_kira_audio::prelude::*;
 use bevy_voca::prelude::*;
 
 fn main() {
-    App::new()
-        .add_plugins((DefaultPlugins, AudioPlugin, VocaPlugin::default()))
-        .add_systems(Startup, setup)
-        .run();
+    App::new().add_plugins((DefaultPlugins, AudioPlugin, VocaPlugin::default())).add_systems(Startup, setup).run();
 }
 
 fn setup(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>) {

@@ -113,7 +113,10 @@ fn speak(commands: &mut Commands, audio: &Audio, dialogue: &Dialogue) {
     let line = dialogue.lines[dialogue.turn % LINES.len()].clone();
     let instance = (!dialogue.silent).then(|| audio.play(line.clone()).handle());
     let npc = dialogue.npcs[who];
-    commands.entity(npc).insert((VoiceLine { audio: line.into(), instance: instance.map(Into::into) }, SpeechClock { time: 0.0, running: dialogue.silent }));
+    commands.entity(npc).insert((
+        VoiceLine { audio: line.into(), instance: instance.map(Into::into) },
+        SpeechClock { time: 0.0, running: dialogue.silent },
+    ));
 }
 
 /// Starts the dialogue once the lines have loaded.

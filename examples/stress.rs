@@ -147,9 +147,7 @@ fn headless(a: &Args) {
         })
         .collect();
     let t_build = wait(&mut app, "all heads", |app| {
-        heads
-            .iter()
-            .all(|&e| app.world().get::<FaceBuilt>(e).is_some() && app.world().get::<LineState>(e).is_some_and(LineState::is_ready))
+        heads.iter().all(|&e| app.world().get::<FaceBuilt>(e).is_some() && app.world().get::<LineState>(e).is_some_and(LineState::is_ready))
     });
     // stagger the clocks so the heads are at different points of the line
     for (i, &e) in heads.iter().enumerate() {

@@ -21,8 +21,8 @@ use bevy::prelude::*;
 use bevy_kira_audio::prelude::*;
 // kira's, not bevy_audio's (both preludes have one)
 use bevy_kira_audio::AudioSource;
-use bevy_voca::prelude::*;
 use bevy_voca::FaceBuilt;
+use bevy_voca::prelude::*;
 
 mod common;
 

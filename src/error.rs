@@ -209,9 +209,9 @@ impl fmt::Display for BakeMisfit {
             BakeMisfit::NotThisModel { model } => {
                 write!(f, "was not baked with model {model}: its targets are not the model's decoder")
             }
-            BakeMisfit::CodesOnArkitFace => f.write_str(
-                "carries the model's code targets; an ArkitFace plays bakes made with `--targets arkit` (or needs its model)",
-            ),
+            BakeMisfit::CodesOnArkitFace => {
+                f.write_str("carries the model's code targets; an ArkitFace plays bakes made with `--targets arkit` (or needs its model)")
+            }
             BakeMisfit::CurvesModelNotLoaded { model } => {
                 write!(f, "plays through the model's decoder, but model {model} could not be loaded")
             }

@@ -59,7 +59,12 @@ type HeadItems<'a> = (
 
 /// The lip gap of the face's code this frame (mm), through the decoder rows of the two inner-lip
 /// landmarks: the model's decoder, or the bake's targets and base.
-fn lip_gap(head: &voca::head::HeadModel, model: Option<&voca::net::VocaModel>, bake: Option<&voca::baked::BakedClip>, code: &FaceCode) -> Option<f32> {
+fn lip_gap(
+    head: &voca::head::HeadModel,
+    model: Option<&voca::net::VocaModel>,
+    bake: Option<&voca::baked::BakedClip>,
+    code: &FaceCode,
+) -> Option<f32> {
     let (u, l) = (head.landmark("lip_upper_inner").ok()?, head.landmark("lip_lower_inner").ok()?);
     let at = |v: usize, k: usize| {
         let (bias, column): (f32, Box<dyn Fn(usize) -> f32>) = match (model, bake) {
@@ -212,8 +217,16 @@ fn plot(ui: &mut egui::Ui, gaps: &VecDeque<f32>) {
     let points: Vec<egui::Pos2> = gaps
         .iter()
         .enumerate()
-        .map(|(i, g)| egui::pos2(rect.left() + rect.width() * i as f32 / (n - 1) as f32, rect.bottom() - rect.height() * (g / top).clamp(0.0, 1.0)))
+        .map(|(i, g)| {
+            egui::pos2(rect.left() + rect.width() * i as f32 / (n - 1) as f32, rect.bottom() - rect.height() * (g / top).clamp(0.0, 1.0))
+        })
         .collect();
     painter.add(egui::Shape::line(points, egui::Stroke::new(1.5, egui::Color32::from_rgb(240, 180, 90))));
-    painter.text(rect.left_top() + egui::vec2(4.0, 2.0), egui::Align2::LEFT_TOP, format!("{top:.0} mm"), egui::FontId::proportional(11.0), egui::Color32::GRAY);
+    painter.text(
+        rect.left_top() + egui::vec2(4.0, 2.0),
+        egui::Align2::LEFT_TOP,
+        format!("{top:.0} mm"),
+        egui::FontId::proportional(11.0),
+        egui::Color32::GRAY,
+    );
 }

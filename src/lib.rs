@@ -80,12 +80,12 @@ pub use arkit::{ArkitBinding, ArkitFace, ArkitMapping};
 pub use assets::{BakedClip, HeadAsset, VocaModelAsset};
 pub use error::{AssetLabel, AssetRole, BakeMisfit, SpeechError};
 pub use face::{FaceBuilt, FaceJoints, FaceShape, HeadPose, IdleLife, MAX_GAZE_RADIANS, TalkingHead};
-pub use line::{
-    BLEND_SECONDS, BakedLine, ClipCache, FaceCode, LineSound, LineState, Playback, STYLE_BLEND_SECONDS, SpeechClock, SpeechFailed, SpeechFinished, SpeechReady,
-    SpeechStarted, VoiceLine, VoiceStream,
-};
 #[cfg(feature = "inspector")]
 pub use inspector::{Inspected, VocaInspectorPlugin};
+pub use line::{
+    BLEND_SECONDS, BakedLine, ClipCache, FaceCode, LineSound, LineState, Playback, STYLE_BLEND_SECONDS, SpeechClock, SpeechFailed,
+    SpeechFinished, SpeechReady, SpeechStarted, VoiceLine, VoiceStream,
+};
 pub use schedule::VocaSystems;
 pub use settings::VocaSettings;
 pub use style::{SpeakingStyle, StyleFromPreset, StylePreset};
@@ -95,9 +95,10 @@ pub use voca::stream::StreamOptions;
 /// The types most users touch.
 pub mod prelude {
     pub use crate::{
-        ArkitBinding, ArkitFace, ArkitMapping, BakedClip, BakedLine, FaceCode, FaceShape, HeadAsset, HeadPose, IdleLife, LineSound, LineState, Playback,
-        SpeakingStyle, SpeechClock, SpeechError, SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted, StreamOptions, StyleFromPreset,
-        StylePreset, TalkingHead, VocaModelAsset, VocaPlugin, VocaSettings, VocaSystems, VoiceLine, VoiceStream,
+        ArkitBinding, ArkitFace, ArkitMapping, BakedClip, BakedLine, FaceCode, FaceShape, HeadAsset, HeadPose, IdleLife, LineSound,
+        LineState, Playback, SpeakingStyle, SpeechClock, SpeechError, SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted,
+        StreamOptions, StyleFromPreset, StylePreset, TalkingHead, VocaModelAsset, VocaPlugin, VocaSettings, VocaSystems, VoiceLine,
+        VoiceStream,
     };
     #[cfg(feature = "inspector")]
     pub use crate::{Inspected, VocaInspectorPlugin};

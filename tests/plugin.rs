@@ -126,7 +126,9 @@ fn the_built_in_head_speaks_the_demo_line_with_no_asset_files() {
         let dec = model.decoder();
         let y = |v: usize| {
             let row = v * 3 + 1;
-            head.template[[v, 1]] + code.activity * (dec.bias[row] + code.code.iter().enumerate().map(|(j, c)| dec.weight[row * voca::CODE_DIM + j] * c).sum::<f32>())
+            head.template[[v, 1]]
+                + code.activity
+                    * (dec.bias[row] + code.code.iter().enumerate().map(|(j, c)| dec.weight[row * voca::CODE_DIM + j] * c).sum::<f32>())
         };
         1e3 * (y(u) - y(l))
     };
@@ -163,9 +165,18 @@ fn a_line_plays_through_bevy_audio() {
     assert_eq!(app.world().get::<SpeechClock>(e).unwrap().time, 0.0, "no sink yet, the clock waits");
 
     // the sound starts: a player on the head, its output pulled at 4x real time by a thread
-    let clip = bevy_voca::voca::audio::AudioClip::from_bytes(bevy_voca::embedded::bytes(bevy_voca::embedded::DEMO_LINE).unwrap(), Some("wav"), &default()).unwrap();
+    let clip = bevy_voca::voca::audio::AudioClip::from_bytes(
+        bevy_voca::embedded::bytes(bevy_voca::embedded::DEMO_LINE).unwrap(),
+        Some("wav"),
+        &default(),
+    )
+    .unwrap();
     let (player, output) = rodio::Player::new();
-    player.append(rodio::buffer::SamplesBuffer::new(std::num::NonZero::new(1).unwrap(), std::num::NonZero::new(16_000).unwrap(), clip.samples.clone()));
+    player.append(rodio::buffer::SamplesBuffer::new(
+        std::num::NonZero::new(1).unwrap(),
+        std::num::NonZero::new(16_000).unwrap(),
+        clip.samples.clone(),
+    ));
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();
     let pull = std::thread::spawn(move || {

@@ -14,7 +14,7 @@ use bevy::prelude::*;
 
 use super::mapping::{ArkitMapping, resolve};
 use crate::assets::{BakedClip, VocaAssets, VocaModelAsset};
-use crate::line::{BakedLine, FaceCode, LineClip, LineState, Plays, SpeechClock, Speaker, modified};
+use crate::line::{BakedLine, FaceCode, LineClip, LineState, Plays, Speaker, SpeechClock, modified};
 use crate::style::SpeakingStyle;
 
 /// A character driven through its ARKit-named morph targets.

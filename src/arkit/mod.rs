@@ -24,10 +24,7 @@ pub(crate) fn plugin(app: &mut App) {
     app.init_asset::<ArkitMapping>()
         .init_asset_loader::<mapping::ArkitMappingLoader>()
         .add_systems(PostUpdate, face::describe_arkit_faces.in_set(VocaSystems::Lines).before(LineSystems))
-        .add_systems(
-            PostUpdate,
-            (face::reload_bindings, face::bind_arkit, face::write_arkit).chain().in_set(VocaSystems::Write),
-        );
+        .add_systems(PostUpdate, (face::reload_bindings, face::bind_arkit, face::write_arkit).chain().in_set(VocaSystems::Write));
 }
 
 #[cfg(test)]

@@ -18,10 +18,7 @@ fn play_on_arkit_character(app: &mut App, file: &str, targets: &[String], mappin
     let mapping = mapping.map(|m| app.world_mut().resource_mut::<Assets<ArkitMapping>>().add(m));
     let baked: Handle<BakedClip> = app.world().resource::<AssetServer>().load(file.to_string());
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.0)));
-    let character = app
-        .world_mut()
-        .spawn((ArkitFace { model: None, mapping }, VoiceLine::new(audio), BakedLine(baked)))
-        .id();
+    let character = app.world_mut().spawn((ArkitFace { model: None, mapping }, VoiceLine::new(audio), BakedLine(baked))).id();
     let node = app.world_mut().spawn((MorphWeights::new(vec![0.0; targets.len()], Some(mesh)).unwrap(), ChildOf(character))).id();
     assert!(update_until(app, |a| is_ready(a, character) && a.world().get::<ArkitBinding>(character).is_some()), "{:?}", seen(app));
     let binding = app.world().get::<ArkitBinding>(character).unwrap().clone();
@@ -32,7 +29,6 @@ fn play_on_arkit_character(app: &mut App, file: &str, targets: &[String], mappin
     let t = app.world().get::<SpeechClock>(character).unwrap().time;
     (binding, t, app.world().get::<MorphWeights>(node).unwrap().weights().to_vec())
 }
-
 
 #[test]
 fn arkit_faces_drive_morph_targets_by_name_with_a_mapping_file() {
@@ -132,7 +128,6 @@ fn a_gltf_character_with_arkit_shapes_talks_through_bevys_gltf_loader() {
     use voca::export::glb::{GlbOptions, MorphTargets, clip_glb};
     use voca::head::synthetic::TOY_EXPRESSIONS;
 
-
     // a character: the toy head as glTF with its ARKit-named shapes (not the model's decoder)
     let head = voca::head::synthetic::toy_head();
     let model = crate::tests::model_with(head.vertex_count(), TOY_EXPRESSIONS.iter().map(|s| s.to_string()).collect(), 13);
@@ -182,7 +177,6 @@ fn the_shipped_remeshed_character_talks_through_its_mapping_file() {
 
     use bevy::mesh::morph::MorphWeights;
     use bevy::world_serialization::WorldAssetRoot;
-
 
     // the character `voca-head-build --character` wrote: another topology, eight shapes
     // renamed, two missing, one of its own; loaded by Bevy's glTF loader

@@ -4,7 +4,7 @@
 use bevy::prelude::*;
 
 use crate::assets::{HeadAsset, VocaModelAsset};
-use crate::line::{FaceCode, SpeechClock, Speaker};
+use crate::line::{FaceCode, Speaker, SpeechClock};
 use crate::style::SpeakingStyle;
 
 use super::pose::HeadPose;

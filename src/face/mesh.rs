@@ -160,7 +160,8 @@ pub(crate) fn build_shared_face(
                 indices.push(i);
             }
         }
-        let positions: Vec<[f32; 3]> = order.iter().map(|&v| [head.template[[v, 0]], head.template[[v, 1]], head.template[[v, 2]]]).collect();
+        let positions: Vec<[f32; 3]> =
+            order.iter().map(|&v| [head.template[[v, 0]], head.template[[v, 1]], head.template[[v, 2]]]).collect();
         let mut mesh = Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::default())
             .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions)
             .with_inserted_indices(Indices::U32(indices));

@@ -21,11 +21,11 @@ use bevy::prelude::*;
 
 #[cfg(test)]
 pub(crate) use components::FaceSource;
-#[cfg(test)]
-pub(crate) use mesh::{Decoder, baked_decoder};
 pub use components::{FaceBuilt, FaceShape, TalkingHead};
 pub use idle::IdleLife;
 pub(crate) use mesh::SharedFaces;
+#[cfg(test)]
+pub(crate) use mesh::{Decoder, baked_decoder};
 pub use pose::{FaceJoints, HeadPose, MAX_GAZE_RADIANS};
 
 use crate::line::LineSystems;

@@ -11,7 +11,6 @@ use super::mesh::SharedFaces;
 use crate::tests::*;
 use crate::*;
 
-
 #[test]
 fn head_pose_and_gaze_drive_the_joints_like_the_core_skinning() {
     let Setup { mut app, model, head } = setup(true, None);

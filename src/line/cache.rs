@@ -4,9 +4,9 @@
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
+use bevy::asset::UntypedAssetId;
 use bevy::prelude::*;
 use bevy::tasks::Task;
-use bevy::asset::UntypedAssetId;
 use voca::anim::CodeClip;
 use voca::audio::AudioOptions;
 use voca::features::{SpeechEncoder, encoder_by_name};

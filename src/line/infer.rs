@@ -8,7 +8,7 @@ use bevy::tasks::{AsyncComputeTaskPool, futures::check_ready};
 
 use super::baked::{BakeFit, baked_line_clip, check_baked};
 use super::cache::{ClipCache, ClipKey, compute_clip};
-use super::components::{BakedLine, LineClip, LineState, Plays, SpeechClock, Speaker, VoiceLine};
+use super::components::{BakedLine, LineClip, LineState, Plays, Speaker, SpeechClock, VoiceLine};
 use super::events::{SpeechReady, fail_line};
 use super::sound::Sounds;
 use crate::assets::{VocaAssets, label};

@@ -24,13 +24,13 @@ mod stream;
 use bevy::prelude::*;
 
 pub use cache::ClipCache;
-pub(crate) use components::{LineClip, Plays, Speaker};
 pub use components::{BakedLine, FaceCode, LineState, SpeechClock, VoiceLine};
+pub(crate) use components::{LineClip, Plays, Speaker};
 pub(crate) use events::report;
 pub use events::{SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted};
 pub(crate) use reload::{changed_and_removed, modified};
-pub use sample::{BLEND_SECONDS, STYLE_BLEND_SECONDS};
 pub(crate) use sample::sample_faces;
+pub use sample::{BLEND_SECONDS, STYLE_BLEND_SECONDS};
 pub use sound::{LineSound, Playback};
 pub use stream::VoiceStream;
 
@@ -46,7 +46,15 @@ pub(crate) fn plugin(app: &mut App) {
         .configure_sets(PostUpdate, LineSystems.in_set(VocaSystems::Lines))
         .add_systems(
             PostUpdate,
-            (reload::reload_lines, infer::stop_lines, infer::reset_lines, stream::reset_streams, infer::run_lines, stream::run_streams, clock::advance_clocks)
+            (
+                reload::reload_lines,
+                infer::stop_lines,
+                infer::reset_lines,
+                stream::reset_streams,
+                infer::run_lines,
+                stream::run_streams,
+                clock::advance_clocks,
+            )
                 .chain()
                 .in_set(LineSystems),
         )

@@ -11,8 +11,8 @@ use bevy::ecs::message::MessageCursor;
 use bevy::prelude::*;
 
 use super::cache::ClipCache;
-use super::components::{BakedLine, LineState, Speaker};
 use super::components::VoiceLine;
+use super::components::{BakedLine, LineState, Speaker};
 use super::events::fail_line;
 use super::stream::StreamRun;
 use crate::assets::{BakedClip, VocaModelAsset, label};

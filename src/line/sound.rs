@@ -150,7 +150,9 @@ impl Sounds<'_, '_> {
     pub(crate) fn not_loaded(&self, sound: &LineSound) -> Option<SpeechError> {
         let (id, path) = (sound.id(), sound.label());
         match self.server.get_load_state(id) {
-            Some(bevy::asset::LoadState::Failed(source)) => Some(SpeechError::NotLoaded { role: AssetRole::Sound, path, source: Some(source) }),
+            Some(bevy::asset::LoadState::Failed(source)) => {
+                Some(SpeechError::NotLoaded { role: AssetRole::Sound, path, source: Some(source) })
+            }
             _ => None,
         }
     }

@@ -27,7 +27,7 @@ use voca::anim::CodeClip;
 use voca::stream::{SpeechStream, StreamOptions};
 
 use super::cache::{ClipCache, cached_encoder};
-use super::components::{LineClip, LinePhase, LineState, Plays, SpeechClock, Speaker};
+use super::components::{LineClip, LinePhase, LineState, Plays, Speaker, SpeechClock};
 use super::events::{SpeechReady, fail_line};
 use super::sound::Playback;
 use crate::assets::VocaAssets;

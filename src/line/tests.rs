@@ -20,7 +20,6 @@ fn clip_of(app: &App, e: Entity) -> Option<std::sync::Arc<voca::anim::CodeClip>>
     app.world().get::<LineState>(e)?.codes().cloned()
 }
 
-
 #[test]
 fn a_streamed_line_gives_the_face_the_core_streams_frames_as_the_audio_arrives() {
     let Setup { mut app, model, head } = setup(true, None);
@@ -245,10 +244,7 @@ fn despawning_mid_inference_and_replacing_lines_is_safe() {
     let Setup { mut app, model, head } = setup(false, None);
     let long = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(3.0)));
     let short = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(1.0)));
-    let e = app
-        .world_mut()
-        .spawn((TalkingHead::new(model.clone(), head.clone()), VoiceLine::new(long.clone())))
-        .id();
+    let e = app.world_mut().spawn((TalkingHead::new(model.clone(), head.clone()), VoiceLine::new(long.clone()))).id();
     app.update();
     app.world_mut().despawn(e);
     // the task finishes into the cache with nobody waiting
@@ -432,7 +428,6 @@ fn corrupt_missing_and_misfit_baked_lines_fail_with_a_neutral_face() {
     );
 }
 
-
 #[test]
 fn curve_files_play_through_the_models_decoder_with_no_inference() {
     let h = head();
@@ -452,9 +447,7 @@ fn curve_files_play_through_the_models_decoder_with_no_inference() {
     let spawn = |app: &mut App, file: &str, model: Option<Handle<VocaModelAsset>>, style: usize| -> Entity {
         let baked: Handle<BakedClip> = app.world().resource::<AssetServer>().load(file.to_string());
         let th = TalkingHead { model, head: head.clone() };
-        app.world_mut()
-            .spawn((th, VoiceLine::new(audio.clone()), BakedLine(baked), SpeakingStyle::one_hot(style)))
-            .id()
+        app.world_mut().spawn((th, VoiceLine::new(audio.clone()), BakedLine(baked), SpeakingStyle::one_hot(style))).id()
     };
     let one = spawn(&mut app, "line.vcurve", Some(model_handle.clone()), 5);
     let all = spawn(&mut app, "all.vcurve", Some(model_handle.clone()), 5);

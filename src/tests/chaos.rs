@@ -149,7 +149,9 @@ pub(crate) fn run(seed: u64, total: usize) {
     let log = Log::default();
     app.insert_resource(Frame::default());
     let l1 = log.clone();
-    app.add_observer(move |e: On<SpeechFinished>, f: Res<Frame>| l1.0.lock().unwrap().entry(e.entity).or_default().push((f.0, Ended::Finished)));
+    app.add_observer(move |e: On<SpeechFinished>, f: Res<Frame>| {
+        l1.0.lock().unwrap().entry(e.entity).or_default().push((f.0, Ended::Finished))
+    });
     let l2 = log.clone();
     let reasons: Arc<Mutex<HashMap<String, usize>>> = Arc::default();
     let r2 = reasons.clone();
@@ -193,28 +195,29 @@ pub(crate) fn run(seed: u64, total: usize) {
     let mut frame = 0u64;
     let mut b_removed = false;
     let mut c_state = 0; // 0 valid, 1 corrupt on disk
-    let new_line = |app: &mut App, rng: &mut Rng, e: Entity, sounds: &[Handle<AudioSource>], bakes: &[Handle<BakedClip>], frame: u64| -> Head {
-        let sound = sounds[rng.below(sounds.len())].clone();
-        let mut stream = None;
-        let mut entity = app.world_mut().entity_mut(e);
-        entity.remove::<(VoiceLine, BakedLine, VoiceStream)>();
-        match rng.below(10) {
-            0..=5 => {
-                entity.insert(VoiceLine::new(sound));
+    let new_line =
+        |app: &mut App, rng: &mut Rng, e: Entity, sounds: &[Handle<AudioSource>], bakes: &[Handle<BakedClip>], frame: u64| -> Head {
+            let sound = sounds[rng.below(sounds.len())].clone();
+            let mut stream = None;
+            let mut entity = app.world_mut().entity_mut(e);
+            entity.remove::<(VoiceLine, BakedLine, VoiceStream)>();
+            match rng.below(10) {
+                0..=5 => {
+                    entity.insert(VoiceLine::new(sound));
+                }
+                6 | 7 => {
+                    entity.insert((VoiceLine::new(sound), BakedLine(bakes[rng.below(bakes.len())].clone())));
+                }
+                _ => {
+                    let voice = VoiceStream::default();
+                    entity.insert(voice.clone());
+                    stream = Some((voice, speech(rng.range(0.3, 1.2)), 0));
+                }
             }
-            6 | 7 => {
-                entity.insert((VoiceLine::new(sound), BakedLine(bakes[rng.below(bakes.len())].clone())));
-            }
-            _ => {
-                let voice = VoiceStream::default();
-                entity.insert(voice.clone());
-                stream = Some((voice, speech(rng.range(0.3, 1.2)), 0));
-            }
-        }
-        let mut clock = entity.get_mut::<SpeechClock>().unwrap();
-        clock.running = true;
-        Head { entity: e, line_set: Some(frame), stream }
-    };
+            let mut clock = entity.get_mut::<SpeechClock>().unwrap();
+            clock.running = true;
+            Head { entity: e, line_set: Some(frame), stream }
+        };
 
     // the churn
     while spawned < total {
@@ -345,11 +348,21 @@ pub(crate) fn run(seed: u64, total: usize) {
                 .filter(|h| !ended(&app, h, &log))
                 .map(|h| {
                     let model = w.get::<TalkingHead>(h.entity).and_then(|t| t.model.clone()).map(|m| models.iter().position(|x| *x == m));
-                    let kind = (w.get::<VoiceLine>(h.entity).is_some(), w.get::<BakedLine>(h.entity).is_some(), w.get::<VoiceStream>(h.entity).is_some());
+                    let kind = (
+                        w.get::<VoiceLine>(h.entity).is_some(),
+                        w.get::<BakedLine>(h.entity).is_some(),
+                        w.get::<VoiceStream>(h.entity).is_some(),
+                    );
                     let sound = w.get::<VoiceLine>(h.entity).map(|l| l.audio.id());
                     let has_sound = sound.is_some_and(|id| w.resource::<Assets<AudioSource>>().iter().any(|(i, _)| i.untyped() == id));
-                    format!("{} {:?} model {model:?} (line, baked, stream) {kind:?} sound present {has_sound} events {:?} set {:?} built {}",
-                        h.entity, w.get::<LineState>(h.entity), log.0.lock().unwrap().get(&h.entity), h.line_set, w.get::<FaceBuilt>(h.entity).is_some())
+                    format!(
+                        "{} {:?} model {model:?} (line, baked, stream) {kind:?} sound present {has_sound} events {:?} set {:?} built {}",
+                        h.entity,
+                        w.get::<LineState>(h.entity),
+                        log.0.lock().unwrap().get(&h.entity),
+                        h.line_set,
+                        w.get::<FaceBuilt>(h.entity).is_some()
+                    )
                 })
                 .collect::<Vec<_>>()
         });

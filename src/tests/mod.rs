@@ -141,7 +141,6 @@ pub(crate) fn is_ready(app: &App, e: Entity) -> bool {
     app.world().get::<LineState>(e).is_some_and(LineState::is_ready)
 }
 
-
 /// A headless app with Bevy's glTF loader (and bevy_voca when `voca`) that has loaded `bytes`
 /// as `toy.glb`.
 pub(crate) fn gltf_app(bytes: Vec<u8>, voca: bool) -> (App, Handle<bevy::gltf::Gltf>) {
@@ -158,10 +157,7 @@ pub(crate) fn gltf_app(bytes: Vec<u8>, voca: bool) -> (App, Handle<bevy::gltf::G
     let dir = Dir::default();
     dir.insert_asset(Path::new("toy.glb"), bytes);
     let mut app = App::new();
-    app.register_asset_source(
-        AssetSourceId::Default,
-        AssetSourceBuilder::new(move || Box::new(MemoryAssetReader { root: dir.clone() })),
-    );
+    app.register_asset_source(AssetSourceId::Default, AssetSourceBuilder::new(move || Box::new(MemoryAssetReader { root: dir.clone() })));
     app.add_plugins((
         MinimalPlugins,
         AssetPlugin::default(),
@@ -221,7 +217,6 @@ pub(crate) fn app_without_model(files: Vec<(&str, Vec<u8>)>) -> (App, Handle<Hea
     (app, head)
 }
 
-
 /// Curve-file bytes of `clip` baked by `model` in style 2 (`all_styles`: all 8).
 pub(crate) fn curves(clip: &CodeClip, model: &voca::net::VocaModel, targets: MorphTargets, all_styles: bool) -> Vec<u8> {
     let settings = BakeSettings { style: StyleMix::one_hot(2).unwrap(), ..Default::default() };
@@ -233,4 +228,3 @@ pub(crate) fn random_clip(frames: usize, seed: u64) -> CodeClip {
     let codes = ndarray::Array3::from_shape_fn((frames, voca::NUM_STYLES, voca::CODE_DIM), |_| rng.uniform());
     CodeClip::new(codes, frames as f32 / 60.0)
 }
-

@@ -49,7 +49,10 @@ mod tests {
             return; // a packaged crate, outside the repository: nothing to compare with
         }
         let read = |p: &str| std::fs::read(root.join(p)).unwrap_or_else(|e| panic!("{p}: {e}"));
-        assert!(super::whisper_tiny_en() == read("assets/encoders/whisper-tiny.en.onnx"), "the encoder's halves are stale: run tools/split_encoder.py");
+        assert!(
+            super::whisper_tiny_en() == read("assets/encoders/whisper-tiny.en.onnx"),
+            "the encoder's halves are stale: run tools/split_encoder.py"
+        );
         assert!(super::MODEL == read("assets/models/voca-default.onnx"));
         assert!(super::HEAD == read("assets/heads/default.vhead"));
         assert!(super::DEMO_LINE == read("assets/voice/demo.wav"));

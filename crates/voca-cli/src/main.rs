@@ -127,6 +127,20 @@ enum Format {
     Glb,
     /// curve file: the line's weights only (codes, or ARKit weights with --targets arkit), f16
     Vcurve,
+    /// Rhubarb Lip Sync's TSV: `start<TAB>shape` per mouth cue (shapes A–F, G, H, X)
+    RhubarbTsv,
+    /// Rhubarb Lip Sync's JSON: metadata and mouthCues
+    RhubarbJson,
+    /// Rhubarb Lip Sync's XML: <rhubarbResult>
+    RhubarbXml,
+    /// Moho switch file (.dat) of Rhubarb's shapes, as Rhubarb writes it
+    #[value(alias = "dat", alias = "moho")]
+    RhubarbDat,
+    /// viseme curves per frame: the 15 OVR visemes, the VRM mouth expressions and blink, Rhubarb's shape
+    VisemesJson,
+    /// Live Link Face CSV: ARKit-52 weights and head/eye rotations per frame
+    #[value(alias = "csv")]
+    LiveLinkCsv,
 }
 
 impl Format {
@@ -136,8 +150,72 @@ impl Format {
             Format::Json => "json",
             Format::Glb => "glb",
             Format::Vcurve => "vcurve",
+            Format::RhubarbTsv => "tsv",
+            Format::RhubarbJson => "json",
+            Format::RhubarbXml => "xml",
+            Format::RhubarbDat => "dat",
+            Format::VisemesJson => "visemes.json",
+            Format::LiveLinkCsv => "csv",
         }
     }
+
+    /// The format of an output file's name: `.npy`, `.json`, `.glb`, `.vcurve`, `.tsv`
+    /// (Rhubarb), `.xml` (Rhubarb), `.dat` (Moho), `.visemes.json`, `.csv` (Live Link Face).
+    fn of_path(path: &Path) -> Option<Format> {
+        let name = path.file_name()?.to_string_lossy().to_ascii_lowercase();
+        if name.ends_with(".visemes.json") {
+            return Some(Format::VisemesJson);
+        }
+        Some(match path.extension()?.to_str()?.to_ascii_lowercase().as_str() {
+            "npy" => Format::Npy,
+            "json" => Format::Json,
+            "glb" => Format::Glb,
+            "vcurve" => Format::Vcurve,
+            "tsv" => Format::RhubarbTsv,
+            "xml" => Format::RhubarbXml,
+            "dat" => Format::RhubarbDat,
+            "csv" => Format::LiveLinkCsv,
+            _ => return None,
+        })
+    }
+}
+
+/// Options of Rhubarb's formats.
+#[derive(Clone, Copy, Debug)]
+struct CueOptions {
+    extended: voca::visemes::ExtendedShapes,
+    dat_frame_rate: u32,
+    preston_blair: bool,
+}
+
+/// The bytes of a mouth track of `codes` (the model's codes of `audio`, read from `input`).
+fn track_bytes(
+    format: Format,
+    pipeline: &Pipeline,
+    head: &HeadModel,
+    settings: &BakeSettings,
+    codes: &voca::anim::CodeClip,
+    audio: &AudioClip,
+    input: &Path,
+    opts: &CueOptions,
+) -> Result<Vec<u8>> {
+    use voca::export::tracks::*;
+    if format == Format::LiveLinkCsv {
+        return Ok(live_link_csv(codes, &pipeline.model, settings)?.into_bytes());
+    }
+    let track = MouthTrack::new(codes, &pipeline.model, head, settings, Some(audio), &voca::visemes::MouthRules::default())?;
+    if format == Format::VisemesJson {
+        return Ok(visemes_json(&track)?.into_bytes());
+    }
+    let cues = track.cues(opts.extended);
+    let sound = std::path::absolute(input).unwrap_or_else(|_| input.to_path_buf()).display().to_string();
+    Ok(match format {
+        Format::RhubarbTsv => rhubarb_tsv(&cues, track.duration),
+        Format::RhubarbJson => rhubarb_json(&cues, track.duration, &sound),
+        Format::RhubarbXml => rhubarb_xml(&cues, track.duration, &sound),
+        _ => moho_dat(&cues, track.duration, opts.dat_frame_rate, opts.preston_blair)?,
+    }
+    .into_bytes())
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -155,8 +233,8 @@ enum Command {
         /// Audio files, folders (searched recursively for wav/ogg/mp3/flac) or glob patterns.
         #[arg(required = true)]
         inputs: Vec<String>,
-        /// Output file (one input; format by extension: .npy, .json, .glb, .vcurve) or folder
-        /// (several inputs).
+        /// Output file (one input; format by extension: .npy, .json, .glb, .vcurve, .tsv, .xml,
+        /// .dat, .visemes.json, .csv; --format overrides it) or folder (several inputs).
         #[arg(short, long)]
         output: PathBuf,
         /// Model file (.onnx); default: $VOCA_MODEL, else the built-in default model.
@@ -174,9 +252,18 @@ enum Command {
         /// Speech encoder; default: the one the model names.
         #[arg(long)]
         encoder: Option<String>,
-        /// Output format when OUT is a folder.
-        #[arg(long, value_enum, default_value_t = Format::Npy)]
-        format: Format,
+        /// Output format [default: by the output's extension; npy when OUT is a folder].
+        #[arg(long, value_enum)]
+        format: Option<Format>,
+        /// Rhubarb formats: which extended shapes to use, any of G, H, X.
+        #[arg(long, default_value = "GHX")]
+        extended_shapes: String,
+        /// Moho .dat: frames per second, 24–100.
+        #[arg(long, default_value_t = 24)]
+        dat_frame_rate: u32,
+        /// Moho .dat: Preston Blair's phoneme names (MBP, etc, E, AI, O, U, FV, L, rest).
+        #[arg(long)]
+        dat_use_preston_blair: bool,
         /// Morph targets of .glb and .vcurve output [default: code].
         #[arg(long, value_enum)]
         targets: Option<Targets>,
@@ -190,6 +277,10 @@ enum Command {
         #[arg(short, long)]
         jobs: Option<usize>,
     },
+    /// A drop-in for Rhubarb Lip Sync's command line: the mouth cues (shapes A–F, G, H, X) of one
+    /// voice line, from the model, in Rhubarb's formats. The track goes to --output or, without
+    /// it, to standard output, and nothing else does.
+    Rhubarb(RhubarbArgs),
     /// Convert Whisper's encoder from a CTranslate2 model (directory or model.bin) to ONNX.
     WhisperConvert {
         /// CTranslate2 Whisper model directory or its model.bin.
@@ -216,6 +307,59 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum RhubarbFormat {
+    /// `start<TAB>shape` lines
+    Tsv,
+    /// metadata and mouthCues
+    Json,
+    /// <rhubarbResult>
+    Xml,
+    /// Moho switch file
+    Dat,
+}
+
+/// Rhubarb Lip Sync's options, spelt as Rhubarb spells them.
+#[derive(clap::Args)]
+struct RhubarbArgs {
+    /// The voice line (any format and sample rate voca reads).
+    audio: PathBuf,
+    /// Output format.
+    #[arg(short = 'f', long = "exportFormat", value_enum, default_value_t = RhubarbFormat::Tsv)]
+    export_format: RhubarbFormat,
+    /// Output file [default: standard output].
+    #[arg(short = 'o', long = "output")]
+    output: Option<PathBuf>,
+    /// The extended shapes to use: any of G, H and X, or "" for none.
+    #[arg(long = "extendedShapes", default_value = "GHX")]
+    extended_shapes: String,
+    /// Say nothing on standard error but errors.
+    #[arg(short = 'q', long = "quiet")]
+    quiet: bool,
+    /// Progress and results as JSON lines on standard error.
+    #[arg(long = "machineReadable")]
+    machine_readable: bool,
+    /// The line's text. Accepted for compatibility; the model hears the audio alone, in any
+    /// language, so the text changes nothing.
+    #[arg(short = 'd', long = "dialogFile")]
+    dialog_file: Option<PathBuf>,
+    /// Rhubarb's recognizer (pocketSphinx or phonetic). Accepted for compatibility; voca has one.
+    #[arg(short = 'r', long = "recognizer")]
+    recognizer: Option<String>,
+    /// Moho .dat: frames per second, 24–100.
+    #[arg(long = "datFrameRate", default_value_t = 24)]
+    dat_frame_rate: u32,
+    /// Moho .dat: Preston Blair's phoneme names.
+    #[arg(long = "datUsePrestonBlair")]
+    dat_use_preston_blair: bool,
+    /// Model file (.onnx); default: $VOCA_MODEL, else the built-in default model.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Head file of the model's topology; default: $VOCA_HEAD, else the built-in default head.
+    #[arg(long)]
+    head: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -245,13 +389,36 @@ enum WhisperCheckStep {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Bake { inputs, output, model, head, style, style_mix, encoder, format, targets, all_styles, max_seconds, jobs } => {
+        Command::Bake {
+            inputs,
+            output,
+            model,
+            head,
+            style,
+            style_mix,
+            encoder,
+            format,
+            extended_shapes,
+            dat_frame_rate,
+            dat_use_preston_blair,
+            targets,
+            all_styles,
+            max_seconds,
+            jobs,
+        } => {
             let style = match (style, style_mix) {
                 (Some(k), _) => StyleMix::one_hot(k).map_err(|e| anyhow!(e)),
                 (None, Some(w)) => StyleMix::new(&w).map_err(|e| anyhow!(e)),
                 (None, None) => Ok(StyleMix::default()),
             };
+            let cue_opts = extended_shapes.parse().map_err(|e: String| anyhow!(e)).and_then(|extended| {
+                if !voca::export::tracks::DAT_FRAME_RATES.contains(&dat_frame_rate) {
+                    bail!("--dat-frame-rate must be 24 to 100, not {dat_frame_rate}");
+                }
+                Ok(CueOptions { extended, dat_frame_rate, preston_blair: dat_use_preston_blair })
+            });
             style.and_then(|style| {
+                let cue_opts = cue_opts?;
                 bake(BakeArgs {
                     inputs,
                     output,
@@ -260,6 +427,7 @@ fn main() -> ExitCode {
                     style,
                     encoder,
                     format,
+                    cue_opts,
                     targets,
                     all_styles,
                     opts: AudioOptions { max_seconds, ..Default::default() },
@@ -268,6 +436,7 @@ fn main() -> ExitCode {
             })
         }
         Command::Info { path, json } => info(&path, json).map(|_| true),
+        Command::Rhubarb(args) => return rhubarb(args),
         Command::WhisperConvert { ct2, output, f32 } => whisper_cmd::convert(&ct2, &output, f32).map(|_| true),
         Command::WhisperCheck { step: WhisperCheckStep::Chunks { inputs, out } } => whisper_cmd::write_chunks(&inputs, &out).map(|_| true),
         Command::WhisperCheck { step: WhisperCheckStep::Compare { dir, encoder, tolerance } } => {
@@ -291,7 +460,8 @@ struct BakeArgs {
     head: Option<PathBuf>,
     style: StyleMix,
     encoder: Option<String>,
-    format: Format,
+    format: Option<Format>,
+    cue_opts: CueOptions,
     targets: Option<Targets>,
     all_styles: bool,
     opts: AudioOptions,
@@ -362,14 +532,15 @@ fn bake(args: BakeArgs) -> Result<bool> {
     let (jobs, many) = collect_jobs(&args.inputs)?;
     let single_format = if many {
         std::fs::create_dir_all(&args.output).with_context(|| format!("creating {}", args.output.display()))?;
-        args.format
+        args.format.unwrap_or(Format::Npy)
     } else {
-        match args.output.extension().and_then(|e| e.to_str()) {
-            Some("npy") => Format::Npy,
-            Some("json") => Format::Json,
-            Some("glb") => Format::Glb,
-            Some("vcurve") => Format::Vcurve,
-            other => bail!("cannot tell the output format from {:?}: use .npy, .json, .glb or .vcurve", other.unwrap_or("")),
+        match args.format.or_else(|| Format::of_path(&args.output)) {
+            Some(f) => f,
+            None => bail!(
+                "cannot tell the output format from {}: use .npy, .json, .glb, .vcurve, .tsv, .xml, .dat, .visemes.json \
+                 or .csv, or --format",
+                args.output.display()
+            ),
         }
     };
     let ext = single_format.extension();
@@ -406,6 +577,7 @@ fn bake(args: BakeArgs) -> Result<bool> {
             Format::Json => clip_json(&codes, &pipeline.model, &settings.style)?.into_bytes(),
             Format::Glb => clip_glb(&codes, &pipeline.model, &head, &settings, &glb)?,
             Format::Vcurve => voca::curves::clip_curves(&codes, &pipeline.model, &settings, glb.targets, args.all_styles)?,
+            f => track_bytes(f, &pipeline, &head, &settings, &codes, &clip, &job.input, &args.cue_opts)?,
         };
         write_file(&out, &bytes)?;
         Ok(out)
@@ -436,6 +608,90 @@ fn bake(args: BakeArgs) -> Result<bool> {
         }
     }
     Ok(failures.is_empty())
+}
+
+/// A JSON line of `--machineReadable` on standard error, in Rhubarb's event layout.
+fn machine_event(kind: &str, file: &Path, extra: serde_json::Value) {
+    let mut v = serde_json::json!({"type": kind, "file": file.display().to_string()});
+    if let (Some(m), serde_json::Value::Object(e)) = (v.as_object_mut(), extra) {
+        m.extend(e);
+    }
+    eprintln!("{v}");
+}
+
+fn rhubarb(args: RhubarbArgs) -> ExitCode {
+    let report = |kind: &str, extra: serde_json::Value| {
+        if args.machine_readable {
+            machine_event(kind, &args.audio, extra);
+        }
+    };
+    report(
+        "start",
+        serde_json::json!({"log": {"level": "Info", "message": format!("Application startup. Input file: {}", args.audio.display())}}),
+    );
+    let run = || -> Result<()> {
+        let extended = args.extended_shapes.parse().map_err(|e: String| anyhow!("--extendedShapes: {e}"))?;
+        if !voca::export::tracks::DAT_FRAME_RATES.contains(&args.dat_frame_rate) {
+            bail!("--datFrameRate must be 24 to 100, not {}", args.dat_frame_rate);
+        }
+        if let Some(d) = &args.dialog_file {
+            std::fs::metadata(d).with_context(|| format!("reading the dialog file {}", d.display()))?;
+        }
+        if let Some(r) = &args.recognizer
+            && !matches!(r.as_str(), "pocketSphinx" | "phonetic")
+        {
+            bail!("--recognizer: `{r}` is not pocketSphinx or phonetic");
+        }
+        let (model, _) = load_model(args.model.as_deref())?;
+        let head = load_head(args.head.as_deref())?;
+        check_topology(&model, &head).map_err(|e| anyhow!(e))?;
+        let encoder = load_encoder(&model.meta().encoder)?;
+        let pipeline = Pipeline::new(encoder, model)?;
+        let audio = AudioClip::load(&args.audio, &AudioOptions::default())?;
+        report("progress", serde_json::json!({"value": 0.1}));
+        if !args.quiet && !args.machine_readable {
+            eprintln!("Generating lip sync data for {}.", args.audio.display());
+        }
+        let codes = pipeline.run(&audio)?;
+        report("progress", serde_json::json!({"value": 0.9}));
+        let format = match args.export_format {
+            RhubarbFormat::Tsv => Format::RhubarbTsv,
+            RhubarbFormat::Json => Format::RhubarbJson,
+            RhubarbFormat::Xml => Format::RhubarbXml,
+            RhubarbFormat::Dat => Format::RhubarbDat,
+        };
+        let opts = CueOptions { extended, dat_frame_rate: args.dat_frame_rate, preston_blair: args.dat_use_preston_blair };
+        let bytes = track_bytes(format, &pipeline, &head, &BakeSettings::default(), &codes, &audio, &args.audio, &opts)?;
+        match &args.output {
+            Some(out) => write_file(out, &bytes)?,
+            None => {
+                use std::io::Write as _;
+                let mut o = std::io::stdout().lock();
+                if let Err(e) = o.write_all(&bytes).and_then(|()| o.flush()) {
+                    output_failed(e);
+                }
+            }
+        }
+        report("progress", serde_json::json!({"value": 1.0}));
+        Ok(())
+    };
+    match run() {
+        Ok(()) => {
+            report("success", serde_json::json!({"log": {"level": "Info", "message": "Done."}}));
+            if !args.quiet && !args.machine_readable {
+                eprintln!("Done.");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            let msg = describe(&e);
+            report("failure", serde_json::json!({"reason": msg, "log": {"level": "Fatal", "message": msg}}));
+            if !args.machine_readable {
+                eprintln!("error: {msg}");
+            }
+            ExitCode::FAILURE
+        }
+    }
 }
 
 /// The kinds of file `voca info` describes, by the end of the file's name.

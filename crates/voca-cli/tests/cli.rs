@@ -470,7 +470,10 @@ fn no_file_of_the_fuzz_corpus_crashes_the_command() {
             let bytes = std::fs::read(&input).unwrap();
             // the audio target's first byte is the reader's hint: the command takes the extension
             let (ext, bytes) = match target {
-                "audio" => (["wav", "wav", "ogg", "mp3", "flac", "wav"][bytes.first().copied().unwrap_or(0) as usize % 6], bytes.get(1..).unwrap_or(&[])),
+                "audio" => (
+                    ["wav", "wav", "ogg", "mp3", "flac", "wav"][bytes.first().copied().unwrap_or(0) as usize % 6],
+                    bytes.get(1..).unwrap_or(&[]),
+                ),
                 "vhead" => ("vhead", &bytes[..]),
                 "model" => ("onnx", &bytes[..]),
                 "style" => ("style.ron", &bytes[..]),
@@ -480,7 +483,8 @@ fn no_file_of_the_fuzz_corpus_crashes_the_command() {
             let file = f.dir.path().join(format!("case.{ext}"));
             std::fs::write(&file, bytes).unwrap();
             let what = |cmd: &str| format!("{cmd} with {}", input.display());
-            let mut cmds: Vec<(String, Vec<std::ffi::OsString>)> = vec![(what("info --json"), vec!["info".into(), os(&file), "--json".into()])];
+            let mut cmds: Vec<(String, Vec<std::ffi::OsString>)> =
+                vec![(what("info --json"), vec!["info".into(), os(&file), "--json".into()])];
             let bake = |input: &Path, model: &Path, head: &Path| -> Vec<std::ffi::OsString> {
                 vec!["bake".into(), os(input), "-o".into(), os(&out), "--model".into(), os(model), "--head".into(), os(head)]
             };
@@ -569,4 +573,242 @@ fn ten_thousand_lines_bake_in_bounded_memory_and_a_bad_one_loses_nothing() {
         voca::curves::read_curves(&bytes, &e.path().display().to_string()).unwrap();
     }
     assert!(peaks.len() == 3 && peaks[2] <= peaks[0] + 64 * 1024, "peak memory grew from {} kB to {} kB", peaks[0], peaks[2]);
+}
+
+/// The demo line, as shipped.
+fn demo_wav() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../assets/voice/demo.wav")).canonicalize().unwrap()
+}
+
+/// `voca ARGS` with the built-in defaults.
+fn voca_defaults(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_voca"))
+        .env_remove("VOCA_MODEL")
+        .env_remove("VOCA_HEAD")
+        .env_remove("VOCA_WHISPER_ONNX")
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// `(start, shape)` lines of a Rhubarb TSV, parsed as Rhubarb's readers (Godot's, Blender's) do:
+/// split at the tab, a float and one letter.
+fn parse_tsv(text: &str) -> Vec<(f64, char)> {
+    text.lines()
+        .map(|l| {
+            let (t, s) = l.split_once('\t').unwrap_or_else(|| panic!("no tab in {l:?}"));
+            assert!(t.len() >= 4 && t.as_bytes()[t.len() - 3] == b'.', "two decimals: {t:?}");
+            let mut c = s.chars();
+            let shape = c.next().unwrap();
+            assert!(c.next().is_none() && "ABCDEFGHX".contains(shape), "{s:?}");
+            (t.parse().unwrap(), shape)
+        })
+        .collect()
+}
+
+#[test]
+fn voca_rhubarb_prints_only_the_track_in_rhubarbs_four_layouts() {
+    let wav = demo_wav();
+    let w = wav.to_str().unwrap();
+    let out = voca_defaults(&["rhubarb", "-q", "-f", "tsv", "--extendedShapes", "GHX", w]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.stderr.is_empty(), "-q: nothing but the track: {}", String::from_utf8_lossy(&out.stderr));
+    let tsv = String::from_utf8(out.stdout).unwrap();
+    let cues = parse_tsv(&tsv);
+    let duration = 5.685f32 as f64; // the demo line's length, s
+    assert_eq!(cues[0].0, 0.0);
+    assert!(cues.windows(2).all(|w| w[0].0 < w[1].0), "starts increase");
+    assert!(cues[..cues.len() - 1].windows(2).all(|w| w[0].1 != w[1].1), "each cue changes the shape");
+    let last = cues.last().unwrap();
+    assert_eq!(last.1, 'X');
+    assert!((last.0 - duration).abs() <= 0.006, "the last line is the clip's end: {}", last.0);
+    for s in ['A', 'B', 'C', 'D', 'F', 'X'] {
+        assert!(cues.iter().any(|c| c.1 == s), "the demo line shows {s}: {tsv}");
+    }
+    assert_eq!(tsv, String::from_utf8(voca_defaults(&["rhubarb", "-q", w]).stdout).unwrap(), "tsv is the default, output deterministic");
+
+    // JSON: metadata (the absolute sound file, the duration), then mouthCues covering the clip
+    let out = voca_defaults(&["rhubarb", "-f", "json", w]);
+    assert!(out.status.success());
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).expect("standard output is the JSON alone");
+    assert_eq!(j["metadata"]["soundFile"], w);
+    assert_eq!(j["metadata"]["duration"].as_f64(), Some(5.68));
+    let mc = j["mouthCues"].as_array().unwrap();
+    assert_eq!(mc.len(), cues.len() - 1);
+    for (k, c) in mc.iter().enumerate() {
+        assert_eq!(c.as_object().unwrap().keys().collect::<Vec<_>>(), ["end", "start", "value"]);
+        assert_eq!(c["start"].as_f64().unwrap(), cues[k].0);
+        assert_eq!(c["value"].as_str().unwrap(), cues[k].1.to_string());
+        assert_eq!(c["end"].as_f64().unwrap(), cues[k + 1].0, "cues are contiguous");
+    }
+    assert!(!String::from_utf8_lossy(&out.stderr).is_empty(), "without -q, progress goes to standard error");
+
+    // XML, read by a conforming parser
+    let out = voca_defaults(&["rhubarb", "-q", "--exportFormat", "xml", w]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    let root = doc.root_element();
+    assert_eq!(root.tag_name().name(), "rhubarbResult");
+    fn child<'a, 'i>(n: roxmltree::Node<'a, 'i>, name: &str) -> roxmltree::Node<'a, 'i> {
+        n.children().find(|c| c.has_tag_name(name)).unwrap_or_else(|| panic!("no <{name}>"))
+    }
+    let meta = child(root, "metadata");
+    assert_eq!(child(meta, "soundFile").text(), Some(w));
+    assert_eq!(child(meta, "duration").text(), Some("5.68"));
+    let xml_cues: Vec<_> = child(root, "mouthCues").children().filter(|c| c.has_tag_name("mouthCue")).collect();
+    assert_eq!(xml_cues.len(), cues.len() - 1);
+    for (k, c) in xml_cues.iter().enumerate() {
+        assert_eq!(c.attribute("start").unwrap().parse::<f64>().unwrap(), cues[k].0);
+        assert_eq!(c.attribute("end").unwrap().parse::<f64>().unwrap(), cues[k + 1].0);
+        assert_eq!(c.text(), Some(cues[k].1.to_string().as_str()));
+    }
+
+    // Moho: 1 + floor(start × fps), one line per frame, a final X
+    for (fps, blair) in [(24u32, false), (30, true), (100, false)] {
+        let rate = fps.to_string();
+        let mut args = vec!["rhubarb", "-q", "-f", "dat", "--datFrameRate", &rate, w];
+        if blair {
+            args.insert(1, "--datUsePrestonBlair");
+        }
+        let out = voca_defaults(&args);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let text = String::from_utf8(out.stdout).unwrap();
+        let mut lines = text.lines();
+        assert_eq!(lines.next(), Some("MohoSwitch1"));
+        let rows: Vec<(u64, String)> = lines
+            .map(|l| {
+                let (f, s) = l.split_once(' ').unwrap();
+                (f.parse().unwrap(), s.to_string())
+            })
+            .collect();
+        assert!(rows.windows(2).all(|w| w[0].0 < w[1].0), "{text}");
+        assert!(rows[..rows.len() - 1].windows(2).all(|w| w[0].1 != w[1].1), "{text}");
+        let names: &[&str] =
+            if blair { &["MBP", "etc", "E", "AI", "O", "U", "FV", "L", "rest"] } else { &["A", "B", "C", "D", "E", "F", "G", "H", "X"] };
+        assert!(rows.iter().all(|(_, s)| names.contains(&s.as_str())), "{text}");
+        assert_eq!(rows.last().unwrap(), &(1 + (duration * fps as f64).floor() as u64, names[8].to_string()));
+        // every frame written is the frame of a cue's start
+        let frames: Vec<u64> = cues.iter().map(|c| 1 + (c.0 * fps as f64 + 1e-9).floor() as u64).collect();
+        assert!(rows.iter().all(|(f, _)| frames.contains(f)), "{text}");
+        if fps == 100 {
+            assert!(rows.len() >= cues.len() * 9 / 10, "at 100 fps nearly every cue keeps its frame");
+        }
+    }
+    assert_eq!(voca_defaults(&["rhubarb", "-f", "dat", "--datFrameRate", "12", w]).status.code(), Some(1));
+    assert_eq!(voca_defaults(&["rhubarb", "--extendedShapes", "GQ", w]).status.code(), Some(1));
+}
+
+#[test]
+fn voca_rhubarb_options_outputs_and_machine_readable_progress() {
+    let wav = demo_wav();
+    let w = wav.to_str().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    // without extended shapes: A–F only, and the clip still ends on Rhubarb's closing X line
+    let out = voca_defaults(&["rhubarb", "-q", "--extendedShapes", "", w]);
+    let cues = parse_tsv(std::str::from_utf8(&out.stdout).unwrap());
+    assert!(cues[..cues.len() - 1].iter().all(|c| "ABCDEF".contains(c.1)), "{cues:?}");
+    // -o writes the file and nothing to standard output; the same track as `bake -o x.tsv`
+    let dialog = dir.path().join("line.txt");
+    std::fs::write(&dialog, "My mum baked a cake.").unwrap();
+    let file = dir.path().join("out.tsv");
+    let out = voca_defaults(&["rhubarb", "-o", file.to_str().unwrap(), "-d", dialog.to_str().unwrap(), "-r", "phonetic", w]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.stdout.is_empty());
+    let baked = dir.path().join("baked.tsv");
+    assert!(voca_defaults(&["bake", w, "-o", baked.to_str().unwrap()]).status.success());
+    assert_eq!(std::fs::read(&file).unwrap(), std::fs::read(&baked).unwrap());
+    // --machineReadable: the track on standard output, JSON events on standard error
+    let out = voca_defaults(&["rhubarb", "--machineReadable", w]);
+    assert!(out.status.success());
+    assert_eq!(parse_tsv(std::str::from_utf8(&out.stdout).unwrap()), parse_tsv(&std::fs::read_to_string(&file).unwrap()));
+    let events: Vec<serde_json::Value> =
+        String::from_utf8(out.stderr).unwrap().lines().map(|l| serde_json::from_str(l).expect("each line is JSON")).collect();
+    let kinds: Vec<&str> = events.iter().map(|e| e["type"].as_str().unwrap()).collect();
+    assert_eq!(kinds.first(), Some(&"start"));
+    assert_eq!(kinds.last(), Some(&"success"));
+    assert!(kinds.contains(&"progress"));
+    // a bad file fails with a failure event naming the reason
+    let bad = dir.path().join("bad.wav");
+    std::fs::write(&bad, b"RIFF....WAVEjunk").unwrap();
+    let out = voca_defaults(&["rhubarb", "--machineReadable", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(out.stdout.is_empty());
+    let last: serde_json::Value = serde_json::from_str(String::from_utf8(out.stderr).unwrap().lines().last().unwrap()).unwrap();
+    assert_eq!(last["type"], "failure");
+    assert!(last["reason"].as_str().unwrap().contains("bad.wav"), "{last}");
+    // Rhubarb refuses audio below 16 kHz; voca reads any rate: an 8 kHz line
+    let low = dir.path().join("low.wav");
+    write_wav(&low, 1.0, 8000, 1);
+    let out = voca_defaults(&["rhubarb", "-q", low.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(parse_tsv(std::str::from_utf8(&out.stdout).unwrap()).last().unwrap().0, 1.0);
+}
+
+#[test]
+fn bakes_live_link_csv_and_viseme_curves_by_extension_or_format() {
+    let wav = demo_wav();
+    let w = wav.to_str().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let csv_path = dir.path().join("demo.csv");
+    assert!(voca_defaults(&["bake", w, "-o", csv_path.to_str().unwrap()]).status.success());
+    let mut r = csv::Reader::from_path(&csv_path).unwrap();
+    let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    let mut expected = vec!["Timecode".to_string(), "BlendShapeCount".to_string()];
+    expected.extend(voca::export::tracks::LIVE_LINK_ARKIT.iter().map(|n| n[..1].to_uppercase() + &n[1..]));
+    expected.extend(
+        ["HeadYaw", "HeadPitch", "HeadRoll", "LeftEyeYaw", "LeftEyePitch", "LeftEyeRoll", "RightEyeYaw", "RightEyePitch", "RightEyeRoll"]
+            .map(String::from),
+    );
+    assert_eq!(header.len(), 63);
+    assert_eq!(header, expected);
+    assert_eq!(&header[2..5], ["EyeBlinkLeft", "EyeLookDownLeft", "EyeLookInLeft"]);
+    assert_eq!(header[53], "TongueOut");
+    let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
+    assert_eq!(rows.len(), 341, "5.685 s at 60 fps");
+    let jaw = header.iter().position(|h| h == "JawOpen").unwrap();
+    let jaws: Vec<f32> = rows.iter().map(|row| row[jaw].parse().unwrap()).collect();
+    assert!(jaws.iter().all(|j| (0.0..=1.0).contains(j)));
+    assert!(jaws.iter().cloned().fold(0.0, f32::max) > 0.2, "the jaw opens");
+    for (k, row) in rows.iter().enumerate() {
+        assert_eq!(row.len(), 63);
+        assert_eq!(&row[1], "61");
+        assert_eq!(row[0], voca::export::tracks::live_link_timecode(k as f64 / 60.0));
+        let tc: Vec<&str> = row[0].split([':', '.']).collect();
+        assert_eq!(tc.len(), 5, "HH:MM:SS:FF.mmm: {}", &row[0]);
+    }
+    assert_eq!(&rows[2][0], "00:00:00:01.000");
+    // viseme curves: by the .visemes.json name, or --format on any name
+    let vis = dir.path().join("demo.visemes.json");
+    assert!(voca_defaults(&["bake", w, "-o", vis.to_str().unwrap()]).status.success());
+    let other = dir.path().join("other.json");
+    assert!(voca_defaults(&["bake", w, "-o", other.to_str().unwrap(), "--format", "visemes-json"]).status.success());
+    assert_eq!(std::fs::read(&vis).unwrap(), std::fs::read(&other).unwrap(), "deterministic, --format overrides the extension");
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&vis).unwrap()).unwrap();
+    assert_eq!(v["ovr_names"].as_array().unwrap().len(), 15);
+    assert_eq!(v["vrm_names"], serde_json::json!(["aa", "ih", "ou", "ee", "oh", "blink"]));
+    let data = v["data"].as_array().unwrap();
+    assert_eq!(data.len(), 341);
+    for f in data {
+        let sum: f64 = f["ovr"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).sum();
+        assert!((sum - 1.0).abs() < 1e-3, "{f}");
+    }
+    let pp = |f: &serde_json::Value| f["ovr"][1].as_f64().unwrap();
+    assert!(data.iter().any(|f| pp(f) > 0.8), "PP closes on the bilabials");
+    assert!(data.iter().any(|f| f["vrm"][0].as_f64().unwrap() > 0.5), "aa opens");
+    // --format rhubarb-json on a .json name writes Rhubarb's JSON, not the per-frame dump
+    let rj = dir.path().join("cues.json");
+    assert!(voca_defaults(&["bake", w, "-o", rj.to_str().unwrap(), "--format", "rhubarb-json"]).status.success());
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&rj).unwrap()).unwrap();
+    assert!(j["mouthCues"].is_array());
+    // a folder of lines in one of these formats
+    let lines = dir.path().join("lines");
+    std::fs::create_dir_all(&lines).unwrap();
+    std::fs::copy(&wav, lines.join("a.wav")).unwrap();
+    std::fs::copy(&wav, lines.join("b.wav")).unwrap();
+    let outdir = dir.path().join("dat");
+    let out =
+        voca_defaults(&["bake", lines.to_str().unwrap(), "-o", outdir.to_str().unwrap(), "--format", "dat", "--dat-use-preston-blair"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(std::fs::read_to_string(outdir.join("a.dat")).unwrap().contains("MBP"));
+    assert!(outdir.join("b.dat").exists());
 }

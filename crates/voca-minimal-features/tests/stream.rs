@@ -13,7 +13,12 @@ fn a_built_in_head_speaks_a_stream_with_no_audio_backend() {
     let head = TalkingHead::builtin(app.world().resource::<AssetServer>());
     let voice = VoiceStream::default();
     let e = app.world_mut().spawn((head, voice.clone(), SpeechClock { time: 0.0, running: true })).id();
-    let demo = voca::audio::AudioClip::from_bytes(bevy_voca::embedded::bytes(bevy_voca::embedded::DEMO_LINE).unwrap(), Some("wav"), &Default::default()).expect("the demo line decodes");
+    let demo = voca::audio::AudioClip::from_bytes(
+        bevy_voca::embedded::bytes(bevy_voca::embedded::DEMO_LINE).unwrap(),
+        Some("wav"),
+        &Default::default(),
+    )
+    .expect("the demo line decodes");
     voice.push(&demo.samples);
     voice.finish();
     let mut spoke = false;

@@ -186,3 +186,22 @@ fn the_shipped_models_arkit_output_lip_syncs_real_speech_too() {
     assert!((-3.0..=1.0).contains(&a.openness_lag), "lag {}", a.openness_lag);
     assert!(a.closure_rate >= 0.8 && a.closure_rate > l.closure_rate, "closures {:?}", a.closures);
 }
+
+#[test]
+fn the_viseme_track_closes_on_bilabials_and_opens_on_open_vowels_of_real_speech() {
+    // issue targets: shape A within each /p b m/ ≥ 30 ms (±1 frame) ≥ 95 %, the middle half of
+    // each open vowel ≥ 50 ms shown as C, D or E ≥ 85 %, per frame and in `voca rhubarb`'s cues
+    let Some(clips) = real_clips() else { return };
+    let head = HeadModel::load(root().join("assets/heads/default.vhead")).unwrap();
+    let p = pipeline(&root().join("assets/models/voca-default.onnx")).unwrap();
+    let r = crate::visemes::evaluate(&p, &head, &clips, &voca::visemes::MouthRules::default()).unwrap();
+    println!("{}", crate::visemes::markdown(&r));
+    for (name, s) in [("per frame", &r.frames), ("cues", &r.cues)] {
+        assert_eq!(s.bilabial.total, 43, "the 43 bilabials of the closure metric");
+        assert!(s.bilabial.share() >= 0.95, "{name}: bilabial {:?}", s.bilabial);
+        assert!(s.open.share() >= 0.85, "{name}: open {:?}", s.open);
+        // reported classes, guarded against regressions (measured 94 % and 88–94 %)
+        assert!(s.rounded.share() >= 0.8, "{name}: rounded {:?}", s.rounded);
+        assert!(s.labiodental.share() >= 0.7, "{name}: labiodental {:?}", s.labiodental);
+    }
+}

@@ -249,6 +249,7 @@ pub mod data;
 pub mod eval;
 pub mod pca;
 pub mod train;
+pub mod visemes;
 
 #[cfg(test)]
 mod data_tests;

@@ -144,6 +144,22 @@ enum Command {
         #[command(flatten)]
         corpus: CorpusArgs,
     },
+    /// Scores the viseme and mouth-shape outputs (`voca::visemes`, what `voca rhubarb` writes)
+    /// of a model on speech with aligned phones, per class; prints a markdown table.
+    Visemes {
+        /// The model file.
+        #[arg(long, default_value = "assets/models/voca-default.onnx")]
+        model: PathBuf,
+        /// Head file (the model's topology).
+        #[arg(long, default_value = "assets/heads/default.vhead")]
+        head: PathBuf,
+        /// Folder with `clips.tsv` and the phone files.
+        #[arg(long, default_value = "eval/real")]
+        real: PathBuf,
+        /// Also write the figures as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Lip-gap range of baked vertices (`[frames, N, 3]` .npy) or of teacher weights
     /// (`[frames, K]` .npy in the head's ARKit order, rendered in zero pose).
     LipGap {
@@ -455,6 +471,22 @@ fn main() -> anyhow::Result<()> {
                 let c = c.min(pca.components.ncols());
                 let val = if dv.nrows() > 0 { format!("{:.5}", pca.relative_error(&dv, c)) } else { "-".into() };
                 println!("{c:>3} components: relative error train {:.5}  val {val}", pca.relative_error(&d, c));
+            }
+        }
+        Command::Visemes { model, head, real, json } => {
+            let head = HeadModel::load(&head).with_context(|| format!("loading {}", head.display()))?;
+            let (clips, missing) = voca_train::eval::load_real(&real)?;
+            for m in &missing {
+                eprintln!("skipped {m}: audio not installed");
+            }
+            anyhow::ensure!(!clips.is_empty(), "no recordings found through {}", real.join("clips.tsv").display());
+            let p = voca_train::eval::pipeline(&model).with_context(|| format!("loading {}", model.display()))?;
+            let r = voca_train::visemes::evaluate(&p, &head, &clips, &voca::visemes::MouthRules::default())?;
+            let secs: f32 = clips.iter().map(|c| c.audio.duration()).sum();
+            println!("# Visemes of `{}` on {} clips ({secs:.1} s)\n", model.display(), clips.len());
+            print!("{}", voca_train::visemes::markdown(&r));
+            if let Some(j) = json {
+                std::fs::write(&j, serde_json::to_string_pretty(&r)?).with_context(|| format!("writing {}", j.display()))?;
             }
         }
         Command::LipGap { head, corpus, files } => {

@@ -627,10 +627,10 @@ fn decode(input: &Input<'_>, head: &[u8], hint: Option<&str>, source: &str, opts
             WavAttempt::Declined(why) => {
                 wav_fmt_fits(input, source)?;
                 decode_symphonia(input, Container::Wav, source, opts).map_err(|e| match e {
-                AudioError::Unsupported { source, reason } => {
-                    AudioError::Unsupported { reason: format!("{}: {why}; {reason}", describe_wav_format(input)), source }
-                }
-                other => other,
+                    AudioError::Unsupported { source, reason } => {
+                        AudioError::Unsupported { reason: format!("{}: {why}; {reason}", describe_wav_format(input)), source }
+                    }
+                    other => other,
                 })?
             }
         },

@@ -1,7 +1,9 @@
 //! Writing baked clips: `.npy` vertex arrays, per-frame `.json` and glTF binary `.glb`
-//! ([`glb`]).
+//! ([`glb`]); mouth tracks for other tools (Rhubarb's formats, viseme curves, Live Link Face
+//! CSV: [`tracks`]).
 
 pub mod glb;
+pub mod tracks;
 
 use std::path::Path;
 

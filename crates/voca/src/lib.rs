@@ -27,6 +27,7 @@ pub mod presets;
 pub mod stream;
 #[doc(hidden)]
 pub mod testing;
+pub mod visemes;
 
 /// The types most users touch.
 pub mod prelude {

@@ -24,7 +24,8 @@ fn fuzz_dir() -> PathBuf {
 }
 
 fn files(dir: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<_> = std::fs::read_dir(dir).into_iter().flatten().filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.is_file()).collect();
+    let mut v: Vec<_> =
+        std::fs::read_dir(dir).into_iter().flatten().filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.is_file()).collect();
     v.sort();
     v
 }
@@ -59,7 +60,8 @@ fn check(target: &str, what: &str, data: &[u8]) -> Result<(), String> {
         return Err(format!("{target}: {what} panicked inside the reader (the panic was caught)"));
     }
     if let Err(panic) = outcome {
-        let msg = panic.downcast_ref::<String>().cloned().or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
+        let msg =
+            panic.downcast_ref::<String>().cloned().or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
         return Err(format!("{target}: {what} panicked: {msg}"));
     }
     if took > PER_INPUT {
@@ -203,11 +205,15 @@ fn the_committed_seed_corpus_is_the_one_the_code_writes() {
     }
     // a WAV header whose data chunk claims 4 GiB, one claiming 2^32-1 channels' worth, and raw bytes
     let mut huge = vec![1u8];
-    huge.extend_from_slice(b"RIFF\xff\xff\xff\xffWAVEfmt \x10\x00\x00\x00\x01\x00\x01\x00\x80\x3e\x00\x00\x00\x7d\x00\x00\x02\x00\x10\x00data\xf0\xff\xff\xff");
+    huge.extend_from_slice(
+        b"RIFF\xff\xff\xff\xffWAVEfmt \x10\x00\x00\x00\x01\x00\x01\x00\x80\x3e\x00\x00\x00\x7d\x00\x00\x02\x00\x10\x00data\xf0\xff\xff\xff",
+    );
     huge.extend_from_slice(&[0u8; 64]);
     write(&root, "audio", "huge_data_chunk.wav", &huge);
     let mut channels = vec![1u8];
-    channels.extend_from_slice(b"RIFF\x40\x00\x00\x00WAVEfmt \x10\x00\x00\x00\x01\x00\xff\xff\x80\x3e\x00\x00\x00\x7d\x00\x00\x02\x00\x10\x00data\x10\x00\x00\x00");
+    channels.extend_from_slice(
+        b"RIFF\x40\x00\x00\x00WAVEfmt \x10\x00\x00\x00\x01\x00\xff\xff\x80\x3e\x00\x00\x00\x7d\x00\x00\x02\x00\x10\x00data\x10\x00\x00\x00",
+    );
     channels.extend_from_slice(&[0u8; 16]);
     write(&root, "audio", "many_channels.wav", &channels);
     let mut raw = vec![5u8];
@@ -254,7 +260,13 @@ fn the_committed_seed_corpus_is_the_one_the_code_writes() {
         files.sort();
         for path in files {
             let name = path.file_name().unwrap().to_str().unwrap().to_string();
-            let target = if name.ends_with(".style.ron") { "style" } else if name.ends_with(".arkit.ron") { "arkit" } else { continue };
+            let target = if name.ends_with(".style.ron") {
+                "style"
+            } else if name.ends_with(".arkit.ron") {
+                "arkit"
+            } else {
+                continue;
+            };
             write_with_broken(&root, target, &name, &std::fs::read(&path).unwrap());
         }
     }
@@ -276,7 +288,11 @@ fn the_committed_seed_corpus_is_the_one_the_code_writes() {
         let names = |v: &[PathBuf]| v.iter().map(|p| p.file_name().unwrap().to_owned()).collect::<Vec<_>>();
         assert_eq!(names(&made), names(&committed), "fuzz/corpus/{target}: VOCA_WRITE_SEEDS=1 rewrites it");
         for (m, c) in made.iter().zip(&committed) {
-            assert!(std::fs::read(m).unwrap() == std::fs::read(c).unwrap(), "{} differs from what the code writes: VOCA_WRITE_SEEDS=1 rewrites it", c.display());
+            assert!(
+                std::fs::read(m).unwrap() == std::fs::read(c).unwrap(),
+                "{} differs from what the code writes: VOCA_WRITE_SEEDS=1 rewrites it",
+                c.display()
+            );
         }
     }
 }

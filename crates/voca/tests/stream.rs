@@ -186,11 +186,20 @@ fn an_hour_long_stream_keeps_memory_flat_and_every_frame_in_its_place() {
         assert_eq!(emitted, s.frames_emitted());
         let t = pushed as f64 / 16_000.0;
         assert!(emitted as f64 / 60.0 <= t + 1e-6, "{emitted} frames after {t} s");
-        assert!(emitted as f64 / 60.0 >= t - f64::from(s.delay_s()) - n as f64 / 16_000.0 - 0.2 - 1.0 / 60.0, "{emitted} frames after {t} s");
+        assert!(
+            emitted as f64 / 60.0 >= t - f64::from(s.delay_s()) - n as f64 / 16_000.0 - 0.2 - 1.0 / 60.0,
+            "{emitted} frames after {t} s"
+        );
         if checkpoints.first().is_some_and(|&c| t >= c as f64) {
             let (rss, peak) = memory_kb();
             report.push((checkpoints.remove(0), rss, peak));
-            println!("{:>5} s of audio: RSS {} MB, peak {} MB, {:.0} s of wall time so far", t as u64, rss / 1024, peak / 1024, start.elapsed().as_secs_f64());
+            println!(
+                "{:>5} s of audio: RSS {} MB, peak {} MB, {:.0} s of wall time so far",
+                t as u64,
+                rss / 1024,
+                peak / 1024,
+                start.elapsed().as_secs_f64()
+            );
         }
     }
     emitted += s.finish(&p).unwrap().len_of(Axis(0));

@@ -24,8 +24,8 @@ use half::f16;
 use ndarray::Array3;
 use serde::{Deserialize, Serialize};
 
-use super::{Basis, HeadError, HeadModel, JOINT_NAMES, JOINT_PARENTS, Joints, Material, NUM_JOINTS, Part};
 use super::arrays::{array2, faces_from, fmt_err, to2, to3};
+use super::{Basis, HeadError, HeadModel, JOINT_NAMES, JOINT_PARENTS, Joints, Material, NUM_JOINTS, Part};
 use crate::npy::{Npz, NpzWriter};
 
 /// The `format` field of a head file's `meta.json`.
