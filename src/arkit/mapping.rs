@@ -35,7 +35,7 @@ impl AssetLoader for ArkitMappingLoader {
     }
 
     fn extensions(&self) -> &[&str] {
-        &["arkit.ron"]
+        &["arkit.ron", "visemes.ron"]
     }
 }
 
