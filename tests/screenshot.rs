@@ -145,3 +145,25 @@ fn a_streamed_line_opens_the_mouth_on_the_vowel_and_not_on_the_bilabial() {
     }
     assert!(counts[1] > 2 * counts[0].max(1), "open vowel {} vs bilabial {} mouth pixels", counts[1], counts[0]);
 }
+
+/// A 2D portrait (`examples/visual_novel`: a sprite mouth, one atlas frame per Rhubarb shape,
+/// picked by `SpriteMouth` through the built-in model) shows its open frame on the vowel and a
+/// closed one on the bilabial.
+#[test]
+fn a_sprite_mouth_opens_on_the_vowel_and_closes_on_the_bilabial() {
+    if Command::new("xvfb-run").arg("--help").output().is_err() {
+        bevy_voca::voca::testing::missing("xvfb-run is not installed (apt-get install xvfb mesa-vulkan-drivers)");
+        return;
+    }
+    let bin = example_binary("visual_novel");
+    assert!(bin.exists(), "{} not built (cargo test --all-features builds the examples)", bin.display());
+    let p = phones(&root().join("assets/voice/demo.phones.tsv"));
+    let out = tempfile_dir();
+    let mut counts = Vec::new();
+    for (name, at) in [("bilabial", moment(&p, |_, ph| matches!(ph, "p" | "b" | "m"))), ("open_vowel", moment(&p, |_, ph| ph == "aa"))] {
+        let png = out.join(format!("visual_novel_{name}.png"));
+        let at = format!("{at:.3}");
+        counts.push(shoot(&bin, &["--at", &at], &png, &format!("sprite mouth, {name} at {at} s")));
+    }
+    assert!(counts[1] > 2 * counts[0].max(1), "open vowel {} vs bilabial {} mouth pixels", counts[1], counts[0]);
+}

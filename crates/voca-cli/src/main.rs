@@ -298,7 +298,7 @@ enum Command {
         step: WhisperCheckStep,
     },
     /// Describe any file the project reads: a model (.onnx), a head (.vhead), a bake (.glb), a
-    /// curve file (.vcurve), a style preset (.style.ron), an ARKit mapping (.arkit.ron) or a
+    /// curve file (.vcurve), a style preset (.style.ron), a mapping (.arkit.ron, .visemes.ron) or a
     /// voice line (.wav, .ogg, .mp3, .flac); each is read by its own reader, as the plugin reads it.
     Info {
         /// The file.
@@ -712,6 +712,7 @@ impl FileKind {
         let kinds = [
             (".style.ron", FileKind::StylePreset),
             (".arkit.ron", FileKind::ArkitMapping),
+            (".visemes.ron", FileKind::ArkitMapping),
             (".onnx", FileKind::Model),
             (".vhead", FileKind::Head),
             (".glb", FileKind::Bake),
@@ -725,7 +726,7 @@ impl FileKind {
         }
         bail!(
             "{}: cannot tell what this file is from its name: voca info reads .onnx, .vhead, .glb, .vcurve, \
-             .style.ron, .arkit.ron, .wav, .ogg, .mp3 and .flac",
+             .style.ron, .arkit.ron, .visemes.ron, .wav, .ogg, .mp3 and .flac",
             path.display()
         )
     }
@@ -769,7 +770,8 @@ fn info(path: &Path, json: bool) -> Result<()> {
         }
         FileKind::ArkitMapping => {
             let m = voca::presets::ArkitMapping::from_ron(&read()?, &shown)?;
-            serde_json::json!({"kind": "arkit mapping", "path": shown, "names": m.names})
+            let kind = if shown.to_ascii_lowercase().ends_with(".visemes.ron") { "viseme mapping" } else { "arkit mapping" };
+            serde_json::json!({"kind": kind, "path": shown, "names": m.names})
         }
         FileKind::Audio => {
             let clip = AudioClip::load(path, &AudioOptions::default())?;
