@@ -26,7 +26,10 @@
 //! [`AsyncComputeTaskPool`](bevy::tasks::AsyncComputeTaskPool), caches the clip per sound and
 //! model, and drives the face from the playback position. A [`BakedLine`] plays a bake instead
 //! of inferring; a [`VoiceStream`] takes audio as it arrives. An [`ArkitFace`] drives any glTF
-//! character with ARKit-named morph targets the same way.
+//! character with ARKit-named morph targets the same way; a [`VisemeFace`] a rig with viseme
+//! shapes (OVR, VRM or Rhubarb names), a [`SpriteMouth`] a 2D mouth's atlas frame, a
+//! [`JawBone`] a jaw joint, all through the [`MouthState`] read from the code each frame
+//! (`docs/characters.md`).
 //!
 //! ## How it fits together
 //!
