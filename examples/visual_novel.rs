@@ -90,8 +90,8 @@ impl Canvas {
                     continue;
                 }
                 let i = ((y * self.w + x) * 4) as usize;
-                for k in 0..3 {
-                    self.px[i + k] = (self.px[i + k] as f32 * (1.0 - cover) + c[k] as f32 * cover).round() as u8;
+                for (dst, src) in self.px[i..i + 3].iter_mut().zip(&c[..3]) {
+                    *dst = (*dst as f32 * (1.0 - cover) + *src as f32 * cover).round() as u8;
                 }
                 self.px[i + 3] = (self.px[i + 3] as f32 + (255.0 - self.px[i + 3] as f32) * cover).round() as u8;
             }

@@ -90,7 +90,7 @@ pub use line::{
     BLEND_SECONDS, BakedLine, ClipCache, FaceCode, LineSound, LineState, Playback, STYLE_BLEND_SECONDS, SpeechClock, SpeechFailed,
     SpeechFinished, SpeechReady, SpeechStarted, VoiceLine, VoiceStream,
 };
-pub use mouth::{JawBone, MouthState, SpriteMouth, VisemeBinding, VisemeFace, VisemeSet};
+pub use mouth::{CharacterJoints, JawBone, MouthState, SpriteMouth, VisemeBinding, VisemeFace, VisemeSet};
 pub use schedule::VocaSystems;
 pub use settings::VocaSettings;
 pub use style::{SpeakingStyle, StyleFromPreset, StylePreset};
@@ -100,10 +100,10 @@ pub use voca::stream::StreamOptions;
 /// The types most users touch.
 pub mod prelude {
     pub use crate::{
-        ArkitBinding, ArkitFace, ArkitMapping, BakedClip, BakedLine, FaceCode, FaceShape, HeadAsset, HeadPose, IdleLife, JawBone,
-        LineSound, LineState, MouthState, Playback, SpeakingStyle, SpeechClock, SpeechError, SpeechFailed, SpeechFinished, SpeechReady,
-        SpeechStarted, SpriteMouth, StreamOptions, StyleFromPreset, StylePreset, TalkingHead, VisemeFace, VisemeSet, VocaModelAsset,
-        VocaPlugin, VocaSettings, VocaSystems, VoiceLine, VoiceStream,
+        ArkitBinding, ArkitFace, ArkitMapping, BakedClip, BakedLine, CharacterJoints, FaceCode, FaceShape, HeadAsset, HeadPose, IdleLife,
+        JawBone, LineSound, LineState, MouthState, Playback, SpeakingStyle, SpeechClock, SpeechError, SpeechFailed, SpeechFinished,
+        SpeechReady, SpeechStarted, SpriteMouth, StreamOptions, StyleFromPreset, StylePreset, TalkingHead, VisemeFace, VisemeSet,
+        VocaModelAsset, VocaPlugin, VocaSettings, VocaSystems, VoiceLine, VoiceStream,
     };
     #[cfg(feature = "inspector")]
     pub use crate::{Inspected, VocaInspectorPlugin};

@@ -1,5 +1,6 @@
 //! Characters that are neither the model's head nor an ARKit rig: viseme rigs ([`VisemeFace`]),
-//! 2D sprite mouths ([`SpriteMouth`]) and jaw bones ([`JawBone`]).
+//! 2D sprite mouths ([`SpriteMouth`]) and jaw bones ([`JawBone`]); head pose and gaze on any
+//! such character's own joints ([`CharacterJoints`]).
 //!
 //! Each frame the face's code is read as mouth measures and mapped to visemes by the core's
 //! [`voca::visemes`] (a documented mapping, no extra network): Rhubarb's shape, the 15 OVR
@@ -12,9 +13,11 @@
 //!  MouthState ──► bind_visemes, write_visemes ──► the character's MorphWeights (blended)
 //!             ──► write_sprites ──► SpriteMouth::index (and the Sprite's atlas index, feature `sprite`)
 //!             ──► bind_jaws, write_jaws ──► the jaw joint's Transform
+//!  HeadPose + CharacterJoints ──► bind_joints, pose_joints ──► the rig's named head, neck and eye joints
 //! ```
 
 mod jaw;
+mod joints;
 mod sprite;
 mod viseme;
 
@@ -25,6 +28,7 @@ use bevy::prelude::*;
 use voca::visemes::{LiveReference, MouthReader, MouthRules, MouthShape, OVR, TYPICAL_REFERENCE_MM};
 
 pub use jaw::JawBone;
+pub use joints::CharacterJoints;
 pub use sprite::SpriteMouth;
 pub use viseme::{VisemeBinding, VisemeFace, VisemeSet};
 
@@ -156,6 +160,7 @@ pub(crate) fn plugin(app: &mut App) {
             (viseme::reload_bindings, viseme::bind_visemes, viseme::write_visemes).chain(),
             sprite::write_sprites,
             (jaw::bind_jaws, jaw::write_jaws).chain(),
+            (joints::bind_joints, joints::pose_joints).chain(),
         )
             .chain()
             .in_set(VocaSystems::Write),

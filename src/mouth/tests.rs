@@ -169,3 +169,42 @@ fn voca_phones() -> Vec<(f32, f32, String)> {
         })
         .collect()
 }
+
+#[test]
+fn head_pose_and_gaze_turn_a_foreign_characters_named_joints() {
+    let Setup { mut app, .. } = setup(true, None);
+    // a rig: Hips → Neck → Head → LeftEye/RightEye, with rest rotations of its own
+    let rig = app.world_mut().spawn((Transform::default(), CharacterJoints::humanoid())).id();
+    let spawn = |app: &mut App, name: &str, parent: Entity, t: Transform| {
+        app.world_mut().spawn((Name::new(name.to_string()), t, ChildOf(parent))).id()
+    };
+    let hips = spawn(&mut app, "Hips", rig, Transform::from_xyz(0.0, 1.0, 0.0));
+    let neck_rest = Quat::from_rotation_x(0.1);
+    let neck = spawn(&mut app, "Neck", hips, Transform::from_xyz(0.0, 0.5, 0.0).with_rotation(neck_rest));
+    let head = spawn(&mut app, "Head", neck, Transform::from_xyz(0.0, 0.1, 0.0));
+    let eye_rest = Quat::from_rotation_y(0.05);
+    let left = spawn(&mut app, "LeftEye", head, Transform::from_xyz(0.03, 0.08, 0.08).with_rotation(eye_rest));
+    let right = spawn(&mut app, "RightEye", head, Transform::from_xyz(-0.03, 0.08, 0.08).with_rotation(eye_rest));
+    let turn = Quat::from_rotation_y(0.3);
+    let target = Vec3::new(0.5, 1.7, 1.0);
+    *app.world_mut().get_mut::<HeadPose>(rig).unwrap() = HeadPose { neck: Some(turn), gaze: Some(target), ..default() };
+    for _ in 0..5 {
+        app.update();
+    }
+    let q = app.world().get::<Transform>(neck).unwrap().rotation;
+    assert!(q.angle_between(neck_rest * turn) < 1e-5, "the neck takes the pose on top of its rest rotation");
+    assert_eq!(app.world().get::<Transform>(head).unwrap().rotation, Quat::IDENTITY, "no global rotation asked: Head untouched");
+    for eye in [left, right] {
+        let g = app.world().get::<GlobalTransform>(eye).unwrap().compute_transform();
+        let looks = g.rotation * Vec3::Z;
+        let want = (target - g.translation).normalize();
+        assert!(looks.angle_between(want) < 0.02, "the eye looks at the target: {looks} vs {want}");
+    }
+    // far outside the eye's reach: clamped
+    app.world_mut().get_mut::<HeadPose>(rig).unwrap().gaze = Some(Vec3::new(0.0, 1.7, -5.0));
+    for _ in 0..5 {
+        app.update();
+    }
+    let r = app.world().get::<Transform>(left).unwrap().rotation;
+    assert!((r * eye_rest.inverse()).angle_between(Quat::IDENTITY) <= MAX_GAZE_RADIANS + 1e-4);
+}

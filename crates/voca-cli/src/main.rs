@@ -264,7 +264,9 @@ enum Command {
         /// Moho .dat: Preston Blair's phoneme names (MBP, etc, E, AI, O, U, FV, L, rest).
         #[arg(long)]
         dat_use_preston_blair: bool,
-        /// Morph targets of .glb and .vcurve output [default: code].
+        /// Morph targets of .glb and .vcurve output [default: code]; for .npy, `arkit` writes the
+        /// vertices as the head's ARKit shapes show the model's ARKit weights (what an ARKit
+        /// character shows) instead of the decoder's offsets.
         #[arg(long, value_enum)]
         targets: Option<Targets>,
         /// Code curves (.vcurve) of all 8 styles, so the style can be mixed at run time.
@@ -544,8 +546,8 @@ fn bake(args: BakeArgs) -> Result<bool> {
         }
     };
     let ext = single_format.extension();
-    if args.targets.is_some() && !matches!(single_format, Format::Glb | Format::Vcurve) {
-        bail!("--targets applies to .glb and .vcurve output, not .{ext}");
+    if args.targets.is_some() && !matches!(single_format, Format::Glb | Format::Vcurve | Format::Npy) {
+        bail!("--targets applies to .glb, .vcurve and .npy output, not .{ext}");
     }
     if args.all_styles && (single_format != Format::Vcurve || args.targets == Some(Targets::Arkit)) {
         bail!("--all-styles applies to code curves (.vcurve without --targets arkit)");
@@ -573,6 +575,9 @@ fn bake(args: BakeArgs) -> Result<bool> {
         let clip = AudioClip::load(&job.input, &args.opts)?;
         let codes = pipeline.run(&clip)?;
         let bytes = match single_format {
+            Format::Npy if glb.targets == MorphTargets::Arkit => {
+                vertices_npy(&voca::export::clip_arkit_vertices(&codes, &pipeline.model, &head, &settings)?)
+            }
             Format::Npy => vertices_npy(&clip_vertices(&codes, &pipeline.model, &head, &settings)?),
             Format::Json => clip_json(&codes, &pipeline.model, &settings.style)?.into_bytes(),
             Format::Glb => clip_glb(&codes, &pipeline.model, &head, &settings, &glb)?,

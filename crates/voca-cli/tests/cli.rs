@@ -144,8 +144,8 @@ fn bakes_to_glb_with_code_or_arkit_targets() {
     assert_eq!(v["asset"]["extras"]["voca"]["targets"], "arkit");
     assert!(baked.join("a.glb").exists());
 
-    // --targets only means something for .glb and .vcurve
-    let o = voca(&f, &["bake", wav.to_str().unwrap(), "-o", f.dir.path().join("x.npy").to_str().unwrap(), "--targets", "arkit"]);
+    // --targets only means something for .glb, .vcurve and .npy
+    let o = voca(&f, &["bake", wav.to_str().unwrap(), "-o", f.dir.path().join("x.json").to_str().unwrap(), "--targets", "arkit"]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--targets applies to .glb"));
 }
 
@@ -266,7 +266,9 @@ fn clear_errors_for_bad_setups() {
     let o = voca(&f, &["bake", wav.to_str().unwrap(), "-o", out.to_str().unwrap(), "--style-mix", "0,0,0,0,0,0,0,0"]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("sum to zero"));
     let o = voca(&f, &["bake", wav.to_str().unwrap(), "-o", f.dir.path().join("x.mp4").to_str().unwrap()]);
-    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains(".npy, .json, .glb or .vcurve"));
+    assert!(
+        !o.status.success() && String::from_utf8_lossy(&o.stderr).contains(".npy, .json, .glb, .vcurve, .tsv, .xml, .dat, .visemes.json")
+    );
     // a single missing input is a listed failure
     let o = voca(&f, &["bake", "/no/such/line.wav", "-o", out.to_str().unwrap()]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("/no/such/line.wav"));
@@ -811,4 +813,31 @@ fn bakes_live_link_csv_and_viseme_curves_by_extension_or_format() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(std::fs::read_to_string(outdir.join("a.dat")).unwrap().contains("MBP"));
     assert!(outdir.join("b.dat").exists());
+}
+
+#[test]
+fn npy_with_arkit_targets_is_the_head_as_its_arkit_shapes_show_the_line() {
+    let wav = demo_wav();
+    let dir = tempfile::tempdir().unwrap();
+    let (code, arkit) = (dir.path().join("code.npy"), dir.path().join("arkit.npy"));
+    assert!(voca_defaults(&["bake", wav.to_str().unwrap(), "-o", code.to_str().unwrap()]).status.success());
+    let o = voca_defaults(&["bake", wav.to_str().unwrap(), "-o", arkit.to_str().unwrap(), "--targets", "arkit"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let head = voca::head::HeadModel::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../assets/heads/default.vhead")).unwrap();
+    let read = |p: &Path| {
+        let raw = voca::npy::decode(&std::fs::read(p).unwrap()).unwrap();
+        ndarray::Array3::from_shape_vec((raw.shape[0], raw.shape[1], raw.shape[2]), raw.to_f32().iter().copied().collect()).unwrap()
+    };
+    let (c, a) = (read(&code), read(&arkit));
+    assert_eq!(c.dim(), a.dim());
+    assert_eq!(c.dim(), (341, head.vertex_count(), 3));
+    let gap = |v: &ndarray::Array3<f32>, t: usize| head.lip_gap(&v.index_axis(ndarray::Axis(0), t).to_owned()).unwrap();
+    // the middle of the /aa/ of "mom" (0.521–0.687 s) is open on both paths, and they differ
+    let t = (0.604 * 60.0) as usize;
+    assert!(gap(&a, t) > 0.005 && gap(&c, t) > 0.005, "open: ARKit {} m, vertices {} m", gap(&a, t), gap(&c, t));
+    let diff = (&a - &c).mapv(f32::abs).mean().unwrap();
+    assert!(diff > 1e-6 && diff < 0.003, "two paths to one face: mean difference {diff} m");
+    // --targets is refused where it means nothing
+    let o = voca_defaults(&["bake", wav.to_str().unwrap(), "-o", dir.path().join("x.csv").to_str().unwrap(), "--targets", "arkit"]);
+    assert_eq!(o.status.code(), Some(1));
 }

@@ -94,6 +94,40 @@ pub fn clip_vertices(clip: &CodeClip, model: &VocaModel, head: &HeadModel, setti
     Ok(out)
 }
 
+/// Vertex positions `[T, N, 3]` of every frame as the head's own ARKit shapes show the model's
+/// ARKit output (clamped to 0…1, as the plugin writes it on an ARKit character): what an ARKit
+/// character shows, on the head's topology (which need not be the model's).
+pub fn clip_arkit_vertices(
+    clip: &CodeClip,
+    model: &VocaModel,
+    head: &HeadModel,
+    settings: &BakeSettings,
+) -> Result<Array3<f32>, ExportError> {
+    let names = &model.meta().arkit_names;
+    if names.is_empty() {
+        return Err(ExportError::NoExpressions("the model has no ARKit expression output".into()));
+    }
+    let slots: Vec<Option<usize>> = names.iter().map(|n| head.expression.index(n)).collect();
+    if slots.iter().all(Option::is_none) {
+        return Err(ExportError::NoExpressions(format!("none of the model's ARKit names is an expression shape of head `{}`", head.name)));
+    }
+    let mixed = clip.mixed(&settings.style);
+    let mut out = Array3::zeros((clip.frames(), head.vertex_count(), 3));
+    let mut expression = vec![0.0f32; head.expression.len()];
+    for (t, code) in mixed.outer_iter().enumerate() {
+        let w = model.decode_arkit(code.as_standard_layout().view());
+        expression.iter_mut().for_each(|x| *x = 0.0);
+        for (j, slot) in slots.iter().enumerate() {
+            if let Some(k) = slot {
+                expression[*k] = w[j].clamp(0.0, 1.0);
+            }
+        }
+        let v = head.vertices(&FaceParams { shape: &settings.shape, expression: &expression, offsets: None, pose: settings.pose })?;
+        out.index_axis_mut(ndarray::Axis(0), t).assign(&v);
+    }
+    Ok(out)
+}
+
 /// `.npy` bytes of float32 `[T, N, 3]` vertex positions.
 pub fn vertices_npy(vertices: &Array3<f32>) -> Vec<u8> {
     let (t, n, c) = vertices.dim();
