@@ -5,6 +5,7 @@
 //!                                       [--mapping characters/remeshed.arkit.ron | --no-mapping]
 //!                                       [--model models/voca-default.onnx] [--line voice/demo.wav]
 //!                                       [--baked voice/demo.arkit.vcurve]
+//!                                       [--visemes [--character characters/visemes.glb]]
 //!                                       [--screenshot OUT.png --at SECONDS]
 //! ```
 //!
@@ -19,6 +20,11 @@
 //! names stay still. `--baked` plays a line baked to ARKit curves
 //! (`voca bake voice/demo.wav -o voice/demo.arkit.vcurve --targets arkit`, 16 kB) with no model
 //! at all.
+//!
+//! `--visemes` shows a viseme rig instead (`assets/characters/visemes.glb`, written by
+//! `voca-head-build --viseme-rig`): the default head whose only morph targets are the 15 OVR
+//! visemes (`viseme_sil` … `viseme_U`), as many game characters have; [`VisemeFace`] writes the
+//! line's blended viseme weights into them.
 //!
 //! With `--screenshot`, the line is driven by a fixed clock instead of the sound card: the face
 //! is posed at `--at` seconds into the line, a PNG is written, and the app exits.
@@ -42,18 +48,21 @@ struct Args {
     screenshot: Option<String>,
     at: f32,
     baked: Option<String>,
+    visemes: bool,
 }
 
 fn parse_args() -> Args {
     let mut args = common::Args::from_env("gltf_character");
+    let visemes = args.flag("--visemes");
     let a = Args {
-        character: args.string("--character", "characters/remeshed.glb"),
+        character: args.string("--character", if visemes { "characters/visemes.glb" } else { "characters/remeshed.glb" }),
         mapping: if args.flag("--no-mapping") { None } else { Some(args.string("--mapping", "characters/remeshed.arkit.ron")) },
         model: args.string("--model", "models/voca-default.onnx"),
         line: args.string("--line", "voice/demo.wav"),
         screenshot: args.value("--screenshot"),
         at: args.parse("--at", 0.0),
         baked: args.value("--baked"),
+        visemes,
     };
     args.finish();
     a
@@ -94,10 +103,16 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>, ar
     let mut character = commands.spawn((
         Character,
         WorldAssetRoot(assets.load(GltfAssetLabel::Scene(0).from_asset(args.character.clone()))),
-        ArkitFace { model, mapping: args.mapping.clone().map(|m| assets.load(m)) },
         VoiceLine { audio: line.into(), instance: instance.map(Into::into) },
         SpeechClock { time: args.at, running: false },
     ));
+    match (args.visemes, model) {
+        // the rig's visemes come from the model through its own head's lip landmarks
+        (true, Some(model)) => character.insert(VisemeFace::new(model, assets.load("heads/default.vhead"), VisemeSet::Ovr)),
+        (_, model) => {
+            character.insert(ArkitFace { model, mapping: args.mapping.clone().filter(|_| !args.visemes).map(|m| assets.load(m)) })
+        }
+    };
     if let Some(path) = &args.baked {
         character.insert(BakedLine(assets.load::<BakedClip>(path.clone())));
     }
@@ -145,9 +160,16 @@ fn frame_camera(
 }
 
 /// Says once which morph targets the model drives.
-fn report_binding(faces: Query<&ArkitBinding, (With<Character>, Added<ArkitBinding>)>) {
+fn report_binding(
+    faces: Query<&ArkitBinding, (With<Character>, Added<ArkitBinding>)>,
+    rigs: Query<&VisemeBinding, (With<Character>, Added<VisemeBinding>)>,
+) {
     for b in &faces {
         println!("driven ARKit shapes ({}): {}", b.matched().len(), b.matched().join(" "));
+        println!("morph targets nothing drives: {:?}", b.unmatched());
+    }
+    for b in &rigs {
+        println!("driven visemes ({}): {}", b.matched().len(), b.matched().join(" "));
         println!("morph targets nothing drives: {:?}", b.unmatched());
     }
 }
@@ -156,17 +178,17 @@ fn report_binding(faces: Query<&ArkitBinding, (With<Character>, Added<ArkitBindi
 /// character is bound.
 fn screenshot_when_ready(
     args: Res<Args>,
-    mut character: Query<(Option<&LineState>, Option<&ArkitBinding>, &mut SpeechClock), With<Character>>,
+    mut character: Query<(Option<&LineState>, Option<&ArkitBinding>, Option<&VisemeBinding>, &mut SpeechClock), With<Character>>,
     mut ready: ResMut<common::SceneReady>,
     mut failed: ResMut<common::SceneFailed>,
 ) {
     if args.screenshot.is_none() {
         return;
     }
-    let Ok((state, binding, mut clock)) = character.single_mut() else { return };
+    let Ok((state, binding, rig, mut clock)) = character.single_mut() else { return };
     clock.time = args.at;
     if let Some(e) = state.and_then(LineState::error) {
         failed.0 = Some(format!("the line failed: {e}"));
     }
-    ready.0 = state.is_some_and(LineState::is_ready) && binding.is_some();
+    ready.0 = state.is_some_and(LineState::is_ready) && (binding.is_some() || rig.is_some());
 }

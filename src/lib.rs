@@ -102,8 +102,8 @@ pub mod prelude {
     pub use crate::{
         ArkitBinding, ArkitFace, ArkitMapping, BakedClip, BakedLine, CharacterJoints, FaceCode, FaceShape, HeadAsset, HeadPose, IdleLife,
         JawBone, LineSound, LineState, MouthState, Playback, SpeakingStyle, SpeechClock, SpeechError, SpeechFailed, SpeechFinished,
-        SpeechReady, SpeechStarted, SpriteMouth, StreamOptions, StyleFromPreset, StylePreset, TalkingHead, VisemeFace, VisemeSet,
-        VocaModelAsset, VocaPlugin, VocaSettings, VocaSystems, VoiceLine, VoiceStream,
+        SpeechReady, SpeechStarted, SpriteMouth, StreamOptions, StyleFromPreset, StylePreset, TalkingHead, VisemeBinding, VisemeFace,
+        VisemeSet, VocaModelAsset, VocaPlugin, VocaSettings, VocaSystems, VoiceLine, VoiceStream,
     };
     #[cfg(feature = "inspector")]
     pub use crate::{Inspected, VocaInspectorPlugin};

@@ -56,6 +56,7 @@ pub mod source;
 pub mod target;
 pub mod texture;
 pub mod topo;
+pub mod visemes;
 
 pub use build::{Built, Report, build};
 pub use config::Config;

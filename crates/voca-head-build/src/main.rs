@@ -34,9 +34,18 @@ fn main() -> Result<()> {
                 let out: PathBuf = args.next().context("--character needs an output .glb")?.into();
                 return write_character(&head, &out);
             }
+            "--viseme-rig" => {
+                let head: PathBuf = args.next().context("--viseme-rig needs a head file and an output .glb")?.into();
+                let out: PathBuf = args.next().context("--viseme-rig needs an output .glb")?.into();
+                let h = voca::head::HeadModel::load(&head)?;
+                let glb = voca_head_build::visemes::viseme_rig_glb(&h)?;
+                std::fs::write(&out, &glb).with_context(|| format!("writing {}", out.display()))?;
+                println!("wrote {} ({:.2} MB)", out.display(), glb.len() as f64 / 1e6);
+                return Ok(());
+            }
             "-h" | "--help" => {
                 println!(
-                    "usage: voca-head-build [--anny DIR] [--out FILE]\n       voca-head-build --character HEAD OUT.glb   (the remeshed ARKit character and OUT.arkit.ron)\n  DIR: the unzipped anny 0.6.2 wheel (default $VOCA_ANNY_DIR)\n  FILE: default assets/heads/default.vhead"
+                    "usage: voca-head-build [--anny DIR] [--out FILE]\n       voca-head-build --character HEAD OUT.glb   (the remeshed ARKit character and OUT.arkit.ron)\n       voca-head-build --viseme-rig HEAD OUT.glb  (the head with the 15 OVR visemes as its morph targets)\n  DIR: the unzipped anny 0.6.2 wheel (default $VOCA_ANNY_DIR)\n  FILE: default assets/heads/default.vhead"
                 );
                 return Ok(());
             }
