@@ -56,9 +56,9 @@ pub fn closure(head: &HeadModel) -> Result<Vec<(String, f32)>> {
     loop {
         let mut g = rest;
         let mut reg = 0.0;
-        for k in 0..5 {
-            let w = idx[k] as f32 / (steps - 1) as f32;
-            g += d[k] * w;
+        for (i, dk) in idx.iter().zip(&d) {
+            let w = *i as f32 / (steps - 1) as f32;
+            g += *dk * w;
             reg += w * w;
         }
         let cost = g.length_squared() * 1e6 + 0.05 * reg;
@@ -80,8 +80,8 @@ pub fn closure(head: &HeadModel) -> Result<Vec<(String, f32)>> {
     }
     let w = |k: usize| best.1[k] as f32 / (steps - 1) as f32;
     let mut out = vec![("jawOpen".to_string(), w(0)), ("mouthClose".to_string(), w(0))];
-    for k in 1..4 {
-        out.push((CLOSURE[k].to_string(), w(k)));
+    for (k, name) in CLOSURE.iter().enumerate().take(4).skip(1) {
+        out.push((name.to_string(), w(k)));
     }
     out.push(("mouthPressLeft".to_string(), w(4)));
     out.push(("mouthPressRight".to_string(), w(4)));
