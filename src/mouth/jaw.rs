@@ -2,9 +2,8 @@
 
 use bevy::prelude::*;
 
-use crate::FaceCode;
 use crate::assets::VocaModelAsset;
-use crate::line::Speaker;
+use crate::line::{FaceCode, Speaker};
 
 /// Opens a rig's mouth by a bone: the descendant joint named `joint` turns about `axis` (in
 /// the joint's rest frame) by `open_angle` × the line's jaw opening, on top of its rest

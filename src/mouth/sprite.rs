@@ -4,11 +4,11 @@
 use bevy::prelude::*;
 use voca::visemes::{ExtendedShapes, MouthShape};
 
-use super::{MouthSource, MouthState};
+use super::state::{MouthSource, MouthState};
 use crate::assets::{HeadAsset, VocaModelAsset};
+use crate::line::{FaceCode, SpeechClock};
 use crate::line::{Plays, Speaker};
 use crate::style::SpeakingStyle;
-use crate::{FaceCode, SpeechClock};
 
 /// A 2D mouth: Rhubarb's shape of the line, as a texture-atlas index.
 ///

@@ -6,12 +6,12 @@ use bevy::mesh::morph::MorphWeights;
 use bevy::prelude::*;
 use voca::visemes::{MouthShape, OVR, VRM};
 
-use super::{MouthSource, MouthState};
+use super::state::{MouthSource, MouthState};
 use crate::arkit::ArkitMapping;
 use crate::assets::{HeadAsset, VocaModelAsset};
+use crate::line::{FaceCode, SpeechClock};
 use crate::line::{Plays, Speaker, modified};
 use crate::style::SpeakingStyle;
-use crate::{FaceCode, SpeechClock};
 
 /// Which names a viseme rig's morph targets carry.
 #[derive(Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
