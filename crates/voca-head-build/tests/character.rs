@@ -68,3 +68,19 @@ fn the_character_is_another_topology_with_the_heads_shapes() {
     assert!(c.expression.data.index_axis(ndarray::Axis(0), own).iter().any(|d| d.abs() > 1e-3), "Brows_Raise moves");
     assert_eq!(c.expression.data[[own, top, 1]], 0.0, "the crown stays put");
 }
+
+#[test]
+fn the_shipped_viseme_rig_is_rebuilt_byte_for_byte() {
+    let glb = voca_head_build::visemes::viseme_rig_glb(&head()).unwrap();
+    let shipped = std::fs::read(root().join("assets/characters/visemes.glb")).unwrap();
+    assert!(
+        glb == shipped,
+        "assets/characters/visemes.glb differs from a rebuild ({} vs {} bytes): run voca-head-build --viseme-rig",
+        glb.len(),
+        shipped.len()
+    );
+    let rig = voca_head_build::visemes::viseme_rig(&head()).unwrap();
+    rig.validate().unwrap();
+    let names: Vec<String> = voca::visemes::OVR.iter().map(|v| format!("viseme_{v}")).collect();
+    assert_eq!(rig.expression.names, names, "the 15 OVR visemes, in OVR order, as Ready Player Me names them");
+}
