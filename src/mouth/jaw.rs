@@ -2,6 +2,7 @@
 
 use bevy::prelude::*;
 
+use super::joints::find_named;
 use crate::assets::VocaModelAsset;
 use crate::line::{FaceCode, Speaker};
 
@@ -38,13 +39,6 @@ pub(crate) struct JawJoint {
     name: String,
 }
 
-fn find(e: Entity, name: &str, children: &Query<&Children>, names: &Query<&Name>) -> Option<Entity> {
-    if names.get(e).is_ok_and(|n| n.as_str() == name) {
-        return Some(e);
-    }
-    children.get(e).ok()?.iter().find_map(|c| find(c, name, children, names))
-}
-
 pub(crate) fn bind_jaws(
     mut commands: Commands,
     jaws: Query<(Entity, &JawBone, Option<&JawJoint>)>,
@@ -56,7 +50,7 @@ pub(crate) fn bind_jaws(
         if bound.is_some_and(|b| b.name == jaw.joint && transforms.contains(b.entity)) {
             continue;
         }
-        if let Some(joint) = find(entity, &jaw.joint, &children, &names)
+        if let Some(joint) = find_named(entity, &jaw.joint, &children, &names)
             && let Ok(t) = transforms.get(joint)
         {
             commands.entity(entity).insert(JawJoint { entity: joint, rest: t.rotation, name: jaw.joint.clone() });

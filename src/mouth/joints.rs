@@ -60,11 +60,12 @@ pub(crate) struct BoundJoints {
     names: [Option<String>; 5],
 }
 
-fn find(e: Entity, name: &str, children: &Query<&Children>, names: &Query<&Name>) -> Option<Entity> {
+/// The first entity called `name` at or below `e`, depth first.
+pub(super) fn find_named(e: Entity, name: &str, children: &Query<&Children>, names: &Query<&Name>) -> Option<Entity> {
     if names.get(e).is_ok_and(|n| n.as_str() == name) {
         return Some(e);
     }
-    children.get(e).ok()?.iter().find_map(|c| find(c, name, children, names))
+    children.get(e).ok()?.iter().find_map(|c| find_named(c, name, children, names))
 }
 
 /// Finds the named joints once they exist (a glTF scene spawns them a few frames late), and
@@ -88,7 +89,7 @@ pub(crate) fn bind_joints(
         let mut joints = [None; 5];
         for (k, name) in wanted.iter().enumerate() {
             if let Some(name) = name
-                && let Some(j) = find(entity, name, &children, &names)
+                && let Some(j) = find_named(entity, name, &children, &names)
                 && let Ok(t) = transforms.get(j)
             {
                 joints[k] = Some((j, t.rotation));

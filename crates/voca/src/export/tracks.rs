@@ -199,7 +199,9 @@ pub fn visemes_json(track: &MouthTrack) -> Result<String, ExportError> {
 }
 
 /// The 52 ARKit blendshapes in the order Live Link Face writes them (camelCase, as ARKit names
-/// them; the CSV header capitalises the first letter).
+/// them; the CSV header capitalises the first letter). The app's order is not
+/// [`crate::head::ARKIT_52`]'s: it puts `jawRight` before `jawLeft` and `mouthRight` before
+/// `mouthLeft` (a test holds the two lists to exactly that difference).
 pub const LIVE_LINK_ARKIT: [&str; 52] = [
     "eyeBlinkLeft",
     "eyeLookDownLeft",
@@ -372,9 +374,12 @@ mod tests {
         assert_eq!(live_link_timecode(0.0), "00:00:00:00.000");
         assert_eq!(live_link_timecode(1.0 / 60.0), "00:00:00:00.500");
         assert_eq!(live_link_timecode(3661.5), "01:01:01:15.000");
-        let mut sorted = LIVE_LINK_ARKIT.to_vec();
-        sorted.sort();
-        sorted.dedup();
-        assert_eq!(sorted.len(), 52, "52 different names");
+        // the head's ARKit order with two pairs swapped, nothing else
+        let mut ours = crate::head::ARKIT_52.to_vec();
+        for (a, b) in [("jawLeft", "jawRight"), ("mouthLeft", "mouthRight")] {
+            let (i, j) = (ours.iter().position(|n| *n == a).unwrap(), ours.iter().position(|n| *n == b).unwrap());
+            ours.swap(i, j);
+        }
+        assert_eq!(ours, LIVE_LINK_ARKIT);
     }
 }
