@@ -97,7 +97,8 @@ pub(crate) fn reload_bindings(
     }
 }
 
-fn descendants(e: Entity, children: &Query<&Children>, out: &mut Vec<Entity>) {
+/// Every entity below `e` (children, their children, …), appended to `out`.
+pub(crate) fn descendants(e: Entity, children: &Query<&Children>, out: &mut Vec<Entity>) {
     if let Ok(c) = children.get(e) {
         for ch in c.iter() {
             out.push(ch);

@@ -13,6 +13,7 @@ mod mapping;
 
 use bevy::prelude::*;
 
+pub(crate) use face::descendants;
 pub use face::{ArkitBinding, ArkitFace};
 pub use mapping::ArkitMapping;
 

@@ -57,22 +57,22 @@ pub(crate) struct MouthSource {
     pub(crate) head: Option<Handle<HeadAsset>>,
 }
 
-/// Readers per (model, head) data, rebuilt when either is reloaded.
+/// Readers per (model, head) data, rebuilt when either is reloaded; `None` for a pair that does
+/// not fit (warned about once, when first seen).
 #[derive(Default)]
 pub(crate) struct Readers {
     readers: HashMap<(usize, usize), Option<Arc<MouthReader>>>,
-    warned: std::collections::HashSet<Entity>,
 }
 
 /// Reads each character's [`MouthState`] from its [`FaceCode`].
 pub(crate) fn read_mouths(
-    mut mouths: Query<(Entity, &FaceCode, &MouthSource, &mut MouthState)>,
+    mut mouths: Query<(&FaceCode, &MouthSource, &mut MouthState)>,
     models: Res<Assets<VocaModelAsset>>,
     heads: Res<Assets<HeadAsset>>,
     mut readers: Local<Readers>,
 ) {
     let rules = MouthRules::default();
-    for (entity, code, source, mut state) in &mut mouths {
+    for (code, source, mut state) in &mut mouths {
         let model = source.model.as_ref().and_then(|m| models.get(m));
         let head = source.head.as_ref().and_then(|h| heads.get(h));
         let speaking = code.activity > 0.0 && code.code.len() == voca::CODE_DIM;
@@ -91,15 +91,16 @@ pub(crate) fn read_mouths(
             .or_insert_with(|| match MouthReader::new(&model.0, &head.0) {
                 Ok(r) => Some(Arc::new(r)),
                 Err(e) => {
-                    warn!("bevy_voca: cannot read the mouth of model `{}` on head `{}`: {e}", model.0.meta().head, head.0.name);
+                    warn!(
+                        "bevy_voca: cannot read the mouth of model `{}` on head `{}` ({e}): its characters' mouths stay neutral",
+                        model.0.meta().head,
+                        head.0.name
+                    );
                     None
                 }
             })
             .clone();
         let Some(reader) = reader else {
-            if readers.warned.insert(entity) {
-                warn!("bevy_voca: the mouth of {entity} stays neutral: its head is not its model's topology");
-            }
             *state = MouthState::default();
             continue;
         };

@@ -95,7 +95,7 @@ fn viseme_rigs_sprites_and_jaw_bones_follow_the_demo_line() {
     assert_eq!(b.unmatched(), ["wrinkle"]);
     let b = r.app.world().get::<VisemeBinding>(r.rhubarb).unwrap().clone();
     assert_eq!(b.matched(), ["A", "B", "C", "D", "X"]);
-    let mut any_closed = (false, false, false);
+    let mut bilabials_checked = 0;
     let (mut open_jaw, mut closed_jaw) = (0.0f32, f32::MAX);
     for (start, end, phone) in &phones {
         let bilabial = matches!(phone.as_str(), "m" | "b" | "p");
@@ -131,10 +131,10 @@ fn viseme_rigs_sprites_and_jaw_bones_follow_the_demo_line() {
                 closed_jaw = closed_jaw.min(r.app.world().get::<JawBone>(r.jaw).unwrap().opening);
             }
             assert!(viseme && pp > 0.5 && sprite, "{phone} at {start}: A {viseme}, PP {pp}, sprite {sprite}");
-            any_closed = (true, true, true);
+            bilabials_checked += 1;
         }
     }
-    assert!(any_closed.0);
+    assert!(bilabials_checked > 0, "the demo line has bilabials of at least 50 ms");
     assert!(open_jaw > 0.2 && open_jaw > closed_jaw + 0.15, "jaw opening {open_jaw} on open vowels vs {closed_jaw} at bilabials");
     // the jaw joint turns about x from its rest rotation, and the Rhubarb rig cross-fades
     let q = r.app.world().get::<Transform>(r.jaw_joint).unwrap().rotation;

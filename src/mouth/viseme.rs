@@ -7,7 +7,7 @@ use bevy::prelude::*;
 use voca::visemes::{MouthShape, OVR, VRM};
 
 use super::state::{MouthSource, MouthState};
-use crate::arkit::ArkitMapping;
+use crate::arkit::{ArkitMapping, descendants};
 use crate::assets::{HeadAsset, VocaModelAsset};
 use crate::line::{FaceCode, SpeechClock};
 use crate::line::{Plays, Speaker, modified};
@@ -150,15 +150,6 @@ fn resolve(target: &str, set: VisemeSet, names: &[String], mapping: Option<&Arki
     let bare = set.prefixes().iter().find_map(|p| lower.strip_prefix(p)).unwrap_or(&lower);
     // OVR's single letters (E, I, O, U) and Rhubarb's are matched in their case-free form too
     names.iter().position(|n| n.eq_ignore_ascii_case(bare))
-}
-
-fn descendants(e: Entity, children: &Query<&Children>, out: &mut Vec<Entity>) {
-    if let Ok(c) = children.get(e) {
-        for ch in c.iter() {
-            out.push(ch);
-            descendants(ch, children, out);
-        }
-    }
 }
 
 pub(crate) fn bind_visemes(

@@ -13,7 +13,7 @@ use voca::FPS;
 use voca::head::HeadModel;
 use voca::net::StyleMix;
 use voca::pipeline::Pipeline;
-use voca::visemes::{ExtendedShapes, Mouth, MouthReader, MouthRules, MouthShape, clip_visemes, cues, pauses};
+use voca::visemes::{ExtendedShapes, Mouth, MouthReader, MouthRules, MouthShape, clip_reference_mm, clip_visemes, cues, pauses};
 use voca_corpus::phones::{Class, Phone};
 use voca_corpus::timing::PhoneSeg;
 
@@ -220,14 +220,7 @@ pub fn evaluate(p: &Pipeline, head: &HeadModel, clips: &[PhonedClip], rules: &Mo
         report.frames.add(&s);
         report.cues.add(&score(&cue_track(&shapes, c.audio.duration() as f64), &c.phones));
         report.clips.push((c.name.clone(), s));
-        let gaps: Vec<f32> = mouths.iter().map(|m| m.gap_mm).collect();
-        let mut sorted = gaps.clone();
-        sorted.sort_by(|a, b| a.total_cmp(b));
-        let reference = sorted
-            .get(((sorted.len().saturating_sub(1)) as f32 * 0.95).round() as usize)
-            .copied()
-            .unwrap_or(1.0)
-            .max(rules.min_reference_mm);
+        let reference = clip_reference_mm(rules, &mouths);
         for ph in &c.phones {
             let g = GROUPS.iter().position(|&x| x == group(ph.phone)).unwrap_or(5);
             for t in middle_half(ph, mouths.len()) {

@@ -564,12 +564,18 @@ pub fn pauses(rules: &MouthRules, samples: &[f32], sample_rate: u32, frames: usi
     out
 }
 
+/// A clip's reference gap, millimetres: the 95th percentile of its gaps, never below
+/// [`MouthRules::min_reference_mm`].
+pub fn clip_reference_mm(rules: &MouthRules, mouths: &[Mouth]) -> f32 {
+    let gaps: Vec<f32> = mouths.iter().map(|m| m.gap_mm).collect();
+    quantile(&gaps, 0.95).max(rules.min_reference_mm)
+}
+
 /// The visemes of every frame of a clip, its measures `mouths` read by a [`MouthReader`],
 /// against the clip's own reference gap; `pauses` from [`pauses`] (or empty: no audio known, no
 /// X).
 pub fn clip_visemes(rules: &MouthRules, mouths: &[Mouth], pauses: &[bool]) -> Vec<Visemes> {
-    let gaps: Vec<f32> = mouths.iter().map(|m| m.gap_mm).collect();
-    let reference = quantile(&gaps, 0.95).max(rules.min_reference_mm);
+    let reference = clip_reference_mm(rules, mouths);
     mouths.iter().enumerate().map(|(t, m)| rules.visemes(m, reference, pauses.get(t).copied().unwrap_or(false))).collect()
 }
 
