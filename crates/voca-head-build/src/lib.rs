@@ -57,6 +57,7 @@ pub mod target;
 pub mod texture;
 pub mod topo;
 pub mod visemes;
+pub mod vrm;
 
 pub use build::{Built, Report, build};
 pub use config::Config;

@@ -43,9 +43,18 @@ fn main() -> Result<()> {
                 println!("wrote {} ({:.2} MB)", out.display(), glb.len() as f64 / 1e6);
                 return Ok(());
             }
+            "--vrm" => {
+                let head: PathBuf = args.next().context("--vrm needs a head file and an output .vrm")?.into();
+                let out: PathBuf = args.next().context("--vrm needs an output .vrm")?.into();
+                let h = voca::head::HeadModel::load(&head)?;
+                let vrm = voca_head_build::vrm::avatar_vrm(&h)?;
+                std::fs::write(&out, &vrm).with_context(|| format!("writing {}", out.display()))?;
+                println!("wrote {} ({:.2} MB)", out.display(), vrm.len() as f64 / 1e6);
+                return Ok(());
+            }
             "-h" | "--help" => {
                 println!(
-                    "usage: voca-head-build [--anny DIR] [--out FILE]\n       voca-head-build --character HEAD OUT.glb   (the remeshed ARKit character and OUT.arkit.ron)\n       voca-head-build --viseme-rig HEAD OUT.glb  (the head with the 15 OVR visemes as its morph targets)\n  DIR: the unzipped anny 0.6.2 wheel (default $VOCA_ANNY_DIR)\n  FILE: default assets/heads/default.vhead"
+                    "usage: voca-head-build [--anny DIR] [--out FILE]\n       voca-head-build --character HEAD OUT.glb   (the remeshed ARKit character and OUT.arkit.ron)\n       voca-head-build --viseme-rig HEAD OUT.glb  (the head with the 15 OVR visemes as its morph targets)\n       voca-head-build --vrm HEAD OUT.vrm         (the head as a VRM 1.0 avatar)\n  DIR: the unzipped anny 0.6.2 wheel (default $VOCA_ANNY_DIR)\n  FILE: default assets/heads/default.vhead"
                 );
                 return Ok(());
             }

@@ -84,3 +84,15 @@ fn the_shipped_viseme_rig_is_rebuilt_byte_for_byte() {
     let names: Vec<String> = voca::visemes::OVR.iter().map(|v| format!("viseme_{v}")).collect();
     assert_eq!(rig.expression.names, names, "the 15 OVR visemes, in OVR order, as Ready Player Me names them");
 }
+
+#[test]
+fn the_shipped_vrm_avatar_is_rebuilt_byte_for_byte() {
+    let vrm = voca_head_build::vrm::avatar_vrm(&head()).unwrap();
+    let shipped = std::fs::read(root().join("assets/characters/default.vrm")).unwrap();
+    assert!(
+        vrm == shipped,
+        "assets/characters/default.vrm differs from a rebuild ({} vs {} bytes): run voca-head-build --vrm",
+        vrm.len(),
+        shipped.len()
+    );
+}

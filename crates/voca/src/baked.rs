@@ -98,7 +98,7 @@ impl BakedClip {
 }
 
 /// The JSON and BIN chunks of a `.glb`.
-fn split_glb(bytes: &[u8]) -> Result<(&[u8], &[u8]), String> {
+pub(crate) fn split_glb(bytes: &[u8]) -> Result<(&[u8], &[u8]), String> {
     let u32_at = |o: usize| -> Option<u32> { bytes.get(o..o + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]])) };
     if bytes.len() < 12 || &bytes[0..4] != b"glTF" {
         return Err("not a glTF binary (.glb) file".into());

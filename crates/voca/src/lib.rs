@@ -28,6 +28,7 @@ pub mod stream;
 #[doc(hidden)]
 pub mod testing;
 pub mod visemes;
+pub mod vrm;
 
 /// The types most users touch.
 pub mod prelude {

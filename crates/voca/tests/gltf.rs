@@ -368,3 +368,78 @@ fn shipped_default_head_bakes_pass_the_khronos_validator() {
     assert!(out.status.success(), "the validator reports errors:\n{report}");
     assert_eq!(report.matches(": 0 errors,").count(), 2, "{report}");
 }
+
+/// Whether node and the named packages are in the validator's `node_modules` (else `missing`).
+fn node_packages(packages: &[&str]) -> Option<PathBuf> {
+    let modules = validator_modules();
+    let node_ok = std::process::Command::new("node").arg("--version").output().is_ok_and(|o| o.status.success());
+    let absent: Vec<&&str> = packages.iter().filter(|p| !modules.join(p).join("package.json").exists()).collect();
+    if !node_ok || !absent.is_empty() {
+        voca::testing::missing(format!(
+            "node ({node_ok}) or the packages {absent:?} in {} are missing; install them with \
+             `npm install --prefix \"$HOME/.cache/bevy_voca/node\" gltf-validator@2.0.0-dev.3.10 three@0.182.0 @pixiv/three-vrm@3.5.5` \
+             or set VOCA_GLTF_VALIDATOR to their node_modules folder",
+            modules.display()
+        ));
+        return None;
+    }
+    Some(modules)
+}
+
+/// The shipped VRM 1.0 avatar, read by an independent reader (three.js with `@pixiv/three-vrm`):
+/// it is a VRM 1.0 avatar with the humanoid and expressions `voca::vrm` reads, and for the same
+/// expression weights (mouth, blink, emotions with their overrides, a perfect-sync custom one)
+/// three-vrm's morph influences are the core's `VrmAvatar::morph_weights`. The Khronos
+/// validator finds no error in it.
+#[test]
+fn the_shipped_vrm_avatar_reads_the_same_in_three_vrm() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let Some(modules) = node_packages(&["gltf-validator", "three", "@pixiv/three-vrm"]) else { return };
+    let file = root.join("assets/characters/default.vrm");
+    let avatar = voca::vrm::VrmAvatar::from_bytes(&std::fs::read(&file).unwrap()).unwrap();
+    let weights = [("aa", 0.8f32), ("ou", 0.3), ("blink", 1.0), ("happy", 0.5), ("surprised", 0.3), ("mouthPucker", 0.25)];
+    let arg = format!("{{{}}}", weights.iter().map(|(n, w)| format!("\"{n}\": {w}")).collect::<Vec<_>>().join(", "));
+    let out = std::process::Command::new("node")
+        .arg(root.join("tools/check_vrm.mjs"))
+        .arg(&file)
+        .arg(&arg)
+        .env("VOCA_GLTF_VALIDATOR", &modules)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "three-vrm: {}", String::from_utf8_lossy(&out.stderr));
+    let three: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(three["metaVersion"], "1");
+    assert_eq!(three["lookAtType"], "bone");
+    assert_eq!(three["consistent"], true, "every primitive of the head carries the same influences");
+    for (bone, node) in &avatar.human_bones {
+        assert_eq!(three["humanBones"][bone], avatar.node_names[*node].as_str(), "bone {bone}");
+    }
+    assert_eq!(three["humanBones"].as_object().unwrap().len(), avatar.human_bones.len());
+    let mut ours: Vec<&str> = avatar.expressions.iter().map(|e| e.name.as_str()).collect();
+    let mut theirs: Vec<&str> = three["expressions"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    ours.sort_unstable();
+    theirs.sort_unstable();
+    assert_eq!(ours, theirs);
+    let influences: Vec<f64> = three["influences"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert_eq!(influences.len(), 52);
+    let mut want = vec![0.0f64; 52];
+    for m in avatar.morph_weights(&weights) {
+        want[m.index] = m.weight as f64;
+    }
+    for (k, (a, b)) in influences.iter().zip(&want).enumerate() {
+        assert!((a - b).abs() < 1e-6, "morph target {k}: three-vrm {a} vs voca {b}");
+    }
+    // the surprised face blocks the blink and blends the mouth down; happy smiles
+    let eye = avatar.expression("eyeBlinkLeft").unwrap().expression.morph_target_binds[0].index;
+    assert_eq!(influences[eye], 0.0, "the blink is blocked");
+    let smile = avatar.expression("mouthSmileLeft").unwrap().expression.morph_target_binds[0].index;
+    assert!(influences[smile] > 0.3, "happy smiles: {}", influences[smile]);
+    let v = std::process::Command::new("node")
+        .arg(root.join("tools/validate_gltf.mjs"))
+        .arg(&file)
+        .env("VOCA_GLTF_VALIDATOR", &modules)
+        .output()
+        .unwrap();
+    let report = String::from_utf8_lossy(&v.stdout);
+    assert!(v.status.success() && report.contains(": 0 errors, 0 warnings"), "{report}");
+}
