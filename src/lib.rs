@@ -71,6 +71,8 @@ mod mouth;
 mod schedule;
 mod settings;
 mod style;
+#[cfg(feature = "vrm")]
+mod vrm;
 
 #[cfg(test)]
 mod tests;
@@ -96,6 +98,8 @@ pub use settings::VocaSettings;
 pub use style::{SpeakingStyle, StyleFromPreset, StylePreset};
 pub use voca;
 pub use voca::stream::StreamOptions;
+#[cfg(feature = "vrm")]
+pub use vrm::{VRM_LABEL, VrmAsset, VrmBinding, VrmFace, VrmLoadError};
 
 /// The types most users touch.
 pub mod prelude {
@@ -107,6 +111,8 @@ pub mod prelude {
     };
     #[cfg(feature = "inspector")]
     pub use crate::{Inspected, VocaInspectorPlugin};
+    #[cfg(feature = "vrm")]
+    pub use crate::{VrmAsset, VrmBinding, VrmFace};
 }
 
 /// Adds bevy_voca to an app: its assets and loaders, and the line, face and ARKit systems in
@@ -131,5 +137,13 @@ impl Plugin for VocaPlugin {
         face::plugin(app);
         arkit::plugin(app);
         mouth::plugin(app);
+        #[cfg(feature = "vrm")]
+        vrm::plugin(app);
+    }
+
+    fn finish(&self, app: &mut App) {
+        #[cfg(feature = "vrm")]
+        vrm::finish(app);
+        let _ = app;
     }
 }

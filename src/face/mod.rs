@@ -23,6 +23,7 @@ use bevy::prelude::*;
 pub(crate) use components::FaceSource;
 pub use components::{FaceBuilt, FaceShape, TalkingHead};
 pub use idle::IdleLife;
+pub(crate) use idle::IdleState;
 pub(crate) use mesh::SharedFaces;
 #[cfg(test)]
 pub(crate) use mesh::{Decoder, baked_decoder};

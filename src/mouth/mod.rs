@@ -26,8 +26,10 @@ use bevy::prelude::*;
 
 pub use jaw::JawBone;
 pub use joints::CharacterJoints;
+pub(crate) use joints::pose_joints;
 pub use sprite::SpriteMouth;
 pub use state::MouthState;
+pub(crate) use state::{MouthSource, read_mouths};
 pub use viseme::{VisemeBinding, VisemeFace, VisemeSet};
 
 use crate::line::LineSystems;

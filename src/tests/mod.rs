@@ -144,6 +144,12 @@ pub(crate) fn is_ready(app: &App, e: Entity) -> bool {
 /// A headless app with Bevy's glTF loader (and bevy_voca when `voca`) that has loaded `bytes`
 /// as `toy.glb`.
 pub(crate) fn gltf_app(bytes: Vec<u8>, voca: bool) -> (App, Handle<bevy::gltf::Gltf>) {
+    gltf_app_with(vec![("toy.glb", bytes)], voca)
+}
+
+/// [`gltf_app`] with the asset files `files` (`(path, bytes)`), loading the first as glTF (a
+/// `.glb`, or a `.vrm` through the plugin's loader).
+pub(crate) fn gltf_app_with(files: Vec<(&str, Vec<u8>)>, voca: bool) -> (App, Handle<bevy::gltf::Gltf>) {
     use std::path::Path;
     use std::time::Duration;
 
@@ -155,7 +161,10 @@ pub(crate) fn gltf_app(bytes: Vec<u8>, voca: bool) -> (App, Handle<bevy::gltf::G
     use bevy::time::TimeUpdateStrategy;
     use bevy::world_serialization::WorldSerializationPlugin;
     let dir = Dir::default();
-    dir.insert_asset(Path::new("toy.glb"), bytes);
+    let first = files[0].0.to_string();
+    for (path, bytes) in files {
+        dir.insert_asset(Path::new(path), bytes);
+    }
     let mut app = App::new();
     app.register_asset_source(AssetSourceId::Default, AssetSourceBuilder::new(move || Box::new(MemoryAssetReader { root: dir.clone() })));
     app.add_plugins((
@@ -178,7 +187,7 @@ pub(crate) fn gltf_app(bytes: Vec<u8>, voca: bool) -> (App, Handle<bevy::gltf::G
     app.finish();
     app.cleanup();
 
-    let handle: Handle<Gltf> = app.world().resource::<AssetServer>().load("toy.glb");
+    let handle: Handle<Gltf> = app.world().resource::<AssetServer>().load(first);
     let mut loaded = false;
     for _ in 0..1000 {
         app.update();

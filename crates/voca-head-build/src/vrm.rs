@@ -65,8 +65,11 @@ const HEAD_BONES: [(&str, &str); 5] = [("neck", "global"), ("head", "neck"), ("j
 fn binds(head: &HeadModel, node: usize, recipe: &[(&str, f32)]) -> Result<Vec<Value>> {
     let mut out = Vec::new();
     for &(shape, w) in recipe {
-        let sides: Vec<String> =
-            if head.expression.index(shape).is_some() { vec![shape.to_string()] } else { vec![format!("{shape}Left"), format!("{shape}Right")] };
+        let sides: Vec<String> = if head.expression.index(shape).is_some() {
+            vec![shape.to_string()]
+        } else {
+            vec![format!("{shape}Left"), format!("{shape}Right")]
+        };
         for s in sides {
             let i = head.expression.index(&s).with_context(|| format!("the head has no `{s}`"))?;
             out.push(json!({"node": node, "index": i, "weight": w}));
@@ -127,7 +130,14 @@ fn add_vrm(root: &mut Value, head: &HeadModel) -> Result<()> {
     }
     let chest = bones.iter().find(|(n, _)| n == "chest").map(|(_, i)| *i).context("chest")?;
     let chest_at = world.iter().find(|(n, _)| n == "chest").map(|(_, p)| *p).context("chest")?;
-    new_nodes[chest].as_object_mut().context("node")?.entry("children").or_insert(json!([])).as_array_mut().context("children")?.push(json!(global));
+    new_nodes[chest]
+        .as_object_mut()
+        .context("node")?
+        .entry("children")
+        .or_insert(json!([]))
+        .as_array_mut()
+        .context("children")?
+        .push(json!(global));
     new_nodes[global]["translation"] = json!([g[0] - chest_at[0], g[1] - chest_at[1], g[2] - chest_at[2]]);
     root["nodes"] = Value::Array(new_nodes);
     let hips = bones[0].1;

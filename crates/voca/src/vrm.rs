@@ -65,7 +65,9 @@ pub enum VrmError {
     #[error("no VRMC_vrm extension: this glTF file is not a VRM 1.0 avatar")]
     NotVrm,
     /// A VRM 0.x avatar (the `VRM` extension).
-    #[error("a VRM 0.x avatar (the `VRM` extension): only VRM 1.0 (`VRMC_vrm`) is read; convert it with UniVRM or the VRM add-on for Blender")]
+    #[error(
+        "a VRM 0.x avatar (the `VRM` extension): only VRM 1.0 (`VRMC_vrm`) is read; convert it with UniVRM or the VRM add-on for Blender"
+    )]
     Vrm0,
     /// A `specVersion` other than 1.0.
     #[error("VRMC_vrm specVersion `{0}` (1.0 is read)")]
@@ -227,7 +229,8 @@ impl LookAt {
     /// The look expressions' weights for a gaze `yaw` (degrees, positive to the avatar's left)
     /// and `pitch` (degrees, positive up), as `@pixiv/three-vrm` sets them.
     pub fn expression_weights(&self, yaw: f32, pitch: f32) -> [(&'static str, f32); 4] {
-        let (up, down) = if pitch > 0.0 { (self.range_map_vertical_up.map(pitch), 0.0) } else { (0.0, self.range_map_vertical_down.map(-pitch)) };
+        let (up, down) =
+            if pitch > 0.0 { (self.range_map_vertical_up.map(pitch), 0.0) } else { (0.0, self.range_map_vertical_down.map(-pitch)) };
         let (left, right) =
             if yaw > 0.0 { (self.range_map_horizontal_outer.map(yaw), 0.0) } else { (0.0, self.range_map_horizontal_outer.map(-yaw)) };
         [("lookUp", up), ("lookDown", down), ("lookLeft", left), ("lookRight", right)]
@@ -377,7 +380,15 @@ impl VrmAvatar {
         if !human_bones.contains_key("head") {
             return Err(VrmError::Schema("the humanoid has no `head` bone".into()));
         }
-        Ok(VrmAvatar { name: raw.meta.name, license_url: raw.meta.license_url, expressions, human_bones, look_at: raw.look_at, node_names, morph_counts })
+        Ok(VrmAvatar {
+            name: raw.meta.name,
+            license_url: raw.meta.license_url,
+            expressions,
+            human_bones,
+            look_at: raw.look_at,
+            node_names,
+            morph_counts,
+        })
     }
 
     /// The expression called `name`.
@@ -403,7 +414,8 @@ impl VrmAvatar {
     /// last), with the specification's binary and override rules. Targets no expression binds are
     /// not listed; listed targets start from 0.
     pub fn morph_weights(&self, weights: &[(&str, f32)]) -> Vec<MorphWeight> {
-        let weight_of = |name: &str| weights.iter().rev().find(|(n, _)| *n == name).map_or(0.0, |(_, w)| if w.is_finite() { *w } else { 0.0 });
+        let weight_of =
+            |name: &str| weights.iter().rev().find(|(n, _)| *n == name).map_or(0.0, |(_, w)| if w.is_finite() { *w } else { 0.0 });
         let output: Vec<f32> = self.expressions.iter().map(|e| e.expression.output(weight_of(&e.name))).collect();
         let (mut blink, mut look, mut mouth) = (1.0f32, 1.0f32, 1.0f32);
         for (e, w) in self.expressions.iter().zip(&output) {
@@ -517,16 +529,20 @@ mod tests {
 
     #[test]
     fn bad_avatars_are_errors_that_say_what_is_wrong() {
-        let doc = |vrm: serde_json::Value| {
-            serde_json::json!({"asset": {"version": "2.0"}, "nodes": [{"mesh": 0}], "meshes": [{"primitives": [{"attributes": {}, "targets": [{}]}]}], "extensions": vrm})
-        };
+        let doc = |vrm: serde_json::Value| serde_json::json!({"asset": {"version": "2.0"}, "nodes": [{"mesh": 0}], "meshes": [{"primitives": [{"attributes": {}, "targets": [{}]}]}], "extensions": vrm});
         let head = serde_json::json!({"head": {"node": 0}});
         assert!(matches!(VrmAvatar::from_gltf_json(&doc(serde_json::json!({"VRM": {}}))), Err(VrmError::Vrm0)));
         assert!(matches!(VrmAvatar::from_gltf_json(&doc(serde_json::json!({}))), Err(VrmError::NotVrm)));
-        let v = |e: serde_json::Value| doc(serde_json::json!({"VRMC_vrm": {"specVersion": "1.0", "humanoid": {"humanBones": head}, "expressions": e}}));
-        let e = VrmAvatar::from_gltf_json(&v(serde_json::json!({"preset": {"aa": {"morphTargetBinds": [{"node": 0, "index": 3, "weight": 1.0}]}}})));
+        let v = |e: serde_json::Value| {
+            doc(serde_json::json!({"VRMC_vrm": {"specVersion": "1.0", "humanoid": {"humanBones": head}, "expressions": e}}))
+        };
+        let e = VrmAvatar::from_gltf_json(&v(
+            serde_json::json!({"preset": {"aa": {"morphTargetBinds": [{"node": 0, "index": 3, "weight": 1.0}]}}}),
+        ));
         assert!(matches!(&e, Err(VrmError::Reference(m)) if m.contains("GltfNode0") && m.contains("has 1")), "{e:?}");
-        let e = VrmAvatar::from_gltf_json(&v(serde_json::json!({"preset": {"aa": {"morphTargetBinds": [{"node": 5, "index": 0, "weight": 1.0}]}}})));
+        let e = VrmAvatar::from_gltf_json(&v(
+            serde_json::json!({"preset": {"aa": {"morphTargetBinds": [{"node": 5, "index": 0, "weight": 1.0}]}}}),
+        ));
         assert!(matches!(e, Err(VrmError::Reference(_))));
         let e = VrmAvatar::from_gltf_json(&v(serde_json::json!({"preset": {"aa": {"isBinary": "yes"}}})));
         assert!(matches!(e, Err(VrmError::Schema(_))));
