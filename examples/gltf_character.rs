@@ -29,7 +29,6 @@
 //! With `--screenshot`, the line is driven by a fixed clock instead of the sound card: the face
 //! is posed at `--at` seconds into the line, a PNG is written, and the app exits.
 
-use bevy::camera::primitives::Aabb;
 use bevy::prelude::*;
 use bevy::world_serialization::WorldAssetRoot;
 use bevy_kira_audio::prelude::*;
@@ -87,7 +86,7 @@ fn main() {
         .insert_resource(args)
         .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.2)))
         .add_systems(Startup, setup)
-        .add_systems(Update, (frame_camera, report_binding, screenshot_when_ready))
+        .add_systems(Update, (common::frame_character, report_binding, screenshot_when_ready))
         .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.error))
         .run();
 }
@@ -126,37 +125,6 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>, ar
         Transform::from_xyz(-0.8, 0.8, 0.8),
     ));
     commands.insert_resource(GlobalAmbientLight { brightness: 250.0, ..default() });
-}
-
-/// Frames the face once the character's meshes are placed: from the front and a little to its
-/// left, at the height of the mouth, from the bounds of its meshes (any character, no landmarks).
-fn frame_camera(
-    meshes: Query<(&Aabb, &GlobalTransform), With<Mesh3d>>,
-    mut camera: Query<&mut Transform, With<Camera3d>>,
-    mut done: Local<bool>,
-) {
-    if *done || meshes.is_empty() {
-        return;
-    }
-    let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
-    for (aabb, at) in &meshes {
-        for corner in [aabb.min(), aabb.max()] {
-            let p = at.transform_point(corner.into());
-            lo = lo.min(p);
-            hi = hi.max(p);
-        }
-    }
-    let size = hi - lo;
-    if size.y <= 0.0 {
-        return;
-    }
-    // the mouth: a little below the middle of a head-and-neck, just behind its front
-    let target = Vec3::new((lo.x + hi.x) / 2.0, lo.y + 0.375 * size.y, hi.z - 0.25 * size.z);
-    let from = target + Quat::from_rotation_y(0.3) * Vec3::new(0.0, 0.01, 1.6 * size.y);
-    if let Ok(mut cam) = camera.single_mut() {
-        *cam = Transform::from_translation(from).looking_at(target, Vec3::Y);
-    }
-    *done = true;
 }
 
 /// Says once which morph targets the model drives.

@@ -28,8 +28,8 @@
 //! of inferring; a [`VoiceStream`] takes audio as it arrives. An [`ArkitFace`] drives any glTF
 //! character with ARKit-named morph targets the same way; a [`VisemeFace`] a rig with viseme
 //! shapes (OVR, VRM or Rhubarb names), a [`SpriteMouth`] a 2D mouth's atlas frame, a
-//! [`JawBone`] a jaw joint, all through the [`MouthState`] read from the code each frame
-//! (`docs/characters.md`).
+//! [`JawBone`] a jaw joint, all through the [`MouthState`] read from the code each frame; with
+//! the feature `vrm`, a `VrmFace` a VRM 1.0 avatar's expressions (`docs/characters.md`).
 //!
 //! ## How it fits together
 //!

@@ -144,3 +144,35 @@ fn take_screenshot(
         exit.write(AppExit::Success);
     }
 }
+
+/// Frames the face once the character's meshes are placed: from the front and a little to its
+/// left, at the height of the mouth, from the bounds of its meshes (any character, no landmarks).
+#[allow(dead_code)] // (not every example frames a character)
+pub fn frame_character(
+    meshes: Query<(&bevy::camera::primitives::Aabb, &GlobalTransform), With<Mesh3d>>,
+    mut camera: Query<&mut Transform, With<Camera3d>>,
+    mut done: Local<bool>,
+) {
+    if *done || meshes.is_empty() {
+        return;
+    }
+    let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
+    for (aabb, at) in &meshes {
+        for corner in [aabb.min(), aabb.max()] {
+            let p = at.transform_point(corner.into());
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+    }
+    let size = hi - lo;
+    if size.y <= 0.0 {
+        return;
+    }
+    // the mouth: a little below the middle of a head-and-neck, just behind its front
+    let target = Vec3::new((lo.x + hi.x) / 2.0, lo.y + 0.375 * size.y, hi.z - 0.25 * size.z);
+    let from = target + Quat::from_rotation_y(0.3) * Vec3::new(0.0, 0.01, 1.6 * size.y);
+    if let Ok(mut cam) = camera.single_mut() {
+        *cam = Transform::from_translation(from).looking_at(target, Vec3::Y);
+    }
+    *done = true;
+}

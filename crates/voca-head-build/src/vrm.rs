@@ -10,6 +10,8 @@
 //!   relaxed surprised` (each a mix of ARKit shapes, below) and an empty `neutral`; the 52 ARKit
 //!   shapes once more as custom expressions named as ARKit names them ("perfect sync", which
 //!   VTuber avatars use for a full face).
+//! - **Rest**: the lips together, as a VRM or ARKit neutral face has them (the MakeHuman head
+//!   parts them at rest): the closure the viseme rig's `PP` uses is baked into the base mesh.
 //! - **Look-at**: the eye bones turn (`type: bone`), up to 35° sideways, 25° up, 30° down.
 //! - **Meta**: CC0, redistribution and modification allowed, as the head's MakeHuman source.
 //!
@@ -86,6 +88,12 @@ fn expression(binds: Vec<Value>, blink: &str, mouth: &str) -> Value {
 pub fn avatar_vrm(head: &HeadModel) -> Result<Vec<u8>> {
     let mut h = head.clone();
     h.shape = Basis::empty(head.vertex_count());
+    // a VRM (and ARKit) neutral face has its lips together; the MakeHuman head's rest parts
+    // them: the closure solved on the head (`visemes::closure`) is its base mesh
+    for (shape, w) in crate::visemes::closure(head)? {
+        let i = head.expression.index(&shape).with_context(|| format!("the head has no `{shape}`"))?;
+        h.template.scaled_add(w, &head.expression.data.index_axis(ndarray::Axis(0), i));
+    }
     let glb = voca::export::head_glb(&h)?;
     let mut failure = None;
     let out = voca::vrm::edit_glb_json(&glb, |root| {
@@ -240,5 +248,13 @@ mod tests {
         assert!(m.iter().any(|w| w.index == jaw && w.weight == 0.5), "{m:?}");
         let m = a.morph_weights(&[("jawOpen", 0.7)]);
         assert_eq!(m.iter().filter(|w| w.weight != 0.0).count(), 1);
+        // at rest the lips are together, as on a VRM or ARKit neutral face
+        let mut h = head.clone();
+        for (shape, w) in crate::visemes::closure(&head).unwrap() {
+            let i = head.expression.index(&shape).unwrap();
+            h.template.scaled_add(w, &head.expression.data.index_axis(ndarray::Axis(0), i));
+        }
+        let (rest, sealed) = (head.lip_gap(&head.template).unwrap(), h.lip_gap(&h.template).unwrap());
+        assert!(sealed < 0.5e-3 && rest > sealed + 1e-3, "rest gap {:.2} mm, sealed {:.2} mm", rest * 1e3, sealed * 1e3);
     }
 }
