@@ -100,16 +100,7 @@ fn main() {
 
 fn setup(mut commands: Commands, assets: Res<AssetServer>) {
     commands.spawn(bevy::world_serialization::WorldAssetRoot(assets.load(GltfAssetLabel::Scene(0).from_asset("heads/default.glb"))));
-    commands.spawn((Camera3d::default(), Transform::from_xyz(0.0, 0.7, 0.6).looking_at(Vec3::new(0.0, 0.68, 0.0), Vec3::Y)));
-    commands.spawn((
-        DirectionalLight { illuminance: 9000.0, shadow_maps_enabled: false, ..default() },
-        Transform::from_xyz(0.6, 1.3, 1.5).looking_at(Vec3::new(0.0, 0.68, 0.0), Vec3::Y),
-    ));
-    commands.spawn((
-        PointLight { intensity: 60_000.0, range: 5.0, shadow_maps_enabled: false, ..default() },
-        Transform::from_xyz(-0.8, 0.8, 0.8),
-    ));
-    commands.insert_resource(GlobalAmbientLight { brightness: 250.0, ..default() });
+    common::spawn_studio(&mut commands);
 }
 
 fn step(

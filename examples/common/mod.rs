@@ -176,3 +176,19 @@ pub fn frame_character(
     }
     *done = true;
 }
+
+/// A camera in front of a head at the default head's height (reframed by [`frame_character`]
+/// where a system does), a key light, a fill light and ambient light.
+#[allow(dead_code)] // (not every example shows a 3D head)
+pub fn spawn_studio(commands: &mut Commands) {
+    commands.spawn((Camera3d::default(), Transform::from_xyz(0.0, 0.7, 0.6).looking_at(Vec3::new(0.0, 0.68, 0.0), Vec3::Y)));
+    commands.spawn((
+        DirectionalLight { illuminance: 9000.0, shadow_maps_enabled: false, ..default() },
+        Transform::from_xyz(0.6, 1.3, 1.5).looking_at(Vec3::new(0.0, 0.68, 0.0), Vec3::Y),
+    ));
+    commands.spawn((
+        PointLight { intensity: 60_000.0, range: 5.0, shadow_maps_enabled: false, ..default() },
+        Transform::from_xyz(-0.8, 0.8, 0.8),
+    ));
+    commands.insert_resource(GlobalAmbientLight { brightness: 250.0, ..default() });
+}

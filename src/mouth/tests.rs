@@ -83,7 +83,7 @@ fn at(r: &mut Rig, t: f32) {
 #[test]
 fn viseme_rigs_sprites_and_jaw_bones_follow_the_demo_line() {
     let mut r = rig();
-    let phones = voca_phones();
+    let phones = demo_phones();
     // before the line: neutral (sil, X, closed jaw)
     at(&mut r, 0.0);
     for _ in 0..20 {
@@ -155,19 +155,6 @@ fn viseme_rigs_sprites_and_jaw_bones_follow_the_demo_line() {
     assert_eq!(r.app.world().get::<JawBone>(r.jaw).unwrap().opening, 0.0);
     let w = r.app.world().get::<MorphWeights>(r.rhubarb_mesh).unwrap().weights().to_vec();
     assert!(w[4] > 0.99, "rest shape after the line: {w:?}");
-}
-
-/// The demo line's phones `(start, end, phone)`.
-fn voca_phones() -> Vec<(f32, f32, String)> {
-    std::fs::read_to_string(root().join("assets/voice/demo.phones.tsv"))
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| {
-            let c: Vec<&str> = l.split('\t').collect();
-            (c[0].parse().unwrap(), c[1].parse().unwrap(), c[2].to_string())
-        })
-        .collect()
 }
 
 #[test]

@@ -237,3 +237,16 @@ pub(crate) fn random_clip(frames: usize, seed: u64) -> CodeClip {
     let codes = ndarray::Array3::from_shape_fn((frames, voca::NUM_STYLES, voca::CODE_DIM), |_| rng.uniform());
     CodeClip::new(codes, frames as f32 / 60.0)
 }
+
+/// The demo line's phones `(start, end, phone)`.
+pub(crate) fn demo_phones() -> Vec<(f32, f32, String)> {
+    std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/voice/demo.phones.tsv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<&str> = l.split('\t').collect();
+            (c[0].parse().unwrap(), c[1].parse().unwrap(), c[2].to_string())
+        })
+        .collect()
+}

@@ -20,19 +20,6 @@ fn root() -> std::path::PathBuf {
     std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The demo line's phones `(start, end, phone)`.
-fn phones() -> Vec<(f32, f32, String)> {
-    std::fs::read_to_string(root().join("assets/voice/demo.phones.tsv"))
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| {
-            let c: Vec<&str> = l.split('\t').collect();
-            (c[0].parse().unwrap(), c[1].parse().unwrap(), c[2].to_string())
-        })
-        .collect()
-}
-
 /// The morph weights of the avatar's head mesh below `e`.
 fn head_morphs(app: &mut App, e: Entity) -> Vec<f32> {
     let mut state = bevy::ecs::system::SystemState::<Query<&Children>>::new(app.world_mut());
@@ -43,23 +30,40 @@ fn head_morphs(app: &mut App, e: Entity) -> Vec<f32> {
     below.iter().find_map(|x| world.get::<MorphWeights>(*x).map(|w| w.weights().to_vec())).expect("the avatar's MorphWeights")
 }
 
-#[test]
-fn the_shipped_vrm_avatar_speaks_the_demo_line_through_its_expressions() {
-    let bytes = std::fs::read(root().join("assets/characters/default.vrm")).unwrap();
+/// An app that has loaded `bytes` as `avatar.vrm`, with the shipped model and head and the demo
+/// line as assets.
+struct Avatar {
+    app: App,
+    scene: Handle<bevy::world_serialization::WorldAsset>,
+    avatar: Handle<VrmAsset>,
+    model: Handle<VocaModelAsset>,
+    head: Handle<HeadAsset>,
+    line: Handle<AudioSource>,
+}
+
+fn load_avatar(bytes: Vec<u8>) -> Avatar {
     let (mut app, gltf) = gltf_app_with(vec![("avatar.vrm", bytes)], true);
     let scene = app.world().resource::<Assets<bevy::gltf::Gltf>>().get(&gltf).unwrap().default_scene.clone().unwrap();
     let avatar: Handle<VrmAsset> = app.world().resource::<AssetServer>().load(format!("avatar.vrm#{VRM_LABEL}"));
     assert!(update_until(&mut app, |a| a.world().resource::<Assets<VrmAsset>>().get(&avatar).is_some()), "the VRMC_vrm asset loaded");
-    let names = app.world().resource::<Assets<VrmAsset>>().get(&avatar).unwrap().0.clone();
     let model = voca::net::VocaModel::load(root().join("assets/models/voca-default.onnx")).unwrap();
     let head = voca::head::HeadModel::load(root().join("assets/heads/default.vhead")).unwrap();
-    let arkit = model.meta().arkit_names.clone();
-    let (jaw_k, smile_k) = (head.expression.index("jawOpen").unwrap(), head.expression.index("mouthSmileLeft").unwrap());
     let model = app.world_mut().resource_mut::<Assets<VocaModelAsset>>().add(VocaModelAsset(Arc::new(model)));
     let head = app.world_mut().resource_mut::<Assets<HeadAsset>>().add(HeadAsset(Arc::new(head)));
     app.init_asset::<AudioSource>();
     let clip = voca::audio::AudioClip::load(root().join("assets/voice/demo.wav"), &Default::default()).unwrap();
     let line = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&clip.samples));
+    Avatar { app, scene, avatar, model, head, line }
+}
+
+#[test]
+fn the_shipped_vrm_avatar_speaks_the_demo_line_through_its_expressions() {
+    let Avatar { mut app, scene, avatar, model, head, line } =
+        load_avatar(std::fs::read(root().join("assets/characters/default.vrm")).unwrap());
+    let names = app.world().resource::<Assets<VrmAsset>>().get(&avatar).unwrap().0.clone();
+    let arkit = app.world().resource::<Assets<VocaModelAsset>>().get(&model).unwrap().0.meta().arkit_names.clone();
+    let h = app.world().resource::<Assets<HeadAsset>>().get(&head).unwrap().0.clone();
+    let (jaw_k, smile_k) = (h.expression.index("jawOpen").unwrap(), h.expression.index("mouthSmileLeft").unwrap());
     let still = || SpeechClock { time: 0.0, running: false };
     let presets =
         VrmFace { perfect_sync: false, ..VrmFace::new(model.clone(), head.clone(), avatar.clone()) }.with_expression("happy", 0.6);
@@ -89,7 +93,7 @@ fn the_shipped_vrm_avatar_speaks_the_demo_line_through_its_expressions() {
         app.update();
     }
     let (mut bilabials, mut open_jaw, mut closed_jaw) = (0, 0.0f32, f32::MAX);
-    for (start, end, phone) in phones() {
+    for (start, end, phone) in demo_phones() {
         let bilabial = matches!(phone.as_str(), "m" | "b" | "p");
         let open = matches!(phone.as_str(), "aa" | "ae" | "ah" | "ay" | "aw" | "ao");
         if !(bilabial || open) || end - start < 0.05 {
@@ -158,7 +162,7 @@ fn the_shipped_vrm_avatar_speaks_the_demo_line_through_its_expressions() {
 fn files_that_are_no_vrm_1_avatar_fail_to_load_and_say_why() {
     let plain = std::fs::read(root().join("assets/characters/visemes.glb")).unwrap();
     // a VRM 0.x file: the `VRM` extension in place of `VRMC_vrm`
-    let old = voca::vrm::edit_glb_json(&plain, |j| j["extensions"]["VRM"]["specVersion"] = "0.0".into()).unwrap();
+    let old = voca::vrm::edit_glb_json(&plain, |j| j["extensions"] = serde_json::json!({"VRM": {"specVersion": "0.0"}})).unwrap();
     let (mut app, _) = gltf_app_with(vec![("ok.glb", plain.clone()), ("plain.vrm", plain), ("old.vrm", old)], true);
     for (file, says) in [("plain.vrm", "no VRMC_vrm"), ("old.vrm", "VRM 0.x")] {
         let h: Handle<VrmAsset> = app.world().resource::<AssetServer>().load(format!("{file}#{VRM_LABEL}"));
@@ -173,4 +177,49 @@ fn files_that_are_no_vrm_1_avatar_fail_to_load_and_say_why() {
         let error = error.unwrap_or_else(|| panic!("{file} did not fail"));
         assert!(error.contains(says), "{file}: {error}");
     }
+}
+
+#[test]
+fn an_avatar_that_looks_by_expression_follows_the_gaze_with_its_look_expressions() {
+    // the shipped avatar with its look-at by expression: lookLeft and lookRight on the ARKit eye shapes
+    let shipped = std::fs::read(root().join("assets/characters/default.vrm")).unwrap();
+    let parsed = voca::vrm::VrmAvatar::from_bytes(&shipped).unwrap();
+    let out_left = parsed.expression("eyeLookOutLeft").unwrap().expression.morph_target_binds[0];
+    let bytes = voca::vrm::edit_glb_json(&shipped, |j| {
+        let vrm = &mut j["extensions"]["VRMC_vrm"];
+        vrm["lookAt"]["type"] = "expression".into();
+        for (name, bind) in
+            [("lookLeft", out_left), ("lookRight", parsed.expression("eyeLookOutRight").unwrap().expression.morph_target_binds[0])]
+        {
+            vrm["expressions"]["preset"][name] =
+                serde_json::json!({"morphTargetBinds": [{"node": bind.node, "index": bind.index, "weight": 1.0}]});
+        }
+        for r in ["rangeMapHorizontalOuter", "rangeMapHorizontalInner", "rangeMapVerticalUp", "rangeMapVerticalDown"] {
+            vrm["lookAt"][r]["outputScale"] = 1.0.into();
+        }
+    })
+    .unwrap();
+    let Avatar { mut app, scene, avatar, model, head, line } = load_avatar(bytes);
+    let e = app.world_mut().spawn((WorldAssetRoot(scene), VrmFace::new(model, head, avatar), VoiceLine::new(line))).id();
+    assert!(update_until(&mut app, |a| a.world().get::<VrmBinding>(e).is_some() && a.world().get::<CharacterJoints>(e).is_some()));
+    let j = app.world().get::<CharacterJoints>(e).unwrap().clone();
+    assert_eq!((j.left_eye, j.right_eye), (None, None), "the eyes look by expression: no eye bones");
+    // a point 20° to the avatar's left (+x: it faces +z), level with its eyes (the head bone
+    // plus the look-at offset: 0.728 m up, 0.1245 m forward)
+    let eyes = Vec3::new(0.0, 0.728, 0.1245);
+    app.world_mut().get_mut::<HeadPose>(e).unwrap().gaze = Some(eyes + Vec3::new(0.3 * 20f32.to_radians().tan(), 0.0, 0.3));
+    for _ in 0..3 {
+        app.update();
+    }
+    let b = app.world().get::<VrmBinding>(e).unwrap().clone();
+    let (left, right) = (b.weight("lookLeft"), b.weight("lookRight"));
+    // 20° of the 35° range
+    assert!((left - 20.0 / 35.0).abs() < 0.08 && right == 0.0, "lookLeft {left}, lookRight {right}");
+    assert!((head_morphs(&mut app, e)[out_left.index] - left).abs() < 1e-5, "the bind carries the weight");
+    app.world_mut().get_mut::<HeadPose>(e).unwrap().gaze = Some(eyes + Vec3::new(-0.4, 0.0, 0.3));
+    for _ in 0..3 {
+        app.update();
+    }
+    let b = app.world().get::<VrmBinding>(e).unwrap().clone();
+    assert!(b.weight("lookLeft") == 0.0 && b.weight("lookRight") > 0.99, "53° to the right, past the range: {:?}", b.weights());
 }

@@ -34,24 +34,8 @@ fn main() -> Result<()> {
                 let out: PathBuf = args.next().context("--character needs an output .glb")?.into();
                 return write_character(&head, &out);
             }
-            "--viseme-rig" => {
-                let head: PathBuf = args.next().context("--viseme-rig needs a head file and an output .glb")?.into();
-                let out: PathBuf = args.next().context("--viseme-rig needs an output .glb")?.into();
-                let h = voca::head::HeadModel::load(&head)?;
-                let glb = voca_head_build::visemes::viseme_rig_glb(&h)?;
-                std::fs::write(&out, &glb).with_context(|| format!("writing {}", out.display()))?;
-                println!("wrote {} ({:.2} MB)", out.display(), glb.len() as f64 / 1e6);
-                return Ok(());
-            }
-            "--vrm" => {
-                let head: PathBuf = args.next().context("--vrm needs a head file and an output .vrm")?.into();
-                let out: PathBuf = args.next().context("--vrm needs an output .vrm")?.into();
-                let h = voca::head::HeadModel::load(&head)?;
-                let vrm = voca_head_build::vrm::avatar_vrm(&h)?;
-                std::fs::write(&out, &vrm).with_context(|| format!("writing {}", out.display()))?;
-                println!("wrote {} ({:.2} MB)", out.display(), vrm.len() as f64 / 1e6);
-                return Ok(());
-            }
+            "--viseme-rig" => return write_from_head(&mut args, "--viseme-rig", ".glb", voca_head_build::visemes::viseme_rig_glb),
+            "--vrm" => return write_from_head(&mut args, "--vrm", ".vrm", voca_head_build::vrm::avatar_vrm),
             "-h" | "--help" => {
                 println!(
                     "usage: voca-head-build [--anny DIR] [--out FILE]\n       voca-head-build --character HEAD OUT.glb   (the remeshed ARKit character and OUT.arkit.ron)\n       voca-head-build --viseme-rig HEAD OUT.glb  (the head with the 15 OVR visemes as its morph targets)\n       voca-head-build --vrm HEAD OUT.vrm         (the head as a VRM 1.0 avatar)\n  DIR: the unzipped anny 0.6.2 wheel (default $VOCA_ANNY_DIR)\n  FILE: default assets/heads/default.vhead"
@@ -134,5 +118,20 @@ fn write_character(head: &std::path::Path, out: &std::path::Path) -> Result<()> 
     let map = out.with_extension("arkit.ron");
     std::fs::write(&map, ron).with_context(|| format!("writing {}", map.display()))?;
     println!("wrote {} ({:.2} MB) and {}", out.display(), glb.len() as f64 / 1e6, map.display());
+    Ok(())
+}
+
+/// `FLAG HEAD OUT`: writes `make(head)` to `OUT`.
+fn write_from_head(
+    args: &mut impl Iterator<Item = String>,
+    flag: &str,
+    ext: &str,
+    make: fn(&voca::head::HeadModel) -> Result<Vec<u8>>,
+) -> Result<()> {
+    let head: PathBuf = args.next().with_context(|| format!("{flag} needs a head file and an output {ext}"))?.into();
+    let out: PathBuf = args.next().with_context(|| format!("{flag} needs an output {ext}"))?.into();
+    let bytes = make(&voca::head::HeadModel::load(&head)?)?;
+    std::fs::write(&out, &bytes).with_context(|| format!("writing {}", out.display()))?;
+    println!("wrote {} ({:.2} MB)", out.display(), bytes.len() as f64 / 1e6);
     Ok(())
 }

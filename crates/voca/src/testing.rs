@@ -22,7 +22,7 @@ pub fn missing(what: impl std::fmt::Display) {
 }
 
 /// The readers a fuzz target runs, by target name (`fuzz/fuzz_targets/NAME.rs`).
-pub const FUZZ_TARGETS: [&str; 7] = ["audio", "vhead", "model", "vcurve", "glb", "style", "arkit"];
+pub const FUZZ_TARGETS: [&str; 8] = ["audio", "vhead", "model", "vcurve", "glb", "style", "arkit", "vrm"];
 
 /// One input through the reader of fuzz target `target`, with the invariants a reader that
 /// accepts it must keep; panics on a broken one (and on an unknown target). The audio target's
@@ -52,6 +52,18 @@ pub fn fuzz_input(target: &str, data: &[u8]) {
             }
         }
         "arkit" => drop(crate::presets::ArkitMapping::from_ron(data, "fuzz.arkit.ron")),
+        "vrm" => {
+            if let Ok(avatar) = crate::vrm::VrmAvatar::from_bytes(data) {
+                // every expression at once, half and full: finite weights on targets that exist
+                for w in [0.5f32, 1.0] {
+                    let weights: Vec<(&str, f32)> = avatar.expressions.iter().map(|e| (e.name.as_str(), w)).collect();
+                    for m in avatar.morph_weights(&weights) {
+                        assert!(m.weight.is_finite(), "a non-finite morph weight from finite expression weights");
+                        assert!(m.index < avatar.morph_counts[m.node], "a bind past its mesh's morph targets");
+                    }
+                }
+            }
+        }
         other => panic!("no fuzz target {other}"),
     }
 }

@@ -13,6 +13,9 @@
 //!   group's multiplier is 1 less the sum of what all expressions take, at least 0;
 //! - a morph target's weight is the sum over its binds of bind weight × expression weight.
 //!
+//! Bind weights outside 0…1 (the specification's range), binds of nodes or morph targets the
+//! file lacks, and a humanoid without a `head` are errors that say so.
+//!
 //! VRM 0.x avatars (the `VRM` extension) are refused with an error that says so.
 //!
 //! ```no_run
@@ -363,8 +366,10 @@ impl VrmAvatar {
                         }
                         _ => {}
                     }
-                    if !b.weight.is_finite() {
-                        return Err(VrmError::Schema(format!("expression `{name}`: a bind weight of {}", b.weight)));
+                    // the specification's range (VRM 0.x used 0…100; a converter that forgot to
+                    // scale them is caught here)
+                    if !(0.0..=1.0).contains(&b.weight) {
+                        return Err(VrmError::Schema(format!("expression `{name}`: a bind weight of {}, outside 0…1", b.weight)));
                     }
                 }
                 expressions.push(NamedExpression { name: name.clone(), preset, expression });
@@ -410,12 +415,13 @@ impl VrmAvatar {
     }
 
     /// The morph weights of every target an expression binds, for the expression weights
-    /// `weights` (`(name, weight)`; unknown names are ignored, a name given twice counts once, the
-    /// last), with the specification's binary and override rules. Targets no expression binds are
+    /// `weights` (`(name, weight)`, each clamped to 0…1, a NaN as 0; unknown names are ignored, a
+    /// name given twice counts once, the last), with the specification's binary and override rules. Targets no expression binds are
     /// not listed; listed targets start from 0.
     pub fn morph_weights(&self, weights: &[(&str, f32)]) -> Vec<MorphWeight> {
-        let weight_of =
-            |name: &str| weights.iter().rev().find(|(n, _)| *n == name).map_or(0.0, |(_, w)| if w.is_finite() { *w } else { 0.0 });
+        let weight_of = |name: &str| {
+            weights.iter().rev().find(|(n, _)| *n == name).map_or(0.0, |(_, w)| if w.is_finite() { w.clamp(0.0, 1.0) } else { 0.0 })
+        };
         let output: Vec<f32> = self.expressions.iter().map(|e| e.expression.output(weight_of(&e.name))).collect();
         let (mut blink, mut look, mut mouth) = (1.0f32, 1.0f32, 1.0f32);
         for (e, w) in self.expressions.iter().zip(&output) {
@@ -546,6 +552,10 @@ mod tests {
         assert!(matches!(e, Err(VrmError::Reference(_))));
         let e = VrmAvatar::from_gltf_json(&v(serde_json::json!({"preset": {"aa": {"isBinary": "yes"}}})));
         assert!(matches!(e, Err(VrmError::Schema(_))));
+        let e = VrmAvatar::from_gltf_json(&v(
+            serde_json::json!({"preset": {"aa": {"morphTargetBinds": [{"node": 0, "index": 0, "weight": 100.0}]}}}),
+        ));
+        assert!(matches!(&e, Err(VrmError::Schema(m)) if m.contains("outside 0…1")), "{e:?}");
         let bad = doc(serde_json::json!({"VRMC_vrm": {"specVersion": "0.9", "humanoid": {"humanBones": head}}}));
         assert!(matches!(VrmAvatar::from_gltf_json(&bad), Err(VrmError::Version(_))));
         assert!(matches!(VrmAvatar::from_bytes(b"glTF\x02\0\0\0"), Err(VrmError::NotGltf(_))));

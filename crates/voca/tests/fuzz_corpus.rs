@@ -278,6 +278,37 @@ fn the_committed_seed_corpus_is_the_one_the_code_writes() {
     write(&root, "arkit", "empty.arkit.ron", b"()");
     write(&root, "arkit", "escapes.arkit.ron", br#"(names: {"jawOpen": "Mouth\u{41}_Open", "mouthClose": "\"quoted\""})"#);
     write(&root, "arkit", "deep.arkit.ron", format!("(names: {}{})", "[".repeat(300), "]".repeat(300)).as_bytes());
+    // VRM avatars: a small head with a VRMC_vrm extension, as .vrm and as glTF JSON
+    let vrm = serde_json::json!({
+        "specVersion": "1.0",
+        "meta": {"name": "seed", "authors": ["voca"], "licenseUrl": "https://vrm.dev/licenses/1.0/"},
+        "humanoid": {"humanBones": {"head": {"node": 1}, "leftEye": {"node": 3}}},
+        "lookAt": {"type": "expression", "offsetFromHeadBone": [0.0, 0.05, 0.08], "rangeMapHorizontalOuter": {"inputMaxValue": 0.0, "outputScale": 1.0}},
+        "expressions": {
+            "preset": {
+                "aa": {"morphTargetBinds": [{"node": 5, "index": 0, "weight": 1.0}, {"node": 5, "index": 1, "weight": 0.5}]},
+                "blink": {"morphTargetBinds": [{"node": 5, "index": 1, "weight": 1.0}], "isBinary": true},
+                "happy": {"morphTargetBinds": [{"node": 5, "index": 2, "weight": 0.8}], "overrideMouth": "blend", "overrideBlink": "block"}
+            },
+            "custom": {"jawOpen": {"morphTargetBinds": [{"node": 5, "index": 0, "weight": 1.0}]}}
+        }
+    });
+    let toy = voca::export::head_glb(&head).unwrap();
+    let avatar = voca::vrm::edit_glb_json(&toy, |j| {
+        j["extensions"] = serde_json::json!({"VRMC_vrm": vrm.clone()});
+        j["extensionsUsed"] = serde_json::json!(["VRMC_vrm"]);
+    })
+    .unwrap();
+    write_with_broken(&root, "vrm", "toy.vrm", &avatar);
+    let mut json = serde_json::json!({"asset": {"version": "2.0"}, "nodes": [{"mesh": 0}, {"name": "head"}], "meshes": [{"primitives": [{"attributes": {}, "targets": [{}, {}]}]}]});
+    let mut small = vrm.clone();
+    small["humanoid"] = serde_json::json!({"humanBones": {"head": {"node": 1}}});
+    small["expressions"] =
+        serde_json::json!({"preset": {"oh": {"morphTargetBinds": [{"node": 0, "index": 1, "weight": 1e30}], "overrideMouth": "block"}}});
+    json["extensions"] = serde_json::json!({"VRMC_vrm": small});
+    write_with_broken(&root, "vrm", "small.gltf", &serde_json::to_vec(&json).unwrap());
+    json["extensions"] = serde_json::json!({"VRM": {"specVersion": "0.0"}});
+    write(&root, "vrm", "vrm0.gltf", &serde_json::to_vec(&json).unwrap());
     if write_in_place {
         println!("seeds written under fuzz/corpus/");
         return;
