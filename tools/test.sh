@@ -80,11 +80,15 @@ export VOCA_GLTF_VALIDATOR="$node_dir/node_modules"
 # every test, every feature (the bevy_audio backend, the inspector); CI=true makes a test whose
 # data or tool is missing fail instead of skipping
 export CI="${CI:-true}"
+# VOCA_CARGO_TIMINGS=1 keeps cargo's build-time report of the test build and of clippy
+# (target/cargo-timings/*.html): where a cold build spends its time
+timings=()
+if [ -n "${VOCA_CARGO_TIMINGS:-}" ]; then timings=(--timings); fi
 start=$(date +%s)
-cargo test --workspace --all-features --locked
+cargo test --workspace --all-features --locked "${timings[@]}"
 echo "test.sh: tests finished in $(( $(date +%s) - start )) s"
 
 # lints: every crate, feature and target, warnings as errors (about 7 min cold on 2 cores)
 start=$(date +%s)
-cargo clippy --workspace --all-features --all-targets --locked -- -D warnings
+cargo clippy --workspace --all-features --all-targets --locked "${timings[@]}" -- -D warnings
 echo "test.sh: clippy finished in $(( $(date +%s) - start )) s"
