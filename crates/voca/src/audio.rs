@@ -368,7 +368,10 @@ fn sinc_resample(samples: &[f32], from: u32, to: u32, expected: usize) -> Option
     };
     let step_in = down.ceil() as usize;
     let chunk = (4 * sinc_len + 4 * step_in).max(1024);
-    let mut resampler = SincFixedIn::<f32>::new(ratio, 1.0, params, chunk, 1).ok()?;
+    let mut resampler = match cached_resampler(from, to) {
+        Some(r) => r,
+        None => Box::new(SincFixedIn::<f32>::new(ratio, 1.0, params, chunk, 1).ok()?),
+    };
 
     // `SincFixedIn` (rubato 0.16) puts output sample k at input position (k + 1)·from/to − 1:
     // not the `output_delay()` it reports, but a fraction of a sample off. Prepending `pad` zeros
@@ -404,12 +407,47 @@ fn sinc_resample(samples: &[f32], from: u32, to: u32, expected: usize) -> Option
         let (_, n) = resampler.process_into_buffer(&[&input[..]], &mut output, None).ok()?;
         out.extend_from_slice(&output[0][..n]);
     }
+    keep_resampler(from, to, resampler, sinc_len);
     if out.len() < needed {
         return None;
     }
     out.drain(..skip);
     out.truncate(expected);
     Some(out)
+}
+
+/// Resamplers kept per thread, most recent first, keyed by their rates: building one computes
+/// its whole filter table (up to a million windowed-sinc values), which would otherwise be paid
+/// by every voice line at 44.1 or 48 kHz and by every step of a stream.
+const CACHED_RESAMPLERS: usize = 3;
+/// Filters longer than this (in input samples) are not kept: their tables are megabytes.
+const CACHED_SINC_LEN_MAX: usize = 1024;
+
+type CachedResampler = (u32, u32, Box<SincFixedIn<f32>>);
+
+thread_local! {
+    static RESAMPLERS: std::cell::RefCell<Vec<CachedResampler>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// A kept resampler for `from` → `to`, taken out of the cache and reset to its state when new.
+fn cached_resampler(from: u32, to: u32) -> Option<Box<SincFixedIn<f32>>> {
+    RESAMPLERS.with_borrow_mut(|cache| {
+        let i = cache.iter().position(|(f, t, _)| (*f, *t) == (from, to))?;
+        let (_, _, mut r) = cache.remove(i);
+        r.reset();
+        Some(r)
+    })
+}
+
+/// Puts a resampler back in front of the cache (dropping the least recently used).
+fn keep_resampler(from: u32, to: u32, resampler: Box<SincFixedIn<f32>>, sinc_len: usize) {
+    if sinc_len > CACHED_SINC_LEN_MAX {
+        return;
+    }
+    RESAMPLERS.with_borrow_mut(|cache| {
+        cache.insert(0, (from, to, resampler));
+        cache.truncate(CACHED_RESAMPLERS);
+    });
 }
 
 /// Plain linear interpolation, used only if the sinc resampler cannot be built.
@@ -1023,5 +1061,28 @@ mod tests {
             let got = peak.unwrap();
             assert!(got.abs_diff(want) <= 1, "{from}->{to}: peak at {got}, want {want}");
         }
+    }
+
+    #[test]
+    fn a_kept_resampler_gives_what_a_new_one_gives() {
+        // A thread of its own: the cache starts empty, so the first call builds each resampler.
+        std::thread::spawn(|| {
+            let tone = |n: usize, f: f32| (0..n).map(|i| (i as f32 * f).sin() * 0.5).collect::<Vec<f32>>();
+            let (a, b) = (tone(9000, 0.05), tone(4321, 0.21));
+            let first = resample(&a, 44_100, 16_000);
+            let other = resample(&b, 48_000, 16_000);
+            // the same rates again (a kept resampler, reset) and another signal in between
+            assert_eq!(resample(&b, 44_100, 16_000).len(), resampled_len(b.len(), 44_100, 16_000));
+            assert_eq!(resample(&a, 44_100, 16_000), first);
+            assert_eq!(resample(&b, 48_000, 16_000), other);
+            // more rates than the cache keeps: the oldest is built anew, with the same output
+            for rate in [8_000, 11_025, 22_050, 32_000] {
+                assert_eq!(resample(&b, rate, 16_000).len(), resampled_len(b.len(), rate, 16_000));
+            }
+            assert_eq!(resample(&a, 44_100, 16_000), first);
+            RESAMPLERS.with_borrow(|cache| assert!(cache.len() <= CACHED_RESAMPLERS));
+        })
+        .join()
+        .unwrap();
     }
 }
