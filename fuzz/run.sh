@@ -8,7 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")"
 seconds="${1:-60}"; shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(audio vhead model vcurve glb style arkit vrm)
+[ ${#targets[@]} -gt 0 ] || targets=(audio vhead model onnx vcurve glb style arkit vrm)
 export CARGO_TARGET_DIR="${VOCA_FUZZ_TARGET_DIR:-$HOME/.cache/bevy_voca/fuzz-target}"
 export RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
   -Cllvm-args=-sanitizer-coverage-inline-8bit-counters -Cllvm-args=-sanitizer-coverage-pc-table \

@@ -22,7 +22,10 @@ pub fn missing(what: impl std::fmt::Display) {
 }
 
 /// The readers a fuzz target runs, by target name (`fuzz/fuzz_targets/NAME.rs`).
-pub const FUZZ_TARGETS: [&str; 8] = ["audio", "vhead", "model", "vcurve", "glb", "style", "arkit", "vrm"];
+/// `model` is the whole load (the checks, then tract's optimisation of a model that passed them);
+/// `onnx` is the project's own part of it alone (the protobuf, the metadata and shape checks and
+/// the rewrite for the runtime), which runs a hundred times as many inputs a second.
+pub const FUZZ_TARGETS: [&str; 9] = ["audio", "vhead", "model", "onnx", "vcurve", "glb", "style", "arkit", "vrm"];
 
 /// One input through the reader of fuzz target `target`, with the invariants a reader that
 /// accepts it must keep; panics on a broken one (and on an unknown target). The audio target's
@@ -41,6 +44,11 @@ pub fn fuzz_input(target: &str, data: &[u8]) {
         }
         "vhead" => drop(crate::head::HeadModel::from_bytes(data, "fuzz.vhead")),
         "model" => drop(crate::net::VocaModel::from_bytes(data, "fuzz.onnx")),
+        "onnx" => {
+            if let Ok(weights) = crate::net::VocaWeights::from_onnx_bytes(data) {
+                drop(weights.to_styles_onnx());
+            }
+        }
         "vcurve" => drop(crate::curves::read_curves(data, "fuzz.vcurve")),
         "glb" => drop(crate::baked::BakedClip::from_glb(data, "fuzz.glb")),
         "style" => {

@@ -236,7 +236,10 @@ fn the_committed_seed_corpus_is_the_one_the_code_writes() {
     };
     let weights = VocaWeights::random(meta, 7);
     for (name, precision) in [("f32.onnx", Precision::F32), ("f16.onnx", Precision::F16)] {
-        write_with_broken(&root, "model", name, &weights.to_onnx(precision).unwrap());
+        // the same seeds for the whole load (`model`) and for the checks before tract (`onnx`)
+        for target in ["model", "onnx"] {
+            write_with_broken(&root, target, name, &weights.to_onnx(precision).unwrap());
+        }
     }
     let model = voca::net::VocaModel::from_bytes(&weights.to_onnx(Precision::F16).unwrap(), "seed.onnx").unwrap();
     let mut rng = SplitMix(3);
