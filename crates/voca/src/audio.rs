@@ -662,15 +662,12 @@ fn decode(input: &Input<'_>, head: &[u8], hint: Option<&str>, source: &str, opts
     let decoded = match sniff(head) {
         Sniff::Known(Container::Wav) => match decode_wav_hound(input, source, opts)? {
             WavAttempt::Done(decoded) => decoded,
-            WavAttempt::Declined(why) => {
-                wav_fmt_fits(input, source)?;
-                decode_symphonia(input, Container::Wav, source, opts).map_err(|e| match e {
-                    AudioError::Unsupported { source, reason } => {
-                        AudioError::Unsupported { reason: format!("{}: {why}; {reason}", describe_wav_format(input)), source }
-                    }
-                    other => other,
-                })?
-            }
+            WavAttempt::Declined(why) => decode_symphonia(input, Container::Wav, source, opts).map_err(|e| match e {
+                AudioError::Unsupported { source, reason } => {
+                    AudioError::Unsupported { reason: format!("{}: {why}; {reason}", describe_wav_format(input)), source }
+                }
+                other => other,
+            })?,
         },
         Sniff::Known(container) => decode_symphonia(input, container, source, opts).map_err(|e| match e {
             AudioError::Unsupported { source, reason } => {
@@ -819,38 +816,68 @@ fn read_hound<S>(
     Ok(())
 }
 
-/// The body of a WAV file's `fmt ` chunk, looked for in its first 4 kB.
+/// How far into a stream symphonia's probe looks for a container's marker (its default).
+const PROBE_DEPTH: usize = 1 << 20;
+
+/// The `fmt ` chunk of the RIFF/WAVE header that starts at `pos` in `buf`, if it has one
+/// within the 4 kB after it.
+fn fmt_chunk_at(buf: &[u8], pos: usize) -> Option<&[u8]> {
+    let buf = &buf[pos..buf.len().min(pos + 4096)];
+    let mut at = 12usize;
+    while at + 8 <= buf.len() {
+        let len = u32::from_le_bytes([buf[at + 4], buf[at + 5], buf[at + 6], buf[at + 7]]);
+        let end = buf.len().min((at + 8).saturating_add(len as usize));
+        match &buf[at..at + 4] {
+            b"fmt " => return Some(&buf[at + 8..end]),
+            b"data" => return None,
+            _ => {}
+        }
+        at = at.saturating_add(8).saturating_add(len as usize).saturating_add(len as usize & 1);
+    }
+    None
+}
+
+/// The first `fmt ` chunk of the input's WAV header (at its start), for error messages.
 fn wav_fmt_chunk(input: &Input<'_>) -> Option<Vec<u8>> {
     let mut buf = Vec::new();
     if let Ok(reader) = input.reader() {
         let _ = reader.take(4096).read_to_end(&mut buf);
     }
-    let mut pos = 12usize;
-    while pos + 8 <= buf.len() {
-        let len = u32::from_le_bytes([buf[pos + 4], buf[pos + 5], buf[pos + 6], buf[pos + 7]]);
-        let end = buf.len().min((pos + 8).saturating_add(len as usize));
-        match &buf[pos..pos + 4] {
-            b"fmt " => return Some(buf[pos + 8..end].to_vec()),
-            b"data" => return None,
-            _ => {}
-        }
-        pos = pos.saturating_add(8).saturating_add(len as usize).saturating_add(len as usize & 1);
-    }
-    None
+    fmt_chunk_at(&buf, 0).map(<[u8]>::to_vec)
 }
 
-/// Refuses a `fmt ` chunk whose frame size (channels × bytes per sample) does not fit 16 bits,
-/// before the third-party WAV reader multiplies them in 16 bits (an overflow panic in builds with
-/// overflow checks, found by fuzzing).
+/// Refuses a WAV header that the third-party WAV reader cannot take without an arithmetic
+/// overflow (a panic in builds with overflow checks, an abort in a game built with
+/// `panic = "abort"`; both found by fuzzing), wherever symphonia's probe would find it: at the
+/// start, or past other bytes within its probe depth.
+/// - a frame (channels × bytes per sample) over 65 535 bytes: multiplied in 16 bits;
+/// - an extensible header whose speaker mask names fewer speakers than it has channels, by 32 or
+///   more or with the mask's top bit set: the missing speakers are added by a 32-bit shift.
 fn wav_fmt_fits(input: &Input<'_>, source: &str) -> Result<(), AudioError> {
-    let Some(fmt) = wav_fmt_chunk(input).filter(|f| f.len() >= 16) else { return Ok(()) };
-    let channels = u32::from(u16::from_le_bytes([fmt[2], fmt[3]]));
-    let bits = u32::from(u16::from_le_bytes([fmt[14], fmt[15]]));
-    if channels * (bits / 8) > u32::from(u16::MAX) {
-        return Err(AudioError::Unsupported {
-            source: source.to_string(),
-            reason: format!("a WAV frame of {channels} channels of {bits} bits is larger than WAV allows (65 535 bytes)"),
-        });
+    let mut buf = Vec::new();
+    if let Ok(reader) = input.reader() {
+        let _ = reader.take((PROBE_DEPTH + 4096) as u64).read_to_end(&mut buf);
+    }
+    let refuse = |reason: String| Err(AudioError::Unsupported { source: source.to_string(), reason });
+    let headers =
+        (0..buf.len().saturating_sub(11).min(PROBE_DEPTH + 1)).filter(|&p| &buf[p..p + 4] == b"RIFF" && &buf[p + 8..p + 12] == b"WAVE");
+    for fmt in headers.filter_map(|p| fmt_chunk_at(&buf, p)).filter(|f| f.len() >= 16) {
+        let tag = u16::from_le_bytes([fmt[0], fmt[1]]);
+        let channels = u32::from(u16::from_le_bytes([fmt[2], fmt[3]]));
+        let bits = u32::from(u16::from_le_bytes([fmt[14], fmt[15]]));
+        if channels * (bits / 8) > u32::from(u16::MAX) {
+            return refuse(format!("a WAV frame of {channels} channels of {bits} bits is larger than WAV allows (65 535 bytes)"));
+        }
+        if tag == 0xFFFE && fmt.len() >= 24 {
+            let mask = u32::from_le_bytes([fmt[20], fmt[21], fmt[22], fmt[23]]);
+            let missing = channels.saturating_sub(mask.count_ones());
+            if missing > 0 && (missing >= 32 || mask & 0x8000_0000 != 0) {
+                return refuse(format!(
+                    "a WAV of {channels} channels whose speaker mask 0x{mask:08X} places only {} of them",
+                    mask.count_ones()
+                ));
+            }
+        }
     }
     Ok(())
 }
@@ -894,6 +921,8 @@ fn symphonia_error(source: &str, err: SymphoniaError, what: &str) -> AudioError 
 
 /// Decodes the first audio track with symphonia.
 fn decode_symphonia(input: &Input<'_>, container: Container, source: &str, opts: &AudioOptions) -> Result<Decoded, AudioError> {
+    // the probe may find a WAV header past the bytes that made this look like another container
+    wav_fmt_fits(input, source)?;
     let media = input.media_source().map_err(|error| AudioError::Io { source: source.to_string(), error })?;
     let mss = MediaSourceStream::new(media, Default::default());
     let mut hint = Hint::new();
@@ -1060,6 +1089,58 @@ mod tests {
             let want = (1234.0 * f64::from(to) / f64::from(from)).round() as usize;
             let got = peak.unwrap();
             assert!(got.abs_diff(want) <= 1, "{from}->{to}: peak at {got}, want {want}");
+        }
+    }
+
+    /// An extensible WAV header of `channels` 16-bit channels with speaker mask `mask`.
+    fn extensible_wav(channels: u16, mask: u32) -> Vec<u8> {
+        let mut fmt = Vec::new();
+        fmt.extend_from_slice(&0xFFFEu16.to_le_bytes());
+        fmt.extend_from_slice(&channels.to_le_bytes());
+        fmt.extend_from_slice(&16_000u32.to_le_bytes());
+        fmt.extend_from_slice(&(16_000 * 2 * u32::from(channels)).to_le_bytes());
+        fmt.extend_from_slice(&(2 * channels).to_le_bytes());
+        fmt.extend_from_slice(&16u16.to_le_bytes());
+        fmt.extend_from_slice(&22u16.to_le_bytes());
+        fmt.extend_from_slice(&16u16.to_le_bytes());
+        fmt.extend_from_slice(&mask.to_le_bytes());
+        // KSDATAFORMAT_SUBTYPE_PCM
+        fmt.extend_from_slice(&[1, 0, 0, 0, 0, 0, 0x10, 0, 0x80, 0, 0, 0xAA, 0, 0x38, 0x9B, 0x71]);
+        let data = vec![0u8; 2 * usize::from(channels) * 64];
+        let mut wav = b"RIFF".to_vec();
+        wav.extend_from_slice(&((4 + 8 + fmt.len() + 8 + data.len()) as u32).to_le_bytes());
+        wav.extend_from_slice(b"WAVEfmt ");
+        wav.extend_from_slice(&(fmt.len() as u32).to_le_bytes());
+        wav.extend_from_slice(&fmt);
+        wav.extend_from_slice(b"data");
+        wav.extend_from_slice(&(data.len() as u32).to_le_bytes());
+        wav.extend_from_slice(&data);
+        wav
+    }
+
+    #[test]
+    fn a_speaker_mask_the_wav_reader_cannot_widen_is_refused_wherever_the_header_is() {
+        // 40 channels, 2 speakers placed: symphonia's WAV reader would shift by 38 bits. At the
+        // start of a file hound reads it (no speaker positions needed for a mono mix); past bytes
+        // that look like an MP3 frame, symphonia's probe scans on and finds it (the fuzzer's case).
+        let opts = AudioOptions::default();
+        let bad = extensible_wav(40, 0b11);
+        let clip = AudioClip::from_bytes(&bad, Some("wav"), &opts).unwrap();
+        assert_eq!(clip.samples.len(), 64);
+        let hidden = |wav: &[u8]| [&[0xFF, 0xFF][..], wav].concat();
+        match AudioClip::from_bytes(&hidden(&bad), Some("wav"), &opts) {
+            Err(AudioError::Unsupported { reason, .. }) => assert!(reason.contains("speaker mask 0x00000003"), "{reason}"),
+            other => panic!("{other:?}"),
+        }
+        // a mask with its top bit set and a speaker missing: the same shift, by 32
+        match AudioClip::from_bytes(&hidden(&extensible_wav(3, 0x8000_0001)), Some("wav"), &opts) {
+            Err(AudioError::Unsupported { reason, .. }) => assert!(reason.contains("speaker mask 0x80000001"), "{reason}"),
+            other => panic!("{other:?}"),
+        }
+        // masks the reader can widen or narrow are still read
+        for (channels, mask) in [(2, 0b11), (4, 0b11), (1, 0b111)] {
+            let clip = AudioClip::from_bytes(&extensible_wav(channels, mask), Some("wav"), &opts);
+            assert!(clip.is_ok(), "{channels} channels, mask {mask:#b}: {clip:?}");
         }
     }
 

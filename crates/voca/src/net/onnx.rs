@@ -210,8 +210,9 @@ pub fn initializer_f32(model: &pb::ModelProto, name: &str) -> Option<(Vec<usize>
     let graph = model.graph.as_ref()?;
     let half_name = format!("{name}.f16");
     let t = graph.initializer.iter().find(|t| t.name == name || t.name == half_name)?;
-    let shape: Vec<usize> = t.dims.iter().map(|&d| d as usize).collect();
-    let n: usize = shape.iter().product();
+    // dimensions that are negative or whose product overflows (a corrupt file) find nothing
+    let shape: Vec<usize> = t.dims.iter().map(|&d| usize::try_from(d).ok()).collect::<Option<_>>()?;
+    let n = shape.iter().try_fold(1usize, |n, &d| n.checked_mul(d))?;
     let data: Vec<f32> = match pb::tensor_proto::DataType::try_from(t.data_type).ok()? {
         pb::tensor_proto::DataType::Float if !t.raw_data.is_empty() => {
             t.raw_data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
@@ -230,4 +231,31 @@ pub fn initializer_f32(model: &pb::ModelProto, name: &str) -> Option<(Vec<usize>
 /// The `metadata_props` of a model as pairs.
 pub fn metadata(model: &pb::ModelProto) -> impl Iterator<Item = (&str, &str)> {
     model.metadata_props.iter().map(|e| (e.key.as_str(), e.value.as_str()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn model_with(dims: Vec<i64>, values: Vec<f32>) -> pb::ModelProto {
+        let tensor = pb::TensorProto {
+            name: "w".into(),
+            dims,
+            data_type: pb::tensor_proto::DataType::Float as i32,
+            float_data: values,
+            ..Default::default()
+        };
+        pb::ModelProto { graph: Some(pb::GraphProto { initializer: vec![tensor], ..Default::default() }), ..Default::default() }
+    }
+
+    #[test]
+    fn initializers_with_impossible_dimensions_are_not_found() {
+        assert_eq!(initializer_f32(&model_with(vec![2, 2], vec![1.0; 4]), "w"), Some((vec![2, 2], vec![1.0; 4])));
+        // a product that overflows (found by fuzzing: a panic in builds with overflow checks)
+        assert_eq!(initializer_f32(&model_with(vec![i64::MAX, 4], vec![1.0; 4]), "w"), None);
+        assert_eq!(initializer_f32(&model_with(vec![1 << 40, 1 << 40], vec![]), "w"), None);
+        // negative dimensions
+        assert_eq!(initializer_f32(&model_with(vec![-1, -4], vec![1.0; 4]), "w"), None);
+        assert_eq!(initializer_f32(&model_with(vec![2, 2], vec![1.0; 3]), "w"), None);
+    }
 }
