@@ -6,6 +6,7 @@
 //!                                       [--model models/voca-default.onnx] [--line voice/demo.wav]
 //!                                       [--baked voice/demo.arkit.vcurve]
 //!                                       [--visemes [--character characters/visemes.glb]]
+//!                                       [--jaw-bone [--character characters/jaw_rig.glb]]
 //!                                       [--screenshot OUT.png --at SECONDS]
 //! ```
 //!
@@ -25,6 +26,11 @@
 //! `voca-head-build --viseme-rig`): the default head whose only morph targets are the 15 OVR
 //! visemes (`viseme_sil` … `viseme_U`), as many game characters have; [`VisemeFace`] writes the
 //! line's blended viseme weights into them.
+//!
+//! `--jaw-bone` shows a jaw-bone rig (`assets/characters/jaw_rig.glb`, written by
+//! `voca-head-build --jaw-rig`): the default head without its `jawOpen` shape, whose mouth opens
+//! as many game characters' do, by turning the skinned `jaw` joint; [`JawBone`] turns it by the
+//! model's jaw output while [`ArkitFace`] drives the lip shapes.
 //!
 //! With `--screenshot`, the line is driven by a fixed clock instead of the sound card: the face
 //! is posed at `--at` seconds into the line, a PNG is written, and the app exits.
@@ -48,20 +54,29 @@ struct Args {
     at: f32,
     baked: Option<String>,
     visemes: bool,
+    jaw_bone: bool,
 }
 
 fn parse_args() -> Args {
     let mut args = common::Args::from_env("gltf_character");
     let visemes = args.flag("--visemes");
+    let jaw_bone = args.flag("--jaw-bone");
+    let character = match (visemes, jaw_bone) {
+        (true, _) => "characters/visemes.glb",
+        (_, true) => "characters/jaw_rig.glb",
+        _ => "characters/remeshed.glb",
+    };
+    let no_mapping = args.flag("--no-mapping") || jaw_bone;
     let a = Args {
-        character: args.string("--character", if visemes { "characters/visemes.glb" } else { "characters/remeshed.glb" }),
-        mapping: if args.flag("--no-mapping") { None } else { Some(args.string("--mapping", "characters/remeshed.arkit.ron")) },
+        character: args.string("--character", character),
+        mapping: if no_mapping { None } else { Some(args.string("--mapping", "characters/remeshed.arkit.ron")) },
         model: args.string("--model", "models/voca-default.onnx"),
         line: args.string("--line", "voice/demo.wav"),
         screenshot: args.value("--screenshot"),
         at: args.parse("--at", 0.0),
         baked: args.value("--baked"),
         visemes,
+        jaw_bone,
     };
     args.finish();
     a
@@ -112,6 +127,10 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>, ar
             character.insert(ArkitFace { model, mapping: args.mapping.clone().filter(|_| !args.visemes).map(|m| assets.load(m)) })
         }
     };
+    if args.jaw_bone {
+        // the rig's own joint, named as the head's skin names it
+        character.insert(JawBone::new("jaw"));
+    }
     if let Some(path) = &args.baked {
         character.insert(BakedLine(assets.load::<BakedClip>(path.clone())));
     }

@@ -8,7 +8,10 @@ use crate::line::{FaceCode, Speaker};
 
 /// Opens a rig's mouth by a bone: the descendant joint named `joint` turns about `axis` (in
 /// the joint's rest frame) by `open_angle` × the line's jaw opening, on top of its rest
-/// rotation. The opening is the model's jaw output where it has one, else its ARKit `jawOpen`.
+/// rotation. The opening is the model's jaw output where it has one (its rotation about the
+/// model head's x axis, the axis its jaw opens about, against `open_angle`: the bone turns by the
+/// model's angle, up to `open_angle`), else the model's ARKit `jawOpen` (the bone turns by
+/// `open_angle` × `jawOpen`).
 /// Add it beside a face component that runs the line ([`crate::ArkitFace`] for the lip shapes
 /// on morph targets, [`crate::VisemeFace`], [`crate::SpriteMouth`]).
 #[derive(Component, Reflect, Clone, Debug)]
@@ -18,7 +21,8 @@ pub struct JawBone {
     pub joint: String,
     /// The axis the jaw opens about, in the joint's rest frame.
     pub axis: Vec3,
-    /// The rotation at a fully open jaw (`jawOpen` = 1), radians.
+    /// The rotation at a fully open jaw (`jawOpen` = 1; with a model's jaw output, the most the
+    /// bone turns), radians.
     pub open_angle: f32,
     /// The opening written this frame, 0…1.
     pub opening: f32,
@@ -69,8 +73,9 @@ pub(crate) fn write_jaws(
             Some(m) if code.activity > 0.0 && code.code.len() == voca::CODE_DIM => {
                 let c = ndarray::ArrayView1::from(code.code.as_slice());
                 let open = match m.0.decode_jaw(c) {
-                    // a model with a jaw output: its rotation's size, against the full opening
-                    Some(r) => Vec3::from(r).length() / jaw.open_angle.abs().max(1e-6),
+                    // a model with a jaw output: its opening rotation (about the head's x
+                    // axis; the sideways part stays with the lip shapes), against the full one
+                    Some(r) => r[0] / jaw.open_angle.abs().max(1e-6),
                     None => {
                         let names = &m.0.meta().arkit_names;
                         names.iter().position(|n| n == "jawOpen").map_or(0.0, |i| m.0.decode_arkit(c)[i])

@@ -47,6 +47,7 @@ pub mod character;
 pub mod config;
 pub mod cut;
 pub mod generate;
+pub mod jaw_rig;
 pub mod landmarks;
 pub mod obj;
 pub mod regress;

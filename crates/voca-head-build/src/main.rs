@@ -35,10 +35,11 @@ fn main() -> Result<()> {
                 return write_character(&head, &out);
             }
             "--viseme-rig" => return write_from_head(&mut args, "--viseme-rig", ".glb", voca_head_build::visemes::viseme_rig_glb),
+            "--jaw-rig" => return write_from_head(&mut args, "--jaw-rig", ".glb", voca_head_build::jaw_rig::jaw_rig_glb),
             "--vrm" => return write_from_head(&mut args, "--vrm", ".vrm", voca_head_build::vrm::avatar_vrm),
             "-h" | "--help" => {
                 println!(
-                    "usage: voca-head-build [--anny DIR] [--out FILE]\n       voca-head-build --character HEAD OUT.glb   (the remeshed ARKit character and OUT.arkit.ron)\n       voca-head-build --viseme-rig HEAD OUT.glb  (the head with the 15 OVR visemes as its morph targets)\n       voca-head-build --vrm HEAD OUT.vrm         (the head as a VRM 1.0 avatar)\n  DIR: the unzipped anny 0.6.2 wheel (default $VOCA_ANNY_DIR)\n  FILE: default assets/heads/default.vhead"
+                    "usage: voca-head-build [--anny DIR] [--out FILE]\n       voca-head-build --character HEAD OUT.glb   (the remeshed ARKit character and OUT.arkit.ron)\n       voca-head-build --viseme-rig HEAD OUT.glb  (the head with the 15 OVR visemes as its morph targets)\n       voca-head-build --jaw-rig HEAD OUT.glb     (the head opening its mouth by the jaw joint, its other ARKit shapes kept)\n       voca-head-build --vrm HEAD OUT.vrm         (the head as a VRM 1.0 avatar)\n  DIR: the unzipped anny 0.6.2 wheel (default $VOCA_ANNY_DIR)\n  FILE: default assets/heads/default.vhead"
                 );
                 return Ok(());
             }

@@ -277,6 +277,7 @@ pub fn reconstruction_loss(pred: Tensor<3>, target: Tensor<3>, velocity_weight: 
 
 pub mod data;
 pub mod eval;
+pub mod jaw;
 pub mod pca;
 pub mod plot;
 pub mod run;
@@ -292,6 +293,8 @@ mod eval_tests;
 mod fixture;
 #[cfg(test)]
 mod flame_tests;
+#[cfg(test)]
+mod jaw_tests;
 #[cfg(test)]
 mod tests;
 #[cfg(test)]

@@ -314,6 +314,22 @@ enum Command {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// Gives a trained model its jaw-rotation output (for rigs that open the mouth with a bone):
+    /// each of the head's shapes that moves the lower teeth is fitted with a rotation about the
+    /// jaw joint, and the jaw head is the ARKit head composed with them, the least-squares fit of
+    /// the teacher's jaw rotation (see `voca_train::jaw`). Codes, offsets and ARKit weights are
+    /// written back unchanged.
+    FitJaw {
+        /// The model file.
+        #[arg(long)]
+        model: PathBuf,
+        /// Head file (the model's topology, with the ARKit shapes its teacher used).
+        #[arg(long, default_value = "assets/heads/default.vhead")]
+        head: PathBuf,
+        /// Where to write the model with its jaw output (may be the input).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Lip-gap range of baked vertices (`[frames, N, 3]` .npy) or of teacher weights
     /// (`[frames, K]` .npy in the head's ARKit order, rendered in zero pose).
     LipGap {
@@ -696,6 +712,30 @@ fn main() -> anyhow::Result<()> {
             if let Some(j) = json {
                 std::fs::write(&j, serde_json::to_string_pretty(&r)?).with_context(|| format!("writing {}", j.display()))?;
             }
+        }
+        Command::FitJaw { model, head, out } => {
+            let bytes = std::fs::read(&model).with_context(|| format!("reading {}", model.display()))?;
+            let mut w = voca::net::VocaWeights::from_onnx_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
+            let head = HeadModel::load(&head)?;
+            let shapes = voca_train::jaw::fill_jaw_head(&mut w, &head)?;
+            for s in &shapes {
+                let [x, y, z] = s.rotation;
+                println!(
+                    "{:<12} {:>6.2}° about ({:+.3} {:+.3} {:+.3}); lower teeth moved {:.2} mm RMS, fitted to {:.3} mm RMS ({:.0} % explained){}",
+                    s.name,
+                    glam::Vec3::from(s.rotation).length().to_degrees(),
+                    x / glam::Vec3::from(s.rotation).length(),
+                    y / glam::Vec3::from(s.rotation).length(),
+                    z / glam::Vec3::from(s.rotation).length(),
+                    s.displacement_rms * 1e3,
+                    s.residual_rms * 1e3,
+                    100.0 * s.explained(),
+                    if s.is_jaw() { "" } else { "; left out" }
+                );
+            }
+            let onnx = w.to_onnx(voca::net::onnx::Precision::F32).map_err(|e| anyhow::anyhow!(e))?;
+            std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
+            println!("wrote {} with a jaw output", out.display());
         }
         Command::LipGap { head, corpus, files } => {
             let head = HeadModel::load(&head)?;

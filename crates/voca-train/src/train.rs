@@ -332,8 +332,18 @@ pub fn train(ds: &Dataset, head: &HeadModel, targets: &Targets, cfg: &TrainConfi
     let mut best = outcome.best.clone();
     let best_net = VocaNet::from_weights(&best, &plain).map_err(|e| anyhow::anyhow!(e))?;
     fit_arkit_head(&mut best, &best_net, ds, cfg.arkit_frames, cfg.seed, &plain);
+    match crate::jaw::fill_jaw_head(&mut best, head) {
+        Ok(shapes) => run::log(cfg, &format!("jaw output from the ARKit head and the rotations of {}", jaw_summary(&shapes))),
+        Err(e) => run::log(cfg, &format!("no jaw output: {e:#}")),
+    }
     let model = run::finish(cfg, &data, &best, &outcome, train_seqs.len(), serde_json::Value::Null)?;
     Ok(TrainReport { state: outcome.state, curve: outcome.curve, model, weights: best })
+}
+
+/// `jawOpen 12.3°, jawLeft 4.0°, …`: the shapes that carry a jaw rotation and its size.
+pub fn jaw_summary(shapes: &[crate::jaw::ShapeRotation]) -> String {
+    let deg = |r: &[f32; 3]| glam::Vec3::from(*r).length().to_degrees();
+    shapes.iter().filter(|s| s.is_jaw()).map(|s| format!("{} {:.1}°", s.name, deg(&s.rotation))).collect::<Vec<_>>().join(", ")
 }
 
 /// Logs how much of the training displacements the PCA decoder's components explain.
