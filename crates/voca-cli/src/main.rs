@@ -864,6 +864,8 @@ fn model_info(path: &Path) -> Result<serde_json::Value> {
         "arkit_names": meta.arkit_names,
         "head": meta.head,
         "description": meta.description,
+        // silence is rest: the speech detector on the codes (`voca.gate` metadata), if any
+        "speech_gate": m.gate().map(|g| g.description.clone()),
     }))
 }
 

@@ -188,6 +188,7 @@ impl VocaNet {
             fc2: linear_to_layer(&self.fc2),
             decoder: linear_to_layer(&self.decoder),
             arkit: self.arkit.as_ref().map(linear_to_layer).unwrap_or_else(|| LinearLayer::zeros(0, CODE_DIM)),
+            gate: None,
             jaw: linear_to_layer(&self.jaw),
             meta,
         };
@@ -277,6 +278,7 @@ pub fn reconstruction_loss(pred: Tensor<3>, target: Tensor<3>, velocity_weight: 
 
 pub mod data;
 pub mod eval;
+pub mod gate;
 pub mod jaw;
 pub mod pca;
 pub mod plot;
@@ -293,6 +295,8 @@ mod eval_tests;
 mod fixture;
 #[cfg(test)]
 mod flame_tests;
+#[cfg(test)]
+mod gate_tests;
 #[cfg(test)]
 mod jaw_tests;
 #[cfg(test)]

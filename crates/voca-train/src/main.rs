@@ -330,6 +330,26 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Gives a model its speech gate (silence is rest, see `voca_train::gate`): a linear speech
+    /// detector on the encoder's features, fitted on a corpus's training utterances between
+    /// stretches of silence, noise and tones, and scored on its test utterances.
+    FitGate {
+        /// The model file.
+        #[arg(long)]
+        model: PathBuf,
+        /// A corpus folder (`voca-corpus generate`): its train and test utterances.
+        #[arg(long)]
+        corpus: PathBuf,
+        /// Clips of non-speech alone added to each split's padded utterances.
+        #[arg(long, default_value_t = 140)]
+        alone: usize,
+        /// Seed of the padding.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Where to write the model with its gate (may be the input).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Lip-gap range of baked vertices (`[frames, N, 3]` .npy) or of teacher weights
     /// (`[frames, K]` .npy in the head's ARKit order, rendered in zero pose).
     LipGap {
@@ -736,6 +756,45 @@ fn main() -> anyhow::Result<()> {
             let onnx = w.to_onnx(voca::net::onnx::Precision::F32).map_err(|e| anyhow::anyhow!(e))?;
             std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
             println!("wrote {} with a jaw output", out.display());
+        }
+        Command::FitGate { model, corpus, alone, seed, out } => {
+            use voca_train::gate;
+            let bytes = std::fs::read(&model).with_context(|| format!("reading {}", model.display()))?;
+            let mut w = voca::net::VocaWeights::from_onnx_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
+            let encoder = voca::features::encoder_by_name(&w.meta.encoder)?;
+            let t0 = std::time::Instant::now();
+            let train = gate::clips(&corpus, Split::Train, alone, seed)?;
+            let test = gate::clips(&corpus, Split::Test, alone / 2, seed + 1)?;
+            let (train_f, test_f) = (gate::features(encoder.as_ref(), &train)?, gate::features(encoder.as_ref(), &test)?);
+            eprintln!("{} training and {} test clips encoded in {:.0} s", train.len(), test.len(), t0.elapsed().as_secs_f64());
+            let name = corpus.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let mut g = gate::fit_gate(&w, &train_f, &train, "")?;
+            let (a, b) = (gate::score(&g, &train_f, &train), gate::score(&g, &test_f, &test));
+            let line = |what: &str, s: &gate::GateScore| {
+                format!(
+                    "{what}: speech frames kept {:.1} % of {}, non-speech frames at rest {:.1} % of {}",
+                    100.0 * s.speech_kept,
+                    s.speech,
+                    100.0 * s.rest,
+                    s.nonspeech
+                )
+            };
+            println!("{}\n{}", line("training clips", &a), line("test clips (unseen voices)", &b));
+            let mut offsets = vec![0.0; w.decoder.out_features];
+            w.decoder.apply(&g.rest, &mut offsets);
+            let worst = offsets.chunks(3).map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()).fold(0.0f32, f32::max);
+            println!("rest code: the largest vertex offset it decodes to is {:.3} mm", worst * 1e3);
+            g.description = format!(
+                "fitted on corpus {name} ({} training utterances between silence, noise and tones, {} non-speech clips); test: speech kept {:.1} %, non-speech at rest {:.1} %",
+                train.len() - alone,
+                alone,
+                100.0 * b.speech_kept,
+                100.0 * b.rest
+            );
+            w.gate = Some(g);
+            let onnx = w.to_onnx(voca::net::onnx::Precision::F32).map_err(|e| anyhow::anyhow!(e))?;
+            std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
+            println!("wrote {} with a speech gate", out.display());
         }
         Command::LipGap { head, corpus, files } => {
             let head = HeadModel::load(&head)?;

@@ -403,7 +403,7 @@ pub fn check_export(model: &Path, ds: &Dataset, every: usize) -> anyhow::Result<
     };
     for clip in &ds.clips {
         let frames = clip.frames();
-        let expected = tract.codes(&clip.windows)?;
+        let expected = tract.network_codes_range(&clip.windows, 0..clip.windows.len())?;
         let feats = features_tensor(&clip.windows.windows(), &device);
         for k in 0..crate::NUM_STYLES {
             let code = net.forward(feats.clone(), style_one_hot(&vec![k; frames], &device));

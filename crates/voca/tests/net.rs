@@ -307,3 +307,31 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn a_speech_gate_travels_in_the_model_file_and_rests_the_codes_it_rejects() {
+    let mut w = VocaWeights::random(meta(16, 30), 3);
+    let plain = VocaModel::from_bytes(&w.to_onnx(Precision::F32).unwrap(), "plain.onnx").unwrap();
+    assert!(plain.gate().is_none());
+    // speech where feature 0 is positive
+    let mut weight = vec![0.0; 16];
+    weight[0] = 5.0;
+    w.gate = Some(voca::net::SpeechGate { weight, bias: 0.0, rest: vec![0.25; CODE_DIM], low: 0.2, high: 0.8, description: "test".into() });
+    let bytes = w.to_onnx(Precision::F32).unwrap();
+    assert_eq!(VocaWeights::from_onnx_bytes(&bytes).unwrap().gate, w.gate, "the gate reads back as written");
+    let gated = VocaModel::from_bytes(&bytes, "gated.onnx").unwrap();
+    let mut windows = random_windows(80, 16, 4);
+    for (j, mut row) in windows.frames.outer_iter_mut().enumerate() {
+        row[0] = if (30..50).contains(&j) { 2.0 } else { -2.0 };
+    }
+    let (raw, codes) = (gated.network_codes_range(&windows, 0..80).unwrap(), gated.codes(&windows).unwrap());
+    assert_eq!(raw, plain.codes(&windows).unwrap(), "the network is the same with or without a gate");
+    assert!(codes.slice(s![..20, .., ..]).iter().all(|&c| c == 0.25), "far from speech: the rest code");
+    assert_eq!(codes.slice(s![24..56, .., ..]), raw.slice(s![24..56, .., ..]), "speech passes unchanged");
+    // a range gives the frames of the whole (streams ask for ranges)
+    assert_eq!(gated.codes_range(&windows, 10..40).unwrap(), codes.slice(s![10..40, .., ..]));
+    // a gate of the wrong size is refused at load
+    let mut bad = w.clone();
+    bad.gate.as_mut().unwrap().weight.pop();
+    assert!(bad.to_onnx(Precision::F32).unwrap_err().contains("speech gate"));
+}

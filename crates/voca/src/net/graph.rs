@@ -113,6 +113,9 @@ pub struct VocaWeights {
     pub arkit: LinearLayer,
     /// Jaw rotation head `[3, 50]`.
     pub jaw: LinearLayer,
+    /// The speech-presence gate on the codes (silence is rest), when the model has one: JSON in
+    /// the file's `voca.gate` metadata, applied by [`crate::net::VocaModel::codes`].
+    pub gate: Option<super::SpeechGate>,
 }
 
 /// A small deterministic generator (SplitMix64) so initial weights are reproducible.
@@ -181,6 +184,7 @@ impl VocaWeights {
             decoder: LinearLayer::zeros(n3, CODE_DIM),
             arkit: LinearLayer::zeros(k, CODE_DIM),
             jaw: LinearLayer::zeros(3, CODE_DIM),
+            gate: None,
             meta,
         }
     }
@@ -238,6 +242,9 @@ impl VocaWeights {
         if self.meta.styles.len() != NUM_STYLES {
             return Err(format!("a model has {NUM_STYLES} styles, meta names {}", self.meta.styles.len()));
         }
+        if let Some(g) = &self.gate {
+            g.validate(d)?;
+        }
         Ok(())
     }
 
@@ -290,6 +297,10 @@ impl VocaWeights {
             decoder: lin("decoder", meta.vertex_count * 3, CODE_DIM)?,
             arkit: lin("arkit", meta.arkit_names.len(), CODE_DIM)?,
             jaw: if meta.has_jaw { lin("jaw", 3, CODE_DIM)? } else { LinearLayer::zeros(3, CODE_DIM) },
+            gate: match metadata(proto).find(|(k, _)| *k == "voca.gate") {
+                Some((_, v)) => Some(serde_json::from_str(v).map_err(|e| format!("bad `voca.gate` metadata: {e}"))?),
+                None => None,
+            },
             meta,
         };
         w.validate()?;
@@ -457,7 +468,13 @@ impl VocaWeights {
             g.output("jaw", &[b, Dim::Fixed(3)]);
         }
         let meta = serde_json::to_string(&self.meta).map_err(|e| e.to_string())?;
-        Ok(g.to_bytes(&[("voca", &meta)]))
+        match &self.gate {
+            Some(gate) => {
+                let gate = serde_json::to_string(gate).map_err(|e| e.to_string())?;
+                Ok(g.to_bytes(&[("voca", &meta), ("voca.gate", &gate)]))
+            }
+            None => Ok(g.to_bytes(&[("voca", &meta)])),
+        }
     }
 }
 

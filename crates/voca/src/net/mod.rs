@@ -1,12 +1,14 @@
 //! The VOCA network: window building, the ONNX graph of the paper's Table 1, inference
 //! with tract, and style mixing.
 
+mod gate;
 mod graph;
 mod model;
 pub mod onnx;
 mod style;
 mod windows;
 
+pub use gate::SpeechGate;
 pub use graph::{BN_EPSILON, CONV_FILTERS, ConvLayer, FC1_UNITS, LinearLayer, ModelMeta, SplitMix, VocaWeights};
 pub use model::{ModelError, VocaModel};
 pub use style::{StyleError, StyleMix};

@@ -71,6 +71,7 @@ pub struct VocaModel {
     decoder_fingerprint: u64,
     arkit: LinearLayer,
     jaw: LinearLayer,
+    gate: Option<super::SpeechGate>,
 }
 
 impl std::fmt::Debug for VocaModel {
@@ -111,10 +112,10 @@ impl VocaModel {
             .and_then(|m| m.into_optimized())
             .and_then(|m| m.into_runnable())
             .map_err(tract_err)?;
-        let VocaWeights { meta, decoder, arkit, jaw, .. } = w;
+        let VocaWeights { meta, decoder, arkit, jaw, gate, .. } = w;
         let jaw = if meta.has_jaw { jaw } else { LinearLayer::zeros(0, CODE_DIM) };
         let decoder_fingerprint = fingerprint(&decoder);
-        Ok(VocaModel { meta, name: name.into(), plan, decoder, decoder_fingerprint, arkit, jaw })
+        Ok(VocaModel { meta, name: name.into(), plan, decoder, decoder_fingerprint, arkit, jaw, gate })
     }
 
     /// What the model says about itself.
@@ -122,17 +123,37 @@ impl VocaModel {
         &self.meta
     }
 
-    /// Runs the encoder on all windows for all 8 styles: codes `[T, 8, 50]`.
+    /// Runs the encoder on all windows for all 8 styles: codes `[T, 8, 50]`, through the
+    /// model's speech gate when it has one.
     pub fn codes(&self, windows: &FrameWindows) -> Result<Array3<f32>, ModelError> {
         self.codes_range(windows, 0..windows.len())
     }
 
     /// Codes `[frames.len(), 8, 50]` of the windows centred on `frames` only (each window still
-    /// reads its neighbours): what streaming needs from a window of audio.
+    /// reads its neighbours): what streaming needs from a window of audio. Through the model's
+    /// speech gate ([`crate::net::SpeechGate`]), when it has one, which reads the same windows.
     ///
     /// # Panics
     /// If `frames` reaches past the windows.
     pub fn codes_range(&self, windows: &FrameWindows, frames: std::ops::Range<usize>) -> Result<Array3<f32>, ModelError> {
+        let mut codes = self.network_codes_range(windows, frames.clone())?;
+        if let Some(gate) = &self.gate {
+            gate.apply(windows, frames, &mut codes);
+        }
+        Ok(codes)
+    }
+
+    /// The speech gate, when the model has one.
+    pub fn gate(&self) -> Option<&super::SpeechGate> {
+        self.gate.as_ref()
+    }
+
+    /// The network's own codes for `frames`, without the speech gate (what the ONNX graph's
+    /// `code` output gives; the trainer compares its weights with these).
+    ///
+    /// # Panics
+    /// If `frames` reaches past the windows.
+    pub fn network_codes_range(&self, windows: &FrameWindows, frames: std::ops::Range<usize>) -> Result<Array3<f32>, ModelError> {
         assert!(frames.end <= windows.len(), "frames {frames:?} past the {} windows", windows.len());
         let d = self.meta.feature_dim;
         if windows.dim() != d {
