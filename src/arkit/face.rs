@@ -177,7 +177,7 @@ pub(crate) fn bind_arkit(
 /// ARKit head for the current code, or a baked ARKit line's weights at the clock
 /// (`activity × clamp(w, 0, 1)`: zero when neutral).
 pub(crate) fn write_arkit(
-    faces: Query<(&ArkitFace, &FaceCode, &ArkitBinding, Option<&LineState>)>,
+    faces: Query<(&ArkitFace, &FaceCode, &ArkitBinding, Option<&LineState>), Without<crate::line::Unseen>>,
     mut weights: Query<&mut MorphWeights>,
     models: Res<Assets<VocaModelAsset>>,
 ) {

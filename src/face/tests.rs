@@ -226,3 +226,48 @@ fn shared_faces_are_rebuilt_when_their_model_or_head_changes() {
     assert_eq!(app.world().resource::<ClipCache>().len(), 1, "the old model's clip was dropped, the new one computed");
     let _ = VocaPlugin::default();
 }
+
+#[test]
+fn a_face_no_camera_sees_is_not_sampled_or_written_and_catches_up_when_seen() {
+    let Setup { mut app, model, head } = setup(true, None);
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(2.0)));
+    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine::new(audio), SpeechClock { time: 0.0, running: false })).id();
+    assert!(update_until(&mut app, |a| is_ready(a, e) && a.world().get::<FaceBuilt>(e).is_some()));
+    let weights = |app: &App| app.world().get::<MorphWeights>(e).unwrap().weights().to_vec();
+    let at = |app: &mut App, t: f32| {
+        app.world_mut().get_mut::<SpeechClock>(e).unwrap().time = t;
+        for _ in 0..12 {
+            app.update();
+        }
+    };
+    // no camera: nothing is culled (a server, a headless test)
+    at(&mut app, 0.5);
+    let seen_at_half = weights(&app);
+    assert!(app.world().get::<Unseen>(e).is_none());
+    // a camera that sees none of the head's meshes (nothing here marks them visible)
+    let camera = app.world_mut().spawn(Camera::default()).id();
+    at(&mut app, 1.0);
+    assert!(app.world().get::<Unseen>(e).is_some(), "a face whose meshes no view saw is unseen");
+    assert_eq!(weights(&app), seen_at_half, "an unseen face's morph weights are not written");
+    // the line goes on: it finishes while unseen
+    at(&mut app, 2.5);
+    assert!(seen(&app).contains(&"finished".to_string()), "events still fire: {:?}", seen(&app));
+    // its meshes come into view: written again from its clock
+    at(&mut app, 0.5);
+    let views: Vec<Entity> = app.world_mut().query_filtered::<Entity, With<ViewVisibility>>().iter(app.world()).collect();
+    assert!(!views.is_empty(), "the head's meshes carry a ViewVisibility");
+    for &v in &views {
+        *app.world_mut().get_mut::<ViewVisibility>(v).unwrap() = ViewVisibility::VISIBLE;
+    }
+    at(&mut app, 0.5);
+    assert!(app.world().get::<Unseen>(e).is_none());
+    let back = weights(&app);
+    assert!(back.iter().zip(&seen_at_half).all(|(a, b)| (a - b).abs() < 1e-5), "the same frame as before at 0.5 s");
+    // without the camera the mesh's visibility no longer matters
+    for &v in &views {
+        *app.world_mut().get_mut::<ViewVisibility>(v).unwrap() = ViewVisibility::HIDDEN;
+    }
+    app.world_mut().despawn(camera);
+    at(&mut app, 0.5);
+    assert!(app.world().get::<Unseen>(e).is_none());
+}

@@ -17,7 +17,9 @@ pub(crate) fn describe_heads(mut heads: Query<(&TalkingHead, &mut Speaker), Chan
 }
 
 /// Copies each head's code, bias weight and identity into its shared [`MorphWeights`].
-pub(crate) fn write_weights(mut heads: Query<(&FaceCode, &FaceShape, &FaceBuilt, &mut MorphWeights, Option<&IdleState>)>) {
+pub(crate) fn write_weights(
+    mut heads: Query<(&FaceCode, &FaceShape, &FaceBuilt, &mut MorphWeights, Option<&IdleState>), Without<crate::line::Unseen>>,
+) {
     for (face, shape, built, mut weights, idle) in &mut heads {
         let w = weights.weights_mut();
         let n = voca::CODE_DIM.min(w.len());

@@ -14,6 +14,7 @@ mod baked;
 mod cache;
 mod clock;
 mod components;
+mod cull;
 mod events;
 mod infer;
 mod reload;
@@ -26,6 +27,7 @@ use bevy::prelude::*;
 pub use cache::ClipCache;
 pub use components::{BakedLine, FaceCode, LineState, SpeechClock, VoiceLine};
 pub(crate) use components::{LineClip, Plays, Speaker};
+pub use cull::Unseen;
 pub(crate) use events::report;
 pub use events::{SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted};
 pub(crate) use reload::{changed_and_removed, modified};
@@ -58,7 +60,7 @@ pub(crate) fn plugin(app: &mut App) {
                 .chain()
                 .in_set(LineSystems),
         )
-        .add_systems(PostUpdate, sample::sample_faces.in_set(VocaSystems::Sample));
+        .add_systems(PostUpdate, (cull::mark_unseen, sample::sample_faces).chain().in_set(VocaSystems::Sample));
     // clips of sounds that are gone are dropped, for each enabled audio backend
     #[cfg(feature = "kira")]
     app.add_systems(PostUpdate, reload::forget_sounds::<bevy_kira_audio::AudioSource>.in_set(LineSystems).before(reload::reload_lines));

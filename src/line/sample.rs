@@ -17,11 +17,11 @@ pub const STYLE_BLEND_SECONDS: f32 = 0.3;
 pub(crate) fn sample_faces(
     mut commands: Commands,
     time: Res<Time>,
-    mut heads: Query<(Entity, &SpeechClock, &SpeakingStyle, &mut FaceCode, Option<&mut LineState>)>,
+    mut heads: Query<(Entity, &SpeechClock, &SpeakingStyle, &mut FaceCode, Option<&mut LineState>, Has<super::cull::Unseen>)>,
 ) {
     let step = (time.delta_secs() / BLEND_SECONDS).min(1.0);
     let style_step = (time.delta_secs() / STYLE_BLEND_SECONDS).min(1.0);
-    for (entity, clock, style, mut face, state) in &mut heads {
+    for (entity, clock, style, mut face, state, unseen) in &mut heads {
         // a style change blends in smoothly: move the weights in use toward the target
         let target_style = style.mix();
         if face.style.len() != voca::NUM_STYLES {
@@ -46,7 +46,8 @@ pub(crate) fn sample_faces(
                 *finished = true;
                 commands.trigger(SpeechFinished { entity });
             }
-            if t <= duration {
+            // a face no camera sees keeps its events but is not sampled
+            if t <= duration && !unseen {
                 speaking = *started;
                 match clip {
                     LineClip::Codes(clip) => {
@@ -62,6 +63,9 @@ pub(crate) fn sample_faces(
                     }
                 }
             }
+        }
+        if unseen {
+            continue;
         }
         let target = if speaking { 1.0 } else { 0.0 };
         face.activity += (target - face.activity).clamp(-step, step);

@@ -63,7 +63,7 @@ pub(crate) fn bind_jaws(
 }
 
 pub(crate) fn write_jaws(
-    mut jaws: Query<(&mut JawBone, &JawJoint, &FaceCode, &Speaker)>,
+    mut jaws: Query<(&mut JawBone, &JawJoint, &FaceCode, &Speaker), Without<crate::line::Unseen>>,
     mut transforms: Query<&mut Transform>,
     models: Res<Assets<VocaModelAsset>>,
 ) {

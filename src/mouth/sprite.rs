@@ -68,7 +68,7 @@ type SpriteOf = Option<&'static mut Sprite>;
 #[cfg(not(feature = "sprite"))]
 type SpriteOf = ();
 
-pub(crate) fn write_sprites(mut mouths: Query<(&mut SpriteMouth, &MouthState, SpriteOf)>) {
+pub(crate) fn write_sprites(mut mouths: Query<(&mut SpriteMouth, &MouthState, SpriteOf), Without<crate::line::Unseen>>) {
     #[allow(unused_variables)]
     for (mut m, state, sprite) in &mut mouths {
         let index = m.frame(state.shape);

@@ -66,7 +66,7 @@ pub(crate) struct Readers {
 
 /// Reads each character's [`MouthState`] from its [`FaceCode`].
 pub(crate) fn read_mouths(
-    mut mouths: Query<(&FaceCode, &MouthSource, &mut MouthState)>,
+    mut mouths: Query<(&FaceCode, &MouthSource, &mut MouthState), Without<crate::line::Unseen>>,
     models: Res<Assets<VocaModelAsset>>,
     heads: Res<Assets<HeadAsset>>,
     mut readers: Local<Readers>,

@@ -208,7 +208,7 @@ pub(crate) fn bind_visemes(
 }
 
 pub(crate) fn write_visemes(
-    mut faces: Query<(&VisemeFace, &MouthState, &mut VisemeBinding)>,
+    mut faces: Query<(&VisemeFace, &MouthState, &mut VisemeBinding), Without<crate::line::Unseen>>,
     mut weights: Query<&mut MorphWeights>,
     time: Res<Time>,
 ) {

@@ -238,7 +238,7 @@ pub(crate) fn bind_vrm_faces(
 
 #[allow(clippy::type_complexity)]
 pub(crate) fn write_vrm_faces(
-    mut faces: Query<(&VrmFace, &mut VrmBinding, &MouthState, &FaceCode, &HeadPose, Option<&IdleState>)>,
+    mut faces: Query<(&VrmFace, &mut VrmBinding, &MouthState, &FaceCode, &HeadPose, Option<&IdleState>), Without<crate::line::Unseen>>,
     avatars: Res<Assets<VrmAsset>>,
     models: Res<Assets<VocaModelAsset>>,
     globals: Query<&GlobalTransform>,
