@@ -89,8 +89,8 @@ pub use face::{FaceBuilt, FaceJoints, FaceShape, HeadPose, IdleLife, MAX_GAZE_RA
 #[cfg(feature = "inspector")]
 pub use inspector::{Inspected, VocaInspectorPlugin};
 pub use line::{
-    BLEND_SECONDS, BakedLine, ClipCache, FaceCode, LineSound, LineState, Playback, STYLE_BLEND_SECONDS, SpeechClock, SpeechFailed,
-    SpeechFinished, SpeechReady, SpeechStarted, Unseen, VoiceLine, VoiceStream,
+    BLEND_SECONDS, BakedLine, ClipCache, FaceCode, LineSound, LineState, Playback, STOP_BLEND_SECONDS, STYLE_BLEND_SECONDS, SpeechClock,
+    SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted, Unseen, VoiceLine, VoiceStream,
 };
 pub use mouth::{CharacterJoints, JawBone, MouthState, SpriteMouth, VisemeBinding, VisemeFace, VisemeSet};
 pub use schedule::VocaSystems;

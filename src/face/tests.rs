@@ -271,3 +271,26 @@ fn a_face_no_camera_sees_is_not_sampled_or_written_and_catches_up_when_seen() {
     at(&mut app, 0.5);
     assert!(app.world().get::<Unseen>(e).is_none());
 }
+
+#[test]
+fn a_line_taken_away_mid_speech_leaves_a_neutral_face_within_100_ms() {
+    // barge-in: the game stops a line while the face speaks; 100 ms is 6 frames at 60 fps
+    let Setup { mut app, model, head } = setup(true, None);
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(2.0)));
+    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine::new(audio), SpeechClock { time: 0.5, running: false })).id();
+    assert!(update_until(&mut app, |a| is_ready(a, e) && a.world().get::<FaceBuilt>(e).is_some()));
+    app.world_mut().get_mut::<SpeechClock>(e).unwrap().time = 0.5;
+    for _ in 0..20 {
+        app.update();
+    }
+    assert!(app.world().get::<FaceCode>(e).unwrap().activity > 0.99, "speaking at 0.5 s");
+    assert!(app.world().get::<MorphWeights>(e).unwrap().weights()[..voca::CODE_DIM].iter().any(|w| w.abs() > 1e-4));
+    app.world_mut().entity_mut(e).remove::<VoiceLine>();
+    for _ in 0..6 {
+        app.update();
+    }
+    assert_eq!(app.world().get::<FaceCode>(e).unwrap().activity, 0.0);
+    let w = app.world().get::<MorphWeights>(e).unwrap().weights().to_vec();
+    assert!(w[..=voca::CODE_DIM].iter().all(|&x| x == 0.0), "the code and the decoder's bias are off: the template's face");
+    const { assert!(STOP_BLEND_SECONDS <= 0.1 && STOP_BLEND_SECONDS < BLEND_SECONDS) };
+}

@@ -32,7 +32,7 @@ pub(crate) use events::report;
 pub use events::{SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted};
 pub(crate) use reload::{changed_and_removed, modified};
 pub(crate) use sample::sample_faces;
-pub use sample::{BLEND_SECONDS, STYLE_BLEND_SECONDS};
+pub use sample::{BLEND_SECONDS, STOP_BLEND_SECONDS, STYLE_BLEND_SECONDS};
 pub use sound::{LineSound, Playback};
 pub use stream::VoiceStream;
 

@@ -9,6 +9,9 @@ use crate::style::SpeakingStyle;
 
 /// How fast a face blends to and from neutral, seconds.
 pub const BLEND_SECONDS: f32 = 0.15;
+/// How fast a face returns to neutral when its line is taken away mid-speech (stopped,
+/// replaced or failed: barge-in), seconds; the face is neutral within 0.1 s.
+pub const STOP_BLEND_SECONDS: f32 = 0.08;
 /// How fast a change of [`SpeakingStyle`] is blended in, seconds.
 pub const STYLE_BLEND_SECONDS: f32 = 0.3;
 
@@ -20,6 +23,7 @@ pub(crate) fn sample_faces(
     mut heads: Query<(Entity, &SpeechClock, &SpeakingStyle, &mut FaceCode, Option<&mut LineState>, Has<super::cull::Unseen>)>,
 ) {
     let step = (time.delta_secs() / BLEND_SECONDS).min(1.0);
+    let stop_step = (time.delta_secs() / STOP_BLEND_SECONDS).min(1.0);
     let style_step = (time.delta_secs() / STYLE_BLEND_SECONDS).min(1.0);
     for (entity, clock, style, mut face, state, unseen) in &mut heads {
         // a style change blends in smoothly: move the weights in use toward the target
@@ -33,6 +37,9 @@ pub(crate) fn sample_faces(
         }
         let mix = voca::net::StyleMix::new(&face.style).unwrap_or(target_style);
         let mut speaking = false;
+        // a line that ends fades over BLEND_SECONDS; a face whose line was taken away (no line
+        // ready: stopped, replaced, failed) faster
+        let down = if state.as_deref().is_some_and(|s| matches!(s.0, LinePhase::Ready { .. })) { step } else { stop_step };
         if let Some(mut state) = state
             && let LinePhase::Ready { clip, started, finished } = &mut state.0
         {
@@ -68,7 +75,7 @@ pub(crate) fn sample_faces(
             continue;
         }
         let target = if speaking { 1.0 } else { 0.0 };
-        face.activity += (target - face.activity).clamp(-step, step);
+        face.activity += (target - face.activity).clamp(-down, step);
         if face.activity <= 0.0 && !speaking {
             face.code.iter_mut().for_each(|c| *c = 0.0);
             face.arkit.iter_mut().for_each(|c| *c = 0.0);
