@@ -69,6 +69,12 @@ fn a_streamed_line_gives_the_face_the_core_streams_frames_as_the_audio_arrives()
     let b = core.finish_with(&*encoder, &m).unwrap();
     let reference = concatenate(Axis(0), &[a.view(), b.view()]).unwrap();
     assert_eq!(clip.codes, reference, "the plugin's frames are the core stream's");
+    // and what `voca bake --stream` writes: the whole clip pushed in 20 ms chunks (its default
+    // `--chunk-ms`) through `stream_clip`, with the same model
+    let pipeline = voca::pipeline::Pipeline::new(encoder, model_for(m.meta().vertex_count)).unwrap();
+    let whole = voca::audio::AudioClip::new(audio.clone(), 16_000);
+    let (baked, _) = voca::stream::stream_clip(&pipeline, &whole, 320, StreamOptions::default()).unwrap();
+    assert_eq!(baked.codes, clip.codes, "`voca bake --stream` bakes the plugin's frames");
     // the line ends like any other: finished, then neutral
     assert!(update_until(&mut app, |a| seen(a).contains(&"finished".to_string())));
     for _ in 0..30 {
