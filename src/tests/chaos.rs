@@ -97,6 +97,7 @@ fn model_bytes(vertices: usize, seed: u64) -> Vec<u8> {
         has_jaw: false,
         head: "test".into(),
         description: "untrained test network".into(),
+        window_ahead: voca::net::CENTRED_AHEAD,
     };
     voca::net::VocaWeights::random(meta, seed).to_onnx(Precision::F16).unwrap()
 }

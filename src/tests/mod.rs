@@ -34,6 +34,7 @@ pub(crate) fn model_with(vertices: usize, arkit_names: Vec<String>, seed: u64) -
         has_jaw: false,
         head: "test".into(),
         description: "untrained test network".into(),
+        window_ahead: voca::net::CENTRED_AHEAD,
     };
     let bytes = VocaWeights::random(meta, seed).to_onnx(Precision::F32).unwrap();
     VocaModel::from_bytes(&bytes, "test.onnx").unwrap()

@@ -31,6 +31,7 @@ fn fixture() -> Fixture {
         has_jaw: false,
         head: "toy".into(),
         description: "untrained test network".into(),
+        window_ahead: voca::net::CENTRED_AHEAD,
     };
     let model = dir.path().join("test.onnx");
     std::fs::write(&model, VocaWeights::random(meta, 3).to_onnx(Precision::F16).unwrap()).unwrap();

@@ -301,11 +301,12 @@ pub struct GateScore {
     pub nonspeech: usize,
 }
 
-/// Scores `gate` on clips and their features, by the presence of each output frame.
-pub fn score(gate: &SpeechGate, windows: &[FrameWindows], clips: &[GateClip]) -> GateScore {
+/// Scores `gate` on clips and their features, by the presence of each output frame (windows
+/// ending `ahead` rows after their frame, as the model reads them).
+pub fn score(gate: &SpeechGate, windows: &[FrameWindows], clips: &[GateClip], ahead: usize) -> GateScore {
     let (mut kept, mut speech, mut rest, mut non) = (0usize, 0usize, 0usize, 0usize);
     for (w, c) in windows.iter().zip(clips) {
-        for (p, &l) in gate.presence(w, 0..w.len()).iter().zip(&c.labels) {
+        for (p, &l) in gate.presence(w, 0..w.len(), ahead).iter().zip(&c.labels) {
             match l {
                 1 => {
                     speech += 1;

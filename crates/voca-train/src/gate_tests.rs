@@ -93,7 +93,7 @@ fn a_line_rests_in_silence_and_noise_before_within_and_after_it_and_talks_as_bef
     // on the line itself every speech frame passes the gate unchanged
     let gate = p.model.gate().unwrap();
     let windows = FrameWindows::from_features(&p.encoder.encode(&AudioClip::new(demo, 16_000)).unwrap());
-    let presence = gate.presence(&windows, 0..windows.len());
+    let presence = gate.presence(&windows, 0..windows.len(), p.model.meta().window_ahead);
     let phones = voca_corpus::timing::load_tsv(&root().join("assets/voice/demo.phones.tsv")).unwrap();
     let mut speech = 0;
     for seg in phones.iter().filter(|s| s.phone != voca_corpus::Phone::Sil) {
@@ -129,6 +129,7 @@ fn the_logistic_fit_separates_what_a_line_can_separate() {
             has_jaw: false,
             head: "toy".into(),
             description: String::new(),
+            window_ahead: voca::net::CENTRED_AHEAD,
         },
         1,
     );

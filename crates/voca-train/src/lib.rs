@@ -277,6 +277,7 @@ pub fn reconstruction_loss(pred: Tensor<3>, target: Tensor<3>, velocity_weight: 
 }
 
 pub mod data;
+pub mod distil;
 pub mod eval;
 pub mod gate;
 pub mod jaw;

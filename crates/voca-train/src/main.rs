@@ -330,6 +330,60 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Distils a live model (`voca_train::distil`): the network on frame-local log-mel features
+    /// with a window that reads `--ahead` rows after its frame, trained to give the teacher's
+    /// codes; the teacher's decoders are copied. Writes `OUT/model.onnx` (no speech gate yet:
+    /// run `fit-gate` on it).
+    Distil {
+        /// The teacher model (the Whisper model).
+        #[arg(long, default_value = "assets/models/voca-default.onnx")]
+        teacher: PathBuf,
+        /// Corpus folders (`voca-corpus generate`); their train and validation splits.
+        #[arg(long, required = true, num_args = 1..)]
+        corpus: Vec<PathBuf>,
+        /// The head the teacher's decoder is for.
+        #[arg(long, default_value = "assets/heads/default.vhead")]
+        head: PathBuf,
+        /// 60 fps rows the window reads after its frame (7 is VOCA's centred window).
+        #[arg(long, default_value_t = 4)]
+        ahead: usize,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Training budget in samples (frames).
+        #[arg(long, default_value_t = 2_000_000)]
+        samples: u64,
+        /// Frames per batch.
+        #[arg(long, default_value_t = 128)]
+        batch: usize,
+        /// Consecutive frames per sequence (for the velocity term).
+        #[arg(long, default_value_t = 4)]
+        seq_len: usize,
+        /// Learning rate (Adam).
+        #[arg(long, default_value_t = 1e-3)]
+        lr: f64,
+        /// Velocity term weight.
+        #[arg(long, default_value_t = 10.0)]
+        velocity_weight: f32,
+        /// Extra weight of the inner lips' gap vector.
+        #[arg(long, default_value_t = 200.0)]
+        gap_weight: f32,
+        /// Share of training sequences read from the augmented audio.
+        #[arg(long, default_value_t = 0.5)]
+        augment: f64,
+        /// Validation every this many samples.
+        #[arg(long, default_value_t = 100_000)]
+        val_every: u64,
+        /// Minutes between checkpoints.
+        #[arg(long, default_value_t = 5.0)]
+        checkpoint_minutes: f64,
+        /// Seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Resumes the run in `OUT`.
+        #[arg(long)]
+        resume: bool,
+    },
     /// Gives a model its speech gate (silence is rest, see `voca_train::gate`): a linear speech
     /// detector on the encoder's features, fitted on a corpus's training utterances between
     /// stretches of silence, noise and tones, and scored on its test utterances.
@@ -757,6 +811,44 @@ fn main() -> anyhow::Result<()> {
             std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
             println!("wrote {} with a jaw output", out.display());
         }
+        Command::Distil {
+            teacher,
+            corpus,
+            head,
+            ahead,
+            out,
+            samples,
+            batch,
+            seq_len,
+            lr,
+            velocity_weight,
+            gap_weight,
+            augment,
+            val_every,
+            checkpoint_minutes,
+            seed,
+            resume,
+        } => {
+            let cfg = TrainConfig {
+                batch,
+                seq_len,
+                lr,
+                samples,
+                val_every,
+                val_max_sequences: 4000,
+                velocity_weight,
+                seed,
+                checkpoint_every: std::time::Duration::from_secs_f64(checkpoint_minutes.max(0.1) * 60.0),
+                out: out.clone(),
+                resume,
+                augment_prob: augment,
+                progress: true,
+                ..TrainConfig::default()
+            };
+            let dc = voca_train::distil::DistilConfig { teacher, corpora: corpus, head, ahead, gap_weight };
+            voca_train::distil::distil(&dc, &cfg)?;
+            println!("wrote {}", out.join("model.onnx").display());
+        }
         Command::FitGate { model, corpus, alone, seed, out } => {
             use voca_train::gate;
             let bytes = std::fs::read(&model).with_context(|| format!("reading {}", model.display()))?;
@@ -769,7 +861,8 @@ fn main() -> anyhow::Result<()> {
             eprintln!("{} training and {} test clips encoded in {:.0} s", train.len(), test.len(), t0.elapsed().as_secs_f64());
             let name = corpus.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
             let mut g = gate::fit_gate(&w, &train_f, &train, "")?;
-            let (a, b) = (gate::score(&g, &train_f, &train), gate::score(&g, &test_f, &test));
+            let ahead = w.meta.window_ahead;
+            let (a, b) = (gate::score(&g, &train_f, &train, ahead), gate::score(&g, &test_f, &test, ahead));
             let line = |what: &str, s: &gate::GateScore| {
                 format!(
                     "{what}: speech frames kept {:.1} % of {}, non-speech frames at rest {:.1} % of {}",

@@ -19,6 +19,7 @@ fn meta(dim: usize, vertices: usize, arkit: usize, has_jaw: bool) -> ModelMeta {
         has_jaw,
         head: "toy".into(),
         description: "test network".into(),
+        window_ahead: voca::net::CENTRED_AHEAD,
     }
 }
 

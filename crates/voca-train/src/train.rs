@@ -46,6 +46,7 @@ pub fn model_meta(ds: &Dataset, head: &HeadModel, description: &str) -> ModelMet
         has_jaw: false,
         head: head.name.clone(),
         description: description.into(),
+        window_ahead: voca::net::CENTRED_AHEAD,
     }
 }
 

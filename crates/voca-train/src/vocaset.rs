@@ -350,6 +350,7 @@ impl VocaSetData {
             has_jaw: false,
             head: format!("vocaset-layout:{}", self.set.index.source),
             description: description.into(),
+            window_ahead: voca::net::CENTRED_AHEAD,
         }
     }
 }

@@ -96,6 +96,54 @@ fn main() {
         }
     }
     whisper(budget, quick, &head);
+    live(budget, quick, n);
+}
+
+/// Live streams (`voca::stream::Live`): a log-mel model reading 4 rows ahead, 20 ms pushes;
+/// CPU per stream with 1, 10 and 50 streams interleaved on one thread (as a game's frame loop
+/// serves them), per-push cost, and the whole-line throughput of the same model.
+fn live(budget: Duration, quick: bool, n: usize) {
+    let model = bench_model(LogMel::LIVE, 80, n);
+    let pipeline = Pipeline::new(Box::new(LogMel::new(LogMelConfig::live())), model).expect("encoder matches");
+    let look = voca::stream::live_lookahead_s(&pipeline.model);
+    println!("live model (logmel80-live, window 4 rows ahead): look-ahead {:.0} ms", look * 1000.0);
+    let secs = if quick { 2.0 } else { 10.0 };
+    let clip = speechlike(secs);
+    let d = time(budget, || {
+        black_box(pipeline.run(&clip).unwrap());
+    });
+    row("live: features + network → codes, whole line", secs, d);
+    let chunk = 320; // 20 ms
+    for streams in [1usize, 10, 50] {
+        if quick && streams > 10 {
+            break;
+        }
+        let mut slowest = Duration::ZERO;
+        let d = time(budget, || {
+            let mut all: Vec<SpeechStream> =
+                (0..streams).map(|_| SpeechStream::for_model(StreamOptions::default(), &pipeline.model).unwrap()).collect();
+            for piece in clip.samples.chunks(chunk) {
+                for s in &mut all {
+                    let t = Instant::now();
+                    black_box(s.push(&pipeline, piece).unwrap());
+                    slowest = slowest.max(t.elapsed());
+                }
+            }
+            for s in &mut all {
+                black_box(s.finish(&pipeline).unwrap());
+            }
+        });
+        let share = d.as_secs_f64() / f64::from(secs) / streams as f64;
+        println!(
+            "{:<44} {:>8.1} {:>12.2} {:>13.2}%   slowest push {:.2} ms, latency ≤ {:.0} ms",
+            format!("live: {streams} streams, 20 ms pushes, per stream"),
+            secs,
+            d.as_secs_f64() * 1e3 / streams as f64,
+            100.0 * share,
+            slowest.as_secs_f64() * 1e3,
+            (f64::from(look) + chunk as f64 / 16_000.0 + slowest.as_secs_f64()) * 1e3
+        );
+    }
 }
 
 /// The Whisper encoder (shipped file) on clips of 1, 5 and 30 s, and with a 384-d network.
@@ -149,6 +197,8 @@ fn bench_model(encoder: &str, feature_dim: usize, vertex_count: usize) -> VocaMo
         has_jaw: true,
         head: "bench".into(),
         description: String::new(),
+        // the live model reads 4 rows ahead, the others are centred
+        window_ahead: if encoder == LogMel::LIVE { 4 } else { voca::net::CENTRED_AHEAD },
     };
     let bytes = VocaWeights::random(meta, 1).to_onnx(Precision::F16).expect("valid network");
     VocaModel::from_bytes(&bytes, "bench.onnx").expect("model loads")

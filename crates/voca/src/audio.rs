@@ -313,7 +313,7 @@ const OVERSAMPLING: usize = 256;
 const EXACT_ALIGN_LIMIT: u64 = 8192;
 
 /// Number of samples [`resample`] returns for `n` input samples: `round(n · to / from)`.
-fn resampled_len(n: usize, from: u32, to: u32) -> usize {
+pub fn resampled_len(n: usize, from: u32, to: u32) -> usize {
     if from == 0 {
         return 0;
     }

@@ -348,6 +348,7 @@ mod tests {
             has_jaw: false,
             head: "toy".into(),
             description: "untrained".into(),
+            window_ahead: crate::net::CENTRED_AHEAD,
         };
         let onnx = crate::net::VocaWeights::random(meta, 7).to_onnx(crate::net::onnx::Precision::F32).unwrap();
         let model = crate::net::VocaModel::from_bytes(&onnx, "toy.onnx").unwrap();

@@ -210,6 +210,7 @@ mod tests {
             has_jaw: false,
             head: "test".into(),
             description: "test network".into(),
+            window_ahead: crate::net::CENTRED_AHEAD,
         };
         let bytes = VocaWeights::random(meta, 5).to_onnx(crate::net::onnx::Precision::F32).unwrap();
         VocaModel::from_bytes(&bytes, "test").unwrap()

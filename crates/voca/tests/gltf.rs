@@ -28,6 +28,7 @@ fn model_for(head: &HeadModel, arkit: &[&str], seed: u64) -> VocaModel {
         has_jaw: false,
         head: head.name.clone(),
         description: "untrained test network".into(),
+        window_ahead: voca::net::CENTRED_AHEAD,
     };
     let bytes = VocaWeights::random(meta, seed).to_onnx(Precision::F32).unwrap();
     VocaModel::from_bytes(&bytes, "test.onnx").unwrap()

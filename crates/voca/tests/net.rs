@@ -23,6 +23,7 @@ fn meta(dim: usize, vertices: usize) -> ModelMeta {
         has_jaw: true,
         head: "toy".into(),
         description: "test network".into(),
+        window_ahead: voca::net::CENTRED_AHEAD,
     }
 }
 

@@ -208,3 +208,82 @@ fn an_hour_long_stream_keeps_memory_flat_and_every_frame_in_its_place() {
     let peak_60 = report[2].2;
     assert!(peak_60 <= peak_1 + 32 * 1024, "peak memory grew from {peak_1} kB at 1 min to {peak_60} kB at 60 min");
 }
+
+/// A live model (frame-local log-mel, a window 3 rows ahead) with random weights and a gate.
+fn live_pipeline() -> Pipeline {
+    use voca::net::{ModelMeta, SpeechGate, VocaWeights, onnx::Precision};
+    let meta = ModelMeta {
+        encoder: voca::features::LogMel::LIVE.into(),
+        feature_dim: 80,
+        feature_fps: 100.0,
+        vertex_count: 6,
+        styles: (0..8).map(|i| format!("s{i}")).collect(),
+        arkit_names: Vec::new(),
+        has_jaw: false,
+        head: "test".into(),
+        description: String::new(),
+        window_ahead: 3,
+    };
+    let mut w = VocaWeights::random(meta, 11);
+    w.gate = Some(SpeechGate {
+        weight: (0..80).map(|k| if k < 40 { 0.05 } else { -0.02 }).collect(),
+        bias: 0.3,
+        rest: vec![0.0; 50],
+        low: 0.2,
+        high: 0.8,
+        description: String::new(),
+    });
+    let model = VocaModel::from_bytes(&w.to_onnx(Precision::F32).unwrap(), "live.onnx").unwrap();
+    Pipeline::for_model(model).unwrap()
+}
+
+#[test]
+fn a_live_stream_is_incremental_and_equals_the_whole_line() {
+    let p = live_pipeline();
+    let clip = demo();
+    let whole = p.run(&clip).unwrap().codes;
+    let look = voca::stream::live_lookahead_s(&p.model);
+    assert!(look <= 0.1, "look-ahead {look} s");
+    for chunk in [1, 160, 333, 4000] {
+        let mut s = SpeechStream::new(StreamOptions::default()).unwrap();
+        let mut parts = Vec::new();
+        let mut pushed = 0usize;
+        for c in clip.samples.chunks(chunk) {
+            parts.push(s.push(&p, c).unwrap());
+            pushed += c.len();
+            assert!(s.is_live());
+            // every frame whose look-ahead is in has been handed out
+            let t = pushed as f32 / 16_000.0;
+            let due = ((t - look) * 60.0).floor().max(0.0) as usize;
+            assert!(s.frames_emitted() + 1 >= due, "chunk {chunk}: {} frames at {t} s, {due} due", s.frames_emitted());
+        }
+        parts.push(s.finish(&p).unwrap());
+        let views: Vec<_> = parts.iter().map(|a| a.view()).collect();
+        let streamed = concatenate(Axis(0), &views).unwrap();
+        assert_eq!(streamed.dim(), whole.dim(), "chunk {chunk}");
+        let worst = (&streamed - &whole).iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        assert!(worst < 1e-5, "chunk {chunk}: the stream differs from the whole line by {worst}");
+    }
+}
+
+#[test]
+fn a_live_stream_at_22050_hz_agrees_with_the_whole_line() {
+    let p = live_pipeline();
+    let clip = demo();
+    let resampled = voca::audio::resample(&clip.samples, 16_000, 22_050);
+    // the whole line as a file at 22.05 kHz is read: resampled to 16 kHz at once
+    let whole = p.run(&AudioClip::new(voca::audio::resample(&resampled, 22_050, 16_000), 16_000)).unwrap().codes;
+    let opts = StreamOptions { sample_rate: 22_050, ..StreamOptions::default() };
+    let mut s = SpeechStream::new(opts).unwrap();
+    let mut parts = Vec::new();
+    for c in resampled.chunks(441) {
+        parts.push(s.push(&p, c).unwrap());
+    }
+    parts.push(s.finish(&p).unwrap());
+    let views: Vec<_> = parts.iter().map(|a| a.view()).collect();
+    let streamed = concatenate(Axis(0), &views).unwrap();
+    assert_eq!(streamed.dim(), whole.dim());
+    let scale = whole.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    let worst = (&streamed - &whole).iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    assert!(worst < 1e-2 * scale, "a 22.05 kHz stream differs from the whole line by {worst} (codes up to {scale})");
+}

@@ -56,6 +56,13 @@ impl Default for LogMelConfig {
 }
 
 impl LogMelConfig {
+    /// The live models' front end ([`LogMel::LIVE`]): Whisper's filterbank (400-point FFT,
+    /// 10 ms hop, 100 fps, 80 bands) with plain `log10` energies, so each frame depends on its
+    /// own 25 ms of audio only and a stream computes exactly what the whole clip gives.
+    pub fn live() -> Self {
+        LogMelConfig { normalization: Normalization::None, ..Self::whisper() }
+    }
+
     /// Whisper's front end: 400-point FFT, 10 ms hop (100 fps), 80 bands, fixed scaling.
     pub fn whisper() -> Self {
         LogMelConfig { n_fft: 400, win_length: 400, hop: 160, n_mels: 80, f_min: 0.0, f_max: 8000.0, normalization: Normalization::Whisper }
@@ -95,6 +102,38 @@ pub fn mel_filterbank(sample_rate: u32, n_fft: usize, n_mels: usize, f_min: f32,
     fb
 }
 
+/// Sample `i` of `samples`, reflected at both ends (numpy's `reflect` padding); 0 for no
+/// samples.
+pub fn reflect(samples: &[f32], i: isize) -> f32 {
+    reflect_index(i, samples.len()).map_or(0.0, |j| samples[j])
+}
+
+/// The sample that position `i` reads in a clip of `n` samples reflected at both ends (`None`
+/// for no samples).
+pub fn reflect_index(i: isize, n: usize) -> Option<usize> {
+    let n = n as isize;
+    if i >= 0 && i < n {
+        return Some(i as usize);
+    }
+    if n <= 1 {
+        return (n == 1).then_some(0);
+    }
+    let period = 2 * (n - 1);
+    let mut j = i.rem_euclid(period);
+    if j >= n {
+        j = period - j;
+    }
+    Some(j as usize)
+}
+
+/// FFT buffers of one [`LogMel`], reused from frame to frame.
+pub struct MelScratch {
+    input: Vec<f32>,
+    spectrum: Vec<realfft::num_complex::Complex<f32>>,
+    scratch: Vec<realfft::num_complex::Complex<f32>>,
+    power: Vec<f32>,
+}
+
 /// The log-mel filterbank encoder.
 pub struct LogMel {
     config: LogMelConfig,
@@ -115,12 +154,16 @@ impl std::fmt::Debug for LogMel {
 impl LogMel {
     /// Name of the default configuration.
     pub const NAME: &'static str = "logmel80";
+    /// Name of [`LogMelConfig::live`].
+    pub const LIVE: &'static str = "logmel80-live";
 
     /// Builds the encoder.
     pub fn new(config: LogMelConfig) -> Self {
         assert!(config.win_length <= config.n_fft && config.hop > 0, "invalid log-mel configuration");
         let name = if config == LogMelConfig::default() {
             Self::NAME.to_string()
+        } else if config == LogMelConfig::live() {
+            Self::LIVE.to_string()
         } else {
             format!("logmel{}-fft{}-hop{}", config.n_mels, config.n_fft, config.hop)
         };
@@ -154,55 +197,65 @@ impl LogMel {
         1 + n / self.config.hop
     }
 
+    /// Whether each frame's features depend on its own samples only (no per-clip
+    /// normalisation), so that frames can be computed as audio arrives.
+    pub fn is_frame_local(&self) -> bool {
+        self.config.normalization == Normalization::None
+    }
+
+    /// Buffers for [`LogMel::frame_energies`].
+    pub fn scratch(&self) -> MelScratch {
+        MelScratch {
+            input: self.fft.make_input_vec(),
+            spectrum: self.fft.make_output_vec(),
+            scratch: self.fft.make_scratch_vec(),
+            power: vec![0.0; self.config.n_fft / 2 + 1],
+        }
+    }
+
+    /// The mel band energies of frame `t` (centred on sample `t · hop`) into `out` (`n_mels`),
+    /// reading sample `i` (which may lie outside the clip) through `sample(i)`.
+    pub fn frame_energies(&self, t: usize, sample: impl Fn(isize) -> f32, buf: &mut MelScratch, out: &mut [f32]) {
+        let c = &self.config;
+        let start = (t * c.hop) as isize - (c.n_fft / 2) as isize;
+        for (k, x) in buf.input.iter_mut().enumerate() {
+            *x = sample(start + k as isize) * self.window[k];
+        }
+        self.fft.process_with_scratch(&mut buf.input, &mut buf.spectrum, &mut buf.scratch).expect("fft buffer sizes are fixed");
+        for (p, z) in buf.power.iter_mut().zip(&buf.spectrum) {
+            *p = z.norm_sqr();
+        }
+        for (m, r) in out.iter_mut().enumerate() {
+            let (a, b) = self.ranges[m];
+            let band = self.filters.row(m);
+            *r = (a..b).map(|k| band[k] * buf.power[k]).sum();
+        }
+    }
+
+    /// The logarithm every normalisation starts from, in place.
+    pub fn log_floor(e: &mut [f32]) {
+        for x in e {
+            *x = x.max(1e-10).log10();
+        }
+    }
+
     /// Mel band energies `[frames, n_mels]` before the logarithm.
     pub fn mel_energies(&self, samples: &[f32]) -> Array2<f32> {
         let c = &self.config;
         let frames = self.frame_count(samples.len());
-        let n = samples.len() as isize;
-        let half = (c.n_fft / 2) as isize;
-        let reflect = |i: isize| -> f32 {
-            if n == 0 {
-                return 0.0;
-            }
-            if n == 1 {
-                return samples[0];
-            }
-            let period = 2 * (n - 1);
-            let mut j = i.rem_euclid(period);
-            if j >= n {
-                j = period - j;
-            }
-            samples[j as usize]
-        };
-        let mut input = self.fft.make_input_vec();
-        let mut spectrum = self.fft.make_output_vec();
-        let mut scratch = self.fft.make_scratch_vec();
-        let mut power = vec![0.0f32; c.n_fft / 2 + 1];
+        let mut buf = self.scratch();
         let mut out = Array2::zeros((frames, c.n_mels));
         for t in 0..frames {
-            let start = (t * c.hop) as isize - half;
-            for (k, x) in input.iter_mut().enumerate() {
-                let i = start + k as isize;
-                let s = if i >= 0 && i < n { samples[i as usize] } else { reflect(i) };
-                *x = s * self.window[k];
-            }
-            self.fft.process_with_scratch(&mut input, &mut spectrum, &mut scratch).expect("fft buffer sizes are fixed");
-            for (p, z) in power.iter_mut().zip(&spectrum) {
-                *p = z.norm_sqr();
-            }
-            let mut row = out.row_mut(t);
-            for (m, r) in row.iter_mut().enumerate() {
-                let (a, b) = self.ranges[m];
-                let band = self.filters.row(m);
-                *r = (a..b).map(|k| band[k] * power[k]).sum();
-            }
+            let row = out.row_mut(t).into_slice().expect("rows of a standard array are contiguous");
+            self.frame_energies(t, |i| reflect(samples, i), &mut buf, row);
         }
         out
     }
 
     /// Normalised log-mel features `[frames, n_mels]`.
     pub fn log_mel(&self, samples: &[f32]) -> Array2<f32> {
-        let mut e = self.mel_energies(samples).mapv(|x| x.max(1e-10).log10());
+        let mut e = self.mel_energies(samples);
+        Self::log_floor(e.as_slice_mut().expect("a standard array is contiguous"));
         match self.config.normalization {
             Normalization::None => {}
             Normalization::Whisper => {

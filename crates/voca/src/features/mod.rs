@@ -15,7 +15,7 @@ use ndarray::Array2;
 use thiserror::Error;
 
 use crate::audio::AudioClip;
-pub use logmel::{LogMel, LogMelConfig, MelFilterbank, Normalization, mel_filterbank};
+pub use logmel::{LogMel, LogMelConfig, MelFilterbank, MelScratch, Normalization, mel_filterbank, reflect, reflect_index};
 pub use onnx::{OnnxEncoder, OnnxEncoderConfig};
 pub use whisper::{
     Chunk, ChunkPolicy, SAMPLES_PER_FRAME, WHISPER_FPS, WHISPER_TINY_EN, WHISPER_TINY_EN_FILE, WhisperEncoder, default_whisper_path,
@@ -103,6 +103,9 @@ pub trait SpeechEncoder: Send + Sync + fmt::Debug {
 pub fn encoder_by_name(name: &str) -> Result<Box<dyn SpeechEncoder>, FeatureError> {
     if name == LogMel::NAME {
         return Ok(Box::new(LogMel::new(LogMelConfig::default())));
+    }
+    if name == LogMel::LIVE {
+        return Ok(Box::new(LogMel::new(LogMelConfig::live())));
     }
     if name == WHISPER_TINY_EN {
         return Ok(Box::new(WhisperEncoder::load_default()?));

@@ -58,16 +58,18 @@ impl SpeechGate {
     }
 
     /// Speech presence (0…1) of output frames `frames`: the sigmoid of the largest logit over
-    /// the rows each frame's window reads (those inside the clip).
-    pub fn presence(&self, windows: &FrameWindows, frames: std::ops::Range<usize>) -> Vec<f32> {
+    /// the rows each frame's window reads (those inside the clip), the window ending `ahead`
+    /// rows after its frame ([`crate::net::ModelMeta::window_ahead`]).
+    pub fn presence(&self, windows: &FrameWindows, frames: std::ops::Range<usize>, ahead: usize) -> Vec<f32> {
         let n = windows.len();
-        let lo = frames.start.saturating_sub(WINDOW / 2);
-        let hi = (frames.end + WINDOW / 2).min(n);
+        let back = WINDOW - 1 - ahead.min(WINDOW - 1);
+        let lo = frames.start.saturating_sub(back);
+        let hi = (frames.end + ahead).min(n);
         let rows = FrameWindows { frames: windows.frames.slice(ndarray::s![lo..hi, ..]).to_owned() };
         let logits = self.logits(&rows);
         frames
             .map(|j| {
-                let (a, b) = (j.saturating_sub(WINDOW / 2).max(lo) - lo, (j + WINDOW / 2).min(hi) - lo);
+                let (a, b) = (j.saturating_sub(back).max(lo) - lo, (j + ahead + 1).min(hi) - lo);
                 let top = logits[a..b.max(a + 1).min(logits.len())].iter().copied().fold(f32::NEG_INFINITY, f32::max);
                 1.0 / (1.0 + (-top).exp())
             })
@@ -81,11 +83,11 @@ impl SpeechGate {
 
     /// Blends the codes `[frames.len(), styles, 50]` of output frames `frames` toward the rest
     /// code by their gain.
-    pub fn apply(&self, windows: &FrameWindows, frames: std::ops::Range<usize>, codes: &mut Array3<f32>) {
+    pub fn apply(&self, windows: &FrameWindows, frames: std::ops::Range<usize>, ahead: usize, codes: &mut Array3<f32>) {
         if frames.is_empty() {
             return;
         }
-        let presence = self.presence(windows, frames);
+        let presence = self.presence(windows, frames, ahead);
         for (mut frame, p) in codes.axis_iter_mut(Axis(0)).zip(presence) {
             let g = self.gain(p);
             if g >= 1.0 {
@@ -122,18 +124,27 @@ mod tests {
     #[test]
     fn frames_far_from_speech_rest_and_speech_passes_unchanged() {
         let (g, w) = (gate(), windows(40..60, 120));
-        let p = g.presence(&w, 0..120);
+        let centred = crate::net::CENTRED_AHEAD;
+        let p = g.presence(&w, 0..120, centred);
         // each frame's presence is its window's most confident row: ±8 frames around speech
         for (j, &p) in p.iter().enumerate() {
             let near = (33..68).contains(&j);
             assert!(if near { p > 0.99 } else { p < 0.01 }, "frame {j}: {p}");
         }
         let mut codes = Array3::<f32>::from_elem((120, 2, CODE_DIM), 2.0);
-        g.apply(&w, 0..120, &mut codes);
+        g.apply(&w, 0..120, centred, &mut codes);
         assert!(codes.slice(ndarray::s![..30, .., ..]).iter().all(|&c| c == 0.5), "silence is the rest code");
         assert!(codes.slice(ndarray::s![34..66, .., ..]).iter().all(|&c| c == 2.0), "speech passes unchanged");
         // a sub-range sees the same presence as the whole clip (streams call it on ranges)
-        assert_eq!(g.presence(&w, 25..45), p[25..45].to_vec());
+        assert_eq!(g.presence(&w, 25..45, centred), p[25..45].to_vec());
+        // a window 4 rows ahead (a live model's) reads rows j − 11 ..= j + 4: speech reaches
+        // 4 frames earlier and 11 later
+        let live = g.presence(&w, 0..120, 4);
+        for (j, &p) in live.iter().enumerate() {
+            let near = (36..71).contains(&j);
+            assert!(if near { p > 0.99 } else { p < 0.01 }, "live frame {j}: {p}");
+        }
+        assert_eq!(g.presence(&w, 50..80, 4), live[50..80].to_vec());
         // between low and high, a linear blend
         assert_eq!((g.gain(0.2), g.gain(0.5), g.gain(0.8)), (0.0, 0.5, 1.0));
     }

@@ -86,6 +86,15 @@ pub struct ModelMeta {
     pub head: String,
     /// Free text: data, training, licence.
     pub description: String,
+    /// 60 fps feature rows each window reads after its own frame (the window is W = 16 rows):
+    /// 7 for VOCA's centred window, fewer for a model that answers live speech sooner. Absent
+    /// in older files, which are centred.
+    #[serde(default = "centred_ahead")]
+    pub window_ahead: usize,
+}
+
+fn centred_ahead() -> usize {
+    super::windows::CENTRED_AHEAD
 }
 
 /// All parameters of the network, with its batch-norm statistics folded for inference.
@@ -215,6 +224,9 @@ impl VocaWeights {
     /// Checks that every array has the size its layer needs.
     pub fn validate(&self) -> Result<(), String> {
         let d = self.meta.feature_dim;
+        if self.meta.window_ahead >= WINDOW {
+            return Err(format!("window_ahead {} must be below the window's {WINDOW} rows", self.meta.window_ahead));
+        }
         for (what, v) in [("bn_mean", &self.bn_mean), ("bn_var", &self.bn_var), ("bn_gamma", &self.bn_gamma), ("bn_beta", &self.bn_beta)] {
             if v.len() != d {
                 return Err(format!("{what} has {} values, feature dimension is {d}", v.len()));

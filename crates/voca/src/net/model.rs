@@ -138,7 +138,7 @@ impl VocaModel {
     pub fn codes_range(&self, windows: &FrameWindows, frames: std::ops::Range<usize>) -> Result<Array3<f32>, ModelError> {
         let mut codes = self.network_codes_range(windows, frames.clone())?;
         if let Some(gate) = &self.gate {
-            gate.apply(windows, frames, &mut codes);
+            gate.apply(windows, frames, self.meta.window_ahead, &mut codes);
         }
         Ok(codes)
     }
@@ -170,7 +170,7 @@ impl VocaModel {
             let count = BATCH_FRAMES.min(t - start);
             let mut feats = ndarray::Array4::<f32>::zeros((count, WINDOW, 1, d));
             for f in 0..count {
-                windows.window_into(first + start + f, feats.slice_mut(s![f, .., 0, ..]));
+                windows.window_into_ahead(first + start + f, self.meta.window_ahead, feats.slice_mut(s![f, .., 0, ..]));
             }
             let out = self
                 .plan

@@ -20,10 +20,7 @@ pub fn resample_features(data: &Array2<f32>, fps_in: f32, fps_out: f32, frames_o
         return out;
     }
     for j in 0..frames_out {
-        let x = (j as f32 / fps_out * fps_in).clamp(0.0, (n - 1) as f32);
-        let i0 = x.floor() as usize;
-        let i1 = (i0 + 1).min(n - 1);
-        let t = x - i0 as f32;
+        let (i0, i1, t) = resample_position(j, fps_in, fps_out, n);
         let mut row = out.row_mut(j);
         row.assign(&data.row(i0));
         if t > 0.0 {
@@ -34,7 +31,27 @@ pub fn resample_features(data: &Array2<f32>, fps_in: f32, fps_out: f32, frames_o
     out
 }
 
-/// Windows `[frames, W, dim]` of 60 fps features; window `j` holds frames `j − W/2 .. j + W/2`.
+/// Rows of a window after its own frame when the window is centred (VOCA's): window `j` holds
+/// frames `j − 8 ..= j + 7`. A model trained for live speech reads fewer rows ahead
+/// ([`crate::net::ModelMeta::window_ahead`]).
+pub const CENTRED_AHEAD: usize = WINDOW / 2 - 1;
+
+/// The first frame window `j` reads when it reads `ahead` frames after `j` (the window is
+/// `W` frames long): `j + ahead + 1 − W`, possibly before the clip.
+pub fn window_start(j: usize, ahead: usize) -> isize {
+    j as isize + ahead as isize + 1 - WINDOW as isize
+}
+
+/// Where output frame `j` of [`resample_features`] reads `n ≥ 1` input frames: rows `i0` and
+/// `i1` mixed as `(1 − t) · i0 + t · i1`.
+pub fn resample_position(j: usize, fps_in: f32, fps_out: f32, n: usize) -> (usize, usize, f32) {
+    let x = (j as f32 / fps_out * fps_in).clamp(0.0, (n - 1) as f32);
+    let i0 = x.floor() as usize;
+    (i0, (i0 + 1).min(n - 1), x - i0 as f32)
+}
+
+/// Windows `[frames, W, dim]` of 60 fps features; window `j` holds frames `j − W/2 .. j + W/2`
+/// (or, through [`FrameWindows::window_into_ahead`], any `W` frames ending `ahead` after `j`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct FrameWindows {
     /// The resampled 60 fps features `[frames, dim]`.
@@ -64,9 +81,15 @@ impl FrameWindows {
     }
 
     /// Writes window `j` (`[W, dim]`) into `out`, zero padded outside the clip.
-    pub fn window_into(&self, j: usize, mut out: ndarray::ArrayViewMut2<f32>) {
+    pub fn window_into(&self, j: usize, out: ndarray::ArrayViewMut2<f32>) {
+        self.window_into_ahead(j, CENTRED_AHEAD, out);
+    }
+
+    /// Writes the window of frame `j` that ends `ahead` frames after it (`[W, dim]`, frames
+    /// `j + ahead + 1 − W ..= j + ahead`) into `out`, zero padded outside the clip.
+    pub fn window_into_ahead(&self, j: usize, ahead: usize, mut out: ndarray::ArrayViewMut2<f32>) {
         let n = self.len() as isize;
-        let start = j as isize - (WINDOW / 2) as isize;
+        let start = window_start(j, ahead);
         for w in 0..WINDOW {
             let i = start + w as isize;
             if i >= 0 && i < n {
@@ -79,9 +102,14 @@ impl FrameWindows {
 
     /// All windows `[frames, W, dim]`.
     pub fn windows(&self) -> Array3<f32> {
+        self.windows_ahead(CENTRED_AHEAD)
+    }
+
+    /// All windows `[frames, W, dim]`, each ending `ahead` frames after its frame.
+    pub fn windows_ahead(&self, ahead: usize) -> Array3<f32> {
         let mut out = Array3::zeros((self.len(), WINDOW, self.dim()));
         for j in 0..self.len() {
-            self.window_into(j, out.slice_mut(s![j, .., ..]));
+            self.window_into_ahead(j, ahead, out.slice_mut(s![j, .., ..]));
         }
         out
     }

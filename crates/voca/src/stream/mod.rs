@@ -38,6 +38,9 @@
 
 use std::ops::Range;
 
+mod live;
+pub use live::{Live, is_live, lookahead_s as live_lookahead_s};
+
 use ndarray::{Array3, Axis, concatenate};
 use thiserror::Error;
 
@@ -126,6 +129,10 @@ pub struct SpeechStream {
     /// Frames handed out.
     emitted: usize,
     finished: bool,
+    /// The incremental state, for a live model ([`is_live`]).
+    live: Option<Box<Live>>,
+    /// A live model's look-ahead, seconds.
+    live_lookahead: f32,
 }
 
 impl SpeechStream {
@@ -157,18 +164,57 @@ impl SpeechStream {
                 (hop + lookahead) as f32 / sr + 0.5
             )));
         }
-        Ok(Self { hop, context, lookahead, rate, buf: Vec::new(), buf_start: 0, received: 0, next_step: hop, emitted: 0, finished: false })
+        Ok(Self {
+            hop,
+            context,
+            lookahead,
+            rate,
+            buf: Vec::new(),
+            buf_start: 0,
+            received: 0,
+            next_step: hop,
+            emitted: 0,
+            finished: false,
+            live: None,
+            live_lookahead: 0.0,
+        })
+    }
+
+    /// A stream for `model`: incremental ([`Live`]) when it is a live model, whose delay is its
+    /// look-ahead and whose options other than the sample rate do not apply; otherwise
+    /// [`SpeechStream::new`]. A stream made by `new` becomes live at its first push of a live
+    /// model.
+    pub fn for_model(opts: StreamOptions, model: &VocaModel) -> Result<Self, StreamError> {
+        let mut s = Self::new(opts)?;
+        if is_live(model) {
+            s.live = Some(Box::new(Live::new(model, s.rate)));
+            s.live_lookahead = live::lookahead_s(model);
+        }
+        Ok(s)
+    }
+
+    /// Whether the stream runs incrementally (a live model).
+    pub fn is_live(&self) -> bool {
+        self.live.is_some()
+    }
+
+    /// Audio after a frame needed before the frame is handed out, seconds.
+    pub fn lookahead_s(&self) -> f32 {
+        if self.live.is_some() { self.live_lookahead } else { self.lookahead as f32 / SAMPLE_RATE as f32 }
     }
 
     /// The longest time between a sample arriving and the frame that shows it being handed out,
     /// seconds, not counting computation: a step's hop plus the lookahead.
     pub fn delay_s(&self) -> f32 {
+        if self.live.is_some() {
+            return self.live_lookahead;
+        }
         (self.hop + self.lookahead) as f32 / SAMPLE_RATE as f32
     }
 
     /// Frames handed out so far; the next frame handed out is this one.
     pub fn frames_emitted(&self) -> usize {
-        self.emitted
+        self.live.as_ref().map_or(self.emitted, |l| l.emitted())
     }
 
     /// Seconds of audio received.
@@ -203,6 +249,14 @@ impl SpeechStream {
         if let Some(i) = samples.iter().position(|s| !s.is_finite()) {
             return Err(StreamError::NotFinite { index: self.received + i, value: samples[i] });
         }
+        if self.live.is_none() && self.received == 0 && is_live(model) {
+            self.live = Some(Box::new(Live::new(model, self.rate)));
+            self.live_lookahead = live::lookahead_s(model);
+        }
+        if let Some(live) = &mut self.live {
+            self.received += samples.len();
+            return Ok(live.push(model, samples)?);
+        }
         self.buf.extend_from_slice(samples);
         self.received += samples.len();
         let mut out = Vec::new();
@@ -231,6 +285,9 @@ impl SpeechStream {
         self.finished = true;
         if self.received == 0 {
             return Ok(no_codes());
+        }
+        if let Some(live) = &mut self.live {
+            return Ok(live.finish(model)?);
         }
         let total = frame_count(self.seconds_received());
         if self.emitted >= total {
@@ -328,10 +385,9 @@ pub fn stream_clip(
     if clip.sample_rate != opts.sample_rate {
         return Err(StreamError::Options(format!("a clip at {} Hz streamed at {} Hz", clip.sample_rate, opts.sample_rate)));
     }
-    let mut stream = SpeechStream::new(opts)?;
+    let mut stream = SpeechStream::for_model(opts, &pipeline.model)?;
     let mut parts = Vec::new();
-    let mut stats =
-        StreamStats { lookahead_s: stream.lookahead as f32 / SAMPLE_RATE as f32, delay_s: stream.delay_s(), ..Default::default() };
+    let mut stats = StreamStats { lookahead_s: stream.lookahead_s(), delay_s: stream.delay_s(), ..Default::default() };
     let mut total = 0.0;
     for piece in clip.samples.chunks(chunk.max(1)) {
         let t = std::time::Instant::now();
