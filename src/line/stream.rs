@@ -47,6 +47,8 @@ struct StreamInput {
     received: usize,
     finished: bool,
     instance: Option<Playback>,
+    /// The running stream's delay, once a step has run (a live model's is its look-ahead).
+    delay: Option<f32>,
 }
 
 impl Default for VoiceStream {
@@ -108,8 +110,13 @@ impl VoiceStream {
         self.options
     }
 
-    /// How far behind the sound the frames are handed out, seconds (not counting computation).
+    /// How far behind the sound the frames are handed out, seconds (not counting computation):
+    /// once the first step has run, the running stream's (a live model's look-ahead, under
+    /// 0.1 s, see `voca::stream::Live`); before, what the options give a Whisper model.
     pub fn delay_s(&self) -> f32 {
+        if let Some(d) = self.input().delay {
+            return d;
+        }
         SpeechStream::new(self.options).map(|s| s.delay_s()).unwrap_or(f32::NAN)
     }
 }
@@ -177,6 +184,7 @@ pub(crate) fn run_streams(
             run.task = None;
             match result {
                 Ok((stream, new, finished)) => {
+                    voice.input().delay = Some(stream.delay_s());
                     run.stream = Some(stream);
                     run.done = finished;
                     if new.len_of(Axis(0)) > 0 || finished {

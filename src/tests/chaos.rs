@@ -98,6 +98,7 @@ fn model_bytes(vertices: usize, seed: u64) -> Vec<u8> {
         head: "test".into(),
         description: "untrained test network".into(),
         window_ahead: voca::net::CENTRED_AHEAD,
+        widths: voca::net::VOCA_WIDTHS,
     };
     voca::net::VocaWeights::random(meta, seed).to_onnx(Precision::F16).unwrap()
 }

@@ -35,6 +35,7 @@ pub(crate) fn model_with(vertices: usize, arkit_names: Vec<String>, seed: u64) -
         head: "test".into(),
         description: "untrained test network".into(),
         window_ahead: voca::net::CENTRED_AHEAD,
+        widths: voca::net::VOCA_WIDTHS,
     };
     let bytes = VocaWeights::random(meta, seed).to_onnx(Precision::F32).unwrap();
     VocaModel::from_bytes(&bytes, "test.onnx").unwrap()

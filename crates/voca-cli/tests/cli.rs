@@ -32,6 +32,7 @@ fn fixture() -> Fixture {
         head: "toy".into(),
         description: "untrained test network".into(),
         window_ahead: voca::net::CENTRED_AHEAD,
+        widths: voca::net::VOCA_WIDTHS,
     };
     let model = dir.path().join("test.onnx");
     std::fs::write(&model, VocaWeights::random(meta, 3).to_onnx(Precision::F16).unwrap()).unwrap();

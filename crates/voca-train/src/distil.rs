@@ -90,12 +90,20 @@ impl DistilData {
     }
 }
 
-/// The loss metric: `L` with `‖(c − t) Lᵀ‖²` the squared vertex error (mm², all vertices) of
-/// two codes, plus `gap_weight` times that of the inner lips' gap vector.
-pub fn code_metric(teacher: &VocaWeights, head: &HeadModel, gap_weight: f32) -> anyhow::Result<Array2<f32>> {
+/// The loss metric: `L` with `‖(c − t) Lᵀ‖²` the squared vertex error (mm², every vertex, the
+/// lip region's `lip_weight` times) of two codes, plus `gap_weight` times that of the inner
+/// lips' gap vector.
+pub fn code_metric(teacher: &VocaWeights, head: &HeadModel, lip_weight: f32, gap_weight: f32) -> anyhow::Result<Array2<f32>> {
     let d = &teacher.decoder;
-    let w = Array2::from_shape_vec((d.out_features, d.in_features), d.weight.iter().map(|&x| f64::from(x) * 1e3).collect())?;
-    let mut g = w.t().dot(&w);
+    let mut w = Array2::from_shape_vec((d.out_features, d.in_features), d.weight.iter().map(|&x| f64::from(x) * 1e3).collect())?;
+    let lips = head.lip_region().map_err(|e| anyhow::anyhow!("the lip weight needs the lip region: {e}"))?;
+    let scale = f64::from(lip_weight.max(0.0)).sqrt();
+    let mut weighted = w.clone();
+    for &v in &lips {
+        weighted.slice_mut(s![v * 3..v * 3 + 3, ..]).mapv_inplace(|x| x * scale);
+    }
+    let mut g = weighted.t().dot(&weighted);
+    let _ = &mut w;
     let (u, l) = (head.landmark("lip_upper_inner")?, head.landmark("lip_lower_inner")?);
     let gap = &w.slice(s![u * 3..u * 3 + 3, ..]) - &w.slice(s![l * 3..l * 3 + 3, ..]);
     g = g + gap.t().dot(&gap) * f64::from(gap_weight);
@@ -176,6 +184,10 @@ pub struct DistilConfig {
     pub ahead: usize,
     /// Extra weight of the inner lips' gap in the loss.
     pub gap_weight: f32,
+    /// Weight of the lip region's vertices in the loss (the others weigh 1).
+    pub lip_weight: f32,
+    /// The student's layer widths.
+    pub widths: voca::net::Widths,
 }
 
 /// Distils; writes the run to `cfg.out` and returns the student's weights (the teacher's
@@ -207,15 +219,17 @@ pub fn distil(dc: &DistilConfig, cfg: &TrainConfig) -> anyhow::Result<VocaWeight
     let names: Vec<String> =
         dc.corpora.iter().map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()).collect();
     let description = format!(
-        "live VOCA: the network on {} features, its window {} rows ahead, distilled from {} on the synthetic corpora {} ({:.2} h, augmented copies); {} samples planned, batch {}, lr {}, gap weight {}",
+        "live VOCA: the network on {} features, its window {} rows ahead, distilled from {} on the synthetic corpora {} ({:.2} h, augmented copies); widths {:?}; {} samples planned, batch {}, lr {}, lip weight {}, gap weight {}",
         voca::features::LogMel::LIVE,
         dc.ahead,
         dc.teacher.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
         names.join(", "),
         data.hours.0,
+        dc.widths,
         cfg.samples,
         cfg.batch,
         cfg.lr,
+        dc.lip_weight,
         dc.gap_weight
     );
     let meta = ModelMeta {
@@ -223,6 +237,7 @@ pub fn distil(dc: &DistilConfig, cfg: &TrainConfig) -> anyhow::Result<VocaWeight
         feature_dim: data.clips[0].clean.dim(),
         feature_fps: 100.0,
         window_ahead: dc.ahead,
+        widths: dc.widths,
         description,
         ..tw.meta.clone()
     };
@@ -251,7 +266,7 @@ pub fn distil(dc: &DistilConfig, cfg: &TrainConfig) -> anyhow::Result<VocaWeight
         }
         Ok(w)
     })?;
-    let metric_arr = code_metric(&tw, &head, dc.gap_weight)?;
+    let metric_arr = code_metric(&tw, &head, dc.lip_weight, dc.gap_weight)?;
     let metric_of = |device: &Device| {
         Tensor::<2>::from_data(TensorData::new(metric_arr.iter().copied().collect::<Vec<_>>(), [CODE_DIM, CODE_DIM]), device)
     };

@@ -130,6 +130,7 @@ fn the_logistic_fit_separates_what_a_line_can_separate() {
             head: "toy".into(),
             description: String::new(),
             window_ahead: voca::net::CENTRED_AHEAD,
+            widths: voca::net::VOCA_WIDTHS,
         },
         1,
     );

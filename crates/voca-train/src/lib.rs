@@ -26,7 +26,7 @@ use burn::nn::{BatchNorm, Linear, PaddingConfig2d};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor, TensorData};
 use ndarray::Array3;
-use voca::net::{BN_EPSILON, CONV_FILTERS, ConvLayer, FC1_UNITS, LinearLayer, ModelMeta, VocaWeights};
+use voca::net::{BN_EPSILON, ConvLayer, LinearLayer, ModelMeta, VocaWeights};
 use voca::{CODE_DIM, NUM_STYLES, WINDOW};
 
 /// Momentum of the running batch-norm statistics (burn's convention: the weight of the new
@@ -222,10 +222,9 @@ impl VocaNet {
             x = relu(conv.forward(x));
         }
         let [_, c, len, w] = x.dims();
-        debug_assert_eq!((c, len, w), (CONV_FILTERS[3], 1, 1));
+        debug_assert_eq!((len, w), (1, 1));
         let h: Tensor<2> = x.reshape([b, c * len * w]);
         let h = self.fc1.forward(Tensor::cat(vec![h, style], 1)).tanh();
-        debug_assert_eq!(h.dims()[1], FC1_UNITS);
         self.fc2.forward(h)
     }
 

@@ -100,6 +100,15 @@ fn sentence_range(arg: &Option<String>, default: std::ops::RangeInclusive<u32>) 
     Ok(voca_train::vocaset::sentences(lo..=hi))
 }
 
+/// `a,b,c,d,e`: four convolution widths and the first fully connected layer's.
+fn parse_widths(s: &str) -> Result<voca::net::Widths, String> {
+    let v: Vec<usize> = s.split(',').map(|x| x.trim().parse::<usize>().map_err(|e| format!("`{x}`: {e}"))).collect::<Result<_, _>>()?;
+    match v.as_slice() {
+        &[a, b, c, d, e] if v.iter().all(|&x| x > 0) => Ok(voca::net::Widths { conv: [a, b, c, d], fc1: e }),
+        _ => Err(format!("`{s}`: expected five positive widths, e.g. 32,32,64,64,128")),
+    }
+}
+
 impl VocasetArgs {
     /// The protocol: the set's default with the flags' changes.
     fn protocol(&self, set: &voca_corpus::vocaset::VocaSet) -> anyhow::Result<voca_train::vocaset::Protocol> {
@@ -368,6 +377,13 @@ enum Command {
         /// Extra weight of the inner lips' gap vector.
         #[arg(long, default_value_t = 200.0)]
         gap_weight: f32,
+        /// Weight of the lip region's vertices (the others weigh 1).
+        #[arg(long, default_value_t = 1.0)]
+        lip_weight: f32,
+        /// Layer widths: the four convolutions' filters and the first fully connected layer's
+        /// units (VOCA's: 32,32,64,64,128).
+        #[arg(long, default_value = "32,32,64,64,128", value_parser = parse_widths)]
+        widths: voca::net::Widths,
         /// Share of training sequences read from the augmented audio.
         #[arg(long, default_value_t = 0.5)]
         augment: f64,
@@ -525,8 +541,8 @@ fn eval_command(
         reports.push(timed(&Face::Arkit(&pipes[0]), format!("{first}, ARKit output"))?);
     }
     let opts = voca::stream::StreamOptions::default();
-    let delay = voca::stream::SpeechStream::new(opts)?.delay_s();
-    reports.push(timed(&Face::Streamed(&pipes[0], opts), format!("{first}, streamed ({delay:.1} s behind the sound)"))?);
+    let delay = voca::stream::SpeechStream::for_model(opts, &pipes[0].model)?.delay_s();
+    reports.push(timed(&Face::Streamed(&pipes[0], opts), format!("{first}, streamed ({:.0} ms behind the sound)", delay * 1000.0))?);
     reports.push(evaluate_face(&Face::Loudness { scale }, &head, &names, &real, &synth)?);
     reports.push(evaluate_face(&Face::Template, &head, &names, &real, &synth)?);
     let teacher = (!synth.is_empty()).then(|| evaluate_teacher(&head, &names, &synth)).transpose()?;
@@ -823,6 +839,8 @@ fn main() -> anyhow::Result<()> {
             lr,
             velocity_weight,
             gap_weight,
+            lip_weight,
+            widths,
             augment,
             val_every,
             checkpoint_minutes,
@@ -845,7 +863,7 @@ fn main() -> anyhow::Result<()> {
                 progress: true,
                 ..TrainConfig::default()
             };
-            let dc = voca_train::distil::DistilConfig { teacher, corpora: corpus, head, ahead, gap_weight };
+            let dc = voca_train::distil::DistilConfig { teacher, corpora: corpus, head, ahead, gap_weight, lip_weight, widths };
             voca_train::distil::distil(&dc, &cfg)?;
             println!("wrote {}", out.join("model.onnx").display());
         }

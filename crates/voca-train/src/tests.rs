@@ -20,6 +20,7 @@ fn meta(dim: usize, vertices: usize, arkit: usize, has_jaw: bool) -> ModelMeta {
         head: "toy".into(),
         description: "test network".into(),
         window_ahead: voca::net::CENTRED_AHEAD,
+        widths: voca::net::VOCA_WIDTHS,
     }
 }
 

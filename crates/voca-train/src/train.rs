@@ -47,6 +47,7 @@ pub fn model_meta(ds: &Dataset, head: &HeadModel, description: &str) -> ModelMet
         head: head.name.clone(),
         description: description.into(),
         window_ahead: voca::net::CENTRED_AHEAD,
+        widths: voca::net::VOCA_WIDTHS,
     }
 }
 

@@ -351,6 +351,7 @@ impl VocaSetData {
             head: format!("vocaset-layout:{}", self.set.index.source),
             description: description.into(),
             window_ahead: voca::net::CENTRED_AHEAD,
+            widths: voca::net::VOCA_WIDTHS,
         }
     }
 }

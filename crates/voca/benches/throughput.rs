@@ -3,7 +3,8 @@
 //! `cargo bench -p voca-core --bench throughput` prints, side by side in one run:
 //! features alone, features + network to the codes of all 8 styles, and decoding codes to
 //! vertices (style mix, linear decoder, head in zero pose, and with skinning); with the shipped
-//! Whisper encoder, the same clips whole and streamed (`voca::stream`).
+//! Whisper encoder, the same clips whole and streamed (`voca::stream`); and live streams (a
+//! log-mel model reading 4 rows ahead) at 1, 10 and 50 streams (`-- live` runs only those).
 //! The network is an untrained one of the paper's exact shape; speed does not depend on
 //! the weights.
 
@@ -52,6 +53,11 @@ fn main() {
     // `cargo bench` passes --bench; `cargo test --benches` passes nothing: run a short version
     let quick = !std::env::args().any(|a| a == "--bench");
     let budget = if quick { Duration::from_millis(200) } else { Duration::from_secs(3) };
+    // `cargo bench -p voca-core --bench throughput -- live`: the live streams only
+    if std::env::args().skip(1).any(|a| a == "live") {
+        live(budget, quick, synthetic::generate(70, 72).vertex_count());
+        return;
+    }
     let head = synthetic::generate(70, 72); // 5124 vertices, about FLAME's 5023
     let n = head.vertex_count();
     let model = bench_model(LogMel::NAME, 80, n);
@@ -199,6 +205,7 @@ fn bench_model(encoder: &str, feature_dim: usize, vertex_count: usize) -> VocaMo
         description: String::new(),
         // the live model reads 4 rows ahead, the others are centred
         window_ahead: if encoder == LogMel::LIVE { 4 } else { voca::net::CENTRED_AHEAD },
+        widths: voca::net::VOCA_WIDTHS,
     };
     let bytes = VocaWeights::random(meta, 1).to_onnx(Precision::F16).expect("valid network");
     VocaModel::from_bytes(&bytes, "bench.onnx").expect("model loads")

@@ -349,6 +349,7 @@ mod tests {
             head: "toy".into(),
             description: "untrained".into(),
             window_ahead: crate::net::CENTRED_AHEAD,
+            widths: crate::net::VOCA_WIDTHS,
         };
         let onnx = crate::net::VocaWeights::random(meta, 7).to_onnx(crate::net::onnx::Precision::F32).unwrap();
         let model = crate::net::VocaModel::from_bytes(&onnx, "toy.onnx").unwrap();

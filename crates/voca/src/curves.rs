@@ -211,6 +211,7 @@ mod tests {
             head: "test".into(),
             description: "test network".into(),
             window_ahead: crate::net::CENTRED_AHEAD,
+            widths: crate::net::VOCA_WIDTHS,
         };
         let bytes = VocaWeights::random(meta, 5).to_onnx(crate::net::onnx::Precision::F32).unwrap();
         VocaModel::from_bytes(&bytes, "test").unwrap()

@@ -234,6 +234,7 @@ fn the_committed_seed_corpus_is_the_one_the_code_writes() {
         head: "synthetic".into(),
         description: "seed".into(),
         window_ahead: voca::net::CENTRED_AHEAD,
+        widths: voca::net::VOCA_WIDTHS,
     };
     let weights = VocaWeights::random(meta, 7);
     for (name, precision) in [("f32.onnx", Precision::F32), ("f16.onnx", Precision::F16)] {

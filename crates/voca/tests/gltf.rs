@@ -29,6 +29,7 @@ fn model_for(head: &HeadModel, arkit: &[&str], seed: u64) -> VocaModel {
         head: head.name.clone(),
         description: "untrained test network".into(),
         window_ahead: voca::net::CENTRED_AHEAD,
+        widths: voca::net::VOCA_WIDTHS,
     };
     let bytes = VocaWeights::random(meta, seed).to_onnx(Precision::F32).unwrap();
     VocaModel::from_bytes(&bytes, "test.onnx").unwrap()

@@ -24,6 +24,7 @@ fn meta(dim: usize, vertices: usize) -> ModelMeta {
         head: "toy".into(),
         description: "test network".into(),
         window_ahead: voca::net::CENTRED_AHEAD,
+        widths: voca::net::VOCA_WIDTHS,
     }
 }
 
@@ -155,6 +156,39 @@ fn voca_model_codes_match_reference_for_all_styles() {
         }
     }
     assert!(worst <= 1e-5, "VocaModel and the reference differ by {worst}");
+}
+
+#[test]
+fn a_wider_network_reading_four_rows_ahead_round_trips_and_matches_the_reference() {
+    // a live model's shape: other layer widths and a window ending 4 rows after its frame
+    let head = toy_head();
+    let mut m = meta(12, head.vertex_count());
+    m.widths = voca::net::Widths { conv: [48, 40, 96, 80], fc1: 160 };
+    m.window_ahead = 4;
+    let w = VocaWeights::random(m, 21);
+    let bytes = w.to_onnx(Precision::F32).unwrap();
+    assert_eq!(VocaWeights::from_onnx_bytes(&bytes).unwrap(), w, "widths and look-ahead travel in the file");
+    let model = VocaModel::from_bytes(&bytes, "wide.onnx").unwrap();
+    let windows = random_windows(30, 12, 9);
+    let codes = model.codes(&windows).unwrap();
+    let ahead = windows.windows_ahead(4);
+    let mut worst = 0f32;
+    for t in [0usize, 5, 13, 26, 29] {
+        for k in [0, 3, 7] {
+            let mut style = [0.0; NUM_STYLES];
+            style[k] = 1.0;
+            let (rc, ..) = reference_forward(&w, &ahead.index_axis(Axis(0), t).to_owned(), &style);
+            worst = worst.max(max_rel_err(codes.slice(s![t, k, ..]).as_slice().unwrap(), rc.as_slice().unwrap()));
+        }
+    }
+    assert!(worst <= 1e-5, "a wide model and the reference differ by {worst}");
+    // window t reads rows t − 11 ..= t + 4
+    assert_eq!(ahead.slice(s![20, 15, ..]), windows.frames.row(24));
+    assert_eq!(ahead.slice(s![20, 0, ..]), windows.frames.row(9));
+    // a model whose window would read past itself is refused
+    let mut bad = w.clone();
+    bad.meta.window_ahead = WINDOW;
+    assert!(bad.validate().unwrap_err().contains("window_ahead"));
 }
 
 #[test]

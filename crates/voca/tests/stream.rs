@@ -223,6 +223,7 @@ fn live_pipeline() -> Pipeline {
         head: "test".into(),
         description: String::new(),
         window_ahead: 3,
+        widths: voca::net::VOCA_WIDTHS,
     };
     let mut w = VocaWeights::random(meta, 11);
     w.gate = Some(SpeechGate {

@@ -18,6 +18,23 @@ use crate::{CODE_DIM, NUM_STYLES, WINDOW};
 pub const CONV_FILTERS: [usize; 4] = [32, 32, 64, 64];
 /// Units of the first fully connected layer.
 pub const FC1_UNITS: usize = 128;
+/// Layer widths of a network: the four convolutions' filters and the first fully connected
+/// layer's units. VOCA's ([`VOCA_WIDTHS`]) unless a model file says otherwise.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Widths {
+    /// Filters of the four time convolutions.
+    pub conv: [usize; 4],
+    /// Units of the first fully connected layer.
+    pub fc1: usize,
+}
+
+/// The paper's widths.
+pub const VOCA_WIDTHS: Widths = Widths { conv: CONV_FILTERS, fc1: FC1_UNITS };
+
+fn voca_widths() -> Widths {
+    VOCA_WIDTHS
+}
+
 /// Epsilon of the input batch normalisation.
 pub const BN_EPSILON: f32 = 1e-5;
 
@@ -91,6 +108,9 @@ pub struct ModelMeta {
     /// in older files, which are centred.
     #[serde(default = "centred_ahead")]
     pub window_ahead: usize,
+    /// Layer widths (VOCA's in files that do not say).
+    #[serde(default = "voca_widths")]
+    pub widths: Widths,
 }
 
 fn centred_ahead() -> usize {
@@ -157,7 +177,8 @@ impl VocaWeights {
             (0..n).map(|_| a * rng.uniform()).collect()
         };
         let mut in_ch = d + NUM_STYLES;
-        let conv = CONV_FILTERS.map(|out| {
+        let widths = meta.widths;
+        let conv = widths.conv.map(|out| {
             let l = ConvLayer {
                 out_channels: out,
                 in_channels: in_ch,
@@ -167,17 +188,17 @@ impl VocaWeights {
             in_ch = out;
             l
         });
-        let fc1_in = CONV_FILTERS[3] + NUM_STYLES;
+        let fc1_in = widths.conv[3] + NUM_STYLES;
         let fc1 = LinearLayer {
-            out_features: FC1_UNITS,
+            out_features: widths.fc1,
             in_features: fc1_in,
-            weight: glorot(fc1_in, FC1_UNITS, FC1_UNITS * fc1_in),
-            bias: vec![0.0; FC1_UNITS],
+            weight: glorot(fc1_in, widths.fc1, widths.fc1 * fc1_in),
+            bias: vec![0.0; widths.fc1],
         };
         let fc2 = LinearLayer {
             out_features: CODE_DIM,
-            in_features: FC1_UNITS,
-            weight: glorot(FC1_UNITS, CODE_DIM, CODE_DIM * FC1_UNITS),
+            in_features: widths.fc1,
+            weight: glorot(widths.fc1, CODE_DIM, CODE_DIM * widths.fc1),
             bias: vec![0.0; CODE_DIM],
         };
         let n3 = meta.vertex_count * 3;
@@ -233,7 +254,11 @@ impl VocaWeights {
             }
         }
         let mut in_ch = d + NUM_STYLES;
-        for (i, (c, &f)) in self.conv.iter().zip(&CONV_FILTERS).enumerate() {
+        let widths = self.meta.widths;
+        if widths.conv.contains(&0) || widths.fc1 == 0 {
+            return Err(format!("layer widths {widths:?} must be positive"));
+        }
+        for (i, (c, &f)) in self.conv.iter().zip(&widths.conv).enumerate() {
             if c.out_channels != f || c.in_channels != in_ch || c.weight.len() != f * in_ch * 3 || c.bias.len() != f {
                 return Err(format!("conv{} must be {f}×{in_ch}×3", i + 1));
             }
@@ -246,8 +271,8 @@ impl VocaWeights {
                 Ok(())
             }
         };
-        lin("fc1", &self.fc1, FC1_UNITS, CONV_FILTERS[3] + NUM_STYLES)?;
-        lin("fc2", &self.fc2, CODE_DIM, FC1_UNITS)?;
+        lin("fc1", &self.fc1, widths.fc1, widths.conv[3] + NUM_STYLES)?;
+        lin("fc2", &self.fc2, CODE_DIM, widths.fc1)?;
         lin("decoder", &self.decoder, self.meta.vertex_count * 3, CODE_DIM)?;
         lin("arkit", &self.arkit, self.meta.arkit_names.len(), CODE_DIM)?;
         lin("jaw", &self.jaw, 3, CODE_DIM)?;
@@ -278,7 +303,7 @@ impl VocaWeights {
         let d = meta.feature_dim;
         let mut in_ch = d + NUM_STYLES;
         let mut conv = Vec::new();
-        for (i, &out) in CONV_FILTERS.iter().enumerate() {
+        for (i, &out) in meta.widths.conv.iter().enumerate() {
             conv.push(ConvLayer {
                 out_channels: out,
                 in_channels: in_ch,
@@ -304,8 +329,8 @@ impl VocaWeights {
             bn_gamma: get("bn.gamma")?,
             bn_beta: get("bn.beta")?,
             conv: conv.try_into().expect("four layers"),
-            fc1: lin("fc1", FC1_UNITS, CONV_FILTERS[3] + NUM_STYLES)?,
-            fc2: lin("fc2", CODE_DIM, FC1_UNITS)?,
+            fc1: lin("fc1", meta.widths.fc1, meta.widths.conv[3] + NUM_STYLES)?,
+            fc2: lin("fc2", CODE_DIM, meta.widths.fc1)?,
             decoder: lin("decoder", meta.vertex_count * 3, CODE_DIM)?,
             arkit: lin("arkit", meta.arkit_names.len(), CODE_DIM)?,
             jaw: if meta.has_jaw { lin("jaw", 3, CODE_DIM)? } else { LinearLayer::zeros(3, CODE_DIM) },
@@ -388,23 +413,23 @@ impl VocaWeights {
             len = len.div_ceil(2);
         }
         // FC 128 on [conv4, style]: the style part is a per-style bias
-        let c4 = CONV_FILTERS[3];
+        let (c4, fc1_units) = (self.meta.widths.conv[3], self.meta.widths.fc1);
         let shape3 = g.constant_i64("conv4.shape3", &[-1, NUM_STYLES as i64, c4 as i64]);
         g.node("Reshape", &[&prev, &shape3], &["h"], vec![]);
         let fin = self.fc1.in_features;
-        let w1t: Vec<f32> = (0..c4).flat_map(|i| (0..FC1_UNITS).map(move |o| (o, i))).map(|(o, i)| self.fc1.weight[o * fin + i]).collect();
-        let w1t = g.constant_f32("fc1h.weight_t", &[c4, FC1_UNITS], &w1t);
+        let w1t: Vec<f32> = (0..c4).flat_map(|i| (0..fc1_units).map(move |o| (o, i))).map(|(o, i)| self.fc1.weight[o * fin + i]).collect();
+        let w1t = g.constant_f32("fc1h.weight_t", &[c4, fc1_units], &w1t);
         g.node("MatMul", &["h", &w1t], &["fc1h"], vec![]);
         let t1: Vec<f32> = (0..NUM_STYLES)
-            .flat_map(|k| (0..FC1_UNITS).map(move |o| (k, o)))
+            .flat_map(|k| (0..fc1_units).map(move |o| (k, o)))
             .map(|(k, o)| self.fc1.bias[o] + self.fc1.weight[o * fin + c4 + k])
             .collect();
-        let t1 = g.constant_f32("fc1.style_table", &[1, NUM_STYLES, FC1_UNITS], &t1);
+        let t1 = g.constant_f32("fc1.style_table", &[1, NUM_STYLES, fc1_units], &t1);
         g.node("Add", &["fc1h", &t1], &["fc1_pre"], vec![]);
         g.node("Tanh", &["fc1_pre"], &["fc1"], vec![]);
         let w2t: Vec<f32> =
-            (0..FC1_UNITS).flat_map(|i| (0..CODE_DIM).map(move |o| (o, i))).map(|(o, i)| self.fc2.weight[o * FC1_UNITS + i]).collect();
-        let w2t = g.constant_f32("fc2.weight_t", &[FC1_UNITS, CODE_DIM], &w2t);
+            (0..fc1_units).flat_map(|i| (0..CODE_DIM).map(move |o| (o, i))).map(|(o, i)| self.fc2.weight[o * fc1_units + i]).collect();
+        let w2t = g.constant_f32("fc2.weight_t", &[fc1_units, CODE_DIM], &w2t);
         g.node("MatMul", &["fc1", &w2t], &["fc2"], vec![]);
         let b2 = g.constant_f32("fc2.bias", &[CODE_DIM], &self.fc2.bias);
         g.node("Add", &["fc2", &b2], &["code"], vec![]);

@@ -234,7 +234,11 @@ impl Live {
         }
         // codes of the frames whose windows are final
         let ready = if end { self.r60_done } else { self.r60_done.saturating_sub(self.ahead) };
-        let codes = if ready > self.emitted { self.codes(model, self.emitted..ready, end)? } else { Array3::zeros((0, crate::NUM_STYLES, crate::CODE_DIM)) };
+        let codes = if ready > self.emitted {
+            self.codes(model, self.emitted..ready, end)?
+        } else {
+            Array3::zeros((0, crate::NUM_STYLES, crate::CODE_DIM))
+        };
         self.emitted = self.emitted.max(ready);
         self.forget();
         Ok(codes)
@@ -302,6 +306,7 @@ mod tests {
                 head: "t".into(),
                 description: String::new(),
                 window_ahead: 4,
+                widths: crate::net::VOCA_WIDTHS,
             },
             3,
         );
