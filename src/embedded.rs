@@ -10,19 +10,22 @@ use bevy::prelude::*;
 
 /// The default model: `assets.load(bevy_voca::embedded::MODEL)`.
 pub const MODEL: &str = "embedded://bevy_voca/models/voca-default.onnx";
+/// The live model (low latency for live speech, `docs/model.md`): `assets.load(bevy_voca::embedded::LIVE_MODEL)`.
+pub const LIVE_MODEL: &str = "embedded://bevy_voca/models/voca-live.onnx";
 /// The default head, in the default model's topology.
 pub const HEAD: &str = "embedded://bevy_voca/heads/default.vhead";
 /// A demo voice line (16 kHz WAV, "My mom baked a big apple pie. Father, pass the paper map,
 /// please."), a sound of either audio backend.
 pub const DEMO_LINE: &str = "embedded://bevy_voca/voice/demo.wav";
 
-/// The bytes of an embedded file, by its path (one of [`MODEL`], [`HEAD`], [`DEMO_LINE`]): for a
+/// The bytes of an embedded file, by its path (one of [`MODEL`], [`LIVE_MODEL`], [`HEAD`], [`DEMO_LINE`]): for a
 /// game that reads them itself, say to push the demo line into a [`crate::VoiceStream`].
 pub fn bytes(path: &str) -> Option<&'static [u8]> {
     FILES.iter().find(|(p, _)| *p == path).map(|(_, b)| *b)
 }
 
-const FILES: [(&str, &[u8]); 3] = [(MODEL, voca_assets::MODEL), (HEAD, voca_assets::HEAD), (DEMO_LINE, voca_assets::DEMO_LINE)];
+const FILES: [(&str, &[u8]); 4] =
+    [(MODEL, voca_assets::MODEL), (LIVE_MODEL, voca_assets::LIVE_MODEL), (HEAD, voca_assets::HEAD), (DEMO_LINE, voca_assets::DEMO_LINE)];
 
 /// Registers the embedded files (with the embedded asset source that Bevy's `AssetPlugin` adds).
 pub(crate) fn plugin(app: &mut App) {

@@ -1,4 +1,4 @@
-//! bevy_voca's shipped assets as bytes: the default model, the default head, the Whisper
+//! bevy_voca's shipped assets as bytes: the default model, the live model, the default head, the Whisper
 //! tiny.en encoder and a demo voice line. bevy_voca's `embedded-assets` feature registers them
 //! as embedded Bevy assets, and the `voca` command falls back to them, so neither needs an
 //! asset folder.
@@ -14,6 +14,12 @@
 pub const MODEL: &[u8] = include_bytes!("../data/voca-default.onnx");
 /// The default model's file name.
 pub const MODEL_FILE: &str = "voca-default.onnx";
+
+/// The live model (`assets/models/voca-live.onnx`): the default model's codes distilled into a
+/// network on log-mel features that reads 89 ms ahead, for live speech (f16 weights).
+pub const LIVE_MODEL: &[u8] = include_bytes!("../data/voca-live.onnx");
+/// The live model's file name.
+pub const LIVE_MODEL_FILE: &str = "voca-live.onnx";
 
 /// The default head (`assets/heads/default.vhead`), in the default model's topology.
 pub const HEAD: &[u8] = include_bytes!("../data/default.vhead");
@@ -54,6 +60,7 @@ mod tests {
             "the encoder's halves are stale: run tools/split_encoder.py"
         );
         assert!(super::MODEL == read("assets/models/voca-default.onnx"));
+        assert!(super::LIVE_MODEL == read("assets/models/voca-live.onnx"));
         assert!(super::HEAD == read("assets/heads/default.vhead"));
         assert!(super::DEMO_LINE == read("assets/voice/demo.wav"));
     }

@@ -60,21 +60,38 @@ fn describe(e: &anyhow::Error) -> String {
 /// works from any folder.
 #[cfg(feature = "embedded-assets")]
 mod embedded {
-    pub use voca_assets::{HEAD, MODEL, whisper_tiny_en};
+    pub use voca_assets::{HEAD, LIVE_MODEL, MODEL, whisper_tiny_en};
 }
 
+/// The built-in models by name: `default` (the Whisper model) and `live` (the low-latency
+/// model for live speech, `docs/model.md`).
+const MODEL_NAMES: [&str; 2] = ["default", "live"];
+
 /// The model: `--model`, else `$VOCA_MODEL`, else the built-in default; and its name for messages.
+/// A value that is one of [`MODEL_NAMES`] and no file picks a built-in model.
 fn load_model(flag: Option<&Path>) -> Result<(VocaModel, String)> {
     if let Some(path) = flag.map(Path::to_path_buf).or_else(|| std::env::var_os("VOCA_MODEL").map(PathBuf::from)) {
+        if let Some(name) = path.to_str().filter(|n| MODEL_NAMES.contains(n) && !path.exists()) {
+            return builtin_model(name);
+        }
         return Ok((VocaModel::load(&path)?, path.display().to_string()));
     }
+    builtin_model("default")
+}
+
+/// A built-in model by name.
+fn builtin_model(name: &str) -> Result<(VocaModel, String)> {
     #[cfg(feature = "embedded-assets")]
     {
-        let name = "the built-in default model";
-        Ok((VocaModel::from_bytes(embedded::MODEL, name)?, name.to_string()))
+        let (bytes, shown) = if name == "live" {
+            (embedded::LIVE_MODEL, "the built-in live model")
+        } else {
+            (embedded::MODEL, "the built-in default model")
+        };
+        Ok((VocaModel::from_bytes(bytes, shown)?, shown.to_string()))
     }
     #[cfg(not(feature = "embedded-assets"))]
-    bail!("no model: pass --model PATH or set VOCA_MODEL (this voca was built without the embedded-assets feature)")
+    bail!("no built-in `{name}` model: pass --model PATH or set VOCA_MODEL (this voca was built without the embedded-assets feature)")
 }
 
 /// The head: `--head`, else `$VOCA_HEAD`, else the built-in default head.
@@ -238,7 +255,8 @@ enum Command {
         /// .dat, .visemes.json, .csv; --format overrides it) or folder (several inputs).
         #[arg(short, long)]
         output: PathBuf,
-        /// Model file (.onnx); default: $VOCA_MODEL, else the built-in default model.
+        /// Model file (.onnx) or a built-in model's name (`default`, `live`: low latency for live
+        /// speech); default: $VOCA_MODEL, else the built-in default model.
         #[arg(long)]
         model: Option<PathBuf>,
         /// Head file; default: $VOCA_HEAD, else the built-in default head.
@@ -365,7 +383,8 @@ struct RhubarbArgs {
     /// Moho .dat: Preston Blair's phoneme names.
     #[arg(long = "datUsePrestonBlair")]
     dat_use_preston_blair: bool,
-    /// Model file (.onnx); default: $VOCA_MODEL, else the built-in default model.
+    /// Model file (.onnx) or a built-in model's name (`default`, `live`); default: $VOCA_MODEL,
+    /// else the built-in default model.
     #[arg(long)]
     model: Option<PathBuf>,
     /// Head file of the model's topology; default: $VOCA_HEAD, else the built-in default head.

@@ -950,3 +950,33 @@ fn a_converted_flame_head_is_described_and_baked_on() {
     let baked = voca::baked::BakedClip::from_glb(&std::fs::read(&glb).unwrap(), "line.glb").unwrap();
     assert_eq!((baked.vertex_count(), baked.frames()), (toy_head().vertex_count(), 60));
 }
+
+#[test]
+fn the_built_in_live_model_is_picked_by_name_and_streams_within_100_ms() {
+    let dir = tempfile::tempdir().unwrap();
+    let wav = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/voice/demo.wav");
+    let out = dir.path().join("live.npy");
+    let o = voca_defaults(&["bake", wav.to_str().unwrap(), "-o", out.to_str().unwrap(), "--model", "live", "--stream", "--chunk-ms", "20"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    let ms = |key: &str| -> f64 {
+        text.lines()
+            .find_map(|l| l.strip_prefix(key))
+            .and_then(|l| l.split(' ').next())
+            .unwrap_or_else(|| panic!("{key} in {text}"))
+            .parse()
+            .unwrap()
+    };
+    assert!(ms("look-ahead: ") <= 100.0, "{text}");
+    // latency counts the slowest push (debug builds are slow): at least the look-ahead
+    assert!(ms("latency: ") >= ms("look-ahead: "), "{text}");
+    // the same line whole with the live model: a stream of a live model is the whole line
+    let whole = dir.path().join("whole.npy");
+    let o = voca_defaults(&["bake", wav.to_str().unwrap(), "-o", whole.to_str().unwrap(), "--model", "live"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let read = |p: &Path| voca::npy::decode(&std::fs::read(p).unwrap()).unwrap().to_f32();
+    let (a, b) = (read(&out), read(&whole));
+    assert_eq!(a.shape(), b.shape());
+    let worst = a.iter().zip(b.iter()).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-6, "streamed and whole differ by {worst} m");
+}

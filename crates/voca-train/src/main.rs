@@ -419,6 +419,9 @@ enum Command {
         /// Where to write the model with its gate (may be the input).
         #[arg(long)]
         out: PathBuf,
+        /// Write f16 weights (half the file; the live model ships so).
+        #[arg(long)]
+        f16: bool,
     },
     /// Lip-gap range of baked vertices (`[frames, N, 3]` .npy) or of teacher weights
     /// (`[frames, K]` .npy in the head's ARKit order, rendered in zero pose).
@@ -867,7 +870,7 @@ fn main() -> anyhow::Result<()> {
             voca_train::distil::distil(&dc, &cfg)?;
             println!("wrote {}", out.join("model.onnx").display());
         }
-        Command::FitGate { model, corpus, alone, seed, out } => {
+        Command::FitGate { model, corpus, alone, seed, out, f16 } => {
             use voca_train::gate;
             let bytes = std::fs::read(&model).with_context(|| format!("reading {}", model.display()))?;
             let mut w = voca::net::VocaWeights::from_onnx_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
@@ -903,7 +906,8 @@ fn main() -> anyhow::Result<()> {
                 100.0 * b.rest
             );
             w.gate = Some(g);
-            let onnx = w.to_onnx(voca::net::onnx::Precision::F32).map_err(|e| anyhow::anyhow!(e))?;
+            let precision = if f16 { voca::net::onnx::Precision::F16 } else { voca::net::onnx::Precision::F32 };
+            let onnx = w.to_onnx(precision).map_err(|e| anyhow::anyhow!(e))?;
             std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
             println!("wrote {} with a speech gate", out.display());
         }

@@ -112,7 +112,7 @@ fn live(budget: Duration, quick: bool, n: usize) {
     let model = bench_model(LogMel::LIVE, 80, n);
     let pipeline = Pipeline::new(Box::new(LogMel::new(LogMelConfig::live())), model).expect("encoder matches");
     let look = voca::stream::live_lookahead_s(&pipeline.model);
-    println!("live model (logmel80-live, window 4 rows ahead): look-ahead {:.0} ms", look * 1000.0);
+    println!("live model (logmel80-live, window 4 rows ahead, the shipped live model's widths): look-ahead {:.0} ms", look * 1000.0);
     let secs = if quick { 2.0 } else { 10.0 };
     let clip = speechlike(secs);
     let d = time(budget, || {
@@ -205,7 +205,8 @@ fn bench_model(encoder: &str, feature_dim: usize, vertex_count: usize) -> VocaMo
         description: String::new(),
         // the live model reads 4 rows ahead, the others are centred
         window_ahead: if encoder == LogMel::LIVE { 4 } else { voca::net::CENTRED_AHEAD },
-        widths: voca::net::VOCA_WIDTHS,
+        // the live model is wider (assets/models/voca-live.onnx)
+        widths: if encoder == LogMel::LIVE { voca::net::Widths { conv: [64, 64, 128, 128], fc1: 256 } } else { voca::net::VOCA_WIDTHS },
     };
     let bytes = VocaWeights::random(meta, 1).to_onnx(Precision::F16).expect("valid network");
     VocaModel::from_bytes(&bytes, "bench.onnx").expect("model loads")

@@ -288,3 +288,26 @@ fn a_live_stream_at_22050_hz_agrees_with_the_whole_line() {
     let worst = (&streamed - &whole).iter().fold(0.0f32, |m, v| m.max(v.abs()));
     assert!(worst < 1e-2 * scale, "a 22.05 kHz stream differs from the whole line by {worst} (codes up to {scale})");
 }
+
+#[test]
+fn the_shipped_live_model_streams_89_ms_behind_the_sound_and_rests_in_silence() {
+    let model = VocaModel::load(root().join("assets/models/voca-live.onnx")).unwrap();
+    assert!(voca::stream::is_live(&model));
+    assert!(model.meta().window_ahead == 4 && model.gate().is_some(), "{:?}", model.meta());
+    let look = voca::stream::live_lookahead_s(&model);
+    assert!((look - 0.0892).abs() < 1e-3, "look-ahead {look} s");
+    let p = Pipeline::for_model(model).unwrap();
+    // the demo line in 20 ms pieces: the whole line's codes
+    let clip = demo();
+    let whole = p.run(&clip).unwrap().codes;
+    let (streamed, counts) = stream(&p, StreamOptions::default(), &clip.samples, 320);
+    assert_eq!(streamed.dim(), whole.dim());
+    let worst = (&streamed - &whole).iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    assert!(worst < 1e-5, "{worst}");
+    assert!(counts.iter().sum::<usize>() + 6 >= whole.len_of(Axis(0)), "all but the look-ahead's frames come before finish");
+    // two seconds of digital silence decode to the rest face (the gate's rest code)
+    let silence = stream(&p, StreamOptions::default(), &vec![0.0; 32_000], 320).0;
+    let rest = Array3::from_shape_fn(silence.dim(), |(_, _, c)| p.model.gate().unwrap().rest[c]);
+    let off = (&silence - &rest).iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    assert!(off < 1e-4, "silence is {off} from the rest code");
+}
