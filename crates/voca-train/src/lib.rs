@@ -290,6 +290,8 @@ pub mod vocaset;
 #[cfg(test)]
 mod data_tests;
 #[cfg(test)]
+mod distil_tests;
+#[cfg(test)]
 mod eval_tests;
 #[cfg(test)]
 mod fixture;
