@@ -2,7 +2,7 @@
 //! network: a [`VoiceStream`] instead of a [`VoiceLine`].
 //!
 //! ```sh
-//! cargo run --example streaming_voice -- [--line voice/demo.wav] [--pace 1.0]
+//! cargo run --example streaming_voice -- [--line voice/demo.wav] [--pace 1.0] [--live]
 //!                                        [--screenshot OUT.png --at SECONDS]
 //! ```
 //!
@@ -10,7 +10,9 @@
 //! `--pace` × real time (1.0: exactly as fast as it plays, the hardest case for a stream). When
 //! the first frames are out ([`SpeechReady`], half a second of audio after the first piece), the
 //! sound starts through bevy_kira_audio and the face follows its position. The log reports how
-//! long after the first audio the face was ready. With `--screenshot` no sound is played: the
+//! long after the first audio the face was ready. `--live` speaks through the live model
+//! (`bevy_voca::embedded::LIVE_MODEL`: 89 ms behind the sound, pieces of 20 ms; its lips seal
+//! less often than the default model's, see `docs/model.md`). With `--screenshot` no sound is played: the
 //! face is held at `--at` seconds once the stream has reached it, and a PNG is written.
 
 use std::time::{Duration, Instant};
@@ -21,7 +23,6 @@ use bevy_kira_audio::prelude::*;
 use bevy_kira_audio::AudioSource;
 use bevy_voca::prelude::*;
 
-#[expect(dead_code, reason = "the shared helper has more than this example uses")]
 mod common;
 
 #[derive(Resource, Clone, Debug)]
@@ -30,6 +31,7 @@ struct Args {
     pace: f32,
     screenshot: Option<String>,
     at: f32,
+    live: bool,
 }
 
 fn parse_args() -> Args {
@@ -39,6 +41,7 @@ fn parse_args() -> Args {
         pace: args.parse("--pace", 1.0),
         screenshot: args.value("--screenshot"),
         at: args.parse("--at", 1.0),
+        live: args.flag("--live"),
     };
     args.finish();
     a
@@ -81,7 +84,10 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, args: Res<Args>) {
     let voice = VoiceStream::default();
     commands.spawn((
         Speaker,
-        TalkingHead::new(assets.load("models/voca-default.onnx"), assets.load("heads/default.vhead")),
+        TalkingHead::new(
+            if args.live { assets.load(bevy_voca::embedded::LIVE_MODEL) } else { assets.load("models/voca-default.onnx") },
+            assets.load("heads/default.vhead"),
+        ),
         voice.clone(),
         SpeechClock::default(),
         HeadPose { neck: Some(Quat::IDENTITY), ..default() },
@@ -91,14 +97,16 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, args: Res<Args>) {
     let root = std::env::var("BEVY_ASSET_ROOT").map(std::path::PathBuf::from).unwrap_or_default().join("assets");
     let path = root.join(&args.line);
     let pace = if args.screenshot.is_some() { 4.0 } else { args.pace.max(0.1) };
+    // a live model answers within 0.1 s: pieces of 20 ms, as a network voice or TTS engine gives
+    let piece_s = if args.live { 0.02 } else { 0.1 };
     commands.insert_resource(StreamStart(Instant::now()));
     std::thread::spawn(move || match voca::audio::AudioClip::load(&path, &voca::audio::AudioOptions::default()) {
         Ok(clip) => {
-            let piece = voca::SAMPLE_RATE as usize / 10;
+            let piece = (voca::SAMPLE_RATE as f32 * piece_s) as usize;
             let t0 = Instant::now();
             for (k, chunk) in clip.samples.chunks(piece).enumerate() {
-                // never ahead of the pace: piece k is pushed at k × 0.1 s / pace
-                let due = Duration::from_secs_f32(k as f32 * 0.1 / pace);
+                // never ahead of the pace: piece k is pushed at k × piece_s / pace
+                let due = Duration::from_secs_f32(k as f32 * piece_s / pace);
                 std::thread::sleep(due.saturating_sub(t0.elapsed()));
                 voice.push(chunk);
             }
