@@ -135,13 +135,7 @@ fn gather(
     let mut augment = augment;
     for (i, &(c, k, f)) in seqs.iter().enumerate() {
         let clip = &data.clips[c];
-        let source = match (&clip.augmented, augment.as_mut()) {
-            (Some(a), Some((rng, p))) => {
-                let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-                if u < *p { a } else { &clip.clean }
-            }
-            _ => &clip.clean,
-        };
+        let source = crate::train::pick_source(&clip.clean, clip.augmented.as_ref(), augment.as_mut());
         for t in 0..len {
             let row = i * len + t;
             source.window_into_ahead(f + t, ahead, windows.slice_mut(s![row, .., ..]));

@@ -94,13 +94,7 @@ impl Batch {
         for (i, &(c, r, f)) in seqs.iter().enumerate() {
             let clip = &ds.clips[c];
             let rend = &clip.renderings[r];
-            let source = match (&clip.augmented, augment.as_mut()) {
-                (Some(a), Some((rng, p))) => {
-                    let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-                    if u < *p { a } else { &clip.windows }
-                }
-                _ => &clip.windows,
-            };
+            let source = pick_source(&clip.windows, clip.augmented.as_ref(), augment.as_mut());
             for t in 0..len {
                 let row = i * len + t;
                 source.window_into(f + t, windows.slice_mut(s![row, .., ..]));
@@ -109,6 +103,22 @@ impl Batch {
             }
         }
         Batch { windows, styles, weights, seqs: seqs.len(), len }
+    }
+}
+
+/// The features a training sequence reads: the augmented copy with probability `p` when there
+/// is one and `augment = Some((rng, p))`, else the clean features.
+pub fn pick_source<'a>(
+    clean: &'a voca::net::FrameWindows,
+    augmented: Option<&'a voca::net::FrameWindows>,
+    augment: Option<&mut (&mut SplitMix, f64)>,
+) -> &'a voca::net::FrameWindows {
+    match (augmented, augment) {
+        (Some(a), Some((rng, p))) => {
+            let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+            if u < *p { a } else { clean }
+        }
+        _ => clean,
     }
 }
 
