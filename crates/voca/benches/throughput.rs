@@ -124,7 +124,10 @@ fn live(budget: Duration, quick: bool, n: usize) {
         if quick && streams > 10 {
             break;
         }
-        let mut slowest = Duration::ZERO;
+        // push times of the timed runs (the warm-up run, which plans the FFT and the network's
+        // first batch, is left out)
+        let mut pushes: Vec<Duration> = Vec::new();
+        let mut run = 0usize;
         let d = time(budget, || {
             let mut all: Vec<SpeechStream> =
                 (0..streams).map(|_| SpeechStream::for_model(StreamOptions::default(), &pipeline.model).unwrap()).collect();
@@ -132,22 +135,32 @@ fn live(budget: Duration, quick: bool, n: usize) {
                 for s in &mut all {
                     let t = Instant::now();
                     black_box(s.push(&pipeline, piece).unwrap());
-                    slowest = slowest.max(t.elapsed());
+                    if run > 0 {
+                        pushes.push(t.elapsed());
+                    }
                 }
             }
             for s in &mut all {
                 black_box(s.finish(&pipeline).unwrap());
             }
+            run += 1;
         });
+        pushes.sort();
+        let at = |q: f64| pushes.get(((pushes.len() as f64 * q) as usize).min(pushes.len().saturating_sub(1))).copied().unwrap_or_default();
+        let (p99, slowest) = (at(0.99), pushes.last().copied().unwrap_or_default());
         let share = d.as_secs_f64() / f64::from(secs) / streams as f64;
+        let latency = |push: Duration| (f64::from(look) + chunk as f64 / 16_000.0 + push.as_secs_f64()) * 1e3;
         println!(
-            "{:<44} {:>8.1} {:>12.2} {:>13.2}%   slowest push {:.2} ms, latency ≤ {:.0} ms",
+            "{:<44} {:>8.1} {:>12.2} {:>13.2}%   push p99 {:.2} ms, slowest {:.2} ms of {}; latency ≤ {:.0} ms (p99), {:.0} ms (slowest)",
             format!("live: {streams} streams, 20 ms pushes, per stream"),
             secs,
             d.as_secs_f64() * 1e3 / streams as f64,
             100.0 * share,
+            p99.as_secs_f64() * 1e3,
             slowest.as_secs_f64() * 1e3,
-            (f64::from(look) + chunk as f64 / 16_000.0 + slowest.as_secs_f64()) * 1e3
+            pushes.len(),
+            latency(p99),
+            latency(slowest)
         );
     }
 }
