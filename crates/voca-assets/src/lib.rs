@@ -52,7 +52,10 @@ mod tests {
     fn the_bytes_are_the_shipped_files() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
         if !root.join("assets").is_dir() {
-            return; // a packaged crate, outside the repository: nothing to compare with
+            // a packaged crate, outside the repository: nothing to compare with (never in CI,
+            // which runs on the repository)
+            voca::testing::missing(format!("the repository's assets/ folder at {}", root.display()));
+            return;
         }
         let read = |p: &str| std::fs::read(root.join(p)).unwrap_or_else(|e| panic!("{p}: {e}"));
         assert!(
