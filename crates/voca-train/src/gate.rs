@@ -23,7 +23,7 @@ use voca_corpus::Phone;
 use voca_corpus::corpus::{Manifest, Split};
 use voca_corpus::timing::load_tsv;
 
-use crate::pca::symmetric_eigen;
+use crate::pca::floored_inverse;
 
 /// Presence at and below which the face rests.
 pub const LOW: f32 = 0.2;
@@ -279,12 +279,8 @@ pub fn rest_code(w: &VocaWeights) -> Vec<f32> {
     let (m, c) = (w.decoder.out_features, w.decoder.in_features);
     let a = Array2::from_shape_vec((m, c), w.decoder.weight.iter().map(|&x| f64::from(x)).collect()).expect("decoder size");
     let b = Array1::from(w.decoder.bias.iter().map(|&x| f64::from(x)).collect::<Vec<_>>());
-    let ata = a.t().dot(&a);
-    let atb = a.t().dot(&b);
-    let (l, v) = symmetric_eigen(&ata);
-    let floor = l[0].max(f64::MIN_POSITIVE) * 1e-10;
-    let inv = v.dot(&Array2::from_diag(&l.mapv(|x| 1.0 / x.max(floor)))).dot(&v.t());
-    (-inv.dot(&atb)).iter().map(|&x| x as f32).collect()
+    let inv = floored_inverse(&a.t().dot(&a));
+    (-inv.dot(&a.t().dot(&b))).iter().map(|&x| x as f32).collect()
 }
 
 /// How well a gate separates labelled rows: the share of speech rows whose presence reaches

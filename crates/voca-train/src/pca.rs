@@ -8,6 +8,14 @@
 
 use ndarray::{Array1, Array2, Axis};
 
+/// The inverse of a symmetric positive semi-definite matrix (normal equations `AᵀA`), its
+/// eigenvalues floored at 10⁻¹⁰ of the largest: a pseudo-inverse for rank-deficient systems.
+pub fn floored_inverse(ata: &Array2<f64>) -> Array2<f64> {
+    let (l, v) = symmetric_eigen(ata);
+    let floor = l[0].max(f64::MIN_POSITIVE) * 1e-10;
+    v.dot(&Array2::from_diag(&l.mapv(|x| 1.0 / x.max(floor)))).dot(&v.t())
+}
+
 /// Eigen decomposition of a symmetric matrix (cyclic Jacobi, f64): eigenvalues descending and
 /// the eigenvectors as columns.
 pub fn symmetric_eigen(a: &Array2<f64>) -> (Array1<f64>, Array2<f64>) {

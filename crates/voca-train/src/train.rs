@@ -16,7 +16,7 @@ use voca::{CODE_DIM, WINDOW};
 use voca_corpus::corpus::Split;
 
 use crate::data::{Dataset, Targets};
-use crate::pca::{Pca, symmetric_eigen};
+use crate::pca::{Pca, floored_inverse};
 use crate::run::{self, shuffle};
 pub use crate::run::{TrainConfig, TrainState, read_weights};
 use crate::{VocaNet, features_tensor, reconstruction_loss, style_one_hot};
@@ -270,12 +270,7 @@ pub fn fit_linear(codes: &Array2<f32>, weights: &Array2<f32>) -> (Vec<f32>, Vec<
     let mut x = Array2::<f64>::ones((rows, c + 1));
     x.slice_mut(s![.., ..c]).assign(&codes.mapv(f64::from));
     let y = weights.mapv(f64::from);
-    let xtx = x.t().dot(&x);
-    let xty = x.t().dot(&y);
-    let (l, v) = symmetric_eigen(&xtx);
-    let floor = l[0].max(f64::MIN_POSITIVE) * 1e-10;
-    let inv = v.dot(&Array2::from_diag(&l.mapv(|x| 1.0 / x.max(floor)))).dot(&v.t());
-    let beta = inv.dot(&xty); // [c+1, k]
+    let beta = floored_inverse(&x.t().dot(&x)).dot(&x.t().dot(&y)); // [c+1, k]
     let mut weight = vec![0.0; k * c];
     for o in 0..k {
         for i in 0..c {
