@@ -127,6 +127,7 @@ pub fn reflect_index(i: isize, n: usize) -> Option<usize> {
 }
 
 /// FFT buffers of one [`LogMel`], reused from frame to frame.
+#[derive(Clone)]
 pub struct MelScratch {
     input: Vec<f32>,
     spectrum: Vec<realfft::num_complex::Complex<f32>>,

@@ -39,6 +39,9 @@ pub fn lookahead_s(model: &VocaModel) -> f32 {
 #[derive(Clone)]
 pub struct Live {
     mel: std::sync::Arc<LogMel>,
+    /// FFT buffers and one row of band energies, reused from push to push.
+    scratch: MelScratch,
+    row: Vec<f32>,
     ahead: usize,
     rate: u32,
     /// Input samples not yet resampled, from input index `in_start` (non-16 kHz input).
@@ -71,8 +74,11 @@ impl std::fmt::Debug for Live {
 impl Live {
     /// A stream of `model` (a live one) for input at `rate` Hz.
     pub fn new(model: &VocaModel, rate: u32) -> Self {
+        let mel = LogMel::new(LogMelConfig::live());
         Live {
-            mel: std::sync::Arc::new(LogMel::new(LogMelConfig::live())),
+            scratch: mel.scratch(),
+            row: vec![0.0; mel.config().n_mels],
+            mel: std::sync::Arc::new(mel),
             ahead: model.meta().window_ahead,
             rate,
             input: Vec::new(),
@@ -170,36 +176,33 @@ impl Live {
         }
     }
 
-    /// 16 kHz sample `i` (present in `head` or `tail`).
-    fn sample(&self, i: usize) -> f32 {
-        if i < self.head.len() { self.head[i] } else { self.tail[i - self.tail_start] }
-    }
-
     /// Computes every final log-mel frame, 60 fps row and code; at the end, the rest.
     fn advance(&mut self, model: &VocaModel, end: bool) -> Result<Array3<f32>, ModelError> {
-        let c = self.mel.config().clone();
+        let c = self.mel.config().clone(); // a few numbers; frees `self` for the loop
         let d = self.dim();
         let half = c.n_fft / 2;
         let n = self.n16;
         // 100 fps frames: final once all their samples are in (no reflection at the end)
-        let mel_total =
-            if end { self.mel.frame_count(n) } else { (n.saturating_sub(half + 1) / c.hop + 1).min(if n > half { usize::MAX } else { 0 }) };
-        let mut scratch: MelScratch = self.mel.scratch();
-        let mut row = vec![0.0f32; d];
+        let mel_total = match (end, n > half) {
+            (true, _) => self.mel.frame_count(n),
+            (false, true) => (n - half - 1) / c.hop + 1,
+            (false, false) => 0,
+        };
         while self.mel_done < mel_total {
             let t = self.mel_done;
+            let (head, tail, tail_start) = (&self.head, &self.tail, self.tail_start);
+            let at = |i: usize| if i < head.len() { head[i] } else { tail[i - tail_start] };
             let get = |i: isize| -> f32 {
                 if end {
-                    reflect_index(i, n).map_or(0.0, |j| self.sample(j))
-                } else if i < 0 {
-                    self.sample((-i) as usize)
+                    reflect_index(i, n).map_or(0.0, at)
                 } else {
-                    self.sample(i as usize)
+                    // before the end only the start reflects (`i < 0`); every frame is in
+                    at(i.unsigned_abs())
                 }
             };
-            self.mel.frame_energies(t, get, &mut scratch, &mut row);
-            LogMel::log_floor(&mut row);
-            self.mel_rows.extend_from_slice(&row);
+            self.mel.frame_energies(t, get, &mut self.scratch, &mut self.row);
+            LogMel::log_floor(&mut self.row);
+            self.mel_rows.extend_from_slice(&self.row);
             self.mel_done += 1;
         }
         // 60 fps rows
@@ -321,6 +324,5 @@ mod tests {
         let want = whole.slice(s![live.mel_start.., ..]);
         let worst = got.iter().zip(want.iter()).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
         assert!(worst < 1e-5, "log-mel rows differ by {worst}");
-        let _ = &mut whole;
     }
 }
