@@ -187,10 +187,15 @@ impl SpeechStream {
     pub fn for_model(opts: StreamOptions, model: &VocaModel) -> Result<Self, StreamError> {
         let mut s = Self::new(opts)?;
         if is_live(model) {
-            s.live = Some(Box::new(Live::new(model, s.rate)));
-            s.live_lookahead = live::lookahead_s(model);
+            s.go_live(model);
         }
         Ok(s)
+    }
+
+    /// Runs the stream incrementally from now on, for the live model `model`.
+    fn go_live(&mut self, model: &VocaModel) {
+        self.live = Some(Box::new(Live::new(model, self.rate)));
+        self.live_lookahead = live::lookahead_s(model);
     }
 
     /// Whether the stream runs incrementally (a live model).
@@ -250,8 +255,7 @@ impl SpeechStream {
             return Err(StreamError::NotFinite { index: self.received + i, value: samples[i] });
         }
         if self.live.is_none() && self.received == 0 && is_live(model) {
-            self.live = Some(Box::new(Live::new(model, self.rate)));
-            self.live_lookahead = live::lookahead_s(model);
+            self.go_live(model);
         }
         if let Some(live) = &mut self.live {
             self.received += samples.len();
