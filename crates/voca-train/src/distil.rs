@@ -95,7 +95,7 @@ impl DistilData {
 /// lips' gap vector.
 pub fn code_metric(teacher: &VocaWeights, head: &HeadModel, lip_weight: f32, gap_weight: f32) -> anyhow::Result<Array2<f32>> {
     let d = &teacher.decoder;
-    let mut w = Array2::from_shape_vec((d.out_features, d.in_features), d.weight.iter().map(|&x| f64::from(x) * 1e3).collect())?;
+    let w = Array2::from_shape_vec((d.out_features, d.in_features), d.weight.iter().map(|&x| f64::from(x) * 1e3).collect())?;
     let lips = head.lip_region().map_err(|e| anyhow::anyhow!("the lip weight needs the lip region: {e}"))?;
     let scale = f64::from(lip_weight.max(0.0)).sqrt();
     let mut weighted = w.clone();
@@ -103,7 +103,6 @@ pub fn code_metric(teacher: &VocaWeights, head: &HeadModel, lip_weight: f32, gap
         weighted.slice_mut(s![v * 3..v * 3 + 3, ..]).mapv_inplace(|x| x * scale);
     }
     let mut g = weighted.t().dot(&weighted);
-    let _ = &mut w;
     let (u, l) = (head.landmark("lip_upper_inner")?, head.landmark("lip_lower_inner")?);
     let gap = &w.slice(s![u * 3..u * 3 + 3, ..]) - &w.slice(s![l * 3..l * 3 + 3, ..]);
     g = g + gap.t().dot(&gap) * f64::from(gap_weight);
