@@ -227,12 +227,18 @@ fn shared_faces_are_rebuilt_when_their_model_or_head_changes() {
     let _ = VocaPlugin::default();
 }
 
-#[test]
-fn a_face_no_camera_sees_is_not_sampled_or_written_and_catches_up_when_seen() {
+/// A head with a 2 s line, its clock stopped at `time`, once the line is ready and the face built.
+fn head_with_a_line(time: f32) -> (App, Entity) {
     let Setup { mut app, model, head } = setup(true, None);
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(2.0)));
-    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine::new(audio), SpeechClock { time: 0.0, running: false })).id();
+    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine::new(audio), SpeechClock { time, running: false })).id();
     assert!(update_until(&mut app, |a| is_ready(a, e) && a.world().get::<FaceBuilt>(e).is_some()));
+    (app, e)
+}
+
+#[test]
+fn a_face_no_camera_sees_is_not_sampled_or_written_and_catches_up_when_seen() {
+    let (mut app, e) = head_with_a_line(0.0);
     let weights = |app: &App| app.world().get::<MorphWeights>(e).unwrap().weights().to_vec();
     let at = |app: &mut App, t: f32| {
         app.world_mut().get_mut::<SpeechClock>(e).unwrap().time = t;
@@ -275,10 +281,7 @@ fn a_face_no_camera_sees_is_not_sampled_or_written_and_catches_up_when_seen() {
 #[test]
 fn a_line_taken_away_mid_speech_leaves_a_neutral_face_within_100_ms() {
     // barge-in: the game stops a line while the face speaks; 100 ms is 6 frames at 60 fps
-    let Setup { mut app, model, head } = setup(true, None);
-    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(2.0)));
-    let e = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine::new(audio), SpeechClock { time: 0.5, running: false })).id();
-    assert!(update_until(&mut app, |a| is_ready(a, e) && a.world().get::<FaceBuilt>(e).is_some()));
+    let (mut app, e) = head_with_a_line(0.5);
     app.world_mut().get_mut::<SpeechClock>(e).unwrap().time = 0.5;
     for _ in 0..20 {
         app.update();
