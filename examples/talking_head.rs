@@ -2,9 +2,11 @@
 //!
 //! ```sh
 //! cargo run --example talking_head -- [--model models/voca-default.onnx] [--line PATH] [--style K]
-//!                                     [--baked [voice/demo.glb]]
+//!                                     [--baked [voice/demo.glb]] [--emotion happy:0.7]
 //!                                     [--screenshot OUT.png --at SECONDS] [--panel]
 //! ```
+//!
+//! `--emotion` sets the face's [`Emotion`] (`happy`, `sad:0.5`, a mix `angry:0.5,disgusted:0.3`).
 //!
 //! `--baked` plays the line from its bake (`voca bake voice/demo.wav -o voice/demo.glb`) with
 //! no model loaded: no inference, and the style is the one it was baked in. `--baked
@@ -37,6 +39,8 @@ struct Args {
     panel: bool,
     /// A `.glb` bake of the line to play instead of inferring it.
     baked: Option<String>,
+    /// The emotion the face shows (`happy:0.7`).
+    emotion: Option<Emotion>,
 }
 
 fn parse_args() -> Args {
@@ -50,6 +54,12 @@ fn parse_args() -> Args {
         screenshot: args.value("--screenshot"),
         at: args.parse("--at", 0.0),
         panel: args.flag("--panel"),
+        emotion: args.value("--emotion").map(|e| {
+            e.parse::<Emotion>().unwrap_or_else(|err| {
+                eprintln!("talking_head: --emotion: {err}");
+                std::process::exit(2)
+            })
+        }),
         baked,
     };
     args.finish();
@@ -111,6 +121,10 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>, ar
     ));
     if let Some(path) = &args.baked {
         speaker.insert(BakedLine(assets.load::<BakedClip>(path.clone())));
+    }
+    if let Some(emotion) = args.emotion {
+        // a screenshot shows the emotion at once; a window blends it in
+        speaker.insert(if args.screenshot.is_some() { emotion.with_blend_seconds(0.0) } else { emotion });
     }
     commands.spawn((Camera3d::default(), Transform::from_xyz(0.0, 1.6, 1.0).looking_at(Vec3::new(0.0, 1.6, 0.0), Vec3::Y)));
     commands.spawn((

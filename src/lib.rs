@@ -62,6 +62,7 @@ mod arkit;
 mod assets;
 #[cfg(feature = "embedded-assets")]
 pub mod embedded;
+mod emotion;
 mod error;
 mod face;
 #[cfg(feature = "inspector")]
@@ -84,6 +85,7 @@ struct ReadmeDoctests;
 
 pub use arkit::{ArkitBinding, ArkitFace, ArkitMapping};
 pub use assets::{BakedClip, HeadAsset, VocaModelAsset};
+pub use emotion::{EMOTION_BLEND_SECONDS, Emotion, EmotionKind, EmotionMix};
 pub use error::{AssetLabel, AssetRole, BakeMisfit, SpeechError};
 pub use face::{FaceBuilt, FaceJoints, FaceShape, HeadPose, IdleLife, MAX_GAZE_RADIANS, TalkingHead};
 #[cfg(feature = "inspector")]
@@ -104,10 +106,10 @@ pub use vrm::{VRM_LABEL, VrmAsset, VrmBinding, VrmFace, VrmLoadError};
 /// The types most users touch.
 pub mod prelude {
     pub use crate::{
-        ArkitBinding, ArkitFace, ArkitMapping, BakedClip, BakedLine, CharacterJoints, FaceCode, FaceShape, HeadAsset, HeadPose, IdleLife,
-        JawBone, LineSound, LineState, MouthState, Playback, SpeakingStyle, SpeechClock, SpeechError, SpeechFailed, SpeechFinished,
-        SpeechReady, SpeechStarted, SpriteMouth, StreamOptions, StyleFromPreset, StylePreset, TalkingHead, VisemeBinding, VisemeFace,
-        VisemeSet, VocaModelAsset, VocaPlugin, VocaSettings, VocaSystems, VoiceLine, VoiceStream,
+        ArkitBinding, ArkitFace, ArkitMapping, BakedClip, BakedLine, CharacterJoints, Emotion, EmotionKind, FaceCode, FaceShape, HeadAsset,
+        HeadPose, IdleLife, JawBone, LineSound, LineState, MouthState, Playback, SpeakingStyle, SpeechClock, SpeechError, SpeechFailed,
+        SpeechFinished, SpeechReady, SpeechStarted, SpriteMouth, StreamOptions, StyleFromPreset, StylePreset, TalkingHead, VisemeBinding,
+        VisemeFace, VisemeSet, VocaModelAsset, VocaPlugin, VocaSettings, VocaSystems, VoiceLine, VoiceStream,
     };
     #[cfg(feature = "inspector")]
     pub use crate::{Inspected, VocaInspectorPlugin};

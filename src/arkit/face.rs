@@ -177,11 +177,12 @@ pub(crate) fn bind_arkit(
 /// ARKit head for the current code, or a baked ARKit line's weights at the clock
 /// (`activity × clamp(w, 0, 1)`: zero when neutral).
 pub(crate) fn write_arkit(
-    faces: Query<(&ArkitFace, &FaceCode, &ArkitBinding, Option<&LineState>), Without<crate::line::Unseen>>,
+    faces: Query<(Entity, &ArkitFace, &FaceCode, &ArkitBinding, Option<&LineState>), Without<crate::line::Unseen>>,
     mut weights: Query<&mut MorphWeights>,
     models: Res<Assets<VocaModelAsset>>,
+    mut moved: Local<bevy::platform::collections::HashSet<Entity>>,
 ) {
-    for (face, code, binding, state) in &faces {
+    for (entity, face, code, binding, state) in &faces {
         let baked_names = match state.and_then(LineState::clip) {
             Some(LineClip::Arkit(b)) => Some(&b.names),
             _ => None,
@@ -210,6 +211,21 @@ pub(crate) fn write_arkit(
                 .collect(),
             None => Vec::new(),
         };
+        // the face the emotion in use holds, spoken or not (written once more when it is gone)
+        let mood = voca::emotion::EmotionMix::sanitized(code.emotion);
+        let layer = face.model.as_ref().and_then(|m| models.get(m)).and_then(|m| m.0.emotions());
+        let mut out = out;
+        if let Some(layer) = layer
+            && (!mood.is_neutral() || moved.contains(&entity))
+        {
+            out.resize(binding.source.len(), 0.0);
+            layer.add_face(&mood, &binding.source, &mut out);
+            if mood.is_neutral() {
+                moved.remove(&entity);
+            } else {
+                moved.insert(entity);
+            }
+        }
         for (e, idx) in &binding.targets {
             let Ok(mut w) = weights.get_mut(*e) else { continue };
             for (slot, i) in w.weights_mut().iter_mut().zip(idx) {

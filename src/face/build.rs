@@ -49,6 +49,7 @@ pub(crate) fn build_faces(
         let model = th.model.as_ref().filter(|m| !assets.failed(*m));
         let Some(head) = assets.heads.get(&th.head) else { continue };
         let head = &head.0;
+        let mut emotions = None;
         let (decoder, source) = if let Some(handle) = model {
             let Some(model) = assets.models.get(handle) else { continue };
             let model = &model.0;
@@ -56,6 +57,7 @@ pub(crate) fn build_faces(
                 no_face(&mut commands, e.into());
                 continue;
             }
+            emotions = model.emotions().map(|e| e.as_ref());
             (Decoder::Model(model.decoder()), FaceSource::Model(handle.id()))
         } else {
             // no model: the face comes from the baked line (its line state reports a bad bake)
@@ -70,11 +72,12 @@ pub(crate) fn build_faces(
                 }
             }
         };
-        let layout = TargetLayout::of(head);
+        let layout = TargetLayout::of(head, emotions);
         let built = |parts: Vec<Entity>| FaceBuilt {
             targets: layout.targets,
             identity: layout.identity,
             blink: layout.blink,
+            emotion: layout.emotion,
             source: Some(source),
             parts,
         };

@@ -63,6 +63,9 @@ pub struct FaceBuilt {
     pub(crate) identity: usize,
     /// Index of the left-eye blink target (the right eye's follows), if the head has them.
     pub(crate) blink: Option<usize>,
+    /// Index of the first of the seven emotion targets (the faces the model's emotions hold, in
+    /// [`crate::EmotionKind::ALL`] order without neutral), if the model has emotions.
+    pub(crate) emotion: Option<usize>,
     /// Where the face's code targets came from (`None`: no face could be built).
     pub(crate) source: Option<FaceSource>,
     /// The face's mesh entities.

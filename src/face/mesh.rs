@@ -83,22 +83,40 @@ pub(crate) struct TargetLayout {
     pub(crate) blink: Option<usize>,
     /// The head's expression shapes used for blinks (left, right).
     blink_shapes: Vec<usize>,
+    /// Index of the first emotion target, if the model has emotions the head's shapes can show.
+    pub(crate) emotion: Option<usize>,
+    /// Each emotion target's face: the head's expression shapes and their weights.
+    emotion_faces: Vec<Vec<(usize, f32)>>,
 }
 
 impl TargetLayout {
-    /// The layout for `head`, within Bevy's texture limit per mesh and its 256 weights.
-    pub(crate) fn of(head: &voca::head::HeadModel) -> Self {
+    /// The layout for `head` and the model's emotions, within Bevy's texture limit per mesh and
+    /// its 256 weights.
+    pub(crate) fn of(head: &voca::head::HeadModel, emotions: Option<&voca::emotion::EmotionLayer>) -> Self {
         let n = head.vertex_count();
         let largest_part = head.parts.iter().map(|p| p.face_count * 3).max().unwrap_or(n).min(n);
         let budget = (2048 * 2048) / (MorphAttributes::COMPONENT_COUNT * largest_part.max(1));
         // blinks come from the head's own ARKit eyelid shapes, when it has them
         let blink_shapes: Vec<usize> = ["eyeBlinkLeft", "eyeBlinkRight"].iter().filter_map(|n| head.expression.index(n)).collect();
         let blink_shapes = if blink_shapes.len() == 2 { blink_shapes } else { Vec::new() };
-        let fixed = voca::CODE_DIM + 1 + blink_shapes.len();
+        // one target per emotion: the face it holds on the head's own shapes
+        let emotion_faces: Vec<Vec<(usize, f32)>> = emotions
+            .map(|layer| {
+                voca::emotion::EmotionKind::ALL[1..]
+                    .iter()
+                    .map(|&kind| {
+                        layer.face_of(kind).into_iter().filter_map(|(name, w)| head.expression.index(name).map(|k| (k, w))).collect()
+                    })
+                    .collect()
+            })
+            .filter(|faces: &Vec<Vec<(usize, f32)>>| faces.iter().any(|f| !f.is_empty()))
+            .unwrap_or_default();
+        let fixed = voca::CODE_DIM + 1 + blink_shapes.len() + emotion_faces.len();
         let identity = head.shape.len().min(budget.saturating_sub(fixed)).min(bevy::mesh::morph::MAX_MORPH_WEIGHTS - fixed);
-        let targets = voca::CODE_DIM + 1 + identity + blink_shapes.len();
+        let targets = fixed + identity;
         let blink = (!blink_shapes.is_empty()).then_some(voca::CODE_DIM + 1 + identity);
-        TargetLayout { targets, identity, blink, blink_shapes }
+        let emotion = (!emotion_faces.is_empty()).then_some(voca::CODE_DIM + 1 + identity + blink_shapes.len());
+        TargetLayout { targets, identity, blink, blink_shapes, emotion, emotion_faces }
     }
 }
 
@@ -127,6 +145,8 @@ pub(crate) fn build_shared_face(
             decoder.bias(v)
         } else if t < voca::CODE_DIM + 1 + identity {
             row(&head.shape, t - voca::CODE_DIM - 1)
+        } else if let Some(e) = layout.emotion.filter(|e| t >= *e) {
+            layout.emotion_faces[t - e].iter().map(|&(k, w)| row(&head.expression, k) * w).sum()
         } else {
             row(&head.expression, layout.blink_shapes[t - voca::CODE_DIM - 1 - identity])
         }
@@ -185,6 +205,9 @@ pub(crate) fn build_shared_face(
         names.push("voca_bias".into());
         names.extend(head.shape.names.iter().take(identity).cloned());
         names.extend(layout.blink_shapes.iter().map(|&k| head.expression.names[k].clone()));
+        if layout.emotion.is_some() {
+            names.extend(voca::emotion::EmotionKind::ALL[1..].iter().map(|e| format!("voca_emotion_{e}")));
+        }
         mesh.set_morph_target_names(names);
         let material = stores.materials.add(part_material(head, &name, stores.images.as_deref_mut(), &mut decoded));
         built.push((name, stores.meshes.add(mesh), material));

@@ -297,3 +297,81 @@ fn a_line_taken_away_mid_speech_leaves_a_neutral_face_within_100_ms() {
     assert!(w[..=voca::CODE_DIM].iter().all(|&x| x == 0.0), "the code and the decoder's bias are off: the template's face");
     const { assert!(STOP_BLEND_SECONDS <= 0.1 && STOP_BLEND_SECONDS < BLEND_SECONDS) };
 }
+
+/// A game sets an emotion: the head's code goes through the model's map (here: happy doubles
+/// the code and adds 0.1), its held face (both smiles) is a morph target at the emotion's
+/// intensity, spoken or not, and changes blend in and out.
+#[test]
+fn an_emotion_maps_the_code_holds_its_face_in_silence_and_blends_in_and_out() {
+    use voca::emotion::{EmotionEntry, EmotionLayer};
+    let Setup { mut app, model: _, head } = setup(true, None);
+    let n = app.world().resource::<Assets<HeadAsset>>().get(&head).unwrap().0.vertex_count();
+    let mut w = weights_with(n, (0..52).map(|i| format!("shape{i}")).collect(), 3);
+    let mut matrix = vec![0.0; voca::CODE_DIM * voca::CODE_DIM];
+    (0..voca::CODE_DIM).for_each(|i| matrix[i * voca::CODE_DIM + i] = 2.0);
+    w.emotions = Some(EmotionLayer {
+        arkit_names: vec!["mouthSmileLeft".into(), "mouthSmileRight".into()],
+        emotions: vec![EmotionEntry { emotion: EmotionKind::Happy, matrix, offset: vec![0.1; voca::CODE_DIM], face: vec![0.6, 0.6] }],
+        description: "test".into(),
+    });
+    let bytes = w.to_onnx(voca::net::onnx::Precision::F32).unwrap();
+    let model = voca::net::VocaModel::from_bytes(&bytes, "emotions.onnx").unwrap();
+    let model = app.world_mut().resource_mut::<Assets<VocaModelAsset>>().add(VocaModelAsset(Arc::new(model)));
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&speech(3.0)));
+    let glad = Emotion::new(EmotionKind::Happy, 1.0).with_blend_seconds(0.25);
+    let clock = SpeechClock { time: 0.5, running: false };
+    let happy =
+        app.world_mut().spawn((TalkingHead::new(model.clone(), head.clone()), VoiceLine::new(audio.clone()), glad, clock.clone())).id();
+    let plain = app.world_mut().spawn((TalkingHead::new(model, head), VoiceLine::new(audio), clock)).id();
+    assert!(update_until(&mut app, |a| {
+        a.world().get::<FaceBuilt>(happy).is_some()
+            && a.world().get::<FaceBuilt>(plain).is_some()
+            && is_ready(a, happy)
+            && is_ready(a, plain)
+    }));
+    for e in [happy, plain] {
+        app.world_mut().get_mut::<SpeechClock>(e).unwrap().time = 0.5;
+    }
+    let slot = app.world().get::<FaceBuilt>(happy).unwrap().emotion.expect("the model has emotions: the face has their targets");
+    let names = {
+        let part = app.world().get::<FaceBuilt>(happy).unwrap().parts()[0];
+        let mesh = app.world().get::<Mesh3d>(part).unwrap().0.clone();
+        app.world().resource::<Assets<Mesh>>().get(&mesh).unwrap().morph_target_names().unwrap().to_vec()
+    };
+    assert_eq!(names[slot], "voca_emotion_happy");
+    assert_eq!(names[slot + 6], "voca_emotion_relaxed");
+    // blended in over 0.25 s, then held
+    for _ in 0..20 {
+        app.update();
+    }
+    let weight = |app: &App, e: Entity| app.world().get::<MorphWeights>(e).unwrap().weights()[slot];
+    assert_eq!(app.world().get::<FaceCode>(happy).unwrap().emotion[0], 1.0);
+    assert_eq!((weight(&app, happy), weight(&app, plain)), (1.0, 0.0));
+    // speaking: the same line, mapped
+    let plain_code = app.world().get::<FaceCode>(plain).unwrap();
+    assert!(plain_code.activity >= 1.0 && !plain_code.code.is_empty(), "{plain_code:?}");
+    let (a, b) = (app.world().get::<FaceCode>(happy).unwrap().code.clone(), app.world().get::<FaceCode>(plain).unwrap().code.clone());
+    assert_eq!(a.len(), voca::CODE_DIM);
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - (2.0 * y + 0.1)).abs() < 1e-4, "{x} is not 2 × {y} + 0.1");
+    }
+    // after the line, in silence: the code is gone, the face is held
+    app.world_mut().get_mut::<SpeechClock>(happy).unwrap().time = 3.5;
+    assert!(update_until(&mut app, |a| a.world().get::<FaceCode>(happy).is_some_and(|f| f.activity <= 0.0)));
+    app.update();
+    assert_eq!(weight(&app, happy), 1.0);
+    assert!(app.world().get::<MorphWeights>(happy).unwrap().weights()[..voca::CODE_DIM].iter().all(|x| *x == 0.0));
+    // taken off: back to neutral within the default 0.5 s, not at once
+    app.world_mut().entity_mut(happy).remove::<Emotion>();
+    app.update();
+    let fading = weight(&app, happy);
+    assert!(fading > 0.9 && fading < 1.0, "{fading}");
+    for _ in 0..31 {
+        app.update();
+    }
+    assert_eq!(weight(&app, happy), 0.0);
+    // an intensity out of range is made valid, never a panic
+    app.world_mut().entity_mut(happy).insert(Emotion { intensities: [f32::NAN, 7.0, 0.0, 0.0, 0.0, 0.0, 0.0], blend_seconds: 0.0 });
+    app.update();
+    assert_eq!(app.world().get::<FaceCode>(happy).unwrap().emotion[..2], [0.0, 1.0]);
+}

@@ -34,6 +34,14 @@ pub(crate) fn write_weights(
                 *x = shape.coefficients.get(k).copied().unwrap_or(0.0);
             }
         }
+        // the faces the emotion in use holds, spoken or not
+        if let Some(e) = built.emotion {
+            for (k, x) in face.emotion.iter().enumerate() {
+                if let Some(slot) = w.get_mut(e + k) {
+                    *slot = *x;
+                }
+            }
+        }
         if let (Some(b), Some(idle)) = (built.blink, idle)
             && b + 1 < w.len()
         {

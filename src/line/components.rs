@@ -89,6 +89,10 @@ pub struct FaceCode {
     /// The style mix in use, moving toward [`crate::SpeakingStyle`] over
     /// [`crate::STYLE_BLEND_SECONDS`] (empty until first used).
     pub style: Vec<f32>,
+    /// The emotion in use, moving toward [`crate::Emotion`] (intensities in
+    /// [`crate::EmotionKind::ALL`] order without neutral). The code above is already under its
+    /// articulation; the face it holds is written by each face kind.
+    pub emotion: [f32; crate::emotion::NUM_EMOTIONS],
 }
 
 /// Where a head is with its current line: waiting for assets or inference, ready, or failed.

@@ -3,8 +3,10 @@
 
 use bevy::prelude::*;
 
-use super::components::{FaceCode, LineClip, LinePhase, LineState, SpeechClock};
+use super::components::{FaceCode, LineClip, LinePhase, LineState, Speaker, SpeechClock};
 use super::events::{SpeechFinished, SpeechStarted};
+use crate::assets::VocaModelAsset;
+use crate::emotion::Emotion;
 use crate::style::SpeakingStyle;
 
 /// How fast a face blends to and from neutral, seconds.
@@ -17,15 +19,28 @@ pub const STYLE_BLEND_SECONDS: f32 = 0.3;
 
 /// Samples each head's clip at its clock in its style, blending to and from neutral, and
 /// sends started/finished events.
+#[allow(clippy::type_complexity)]
 pub(crate) fn sample_faces(
     mut commands: Commands,
     time: Res<Time>,
-    mut heads: Query<(Entity, &SpeechClock, &SpeakingStyle, &mut FaceCode, Option<&mut LineState>, Has<super::cull::Unseen>)>,
+    models: Res<Assets<VocaModelAsset>>,
+    mut heads: Query<(
+        Entity,
+        &SpeechClock,
+        &SpeakingStyle,
+        &mut FaceCode,
+        Option<&mut LineState>,
+        Has<super::cull::Unseen>,
+        (Option<&Emotion>, Option<&Speaker>),
+    )>,
 ) {
     let step = (time.delta_secs() / BLEND_SECONDS).min(1.0);
     let stop_step = (time.delta_secs() / STOP_BLEND_SECONDS).min(1.0);
     let style_step = (time.delta_secs() / STYLE_BLEND_SECONDS).min(1.0);
-    for (entity, clock, style, mut face, state, unseen) in &mut heads {
+    for (entity, clock, style, mut face, state, unseen, (emotion, speaker)) in &mut heads {
+        crate::emotion::blend(&mut face.emotion, emotion, time.delta_secs());
+        let mood = voca::emotion::EmotionMix::sanitized(face.emotion);
+        let layer = speaker.and_then(|s| s.model.as_ref()).and_then(|m| models.get(m)).and_then(|m| m.0.emotions().cloned());
         // a style change blends in smoothly: move the weights in use toward the target
         let target_style = style.mix();
         if face.style.len() != voca::NUM_STYLES {
@@ -61,6 +76,11 @@ pub(crate) fn sample_faces(
                         let code = clip.sample(t.max(0.0), &mix);
                         face.code.clear();
                         face.code.extend(code.iter().copied());
+                        if let Some(layer) = &layer
+                            && face.code.len() == voca::CODE_DIM
+                        {
+                            layer.apply(&mood, &mut face.code);
+                        }
                         face.arkit.clear();
                     }
                     LineClip::Arkit(bake) => {

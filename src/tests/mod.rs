@@ -24,6 +24,12 @@ use crate::{HeadAsset, LineState, SpeechFailed, SpeechFinished, SpeechReady, Spe
 /// An untrained log-mel network of the paper's shape for `vertices`, with an ARKit head named
 /// `arkit_names`, weights from `seed`.
 pub(crate) fn model_with(vertices: usize, arkit_names: Vec<String>, seed: u64) -> VocaModel {
+    let bytes = weights_with(vertices, arkit_names, seed).to_onnx(Precision::F32).unwrap();
+    VocaModel::from_bytes(&bytes, "test.onnx").unwrap()
+}
+
+/// The weights of [`model_with`].
+pub(crate) fn weights_with(vertices: usize, arkit_names: Vec<String>, seed: u64) -> VocaWeights {
     let meta = ModelMeta {
         encoder: voca::features::LogMel::NAME.into(),
         feature_dim: 80,
@@ -37,8 +43,7 @@ pub(crate) fn model_with(vertices: usize, arkit_names: Vec<String>, seed: u64) -
         window_ahead: voca::net::CENTRED_AHEAD,
         widths: voca::net::VOCA_WIDTHS,
     };
-    let bytes = VocaWeights::random(meta, seed).to_onnx(Precision::F32).unwrap();
-    VocaModel::from_bytes(&bytes, "test.onnx").unwrap()
+    VocaWeights::random(meta, seed)
 }
 
 pub(crate) fn model_for(vertices: usize) -> VocaModel {

@@ -268,6 +268,10 @@ enum Command {
         /// A convex mix of the 8 styles: eight comma-separated non-negative weights.
         #[arg(long, value_delimiter = ',')]
         style_mix: Option<Vec<f32>>,
+        /// Emotion held over the line, with an intensity: `happy:0.7`, or a mix
+        /// `sad:0.5,angry:0.3` (neutral, happy, sad, angry, surprised, disgusted, afraid, relaxed).
+        #[arg(long, value_parser = parse_emotion)]
+        emotion: Option<voca::emotion::EmotionMix>,
         /// Speech encoder; default: the one the model names.
         #[arg(long)]
         encoder: Option<String>,
@@ -426,6 +430,7 @@ fn main() -> ExitCode {
             head,
             style,
             style_mix,
+            emotion,
             encoder,
             format,
             extended_shapes,
@@ -457,6 +462,7 @@ fn main() -> ExitCode {
                     model,
                     head,
                     style,
+                    emotion: emotion.unwrap_or_default(),
                     encoder,
                     format,
                     cue_opts,
@@ -486,12 +492,17 @@ fn main() -> ExitCode {
     }
 }
 
+fn parse_emotion(s: &str) -> Result<voca::emotion::EmotionMix, String> {
+    s.parse().map_err(|e: voca::emotion::EmotionError| e.to_string())
+}
+
 struct BakeArgs {
     inputs: Vec<String>,
     output: PathBuf,
     model: Option<PathBuf>,
     head: Option<PathBuf>,
     style: StyleMix,
+    emotion: voca::emotion::EmotionMix,
     encoder: Option<String>,
     format: Option<Format>,
     cue_opts: CueOptions,
@@ -595,7 +606,8 @@ fn bake(args: BakeArgs) -> Result<bool> {
     if glb.targets == MorphTargets::Arkit && pipeline.model.meta().arkit_names.is_empty() {
         bail!("--targets arkit needs a model with ARKit expression output; {model_name} has none");
     }
-    let settings = BakeSettings { style: args.style, ..Default::default() };
+    let settings = BakeSettings { style: args.style, emotion: args.emotion, ..Default::default() };
+    settings.emotion_layer(&pipeline.model)?;
     if let Some(ms) = args.stream
         && !(ms.is_finite() && ms > 0.0)
     {
@@ -626,7 +638,7 @@ fn bake(args: BakeArgs) -> Result<bool> {
                 vertices_npy(&voca::export::clip_arkit_vertices(&codes, &pipeline.model, &head, &settings)?)
             }
             Format::Npy => vertices_npy(&clip_vertices(&codes, &pipeline.model, &head, &settings)?),
-            Format::Json => clip_json(&codes, &pipeline.model, &settings.style)?.into_bytes(),
+            Format::Json => clip_json(&codes, &pipeline.model, &settings)?.into_bytes(),
             Format::Glb => clip_glb(&codes, &pipeline.model, &head, &settings, &glb)?,
             Format::Vcurve => voca::curves::clip_curves(&codes, &pipeline.model, &settings, glb.targets, args.all_styles)?,
             f => track_bytes(f, &pipeline, &head, &settings, &codes, &clip, &job.input, &args.cue_opts)?,
@@ -885,6 +897,8 @@ fn model_info(path: &Path) -> Result<serde_json::Value> {
         "description": meta.description,
         // silence is rest: the speech detector on the codes (`voca.gate` metadata), if any
         "speech_gate": m.gate().map(|g| g.description.clone()),
+        // the emotions `--emotion` can set (`voca.emotions` metadata), if any
+        "emotions": m.emotions().map(|l| l.kinds().map(|e| e.name()).collect::<Vec<_>>()),
     }))
 }
 

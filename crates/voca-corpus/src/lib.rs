@@ -15,6 +15,7 @@
 pub mod augment;
 pub mod corpus;
 pub mod curves;
+pub mod emotions;
 pub mod fixture;
 pub mod metrics;
 pub mod phones;

@@ -60,6 +60,24 @@ const CLOSURE_MAX: [f32; 5] = [1.0, 0.7, 0.8, 0.6, 0.8];
 /// is cheapest, pressing and rolling cost more.
 const CLOSURE_COST: [f32; 5] = [0.02, 0.4, 0.6, 0.5, 0.5];
 
+/// Shapes that part the lips: a held face's are released at seals, so a closure is not fought.
+pub const LIP_PARTING: [&str; 6] =
+    ["mouthUpperUpLeft", "mouthUpperUpRight", "mouthLowerDownLeft", "mouthLowerDownRight", "mouthStretchLeft", "mouthStretchRight"];
+
+/// Releases the lip-parting part of a held `face` from `w` as a seal (`seal`: the larger of
+/// the closure and tuck channels, 0…1) takes hold: at a full seal those shapes carry only what
+/// speech gives them.
+fn release_at_seals(w: &mut Weights, face: &Weights, seal: f32) {
+    let s = seal.clamp(0.0, 1.0);
+    if s <= 0.0 {
+        return;
+    }
+    for name in LIP_PARTING {
+        let i = arkit(name);
+        w[i] = (w[i] - s * face[i]).clamp(0.0, 1.0);
+    }
+}
+
 /// A gesture: targets and dominance per channel over a core interval.
 #[derive(Clone, Copy, Debug)]
 struct Gesture {
@@ -360,6 +378,18 @@ impl Teacher {
     /// Renders phones covering `[0, duration]` into ARKit weights at 60 fps in `style`:
     /// `voca::net::frame_count(duration)` frames, frame `i` at `i / 60` s.
     pub fn render(&self, phones: &[PhoneSeg], duration: f64, style: &Style) -> Vec<Weights> {
+        self.render_with(phones, duration, style, None)
+    }
+
+    /// [`Teacher::render`] with a `face` held under the speech (an emotion's, see
+    /// [`crate::emotions`]): its lip-parting shapes ([`LIP_PARTING`]) are released as a seal
+    /// takes hold, and the seal is solved on top of everything else, so bilabials still seal
+    /// and /f v/ still tuck.
+    pub fn render_with_face(&self, phones: &[PhoneSeg], duration: f64, style: &Style, face: &Weights) -> Vec<Weights> {
+        self.render_with(phones, duration, style, Some(face))
+    }
+
+    fn render_with(&self, phones: &[PhoneSeg], duration: f64, style: &Style, face: Option<&Weights>) -> Vec<Weights> {
         let gestures = self.gestures(phones, style);
         let seals = seals(phones, style, self.min_bilabial_seal_s);
         let n = voca::net::frame_count(duration as f32);
@@ -396,13 +426,27 @@ impl Teacher {
             });
             ch[CLOSE] = close;
             ch[TUCK] = tuck * (1.0 - close);
-            out.push(self.weights(&ch, style));
+            let mut w = self.weights_with(&ch, style, face);
+            if let Some(face) = face {
+                release_at_seals(&mut w, face, ch[CLOSE].max(ch[TUCK]));
+                let close = ch[CLOSE].clamp(0.0, 1.0);
+                if close > 1e-3 {
+                    self.seal(&mut w, close);
+                }
+            }
+            out.push(w);
         }
         out
     }
 
     /// ARKit weights of one frame from channel values.
     fn weights(&self, ch: &[f32; NCH], style: &Style) -> Weights {
+        self.weights_with(ch, style, None)
+    }
+
+    /// [`Teacher::weights`] with an emotion's face added before the lip seal is solved (with a
+    /// face, the caller solves it, after the face's lip-parting shapes are released).
+    fn weights_with(&self, ch: &[f32; NCH], style: &Style, face: Option<&Weights>) -> Weights {
         let mut w = [0.0f32; NUM_WEIGHTS];
         let (left, right) = (1.0 + style.asymmetry, 1.0 - style.asymmetry);
         let mut set = |name: &str, v: f32| w[arkit(name)] = v.clamp(0.0, 1.0);
@@ -427,21 +471,33 @@ impl Teacher {
         } else if style.asymmetry < 0.0 {
             set("mouthRight", shift);
         }
+        if let Some(face) = face {
+            for (x, f) in w.iter_mut().zip(face) {
+                *x = (*x + f).clamp(0.0, 1.0);
+            }
+            return w;
+        }
         let close = ch[CLOSE].clamp(0.0, 1.0);
         if close > 1e-3 {
-            let x = self.solve_closure(&w);
-            for (k, name) in CLOSURE_SHAPES.iter().enumerate() {
-                let v = x[k] * close;
-                if *name == "mouthPress" {
-                    w[arkit("mouthPressLeft")] = (w[arkit("mouthPressLeft")] + v).clamp(0.0, 1.0);
-                    w[arkit("mouthPressRight")] = (w[arkit("mouthPressRight")] + v).clamp(0.0, 1.0);
-                } else {
-                    let i = arkit(name);
-                    w[i] = (w[i] + v).clamp(0.0, 1.0);
-                }
-            }
+            self.seal(&mut w, close);
         }
         w
+    }
+
+    /// Adds the closure shapes that bring the inner lips together given the rest of the frame,
+    /// scaled by the closure channel `close`.
+    fn seal(&self, w: &mut Weights, close: f32) {
+        let x = self.solve_closure(w);
+        for (k, name) in CLOSURE_SHAPES.iter().enumerate() {
+            let v = x[k] * close;
+            if *name == "mouthPress" {
+                w[arkit("mouthPressLeft")] = (w[arkit("mouthPressLeft")] + v).clamp(0.0, 1.0);
+                w[arkit("mouthPressRight")] = (w[arkit("mouthPressRight")] + v).clamp(0.0, 1.0);
+            } else {
+                let i = arkit(name);
+                w[i] = (w[i] + v).clamp(0.0, 1.0);
+            }
+        }
     }
 
     /// The closure shapes' weights that bring the inner lips together given the rest of the

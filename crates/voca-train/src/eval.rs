@@ -136,6 +136,9 @@ pub enum Face<'a> {
     /// The model run as a stream ([`voca::stream::SpeechStream`]): the audio arrives in 0.1 s
     /// pieces and each frame is handed out a fixed delay behind the sound.
     Streamed(&'a Pipeline, voca::stream::StreamOptions),
+    /// A model's face under an emotion ([`voca::emotion`]: the articulation map on its codes,
+    /// the face it holds on the head's ARKit shapes).
+    Emotional(Box<Face<'a>>, voca::emotion::EmotionMix),
     /// No motion: the template.
     Template,
     /// `jawOpen = scale · clamp(RMS / RMS₉₅, 0, 1)`.
@@ -152,6 +155,7 @@ impl Face<'_> {
             Face::Model(_) => "model",
             Face::Arkit(_) => "ARKit output",
             Face::Streamed(..) => "streamed",
+            Face::Emotional(inner, _) => inner.name(),
             Face::Template => "template",
             Face::Loudness { .. } => "loudness jaw",
         }
@@ -187,16 +191,49 @@ pub fn percentile(x: &[f32], q: f32) -> f32 {
 
 /// Displacements of the whole head `[T, N, 3]` for one clip and style.
 pub fn displacements(face: &Face, head: &HeadModel, audio: &AudioClip, style: &StyleMix) -> anyhow::Result<ndarray::Array3<f32>> {
+    displacements_with(face, head, audio, style, &voca::emotion::EmotionMix::NEUTRAL)
+}
+
+/// The settings of a model's bake: its style and emotion.
+fn bake_settings(style: &StyleMix, emotion: &voca::emotion::EmotionMix) -> voca::export::BakeSettings {
+    voca::export::BakeSettings { style: style.clone(), emotion: *emotion, ..Default::default() }
+}
+
+/// Adds the face an emotion holds (weights for the head's expression shapes) to every frame.
+fn add_held_face(disp: &mut ndarray::Array3<f32>, head: &HeadModel, face: &[f32]) {
+    for (k, &f) in face.iter().enumerate() {
+        if f != 0.0 {
+            let shape = head.expression.data.index_axis(Axis(0), k);
+            for mut frame in disp.outer_iter_mut() {
+                frame.scaled_add(f, &shape);
+            }
+        }
+    }
+}
+
+fn displacements_with(
+    face: &Face,
+    head: &HeadModel,
+    audio: &AudioClip,
+    style: &StyleMix,
+    emotion: &voca::emotion::EmotionMix,
+) -> anyhow::Result<ndarray::Array3<f32>> {
     let frames = voca::net::frame_count(audio.duration());
     let n = head.vertex_count();
     Ok(match face {
+        Face::Emotional(inner, mix) => displacements_with(inner, head, audio, style, mix)?,
         Face::Model(p) => {
             let clip = p.run(audio)?;
-            p.model.decode_clip(&clip.mixed(style))
+            let settings = bake_settings(style, emotion);
+            let mut d = p.model.decode_clip(&settings.codes(&clip, &p.model)?);
+            add_held_face(&mut d, head, &settings.emotion_face(&p.model, &head.expression.names)?);
+            d
         }
         Face::Arkit(p) => {
             let clip = p.run(audio)?;
-            let mixed = clip.mixed(style);
+            let settings = bake_settings(style, emotion);
+            let mixed = settings.codes(&clip, &p.model)?;
+            let held = settings.emotion_face(&p.model, &p.model.meta().arkit_names)?;
             let shapes: Vec<Option<usize>> = p.model.meta().arkit_names.iter().map(|a| head.expression.index(a)).collect();
             anyhow::ensure!(shapes.iter().any(Option::is_some), "none of the model's ARKit names is a shape of head `{}`", head.name);
             let mut out = ndarray::Array3::zeros((mixed.nrows(), n, 3));
@@ -204,7 +241,7 @@ pub fn displacements(face: &Face, head: &HeadModel, audio: &AudioClip, style: &S
                 let w = p.model.decode_arkit(code.as_standard_layout().view());
                 let mut frame = out.index_axis_mut(Axis(0), t);
                 for (j, k) in shapes.iter().enumerate() {
-                    let c = w[j].clamp(0.0, 1.0);
+                    let c = (w[j] + held[j]).clamp(0.0, 1.0);
                     if let Some(k) = k
                         && c != 0.0
                     {
@@ -216,7 +253,10 @@ pub fn displacements(face: &Face, head: &HeadModel, audio: &AudioClip, style: &S
         }
         Face::Streamed(p, opts) => {
             let (clip, _) = voca::stream::stream_clip(p, audio, voca::SAMPLE_RATE as usize / 10, *opts)?;
-            p.model.decode_clip(&clip.mixed(style))
+            let settings = bake_settings(style, emotion);
+            let mut d = p.model.decode_clip(&settings.codes(&clip, &p.model)?);
+            add_held_face(&mut d, head, &settings.emotion_face(&p.model, &head.expression.names)?);
+            d
         }
         Face::Template => ndarray::Array3::zeros((frames, n, 3)),
         Face::Loudness { scale } => {

@@ -189,6 +189,7 @@ impl VocaNet {
             decoder: linear_to_layer(&self.decoder),
             arkit: self.arkit.as_ref().map(linear_to_layer).unwrap_or_else(|| LinearLayer::zeros(0, CODE_DIM)),
             gate: None,
+            emotions: None,
             jaw: linear_to_layer(&self.jaw),
             meta,
         };
@@ -277,6 +278,7 @@ pub fn reconstruction_loss(pred: Tensor<3>, target: Tensor<3>, velocity_weight: 
 
 pub mod data;
 pub mod distil;
+pub mod emotion;
 pub mod eval;
 pub mod gate;
 pub mod jaw;
@@ -291,6 +293,8 @@ pub mod vocaset;
 mod data_tests;
 #[cfg(test)]
 mod distil_tests;
+#[cfg(test)]
+mod emotion_tests;
 #[cfg(test)]
 mod eval_tests;
 #[cfg(test)]

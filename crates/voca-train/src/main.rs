@@ -299,6 +299,10 @@ enum Command {
         /// Split of the VOCASET path: `test` or `val`.
         #[arg(long, default_value = "test")]
         split: String,
+        /// The models' faces under an emotion (`happy:1`, a mix `sad:0.5,angry:0.5`); the
+        /// baselines stay as they are.
+        #[arg(long)]
+        emotion: Option<String>,
         #[command(flatten)]
         vocaset: VocasetArgs,
     },
@@ -338,6 +342,32 @@ enum Command {
         /// Where to write the model with its jaw output (may be the input).
         #[arg(long)]
         out: PathBuf,
+    },
+    /// Gives a model its emotions (`voca_train::emotion`): per emotion, an articulation map of
+    /// the code fitted on the teacher's emotional faces of a corpus's training utterances, and
+    /// the face it holds. The network and decoders are untouched.
+    FitEmotions {
+        /// The model file.
+        #[arg(long)]
+        model: PathBuf,
+        /// A corpus folder (`voca-corpus generate`): the phones of its training utterances.
+        #[arg(long)]
+        corpus: PathBuf,
+        /// Head file (the model's topology, with the ARKit shapes its teacher used).
+        #[arg(long, default_value = "assets/heads/default.vhead")]
+        head: PathBuf,
+        /// Training utterances to fit on.
+        #[arg(long, default_value_t = 400)]
+        utterances: usize,
+        /// Weight of frames where the neutral teacher seals the lips.
+        #[arg(long, default_value_t = 20.0)]
+        seal_weight: f32,
+        /// Where to write the model with its emotions (may be the input).
+        #[arg(long)]
+        out: PathBuf,
+        /// Write f16 weights (the live model ships so).
+        #[arg(long)]
+        f16: bool,
     },
     /// Distils a live model (`voca_train::distil`): the network on frame-local log-mel features
     /// with a window that reads `--ahead` rows after its frame, trained to give the teacher's
@@ -496,8 +526,16 @@ fn eval_command(
     corpus: Option<&std::path::Path>,
     synthetic: usize,
     json: Option<&std::path::Path>,
+    emotion: Option<voca::emotion::EmotionMix>,
 ) -> anyhow::Result<()> {
     use voca_train::eval::*;
+    // a model's face, under the emotion when one is asked for
+    fn felt(f: voca_train::eval::Face<'_>, emotion: Option<voca::emotion::EmotionMix>) -> voca_train::eval::Face<'_> {
+        match emotion {
+            Some(mix) if !mix.is_neutral() => voca_train::eval::Face::Emotional(Box::new(f), mix),
+            _ => f,
+        }
+    }
     let head = HeadModel::load(head_path).with_context(|| format!("loading {}", head_path.display()))?;
     let (real, missing) = load_real(real_dir)?;
     for m in &missing {
@@ -519,6 +557,9 @@ fn eval_command(
     let real_s: f32 = real.iter().map(|c| c.audio.duration()).sum();
     let bilabials: usize = real.iter().map(|c| counted_bilabials(&c.phones).count()).sum();
     println!("# Evaluation\n");
+    if let Some(mix) = &emotion {
+        println!("Models' faces under the emotion `{mix}`.\n");
+    }
     println!(
         "Real speech: {} clips, {real_s:.1} s, {bilabials} bilabials of ≥ 30 ms; held-out synthetic: {} utterances; head `{}`; loudness jaw scale {scale:.3} ({scale_from}).\n",
         real.len(),
@@ -537,15 +578,18 @@ fn eval_command(
     let mut reports = Vec::new();
     for (m, p) in models.iter().zip(&pipes) {
         let stem = m.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-        reports.push(timed(&Face::Model(p), format!("{stem} ({})", p.model.meta().encoder))?);
+        reports.push(timed(&felt(Face::Model(p), emotion), format!("{stem} ({})", p.model.meta().encoder))?);
     }
     let first = reports[0].face.clone();
     if !pipes[0].model.meta().arkit_names.is_empty() {
-        reports.push(timed(&Face::Arkit(&pipes[0]), format!("{first}, ARKit output"))?);
+        reports.push(timed(&felt(Face::Arkit(&pipes[0]), emotion), format!("{first}, ARKit output"))?);
     }
     let opts = voca::stream::StreamOptions::default();
     let delay = voca::stream::SpeechStream::for_model(opts, &pipes[0].model)?.delay_s();
-    reports.push(timed(&Face::Streamed(&pipes[0], opts), format!("{first}, streamed ({:.0} ms behind the sound)", delay * 1000.0))?);
+    reports.push(timed(
+        &felt(Face::Streamed(&pipes[0], opts), emotion),
+        format!("{first}, streamed ({:.0} ms behind the sound)", delay * 1000.0),
+    )?);
     reports.push(evaluate_face(&Face::Loudness { scale }, &head, &names, &real, &synth)?);
     reports.push(evaluate_face(&Face::Template, &head, &names, &real, &synth)?);
     let teacher = (!synth.is_empty()).then(|| evaluate_teacher(&head, &names, &synth)).transpose()?;
@@ -761,7 +805,7 @@ fn main() -> anyhow::Result<()> {
                 if c.worst() <= 1e-4 { "within 1e-4" } else { "NOT within 1e-4" }
             );
         }
-        Command::Eval { model, head, real, corpus, synthetic, json, encoder, split, vocaset } => match &vocaset.vocaset {
+        Command::Eval { model, head, real, corpus, synthetic, json, encoder, split, emotion, vocaset } => match &vocaset.vocaset {
             Some(dir) => {
                 let split = match split.as_str() {
                     "test" => Split::Test,
@@ -775,7 +819,14 @@ fn main() -> anyhow::Result<()> {
                     std::fs::write(&j, serde_json::to_string_pretty(&rows)? + "\n").with_context(|| format!("writing {}", j.display()))?;
                 }
             }
-            None => eval_command(&model, &head, &real, corpus.as_deref(), synthetic, json.as_deref())?,
+            None => {
+                let emotion = emotion
+                    .as_deref()
+                    .map(str::parse)
+                    .transpose()
+                    .map_err(|e: voca::emotion::EmotionError| anyhow::anyhow!("--emotion: {e}"))?;
+                eval_command(&model, &head, &real, corpus.as_deref(), synthetic, json.as_deref(), emotion)?
+            }
         },
         Command::Pca { corpus } => {
             let (ds, _head, targets) = load(&corpus, &[Split::Train, Split::Val], &[])?;
@@ -805,6 +856,43 @@ fn main() -> anyhow::Result<()> {
             if let Some(j) = json {
                 std::fs::write(&j, serde_json::to_string_pretty(&r)?).with_context(|| format!("writing {}", j.display()))?;
             }
+        }
+        Command::FitEmotions { model, corpus, head, utterances, seal_weight, out, f16 } => {
+            let bytes = std::fs::read(&model).with_context(|| format!("reading {}", model.display()))?;
+            let mut w = voca::net::VocaWeights::from_onnx_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
+            let head = HeadModel::load(&head)?;
+            let t0 = std::time::Instant::now();
+            let opts = voca_train::emotion::FitOptions { utterances, seal_weight, ..Default::default() };
+            let net = voca::net::VocaModel::from_bytes(&bytes, &model.display().to_string())?;
+            let fit = voca_train::emotion::fit(&w, &net, &head, &corpus, &opts)?;
+            println!("{} frames of teacher speech, fitted in {:.0} s", fit.frames, t0.elapsed().as_secs_f64());
+            println!(
+                "emotion     map error   gap at the teacher's seals (mm): teacher / network neutral / network emotional   at open frames"
+            );
+            for r in &fit.reports {
+                println!(
+                    "{:<10} {:>9.3}   {:>6.2} / {:>5.2} / {:>5.2}   {:>6.2} / {:>5.2} / {:>5.2}",
+                    r.emotion.name(),
+                    r.relative_error,
+                    r.sealed_gap_mm[0],
+                    r.sealed_gap_mm[1],
+                    r.sealed_gap_mm[2],
+                    r.open_gap_mm[0],
+                    r.open_gap_mm[1],
+                    r.open_gap_mm[2]
+                );
+            }
+            let name = corpus.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let mut layer = fit.layer;
+            layer.description = format!(
+                "fitted by voca-train fit-emotions on the teacher's emotions over {} frames of corpus {name} (seal weight {seal_weight})",
+                fit.frames
+            );
+            w.emotions = Some(layer);
+            let precision = if f16 { voca::net::onnx::Precision::F16 } else { voca::net::onnx::Precision::F32 };
+            let onnx = w.to_onnx(precision).map_err(|e| anyhow::anyhow!(e))?;
+            std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
+            println!("wrote {} with {} emotions", out.display(), voca::emotion::NUM_EMOTIONS);
         }
         Command::FitJaw { model, head, out } => {
             let bytes = std::fs::read(&model).with_context(|| format!("reading {}", model.display()))?;

@@ -79,11 +79,16 @@ pub fn clip_curves(
     if frames == 0 {
         return Err(ExportError::EmptyClip);
     }
-    let mixed = clip.mixed(&settings.style);
+    let mixed = settings.codes(clip, model)?;
     let (names, weights): (Vec<String>, Array3<f32>) = match targets {
         MorphTargets::Code => {
+            if settings.emotion_layer(model)?.is_some() {
+                return Err(ExportError::Emotion(
+                    "code curves hold no face for the emotion to add: bake ARKit curves, .glb or .npy, or give the head an emotion at run time".into(),
+                ));
+            }
             let names = (0..crate::CODE_DIM).map(|j| format!("voca_code_{j:02}")).collect();
-            let w = if all_styles { clip.codes.clone() } else { mixed.insert_axis(Axis(1)) };
+            let w = if all_styles { settings.style_codes(clip, model)? } else { mixed.insert_axis(Axis(1)) };
             (names, w)
         }
         MorphTargets::Arkit => {
@@ -94,11 +99,13 @@ pub fn clip_curves(
                 return Err(ExportError::NoExpressions("the model has no ARKit expression output".into()));
             }
             let k = meta.arkit_names.len();
+            let face = settings.emotion_face(model, &meta.arkit_names)?;
+            let with_face = settings.emotion_layer(model)?.is_some();
             let mut w = Array3::zeros((frames, 1, k));
             for (t, code) in mixed.outer_iter().enumerate() {
                 let a = model.decode_arkit(code.as_standard_layout().view());
                 for j in 0..k {
-                    w[[t, 0, j]] = a[j];
+                    w[[t, 0, j]] = if with_face { (a[j] + face[j]).clamp(0.0, 1.0) } else { a[j] };
                 }
             }
             (meta.arkit_names.clone(), w)

@@ -7,10 +7,11 @@ pub mod tracks;
 
 use std::path::Path;
 
-use ndarray::{Array1, Array3};
+use ndarray::{Array1, Array2, Array3};
 use serde::Serialize;
 
 use crate::anim::CodeClip;
+use crate::emotion::{EmotionLayer, EmotionMix};
 use crate::head::{FaceParams, HeadError, HeadModel, Pose};
 use crate::net::{StyleMix, VocaModel};
 
@@ -54,9 +55,12 @@ pub enum ExportError {
     /// The data cannot be written as glTF.
     #[error("cannot write glTF: {0}")]
     Gltf(String),
+    /// An emotion was asked for, but the model has none, or the output cannot hold it.
+    #[error("cannot bake an emotion: {0}")]
+    Emotion(String),
 }
 
-/// Identity, pose and style for a bake.
+/// Identity, pose, style and emotion for a bake.
 #[derive(Clone, Debug, Default)]
 pub struct BakeSettings {
     /// Style mix.
@@ -65,6 +69,64 @@ pub struct BakeSettings {
     pub shape: Vec<f32>,
     /// Pose of every frame.
     pub pose: Pose,
+    /// Emotion held over the whole line ([`crate::emotion`]; the model must have emotions
+    /// unless it is neutral).
+    pub emotion: EmotionMix,
+}
+
+impl BakeSettings {
+    /// The model's emotion layer when the settings' emotion is not neutral (an error when the
+    /// model has none).
+    pub fn emotion_layer<'m>(&self, model: &'m VocaModel) -> Result<Option<&'m EmotionLayer>, ExportError> {
+        if self.emotion.is_neutral() {
+            return Ok(None);
+        }
+        match model.emotions() {
+            Some(layer) => Ok(Some(layer.as_ref())),
+            None => Err(ExportError::Emotion(format!(
+                "the model (head `{}`) has no emotions; `voca-train fit-emotions` gives it them",
+                model.meta().head
+            ))),
+        }
+    }
+
+    /// Codes `[T, 50]` of every frame in the settings' style, under its emotion's articulation.
+    pub fn codes(&self, clip: &CodeClip, model: &VocaModel) -> Result<Array2<f32>, ExportError> {
+        let mut mixed = clip.mixed(&self.style);
+        if let Some(layer) = self.emotion_layer(model)? {
+            layer.apply_clip(&self.emotion, &mut mixed);
+        }
+        Ok(mixed)
+    }
+
+    /// Codes of all 8 styles `[T, 8, 50]` under the emotion's articulation (the map is affine,
+    /// so mixing these gives [`BakeSettings::codes`]).
+    pub fn style_codes(&self, clip: &CodeClip, model: &VocaModel) -> Result<Array3<f32>, ExportError> {
+        let mut codes = clip.codes.clone();
+        if let Some(layer) = self.emotion_layer(model)? {
+            for mut frame in codes.outer_iter_mut() {
+                let mut rows = frame.to_owned();
+                layer.apply_clip(&self.emotion, &mut rows);
+                frame.assign(&rows);
+            }
+        }
+        Ok(codes)
+    }
+
+    /// The face the emotion holds, as weights for the shapes `names` (zero for a name the layer
+    /// does not have; all zero when neutral). Added to the ARKit weights of every frame.
+    pub fn emotion_face(&self, model: &VocaModel, names: &[String]) -> Result<Vec<f32>, ExportError> {
+        let mut out = vec![0.0; names.len()];
+        if let Some(layer) = self.emotion_layer(model)? {
+            let face = layer.face(&self.emotion);
+            for (o, n) in out.iter_mut().zip(names) {
+                if let Some(k) = layer.arkit_names.iter().position(|a| a == n) {
+                    *o = face[k];
+                }
+            }
+        }
+        Ok(out)
+    }
 }
 
 /// Checks that a model's offsets are for this head's topology.
@@ -83,12 +145,14 @@ pub fn check_topology(model: &VocaModel, head: &HeadModel) -> Result<(), ExportE
 /// Vertex positions `[T, N, 3]` of every frame, in the head file's vertex order.
 pub fn clip_vertices(clip: &CodeClip, model: &VocaModel, head: &HeadModel, settings: &BakeSettings) -> Result<Array3<f32>, ExportError> {
     check_topology(model, head)?;
-    let mixed = clip.mixed(&settings.style);
+    let mixed = settings.codes(clip, model)?;
+    let face = settings.emotion_face(model, &head.expression.names)?;
+    let face: &[f32] = if face.iter().any(|x| *x != 0.0) { &face } else { &[] };
     let offsets = model.decode_clip(&mixed);
     let n = head.vertex_count();
     let mut out = Array3::zeros((clip.frames(), n, 3));
     for (t, off) in offsets.outer_iter().enumerate() {
-        let v = head.vertices(&FaceParams { shape: &settings.shape, expression: &[], offsets: Some(off), pose: settings.pose })?;
+        let v = head.vertices(&FaceParams { shape: &settings.shape, expression: face, offsets: Some(off), pose: settings.pose })?;
         out.index_axis_mut(ndarray::Axis(0), t).assign(&v);
     }
     Ok(out)
@@ -111,7 +175,8 @@ pub fn clip_arkit_vertices(
     if slots.iter().all(Option::is_none) {
         return Err(ExportError::NoExpressions(format!("none of the model's ARKit names is an expression shape of head `{}`", head.name)));
     }
-    let mixed = clip.mixed(&settings.style);
+    let mixed = settings.codes(clip, model)?;
+    let face = settings.emotion_face(model, names)?;
     let mut out = Array3::zeros((clip.frames(), head.vertex_count(), 3));
     let mut expression = vec![0.0f32; head.expression.len()];
     for (t, code) in mixed.outer_iter().enumerate() {
@@ -119,7 +184,7 @@ pub fn clip_arkit_vertices(
         expression.iter_mut().for_each(|x| *x = 0.0);
         for (j, slot) in slots.iter().enumerate() {
             if let Some(k) = slot {
-                expression[*k] = w[j].clamp(0.0, 1.0);
+                expression[*k] = (w[j] + face[j]).clamp(0.0, 1.0);
             }
         }
         let v = head.vertices(&FaceParams { shape: &settings.shape, expression: &expression, offsets: None, pose: settings.pose })?;
@@ -154,20 +219,26 @@ struct JsonClip<'a> {
     encoder: &'a str,
     styles: &'a [String],
     style_weights: &'a [f32],
+    emotion: String,
     expression_names: &'a [String],
     data: Vec<JsonFrame<'a>>,
 }
 
 /// Per-frame JSON: time, the codes of the 8 styles, the mixed code, and the model's
 /// expression weights by name (and jaw rotation, when the model has it).
-pub fn clip_json(clip: &CodeClip, model: &VocaModel, style: &StyleMix) -> Result<String, ExportError> {
+pub fn clip_json(clip: &CodeClip, model: &VocaModel, settings: &BakeSettings) -> Result<String, ExportError> {
     let meta = model.meta();
-    let mixed = clip.mixed(style);
+    let style = &settings.style;
+    let mixed = settings.codes(clip, model)?;
+    let face = settings.emotion_face(model, &meta.arkit_names)?;
     let round = |x: f32| (x * 1e5).round() / 1e5;
     let data = (0..clip.frames())
         .map(|t| {
             let code: Array1<f32> = mixed.row(t).to_owned();
-            let weights = model.decode_arkit(code.view());
+            let mut weights = model.decode_arkit(code.view());
+            if settings.emotion_layer(model).ok().flatten().is_some() {
+                weights.iter_mut().zip(&face).for_each(|(w, f)| *w = (*w + f).clamp(0.0, 1.0));
+            }
             let expressions =
                 meta.arkit_names.iter().zip(weights.iter()).map(|(n, &w)| (n.clone(), serde_json::Value::from(round(w) as f64))).collect();
             JsonFrame {
@@ -187,6 +258,7 @@ pub fn clip_json(clip: &CodeClip, model: &VocaModel, style: &StyleMix) -> Result
         encoder: &meta.encoder,
         styles: &meta.styles,
         style_weights: style.weights(),
+        emotion: settings.emotion.to_string(),
         expression_names: &meta.arkit_names,
         data,
     };

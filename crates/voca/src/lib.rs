@@ -17,6 +17,7 @@ pub mod anim;
 pub mod audio;
 pub mod baked;
 pub mod curves;
+pub mod emotion;
 pub mod export;
 pub mod features;
 pub mod head;

@@ -120,7 +120,7 @@ pub fn morph_clip(
     check_topology(model, head)?;
     let n = head.vertex_count();
     let mut base = head.shaped(&settings.shape, &[])?;
-    let mixed = clip.mixed(&settings.style);
+    let mixed = settings.codes(clip, model)?;
     let (names, deltas, weights) = match targets {
         MorphTargets::Code => {
             let dec = model.decoder();
@@ -129,6 +129,13 @@ pub fn morph_clip(
             let deltas = Array3::from_shape_fn((k, n, 3), |(j, i, c)| dec.weight[(i * 3 + c) * k + j]);
             let bias = ArrayView2::from_shape((n, 3), &dec.bias).map_err(|e| ExportError::Gltf(format!("decoder bias: {e}")))?;
             base += &bias;
+            // the face the emotion holds is the same in every frame: it belongs to the base
+            let face = settings.emotion_face(model, &head.expression.names)?;
+            for (k, &f) in face.iter().enumerate() {
+                if f != 0.0 {
+                    base.scaled_add(f, &head.expression.data.index_axis(Axis(0), k));
+                }
+            }
             ((0..k).map(|j| format!("voca_code_{j:02}")).collect(), deltas, mixed)
         }
         MorphTargets::Arkit => {
@@ -147,12 +154,14 @@ pub fn morph_clip(
                     head.name
                 )));
             }
+            let face = settings.emotion_face(model, model_names)?;
+            let with_face = settings.emotion_layer(model)?.is_some();
             let mut weights = Array2::zeros((clip.frames(), source.len()));
             for (t, code) in mixed.outer_iter().enumerate() {
                 let w = model.decode_arkit(code.as_standard_layout().view());
                 for (j, s) in source.iter().enumerate() {
                     if let Some(s) = s {
-                        weights[[t, j]] = w[*s];
+                        weights[[t, j]] = if with_face { (w[*s] + face[*s]).clamp(0.0, 1.0) } else { w[*s] };
                     }
                 }
             }

@@ -40,7 +40,7 @@ impl MouthTrack {
             return Err(ExportError::EmptyClip);
         }
         let reader = MouthReader::new(model, head).map_err(|e| ExportError::NoExpressions(e.to_string()))?;
-        let mouths = reader.clip(model, &clip.mixed(&settings.style));
+        let mouths = reader.clip(model, &settings.codes(clip, model)?);
         let pause = audio.map(|a| pauses(rules, &a.samples, a.sample_rate, mouths.len(), clip.fps)).unwrap_or_default();
         Ok(MouthTrack { fps: clip.fps, duration: clip.duration as f64, frames: clip_visemes(rules, &mouths, &pause) })
     }
@@ -305,12 +305,14 @@ pub fn live_link_csv(clip: &CodeClip, model: &VocaModel, settings: &BakeSettings
     rot.extend(euler(r[3]));
     rot.extend(euler(r[4]));
     let rot: Vec<String> = rot.iter().map(|x| format!("{:.6}", x + 0.0)).collect();
-    let mixed = clip.mixed(&settings.style);
+    let mixed = settings.codes(clip, model)?;
+    let face = settings.emotion_face(model, &model.meta().arkit_names)?;
     let mut out = live_link_header();
     out.push('\n');
     for (t, code) in mixed.outer_iter().enumerate() {
         let code = code.as_standard_layout();
-        let w = model.decode_arkit(code.view());
+        let mut w = model.decode_arkit(code.view());
+        w.iter_mut().zip(&face).for_each(|(w, f)| *w += f);
         out.push_str(&live_link_timecode(t as f64 / clip.fps as f64));
         out.push_str(&format!(",{}", LIVE_LINK_ARKIT.len() + LIVE_LINK_ROTATIONS.len()));
         for i in &index {

@@ -145,6 +145,9 @@ pub struct VocaWeights {
     /// The speech-presence gate on the codes (silence is rest), when the model has one: JSON in
     /// the file's `voca.gate` metadata, applied by [`crate::net::VocaModel::codes`].
     pub gate: Option<super::SpeechGate>,
+    /// The emotions, when the model has them: JSON in the file's `voca.emotions` metadata
+    /// ([`crate::emotion`]).
+    pub emotions: Option<crate::emotion::EmotionLayer>,
 }
 
 /// A small deterministic generator (SplitMix64) so initial weights are reproducible.
@@ -215,6 +218,7 @@ impl VocaWeights {
             arkit: LinearLayer::zeros(k, CODE_DIM),
             jaw: LinearLayer::zeros(3, CODE_DIM),
             gate: None,
+            emotions: None,
             meta,
         }
     }
@@ -282,6 +286,9 @@ impl VocaWeights {
         if let Some(g) = &self.gate {
             g.validate(d)?;
         }
+        if let Some(e) = &self.emotions {
+            e.validate()?;
+        }
         Ok(())
     }
 
@@ -336,6 +343,10 @@ impl VocaWeights {
             jaw: if meta.has_jaw { lin("jaw", 3, CODE_DIM)? } else { LinearLayer::zeros(3, CODE_DIM) },
             gate: match metadata(proto).find(|(k, _)| *k == "voca.gate") {
                 Some((_, v)) => Some(serde_json::from_str(v).map_err(|e| format!("bad `voca.gate` metadata: {e}"))?),
+                None => None,
+            },
+            emotions: match metadata(proto).find(|(k, _)| *k == "voca.emotions") {
+                Some((_, v)) => Some(serde_json::from_str(v).map_err(|e| format!("bad `voca.emotions` metadata: {e}"))?),
                 None => None,
             },
             meta,
@@ -505,13 +516,16 @@ impl VocaWeights {
             g.output("jaw", &[b, Dim::Fixed(3)]);
         }
         let meta = serde_json::to_string(&self.meta).map_err(|e| e.to_string())?;
-        match &self.gate {
-            Some(gate) => {
-                let gate = serde_json::to_string(gate).map_err(|e| e.to_string())?;
-                Ok(g.to_bytes(&[("voca", &meta), ("voca.gate", &gate)]))
-            }
-            None => Ok(g.to_bytes(&[("voca", &meta)])),
+        let gate = self.gate.as_ref().map(serde_json::to_string).transpose().map_err(|e| e.to_string())?;
+        let emotions = self.emotions.as_ref().map(serde_json::to_string).transpose().map_err(|e| e.to_string())?;
+        let mut props = vec![("voca", meta.as_str())];
+        if let Some(gate) = &gate {
+            props.push(("voca.gate", gate));
         }
+        if let Some(emotions) = &emotions {
+            props.push(("voca.emotions", emotions));
+        }
+        Ok(g.to_bytes(&props))
     }
 }
 

@@ -72,6 +72,7 @@ pub struct VocaModel {
     arkit: LinearLayer,
     jaw: LinearLayer,
     gate: Option<super::SpeechGate>,
+    emotions: Option<Arc<crate::emotion::EmotionLayer>>,
 }
 
 impl std::fmt::Debug for VocaModel {
@@ -112,10 +113,11 @@ impl VocaModel {
             .and_then(|m| m.into_optimized())
             .and_then(|m| m.into_runnable())
             .map_err(tract_err)?;
-        let VocaWeights { meta, decoder, arkit, jaw, gate, .. } = w;
+        let VocaWeights { meta, decoder, arkit, jaw, gate, emotions, .. } = w;
+        let emotions = emotions.map(Arc::new);
         let jaw = if meta.has_jaw { jaw } else { LinearLayer::zeros(0, CODE_DIM) };
         let decoder_fingerprint = fingerprint(&decoder);
-        Ok(VocaModel { meta, name: name.into(), plan, decoder, decoder_fingerprint, arkit, jaw, gate })
+        Ok(VocaModel { meta, name: name.into(), plan, decoder, decoder_fingerprint, arkit, jaw, gate, emotions })
     }
 
     /// What the model says about itself.
@@ -146,6 +148,11 @@ impl VocaModel {
     /// The speech gate, when the model has one.
     pub fn gate(&self) -> Option<&super::SpeechGate> {
         self.gate.as_ref()
+    }
+
+    /// The emotions, when the model has them ([`crate::emotion`]).
+    pub fn emotions(&self) -> Option<&Arc<crate::emotion::EmotionLayer>> {
+        self.emotions.as_ref()
     }
 
     /// The network's own codes for `frames`, without the speech gate (what the ONNX graph's
