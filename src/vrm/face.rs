@@ -281,6 +281,16 @@ pub(crate) fn write_vrm_faces(
                 weights.push((name.to_string(), w));
             }
         }
+        // the emotion in use, on the avatar's own emotion presets (VRM has no disgusted or
+        // afraid); a weight the game set itself wins
+        for (k, &w) in code.emotion.iter().enumerate() {
+            if let Some(kind) = crate::EmotionKind::of_slot(k).filter(|_| w > 0.0)
+                && voca::vrm::EMOTIONS.contains(&kind.name())
+                && !face.expressions.contains_key(kind.name())
+            {
+                weights.push((kind.name().to_string(), w.clamp(0.0, 1.0)));
+            }
+        }
         for (name, w) in &face.expressions {
             weights.push((name.clone(), *w));
         }

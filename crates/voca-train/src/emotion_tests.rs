@@ -59,3 +59,51 @@ fn the_shipped_emotions_keep_the_seals_and_change_articulation_as_described() {
     let zero = Face::Emotional(Box::new(Face::Model(&p)), EmotionMix::one(EmotionKind::Happy, 0.0));
     assert_eq!(curves(&head, &displacements(&zero, &head, &audio, &style).unwrap()).unwrap().gap, neutral.gap);
 }
+
+/// `fit-emotions` on the written corpus with an untrained network: a valid layer of all seven
+/// emotions, whose held faces part no lips and whose maps explain more of the teacher's change
+/// than leaving the codes as they are.
+#[test]
+fn a_fitted_layer_is_complete_and_beats_no_map() {
+    use voca::head::ARKIT_52;
+    use voca::net::onnx::Precision;
+    use voca::net::{ModelMeta, VocaModel, VocaWeights};
+
+    use crate::emotion::{FitOptions, fit};
+
+    let dir = tempfile::tempdir().unwrap();
+    crate::fixture::write_corpus(dir.path(), [6, 1, 0]);
+    let head = HeadModel::load(root().join("assets/heads/default.vhead")).unwrap();
+    let meta = ModelMeta {
+        encoder: voca::features::LogMel::NAME.into(),
+        feature_dim: 80,
+        feature_fps: 50.0,
+        vertex_count: head.vertex_count(),
+        styles: (0..8).map(|i| format!("s{i}")).collect(),
+        arkit_names: ARKIT_52.iter().map(|s| s.to_string()).collect(),
+        has_jaw: false,
+        head: "default".into(),
+        description: String::new(),
+        window_ahead: voca::net::CENTRED_AHEAD,
+        widths: voca::net::VOCA_WIDTHS,
+    };
+    let w = VocaWeights::random(meta, 5);
+    let net = VocaModel::from_bytes(&w.to_onnx(Precision::F32).unwrap(), "random.onnx").unwrap();
+    let f = fit(&w, &net, &head, dir.path(), &FitOptions { utterances: 6, ..Default::default() }).unwrap();
+    assert!(f.frames > 100, "{} frames", f.frames);
+    f.layer.validate().unwrap();
+    assert_eq!(f.layer.kinds().collect::<Vec<_>>(), EmotionKind::ALL[1..].to_vec());
+    for (name, _) in EmotionKind::ALL[1..].iter().flat_map(|k| f.layer.face_of(*k)) {
+        assert!(!voca_corpus::teacher::LIP_PARTING.contains(&name), "a held face parts the lips with `{name}`");
+    }
+    assert!(f.layer.face_of(EmotionKind::Sad).iter().any(|(n, w)| *n == "browInnerUp" && *w > 0.5));
+    for r in &f.reports {
+        println!("{}: map error {:.3}", r.emotion, r.relative_error);
+        assert!(r.relative_error < 0.95, "{}: the map explains too little ({})", r.emotion, r.relative_error);
+    }
+    // the layer travels in the model file
+    let mut with = w.clone();
+    with.emotions = Some(f.layer.clone());
+    let back = VocaWeights::from_onnx_bytes(&with.to_onnx(Precision::F32).unwrap()).unwrap();
+    assert_eq!(back.emotions.as_ref(), Some(&f.layer));
+}
