@@ -53,7 +53,7 @@ impl CodeClip {
     /// As [`CodeClip::sample`], into an existing buffer.
     pub fn sample_into(&self, t: f32, style: &StyleMix, out: &mut Array1<f32>) {
         out.fill(0.0);
-        let Some((i0, i1, a)) = frame_pair(t, self.fps, self.duration, self.frames()) else { return };
+        let Some((i0, i1, a)) = crate::frame_pair(t, self.fps, self.duration, self.frames()) else { return };
         let mut tmp = Array1::zeros(CODE_DIM);
         style.mix_frame(self.frame(i0), out.view_mut());
         if a > 0.0 && i1 != i0 {
@@ -62,18 +62,6 @@ impl CodeClip {
             out.scaled_add(a, &tmp);
         }
     }
-}
-
-/// The two frames a time `t` (seconds) falls between in a clip of `frames` frames at `fps` that
-/// lasts `duration`, and the weight of the second: `None` before the start, after the end, for
-/// a time that is not finite or an empty clip. The one rule by which clips are played.
-pub(crate) fn frame_pair(t: f32, fps: f32, duration: f32, frames: usize) -> Option<(usize, usize, f32)> {
-    if frames == 0 || !t.is_finite() || t < 0.0 || t > duration {
-        return None;
-    }
-    let x = (t * fps).min((frames - 1) as f32);
-    let i0 = x.floor() as usize;
-    Some((i0, (i0 + 1).min(frames - 1), x - i0 as f32))
 }
 
 #[cfg(test)]

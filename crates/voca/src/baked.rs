@@ -74,7 +74,7 @@ impl BakedClip {
     /// `.glb` animation is), into `out` (length `K`); zero before the start and after the end.
     pub fn sample_into(&self, t: f32, out: &mut [f32]) {
         out.iter_mut().for_each(|w| *w = 0.0);
-        let Some((i0, i1, a)) = crate::anim::frame_pair(t, self.fps, self.duration, self.frames()) else { return };
+        let Some((i0, i1, a)) = crate::frame_pair(t, self.fps, self.duration, self.frames()) else { return };
         for (k, w) in out.iter_mut().enumerate().take(self.weights.ncols()) {
             *w = (1.0 - a) * self.weights[[i0, k]] + a * self.weights[[i1, k]];
         }

@@ -24,6 +24,7 @@ pub mod net;
 pub mod npy;
 pub mod pipeline;
 pub mod presets;
+pub mod prosody;
 pub mod stream;
 #[doc(hidden)]
 pub mod testing;
@@ -55,4 +56,16 @@ pub const CODE_DIM: usize = 50;
 /// of bake targets and model decoders.
 pub(crate) fn fingerprint(words: impl IntoIterator<Item = u32>) -> u64 {
     words.into_iter().flat_map(u32::to_le_bytes).fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
+}
+
+/// The two frames a time `t` (seconds) falls between in a clip of `frames` frames at `fps` that
+/// lasts `duration`, and the weight of the second: `None` before the start, after the end, for
+/// a time that is not finite or an empty clip. The one rule by which clips are played.
+pub(crate) fn frame_pair(t: f32, fps: f32, duration: f32, frames: usize) -> Option<(usize, usize, f32)> {
+    if frames == 0 || !t.is_finite() || t < 0.0 || t > duration {
+        return None;
+    }
+    let x = (t * fps).min((frames - 1) as f32);
+    let i0 = x.floor() as usize;
+    Some((i0, (i0 + 1).min(frames - 1), x - i0 as f32))
 }
