@@ -41,7 +41,7 @@
 //!  TalkingHead/ArkitFace ─┤           describe_* ──► Speaker (model, what bakes must fit)    │
 //!  SpeechClock ◄──────────┴─────────  advance_clocks (sound position or game time) ◄─────────┘
 //!  SpeakingStyle ─────────────Sample: sample_faces (clip at the clock, style, blend) ─────────► FaceCode
-//!  IdleLife ──────────────────        idle_life (blinks, saccades, head motion) ─────────────► IdleState
+//!  IdleLife, ProsodyLife ─────        idle_life (blinks, saccades, head motion, the voice's nods) ► IdleState
 //!  FaceShape ─────────────────Write:  build_faces (meshes shared per model × head, 5 joints) ─► FaceBuilt, FaceJoints
 //!                                     write_weights ─────────────────────────────────────────► MorphWeights
 //!                                     bind_arkit, write_arkit (by morph-target name) ────────► character's MorphWeights
@@ -85,7 +85,7 @@ struct ReadmeDoctests;
 pub use arkit::{ArkitBinding, ArkitFace, ArkitMapping};
 pub use assets::{BakedClip, HeadAsset, VocaModelAsset};
 pub use error::{AssetLabel, AssetRole, BakeMisfit, SpeechError};
-pub use face::{FaceBuilt, FaceJoints, FaceShape, HeadPose, IdleLife, MAX_GAZE_RADIANS, TalkingHead};
+pub use face::{FaceBuilt, FaceJoints, FaceShape, HeadPose, IdleLife, MAX_GAZE_RADIANS, ProsodyLife, TalkingHead};
 #[cfg(feature = "inspector")]
 pub use inspector::{Inspected, VocaInspectorPlugin};
 pub use line::{
@@ -105,9 +105,9 @@ pub use vrm::{VRM_LABEL, VrmAsset, VrmBinding, VrmFace, VrmLoadError};
 pub mod prelude {
     pub use crate::{
         ArkitBinding, ArkitFace, ArkitMapping, BakedClip, BakedLine, CharacterJoints, FaceCode, FaceShape, HeadAsset, HeadPose, IdleLife,
-        JawBone, LineSound, LineState, MouthState, Playback, SpeakingStyle, SpeechClock, SpeechError, SpeechFailed, SpeechFinished,
-        SpeechReady, SpeechStarted, SpriteMouth, StreamOptions, StyleFromPreset, StylePreset, TalkingHead, VisemeBinding, VisemeFace,
-        VisemeSet, VocaModelAsset, VocaPlugin, VocaSettings, VocaSystems, VoiceLine, VoiceStream,
+        JawBone, LineSound, LineState, MouthState, Playback, ProsodyLife, SpeakingStyle, SpeechClock, SpeechError, SpeechFailed,
+        SpeechFinished, SpeechReady, SpeechStarted, SpriteMouth, StreamOptions, StyleFromPreset, StylePreset, TalkingHead, VisemeBinding,
+        VisemeFace, VisemeSet, VocaModelAsset, VocaPlugin, VocaSettings, VocaSystems, VoiceLine, VoiceStream,
     };
     #[cfg(feature = "inspector")]
     pub use crate::{Inspected, VocaInspectorPlugin};

@@ -7,20 +7,22 @@
 //! [`crate::TalkingHead`]; each frame the model's ARKit-52 output for the face's code is
 //! written, by morph-target name, into every `MorphWeights` below that entity. Names are
 //! matched as given in an optional [`ArkitMapping`], else by their ARKit name ignoring case;
-//! what matched and what did not is logged once per character.
+//! what matched and what did not is logged once per character. The brow raises of the line's
+//! stressed syllables ([`ProsodyLife`]) are added to `browInnerUp` and `browOuterUp*`.
 
 use bevy::mesh::morph::MorphWeights;
 use bevy::prelude::*;
 
 use super::mapping::{ArkitMapping, resolve};
 use crate::assets::{BakedClip, VocaAssets, VocaModelAsset};
+use crate::face::ProsodyLife;
 use crate::line::{BakedLine, FaceCode, LineClip, LineState, Plays, Speaker, SpeechClock, modified};
 use crate::style::SpeakingStyle;
 
 /// A character driven through its ARKit-named morph targets.
 #[derive(Component, Reflect, Clone, Debug, Default)]
 #[reflect(Component)]
-#[require(SpeakingStyle, SpeechClock, FaceCode, Speaker)]
+#[require(SpeakingStyle, SpeechClock, FaceCode, Speaker, ProsodyLife)]
 pub struct ArkitFace {
     /// The VOCA model (its ARKit head gives the weights); `None` for a character that speaks
     /// only lines baked with `--targets arkit` ([`crate::BakedLine`]).
@@ -173,15 +175,19 @@ pub(crate) fn bind_arkit(
     }
 }
 
+/// The ARKit shapes that raise the brows, to which [`ProsodyLife`]'s brow raise is added.
+const BROW_SHAPES: [&str; 3] = ["browInnerUp", "browOuterUpLeft", "browOuterUpRight"];
+
 /// Writes the ARKit weights of each face into its bound morph targets: from the model's
 /// ARKit head for the current code, or a baked ARKit line's weights at the clock
-/// (`activity × clamp(w, 0, 1)`: zero when neutral).
+/// (`activity × clamp(w, 0, 1)`: zero when neutral), with [`ProsodyLife`]'s brow raise added
+/// to the brow-raising shapes (at most 1).
 pub(crate) fn write_arkit(
-    faces: Query<(&ArkitFace, &FaceCode, &ArkitBinding, Option<&LineState>), Without<crate::line::Unseen>>,
+    faces: Query<(&ArkitFace, &FaceCode, &ArkitBinding, Option<&LineState>, Option<&ProsodyLife>), Without<crate::line::Unseen>>,
     mut weights: Query<&mut MorphWeights>,
     models: Res<Assets<VocaModelAsset>>,
 ) {
-    for (face, code, binding, state) in &faces {
+    for (face, code, binding, state, prosody) in &faces {
         let baked_names = match state.and_then(LineState::clip) {
             Some(LineClip::Arkit(b)) => Some(&b.names),
             _ => None,
@@ -201,7 +207,7 @@ pub(crate) fn write_arkit(
             (None, Vec::new())
         };
         // in the binding's name order (a line's names may differ from those it was bound with)
-        let out: Vec<f32> = match names {
+        let mut out: Vec<f32> = match names {
             Some(n) if *n == binding.source => raw.iter().map(|w| code.activity * w.clamp(0.0, 1.0)).collect(),
             Some(n) => binding
                 .source
@@ -210,6 +216,15 @@ pub(crate) fn write_arkit(
                 .collect(),
             None => Vec::new(),
         };
+        if let Some((_, brow)) = prosody.map(|p| p.of(code))
+            && brow > 0.0
+        {
+            for (w, name) in out.iter_mut().zip(&binding.source) {
+                if BROW_SHAPES.iter().any(|b| b.eq_ignore_ascii_case(name)) {
+                    *w = (*w + brow).min(1.0);
+                }
+            }
+        }
         for (e, idx) in &binding.targets {
             let Ok(mut w) = weights.get_mut(*e) else { continue };
             for (slot, i) in w.weights_mut().iter_mut().zip(idx) {

@@ -75,6 +75,7 @@ pub(crate) fn build_faces(
             targets: layout.targets,
             identity: layout.identity,
             blink: layout.blink,
+            brow: layout.brow,
             source: Some(source),
             parts,
         };

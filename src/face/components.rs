@@ -57,12 +57,15 @@ pub struct FaceShape {
 #[derive(Component, Reflect, Clone, Debug, Default)]
 #[reflect(opaque, Component, Debug, Default)]
 pub struct FaceBuilt {
-    /// Morph targets per mesh: 50 code columns, the decoder bias, identity shapes, blinks.
+    /// Morph targets per mesh: 50 code columns, the decoder bias, identity shapes, blinks, the
+    /// brow raise.
     pub(crate) targets: usize,
     /// Identity components that are morph targets.
     pub(crate) identity: usize,
     /// Index of the left-eye blink target (the right eye's follows), if the head has them.
     pub(crate) blink: Option<usize>,
+    /// Index of the brow-raise target, if the head has its ARKit brow shapes.
+    pub(crate) brow: Option<usize>,
     /// Where the face's code targets came from (`None`: no face could be built).
     pub(crate) source: Option<FaceSource>,
     /// The face's mesh entities.

@@ -1,5 +1,5 @@
 //! Idle life: blinks, small eye saccades around the gaze, and subtle head motion while
-//! speaking.
+//! speaking; with [`ProsodyLife`], nods and brow raises on the line's stressed syllables.
 
 use bevy::prelude::*;
 
@@ -7,10 +7,11 @@ use crate::line::FaceCode;
 
 /// Natural idle life: blinks, small eye saccades around the gaze, and subtle head motion while
 /// speaking. Saccades and head motion are added to [`HeadPose`]'s gaze and neck when those are
-/// set (a joint left to user code is never touched); blinks use the head's eyelid shapes.
+/// set (a joint left to user code is never touched); blinks use the head's eyelid shapes. It
+/// brings [`ProsodyLife`] with it.
 #[derive(Component, Reflect, Clone, Debug, PartialEq)]
 #[reflect(Component)]
-#[require(IdleState)]
+#[require(IdleState, ProsodyLife)]
 pub struct IdleLife {
     /// Mean seconds between blinks (about 4 s in people).
     pub blink_interval: f32,
@@ -30,6 +31,48 @@ impl Default for IdleLife {
     }
 }
 
+/// Life from the voice: small head nods (with a little turn and tilt) and brow raises on the
+/// stressed syllables of an inferred line, found from its pitch and energy
+/// (`voca::prosody`). Layered on [`IdleLife`]'s head motion on the neck (where [`HeadPose`]
+/// sets it) and written into the head's brow-raise morph target (its ARKit `browInnerUp` and
+/// `browOuterUp*` shapes, when it has them); an [`crate::ArkitFace`] gets the brow raise on
+/// those shapes. Zero in silence and for baked lines, which carry no prosody.
+///
+/// Added with [`IdleLife`] and [`crate::ArkitFace`]; set a field to 0 to turn that part off, or
+/// remove the component.
+///
+/// [`HeadPose`]: crate::HeadPose
+#[derive(Component, Reflect, Clone, Debug, PartialEq)]
+#[reflect(Component)]
+pub struct ProsodyLife {
+    /// Largest nod on a stressed syllable, radians (default 0.05, about 3°); the turn and tilt
+    /// that go with it scale in proportion. 0: no head motion from the voice.
+    pub nod_radians: f32,
+    /// Largest brow raise, 0..1 of the brow shapes (default 0.6). 0: no brow raises.
+    pub brow: f32,
+}
+
+impl Default for ProsodyLife {
+    fn default() -> Self {
+        let c = voca::prosody::ProsodyConfig::default();
+        ProsodyLife { nod_radians: c.nod_radians, brow: c.brow }
+    }
+}
+
+impl ProsodyLife {
+    /// The face's prosodic head motion (yaw, pitch, roll) and brow raise this frame: the line's
+    /// at the clock, as analysed with the default [`voca::prosody::ProsodyConfig`], scaled to
+    /// these settings and faded with the face's activity.
+    pub(crate) fn of(&self, face: &FaceCode) -> (Vec3, f32) {
+        let analysed = voca::prosody::ProsodyConfig::default();
+        let ratio = |x: f32, of: f32| if of > 0.0 && x.is_finite() { x.max(0.0) / of } else { 0.0 };
+        let a = face.activity.clamp(0.0, 1.0);
+        let head = face.head_motion * ratio(self.nod_radians, analysed.nod_radians) * a;
+        let brow = (face.brow * ratio(self.brow, analysed.brow) * a).clamp(0.0, 1.0);
+        if head.is_finite() { (head, brow) } else { (Vec3::ZERO, 0.0) }
+    }
+}
+
 /// The running state of [`IdleLife`].
 #[derive(Component, Clone, Debug, Default)]
 pub(crate) struct IdleState {
@@ -42,8 +85,10 @@ pub(crate) struct IdleState {
     pub(crate) blink: f32,
     /// Current saccade offset (yaw, pitch), radians.
     pub(crate) saccade: Vec2,
-    /// Current head motion (yaw, pitch, roll), radians.
+    /// Current head motion (yaw, pitch, roll), radians: idle motion and prosody's.
     pub(crate) head: Vec3,
+    /// Current brow raise from prosody, 0..1.
+    pub(crate) brow: f32,
 }
 
 impl IdleState {
@@ -56,10 +101,10 @@ impl IdleState {
 /// Length of a blink, seconds (closing and opening).
 const BLINK_SECONDS: f32 = 0.2;
 
-/// Advances blinks, saccades and head motion.
-pub(crate) fn idle_life(time: Res<Time>, mut heads: Query<(&IdleLife, &mut IdleState, &FaceCode)>) {
+/// Advances blinks, saccades and head motion, and adds the voice's nods and brow raises.
+pub(crate) fn idle_life(time: Res<Time>, mut heads: Query<(&IdleLife, &mut IdleState, &FaceCode, Option<&ProsodyLife>)>) {
     let dt = time.delta_secs();
-    for (life, mut st, face) in &mut heads {
+    for (life, mut st, face, prosody) in &mut heads {
         if st.rng == 0 {
             st.rng = life.seed.wrapping_mul(0x9E3779B97F4A7C15) | 1;
             st.next_blink = life.blink_interval * (0.5 + st.uniform());
@@ -90,5 +135,9 @@ pub(crate) fn idle_life(time: Res<Time>, mut heads: Query<(&IdleLife, &mut IdleS
             a * ((t * 1.3 + 2.0).sin() * 0.7 + (t * 3.1).sin() * 0.3),
             a * 0.3 * (t * 0.7 + 4.0).sin(),
         );
+        // the voice's nods on top, when the face has ProsodyLife
+        let (head, brow) = prosody.map_or((Vec3::ZERO, 0.0), |p| p.of(face));
+        st.head += head;
+        st.brow = brow;
     }
 }

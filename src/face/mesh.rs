@@ -1,5 +1,6 @@
 //! A face's meshes: one per part of the head (skin, eyes, teeth…), skinned to the five joints,
-//! with the code columns, the decoder bias, identity shapes and blinks as morph targets, and
+//! with the code columns, the decoder bias, identity shapes, blinks and the brow raise as morph
+//! targets, and
 //! materials from the head file. Shared by every head of the same face source and head asset.
 
 use std::collections::HashMap;
@@ -73,7 +74,14 @@ pub(crate) fn baked_decoder<'a>(bake: &'a voca::baked::BakedClip, head: &voca::h
     Some(Decoder::Baked { bake, bias: &bake.base - &shaped })
 }
 
-/// The morph targets of a face, in order: 50 code columns, the bias, identity shapes, blinks.
+/// The name of the brow-raise morph target.
+pub(crate) const BROW_RAISE: &str = "voca_brow_raise";
+
+/// The ARKit shapes summed into the brow-raise target.
+const BROW_SHAPES: [&str; 3] = ["browInnerUp", "browOuterUpLeft", "browOuterUpRight"];
+
+/// The morph targets of a face, in order: 50 code columns, the bias, identity shapes, blinks,
+/// the brow raise.
 pub(crate) struct TargetLayout {
     /// Targets per mesh.
     pub(crate) targets: usize,
@@ -83,6 +91,10 @@ pub(crate) struct TargetLayout {
     pub(crate) blink: Option<usize>,
     /// The head's expression shapes used for blinks (left, right).
     blink_shapes: Vec<usize>,
+    /// Index of the brow-raise target, if the head has any of its ARKit brow shapes.
+    pub(crate) brow: Option<usize>,
+    /// The head's expression shapes summed into the brow raise.
+    brow_shapes: Vec<usize>,
 }
 
 impl TargetLayout {
@@ -94,11 +106,15 @@ impl TargetLayout {
         // blinks come from the head's own ARKit eyelid shapes, when it has them
         let blink_shapes: Vec<usize> = ["eyeBlinkLeft", "eyeBlinkRight"].iter().filter_map(|n| head.expression.index(n)).collect();
         let blink_shapes = if blink_shapes.len() == 2 { blink_shapes } else { Vec::new() };
-        let fixed = voca::CODE_DIM + 1 + blink_shapes.len();
+        // the brow raise: the head's ARKit brow-raising shapes, summed
+        let brow_shapes: Vec<usize> = BROW_SHAPES.iter().filter_map(|n| head.expression.index(n)).collect();
+        let brows = usize::from(!brow_shapes.is_empty());
+        let fixed = voca::CODE_DIM + 1 + blink_shapes.len() + brows;
         let identity = head.shape.len().min(budget.saturating_sub(fixed)).min(bevy::mesh::morph::MAX_MORPH_WEIGHTS - fixed);
-        let targets = voca::CODE_DIM + 1 + identity + blink_shapes.len();
         let blink = (!blink_shapes.is_empty()).then_some(voca::CODE_DIM + 1 + identity);
-        TargetLayout { targets, identity, blink, blink_shapes }
+        let brow = (brows > 0).then_some(voca::CODE_DIM + 1 + identity + blink_shapes.len());
+        let targets = voca::CODE_DIM + 1 + identity + blink_shapes.len() + brows;
+        TargetLayout { targets, identity, blink, blink_shapes, brow, brow_shapes }
     }
 }
 
@@ -127,6 +143,8 @@ pub(crate) fn build_shared_face(
             decoder.bias(v)
         } else if t < voca::CODE_DIM + 1 + identity {
             row(&head.shape, t - voca::CODE_DIM - 1)
+        } else if Some(t) == layout.brow {
+            layout.brow_shapes.iter().map(|&k| row(&head.expression, k)).sum()
         } else {
             row(&head.expression, layout.blink_shapes[t - voca::CODE_DIM - 1 - identity])
         }
@@ -185,6 +203,9 @@ pub(crate) fn build_shared_face(
         names.push("voca_bias".into());
         names.extend(head.shape.names.iter().take(identity).cloned());
         names.extend(layout.blink_shapes.iter().map(|&k| head.expression.names[k].clone()));
+        if layout.brow.is_some() {
+            names.push(BROW_RAISE.into());
+        }
         mesh.set_morph_target_names(names);
         let material = stores.materials.add(part_material(head, &name, stores.images.as_deref_mut(), &mut decoded));
         built.push((name, stores.meshes.add(mesh), material));

@@ -22,8 +22,8 @@ use bevy::prelude::*;
 #[cfg(test)]
 pub(crate) use components::FaceSource;
 pub use components::{FaceBuilt, FaceShape, TalkingHead};
-pub use idle::IdleLife;
 pub(crate) use idle::IdleState;
+pub use idle::{IdleLife, ProsodyLife};
 pub(crate) use mesh::SharedFaces;
 #[cfg(test)]
 pub(crate) use mesh::{Decoder, baked_decoder};

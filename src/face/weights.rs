@@ -1,4 +1,4 @@
-//! Writing the face: each head's code, bias weight, identity and blinks into its shared
+//! Writing the face: each head's code, bias weight, identity, blinks and brow raise into its shared
 //! [`MorphWeights`]; and the head's [`Speaker`], which tells the line systems what it plays.
 
 use bevy::mesh::morph::MorphWeights;
@@ -16,7 +16,8 @@ pub(crate) fn describe_heads(mut heads: Query<(&TalkingHead, &mut Speaker), Chan
     }
 }
 
-/// Copies each head's code, bias weight and identity into its shared [`MorphWeights`].
+/// Copies each head's code, bias weight, identity, blinks and brow raise into its shared
+/// [`MorphWeights`].
 pub(crate) fn write_weights(
     mut heads: Query<(&FaceCode, &FaceShape, &FaceBuilt, &mut MorphWeights, Option<&IdleState>), Without<crate::line::Unseen>>,
 ) {
@@ -39,6 +40,9 @@ pub(crate) fn write_weights(
         {
             w[b] = idle.blink;
             w[b + 1] = idle.blink;
+        }
+        if let Some(x) = built.brow.and_then(|b| w.get_mut(b)) {
+            *x = idle.map_or(0.0, |i| i.brow);
         }
     }
 }

@@ -73,8 +73,9 @@ fn load_encoder(name: &str) -> Result<Box<dyn SpeechEncoder>, SpeechError> {
     Ok(encoder_by_name(name)?)
 }
 
-/// A line's codes for all 8 styles: decoded, encoded by the model's speech encoder, run
-/// through the network (on a task; the copy and the conversion happen here too).
+/// A line's codes for all 8 styles and its prosody: decoded, encoded by the model's speech
+/// encoder, run through the network, its pitch and energy analysed (on a task; the copy and
+/// the conversion happen here too).
 pub(crate) fn compute_clip(
     sound: SoundSamples,
     max_seconds: f32,
@@ -87,5 +88,6 @@ pub(crate) fn compute_clip(
     let features = encoder.encode(&clip)?;
     let windows = FrameWindows::from_features(&features);
     let codes = model.codes(&windows)?;
-    Ok(CodeClip::new(codes, clip.duration()))
+    let prosody = voca::prosody::analyse(&clip, &voca::prosody::ProsodyConfig::default());
+    Ok(CodeClip::new(codes, clip.duration()).with_prosody(prosody))
 }

@@ -86,6 +86,13 @@ pub struct FaceCode {
     pub arkit: Vec<f32>,
     /// 0 (neutral) to 1 (speaking).
     pub activity: f32,
+    /// The line's prosodic head motion at the clock (yaw, pitch, roll), radians, as analysed
+    /// (`voca::prosody`): nods on stressed syllables, zero away from speech, for lines with no
+    /// prosody (baked ones) and when the face is neutral. Faces scale it by their
+    /// [`crate::ProsodyLife`] and fade it with `activity`.
+    pub head_motion: Vec3,
+    /// The line's brow raise at the clock, 0..1, as analysed; as `head_motion`.
+    pub brow: f32,
     /// The style mix in use, moving toward [`crate::SpeakingStyle`] over
     /// [`crate::STYLE_BLEND_SECONDS`] (empty until first used).
     pub style: Vec<f32>,

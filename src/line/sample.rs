@@ -1,5 +1,5 @@
 //! Sampling: each head's [`FaceCode`] is its line's motion at the clock, in its style, blended
-//! to and from neutral; the started and finished events are sent here.
+//! to and from neutral, with the line's prosody; the started and finished events are sent here.
 
 use bevy::prelude::*;
 
@@ -62,8 +62,13 @@ pub(crate) fn sample_faces(
                         face.code.clear();
                         face.code.extend(code.iter().copied());
                         face.arkit.clear();
+                        let p = clip.prosody.as_ref().map(|p| p.at(t.max(0.0))).unwrap_or_default();
+                        face.head_motion = Vec3::new(p.yaw, p.nod, p.roll);
+                        face.brow = p.brow;
                     }
                     LineClip::Arkit(bake) => {
+                        face.head_motion = Vec3::ZERO;
+                        face.brow = 0.0;
                         face.code.clear();
                         face.arkit.resize(bake.names.len(), 0.0);
                         bake.sample_into(t.max(0.0), &mut face.arkit);
@@ -79,6 +84,8 @@ pub(crate) fn sample_faces(
         if face.activity <= 0.0 && !speaking {
             face.code.iter_mut().for_each(|c| *c = 0.0);
             face.arkit.iter_mut().for_each(|c| *c = 0.0);
+            face.head_motion = Vec3::ZERO;
+            face.brow = 0.0;
         }
     }
 }

@@ -1,11 +1,14 @@
 //! Clips of codes: the result of inference on a voice line, sampled at any time.
 //!
 //! A [`CodeClip`] keeps the codes of all 8 styles (`[T, 8, 50]` at 60 fps), so the style can
-//! change at playback without new inference.
+//! change at playback without new inference, and optionally the line's prosody.
+
+use std::sync::Arc;
 
 use ndarray::{Array1, Array2, Array3, ArrayView2};
 
 use crate::net::StyleMix;
+use crate::prosody::Prosody;
 use crate::{CODE_DIM, FPS, NUM_STYLES};
 
 /// Codes of the 8 styles for one voice line, at 60 fps.
@@ -17,6 +20,9 @@ pub struct CodeClip {
     pub fps: f32,
     /// Duration of the audio, seconds.
     pub duration: f32,
+    /// The line's prosody (head nods and brow raises on its stressed syllables), when it was
+    /// analysed from the audio; `None` for clips read from bakes.
+    pub prosody: Option<Arc<Prosody>>,
 }
 
 impl CodeClip {
@@ -24,7 +30,13 @@ impl CodeClip {
     pub fn new(codes: Array3<f32>, duration: f32) -> Self {
         assert_eq!(codes.dim().1, NUM_STYLES);
         assert_eq!(codes.dim().2, CODE_DIM);
-        CodeClip { codes, fps: FPS, duration }
+        CodeClip { codes, fps: FPS, duration, prosody: None }
+    }
+
+    /// The same clip with the line's prosody.
+    pub fn with_prosody(mut self, prosody: impl Into<Arc<Prosody>>) -> Self {
+        self.prosody = Some(prosody.into());
+        self
     }
 
     /// Number of frames.
