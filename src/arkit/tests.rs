@@ -235,3 +235,55 @@ fn the_shipped_remeshed_character_talks_through_its_mapping_file() {
     }
     assert!(checked > 0, "the character's morph weights were found");
 }
+
+#[test]
+fn an_arkit_face_raises_its_brows_on_the_lines_stressed_syllables() {
+    let Setup { mut app, .. } = setup(true, None);
+    let mut names: Vec<String> = (0..52).map(|i| format!("shape{i}")).collect();
+    names[0] = "jawOpen".into();
+    names[1] = "browInnerUp".into();
+    let model = model_with(10, names, 5);
+    let model = app.world_mut().resource_mut::<Assets<VocaModelAsset>>().add(VocaModelAsset(Arc::new(model)));
+    // syllables every 0.25 s at 120 Hz, every fourth one 8 dB louder and 4 semitones higher
+    let stressed = |t: f32| (t / 0.25) as usize % 4 == 1;
+    let mut phase = 0.0f32;
+    let line: Vec<f32> = (0..32_000)
+        .map(|i| {
+            let t = i as f32 / 16_000.0;
+            let f0 = if stressed(t) { 151.2 } else { 120.0 };
+            phase = (phase + std::f32::consts::TAU * f0 / 16_000.0) % std::f32::consts::TAU;
+            let env = 0.5 - 0.5 * (std::f32::consts::TAU * (t / 0.25).fract()).cos();
+            let amp = 0.1 * env * if stressed(t) { 2.5 } else { 1.0 };
+            amp * (1..=8).map(|k| (phase * k as f32).sin() / k as f32).sum::<f32>()
+        })
+        .collect();
+    let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&line));
+    let mut mesh = Mesh::new(bevy::mesh::PrimitiveTopology::TriangleList, bevy::asset::RenderAssetUsages::default());
+    mesh.set_morph_target_names(vec!["jawOpen".into(), "browInnerUp".into()]);
+    let mesh = app.world_mut().resource_mut::<Assets<Mesh>>().add(mesh);
+    // one character with the default ProsodyLife, one with its brow raise off
+    let mut spawn = |life: ProsodyLife| {
+        let c = app.world_mut().spawn((ArkitFace::new(model.clone()), VoiceLine::new(audio.clone()), life)).id();
+        let node = app.world_mut().spawn((MorphWeights::new(vec![0.0; 2], Some(mesh.clone())).unwrap(), ChildOf(c))).id();
+        (c, node)
+    };
+    let (on, on_node) = spawn(ProsodyLife::default());
+    let (off, off_node) = spawn(ProsodyLife { brow: 0.0, ..default() });
+    assert!(update_until(&mut app, |a| [on, off].iter().all(|&c| is_ready(a, c) && a.world().get::<ArkitBinding>(c).is_some())));
+    for c in [on, off] {
+        app.world_mut().get_mut::<SpeechClock>(c).unwrap().running = true;
+    }
+    let (mut most, mut raised) = (0.0f32, 0usize);
+    for _ in 0..110 {
+        app.update();
+        let w = |n: Entity| app.world().get::<MorphWeights>(n).unwrap().weights().to_vec();
+        let (a, b) = (w(on_node), w(off_node));
+        assert_eq!(a[0], b[0], "the mouth is the model's alone");
+        assert!(a[1] >= b[1] && a[1] <= 1.0, "the raise is added, at most 1: {} and {}", a[1], b[1]);
+        most = most.max(a[1] - b[1]);
+        raised += usize::from(a[1] > b[1]);
+    }
+    let brow = app.world().get::<FaceCode>(on).unwrap().brow;
+    assert!(most > 0.1, "the brows go up on the stressed syllables: at most {most} (raw {brow})");
+    assert!(raised < 100, "and only around them: {raised} of 110 frames");
+}
