@@ -126,8 +126,12 @@ impl TargetLayout {
             })
             .filter(|faces: &Vec<Vec<(usize, f32)>>| faces.iter().any(|f| !f.is_empty()))
             .unwrap_or_default();
-        let fixed = voca::CODE_DIM + 1 + blink_shapes.len() + brows + emotion_faces.len();
-        let identity = head.shape.len().min(budget.saturating_sub(fixed)).min(bevy::mesh::morph::MAX_MORPH_WEIGHTS - fixed);
+        // identity takes what the texture budget (platforms without storage buffers) leaves after
+        // the code, bias and blinks, as before there were brow and emotion targets; those come
+        // on top (storage buffers, which every supported platform has, hold any count to 256)
+        let core = voca::CODE_DIM + 1 + blink_shapes.len();
+        let fixed = core + brows + emotion_faces.len();
+        let identity = head.shape.len().min(budget.saturating_sub(core)).min(bevy::mesh::morph::MAX_MORPH_WEIGHTS - fixed);
         let targets = fixed + identity;
         let blink = (!blink_shapes.is_empty()).then_some(voca::CODE_DIM + 1 + identity);
         let brow = (brows > 0).then_some(voca::CODE_DIM + 1 + identity + blink_shapes.len());
