@@ -77,6 +77,7 @@ pub(crate) fn build_faces(
             targets: layout.targets,
             identity: layout.identity,
             blink: layout.blink,
+            brow: layout.brow,
             emotion: layout.emotion,
             source: Some(source),
             parts,

@@ -1,11 +1,14 @@
 //! Clips of codes: the result of inference on a voice line, sampled at any time.
 //!
 //! A [`CodeClip`] keeps the codes of all 8 styles (`[T, 8, 50]` at 60 fps), so the style can
-//! change at playback without new inference.
+//! change at playback without new inference, and optionally the line's prosody.
+
+use std::sync::Arc;
 
 use ndarray::{Array1, Array2, Array3, ArrayView2};
 
 use crate::net::StyleMix;
+use crate::prosody::Prosody;
 use crate::{CODE_DIM, FPS, NUM_STYLES};
 
 /// Codes of the 8 styles for one voice line, at 60 fps.
@@ -17,6 +20,9 @@ pub struct CodeClip {
     pub fps: f32,
     /// Duration of the audio, seconds.
     pub duration: f32,
+    /// The line's prosody (head nods and brow raises on its stressed syllables), when it was
+    /// analysed from the audio; `None` for clips read from bakes.
+    pub prosody: Option<Arc<Prosody>>,
 }
 
 impl CodeClip {
@@ -24,7 +30,13 @@ impl CodeClip {
     pub fn new(codes: Array3<f32>, duration: f32) -> Self {
         assert_eq!(codes.dim().1, NUM_STYLES);
         assert_eq!(codes.dim().2, CODE_DIM);
-        CodeClip { codes, fps: FPS, duration }
+        CodeClip { codes, fps: FPS, duration, prosody: None }
+    }
+
+    /// The same clip with the line's prosody.
+    pub fn with_prosody(mut self, prosody: impl Into<Arc<Prosody>>) -> Self {
+        self.prosody = Some(prosody.into());
+        self
     }
 
     /// Number of frames.
@@ -53,7 +65,7 @@ impl CodeClip {
     /// As [`CodeClip::sample`], into an existing buffer.
     pub fn sample_into(&self, t: f32, style: &StyleMix, out: &mut Array1<f32>) {
         out.fill(0.0);
-        let Some((i0, i1, a)) = frame_pair(t, self.fps, self.duration, self.frames()) else { return };
+        let Some((i0, i1, a)) = crate::frame_pair(t, self.fps, self.duration, self.frames()) else { return };
         let mut tmp = Array1::zeros(CODE_DIM);
         style.mix_frame(self.frame(i0), out.view_mut());
         if a > 0.0 && i1 != i0 {
@@ -62,18 +74,6 @@ impl CodeClip {
             out.scaled_add(a, &tmp);
         }
     }
-}
-
-/// The two frames a time `t` (seconds) falls between in a clip of `frames` frames at `fps` that
-/// lasts `duration`, and the weight of the second: `None` before the start, after the end, for
-/// a time that is not finite or an empty clip. The one rule by which clips are played.
-pub(crate) fn frame_pair(t: f32, fps: f32, duration: f32, frames: usize) -> Option<(usize, usize, f32)> {
-    if frames == 0 || !t.is_finite() || t < 0.0 || t > duration {
-        return None;
-    }
-    let x = (t * fps).min((frames - 1) as f32);
-    let i0 = x.floor() as usize;
-    Some((i0, (i0 + 1).min(frames - 1), x - i0 as f32))
 }
 
 #[cfg(test)]
