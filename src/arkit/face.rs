@@ -229,7 +229,6 @@ pub(crate) fn write_arkit(
         // the face the emotion in use holds, spoken or not (written once more when it is gone)
         let mood = voca::emotion::EmotionMix::sanitized(code.emotion);
         let layer = face.model.as_ref().and_then(|m| models.get(m)).and_then(|m| m.0.emotions());
-        let mut out = out;
         if let Some(layer) = layer
             && (!mood.is_neutral() || moved.contains(&entity))
         {

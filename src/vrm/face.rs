@@ -284,7 +284,7 @@ pub(crate) fn write_vrm_faces(
         // the emotion in use, on the avatar's own emotion presets (VRM has no disgusted or
         // afraid); a weight the game set itself wins
         for (k, &w) in code.emotion.iter().enumerate() {
-            if let Some(kind) = crate::EmotionKind::of_slot(k).filter(|_| w > 0.0)
+            if let Some(kind) = voca::emotion::EmotionKind::of_slot(k).filter(|_| w > 0.0)
                 && voca::vrm::EMOTIONS.contains(&kind.name())
                 && !face.expressions.contains_key(kind.name())
             {

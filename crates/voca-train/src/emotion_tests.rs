@@ -60,7 +60,7 @@ fn the_shipped_emotions_keep_the_seals_and_change_articulation_as_described() {
     assert_eq!(curves(&head, &displacements(&zero, &head, &audio, &style).unwrap()).unwrap().gap, neutral.gap);
 }
 
-/// `fit-emotions` on the written corpus with an untrained network: a valid layer of all seven
+/// `fit-emotions` on a small teacher-rendered corpus with an untrained network: a valid layer of all seven
 /// emotions, whose held faces part no lips and whose maps explain more of the teacher's change
 /// than leaving the codes as they are.
 #[test]
@@ -71,9 +71,16 @@ fn a_fitted_layer_is_complete_and_beats_no_map() {
 
     use crate::emotion::{FitOptions, fit};
 
+    use voca_corpus::corpus::Split;
     let dir = tempfile::tempdir().unwrap();
-    crate::fixture::write_corpus(dir.path(), [6, 1, 0]);
     let head = HeadModel::load(root().join("assets/heads/default.vhead")).unwrap();
+    // hand-timed phones rendered by the teacher, with audio that follows them
+    let specs: [voca_corpus::fixture::Spec<'_>; 3] = [
+        ("u000000", &["sil", "m", "aa", "p", "aa", "b", "iy", "sil"], &[0], Split::Train, "espeak-"),
+        ("u000001", &["sil", "f", "ow", "m", "ae", "p", "sil"], &[3], Split::Train, "espeak-"),
+        ("u000002", &["sil", "b", "aa", "m", "uw", "sil"], &[5], Split::Train, "flite-"),
+    ];
+    voca_corpus::fixture::tone_corpus(dir.path(), &head, &specs).unwrap();
     let meta = ModelMeta {
         encoder: voca::features::LogMel::NAME.into(),
         feature_dim: 80,
@@ -90,7 +97,7 @@ fn a_fitted_layer_is_complete_and_beats_no_map() {
     let w = VocaWeights::random(meta, 5);
     let net = VocaModel::from_bytes(&w.to_onnx(Precision::F32).unwrap(), "random.onnx").unwrap();
     let f = fit(&w, &net, &head, dir.path(), &FitOptions { utterances: 6, ..Default::default() }).unwrap();
-    assert!(f.frames > 100, "{} frames", f.frames);
+    assert!(f.frames > 60, "{} frames", f.frames);
     f.layer.validate().unwrap();
     assert_eq!(f.layer.kinds().collect::<Vec<_>>(), EmotionKind::ALL[1..].to_vec());
     for (name, _) in EmotionKind::ALL[1..].iter().flat_map(|k| f.layer.face_of(*k)) {

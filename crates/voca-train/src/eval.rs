@@ -196,7 +196,7 @@ pub fn displacements(face: &Face, head: &HeadModel, audio: &AudioClip, style: &S
 
 /// The settings of a model's bake: its style and emotion.
 fn bake_settings(style: &StyleMix, emotion: &voca::emotion::EmotionMix) -> voca::export::BakeSettings {
-    voca::export::BakeSettings { style: style.clone(), emotion: *emotion, ..Default::default() }
+    voca::export::BakeSettings { style: *style, emotion: *emotion, ..Default::default() }
 }
 
 /// Adds the face an emotion holds (weights for the head's expression shapes) to every frame.

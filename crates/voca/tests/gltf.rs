@@ -42,7 +42,12 @@ fn random_clip(frames: usize, seed: u64) -> CodeClip {
 }
 
 fn settings(pose: Pose) -> BakeSettings {
-    BakeSettings { style: StyleMix::new(&[0.5, 0.0, 0.25, 0.0, 0.0, 0.0, 0.25, 0.0]).unwrap(), shape: vec![0.5, -0.3, 1.0], pose }
+    BakeSettings {
+        style: StyleMix::new(&[0.5, 0.0, 0.25, 0.0, 0.0, 0.0, 0.25, 0.0]).unwrap(),
+        shape: vec![0.5, -0.3, 1.0],
+        pose,
+        ..Default::default()
+    }
 }
 
 /// What a `.glb` holds, read back with the `gltf` crate.
