@@ -80,12 +80,14 @@ impl FromStr for Emotion {
     }
 }
 
-/// Moves a face's emotion in use (`current`, intensities) toward its [`Emotion`] by one frame.
-pub(crate) fn blend(current: &mut [f32; NUM_EMOTIONS], emotion: Option<&Emotion>, dt: f32) {
+/// Moves a face's emotion in use (`current`, intensities) toward its [`Emotion`] by one frame,
+/// and gives it as a mix.
+pub(crate) fn blend(current: &mut [f32; NUM_EMOTIONS], emotion: Option<&Emotion>, dt: f32) -> EmotionMix {
     let target = emotion.map(Emotion::target).unwrap_or_default();
     let seconds = emotion.map_or(EMOTION_BLEND_SECONDS, |e| e.blend_seconds);
     let step = if seconds.is_finite() && seconds > 0.0 { dt / seconds } else { 1.0 };
     let mut mix = EmotionMix::sanitized(*current);
     mix.step_toward(&target, step.max(0.0));
     *current = mix.weights;
+    mix
 }

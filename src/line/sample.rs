@@ -38,9 +38,10 @@ pub(crate) fn sample_faces(
     let stop_step = (time.delta_secs() / STOP_BLEND_SECONDS).min(1.0);
     let style_step = (time.delta_secs() / STYLE_BLEND_SECONDS).min(1.0);
     for (entity, clock, style, mut face, state, unseen, (emotion, speaker)) in &mut heads {
-        crate::emotion::blend(&mut face.emotion, emotion, time.delta_secs());
-        let mood = voca::emotion::EmotionMix::sanitized(face.emotion);
-        let layer = speaker.and_then(|s| s.model.as_ref()).and_then(|m| models.get(m)).and_then(|m| m.0.emotions().cloned());
+        let mood = crate::emotion::blend(&mut face.emotion, emotion, time.delta_secs());
+        let layer = (!mood.is_neutral())
+            .then(|| speaker.and_then(|s| s.model.as_ref()).and_then(|m| models.get(m)).and_then(|m| m.0.emotions()))
+            .flatten();
         // a style change blends in smoothly: move the weights in use toward the target
         let target_style = style.mix();
         if face.style.len() != voca::NUM_STYLES {
@@ -76,7 +77,7 @@ pub(crate) fn sample_faces(
                         let code = clip.sample(t.max(0.0), &mix);
                         face.code.clear();
                         face.code.extend(code.iter().copied());
-                        if let Some(layer) = &layer
+                        if let Some(layer) = layer
                             && face.code.len() == voca::CODE_DIM
                         {
                             layer.apply(&mood, &mut face.code);

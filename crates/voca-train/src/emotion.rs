@@ -208,6 +208,7 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
     let mut weight = vec![1.0f64; t];
     let mut sealed = vec![false; t];
     let mut open = vec![false; t];
+    let mut net_gap = vec![0.0f64; t];
     for (i, w) in frames.neutral.iter().enumerate() {
         for k in 0..CODE_DIM {
             x[[i, k]] = f64::from(frames.network[i][k]);
@@ -218,20 +219,14 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
         sealed[i] = g < 0.5;
         open[i] = g > 8.0;
         // the teacher's seals, and the frames where the network nearly seals
-        let net_gap = proj.code_gap(&x.slice(s![i, ..CODE_DIM]).to_owned(), &Array1::zeros(NUM_WEIGHTS));
-        if sealed[i] || net_gap < 1.0 {
+        net_gap[i] = proj.code_gap(&x.slice(s![i, ..CODE_DIM]).to_owned(), &Array1::zeros(NUM_WEIGHTS));
+        if sealed[i] || net_gap[i] < 1.0 {
             weight[i] = f64::from(opts.seal_weight.max(1.0));
         }
     }
-    let mut xtx = Array2::<f64>::zeros((CODE_DIM + 1, CODE_DIM + 1));
-    for (i, row) in x.outer_iter().enumerate() {
-        let wr = &row * weight[i];
-        for a in 0..=CODE_DIM {
-            for b in 0..=CODE_DIM {
-                xtx[[a, b]] += wr[a] * row[b];
-            }
-        }
-    }
+    // the weighted normal equations: Xᵀ W X, and Xᵀ W Y per emotion below
+    let xw = &x * &Array1::from(weight.clone()).insert_axis(ndarray::Axis(1));
+    let mut xtx = xw.t().dot(&x);
     let mean_sq = x.slice(s![.., ..CODE_DIM]).mapv(|v| v * v).mean().unwrap_or(1.0).max(1e-9);
     for a in 0..CODE_DIM {
         xtx[[a, a]] += opts.ridge * mean_sq * weight.iter().sum::<f64>();
@@ -252,16 +247,7 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
             let change = &teacher_e.row(i) - &neutral.row(i);
             y.row_mut(i).assign(&(&x.slice(s![i, ..CODE_DIM]) + &change));
         }
-        let mut xty = Array2::<f64>::zeros((CODE_DIM + 1, CODE_DIM));
-        for i in 0..t {
-            for a in 0..=CODE_DIM {
-                let xa = x[[i, a]] * weight[i];
-                for b in 0..CODE_DIM {
-                    xty[[a, b]] += xa * y[[i, b]];
-                }
-            }
-        }
-        let beta = inv.dot(&xty); // [51, 50]
+        let beta = inv.dot(&xw.t().dot(&y)); // [51, 50]
         let fitted = x.dot(&beta);
         let change = (&y - &x.slice(s![.., ..CODE_DIM])).mapv(|v| v * v).sum().max(1e-12);
         let err = (&fitted - &y).mapv(|v| v * v).sum();
@@ -272,7 +258,7 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
                 if mask {
                     counts[g] += 1;
                     sums[g][0] += f64::from(teacher.lip_gap_mm(&frames.emotional[e][i]));
-                    sums[g][1] += proj.code_gap(&x.slice(s![i, ..CODE_DIM]).to_owned(), &Array1::zeros(NUM_WEIGHTS));
+                    sums[g][1] += net_gap[i];
                     sums[g][2] += proj.code_gap(&fitted.row(i).to_owned(), &face64);
                 }
             }
