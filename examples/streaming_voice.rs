@@ -11,7 +11,7 @@
 //! the first frames are out ([`SpeechReady`], half a second of audio after the first piece), the
 //! sound starts through bevy_kira_audio and the face follows its position. The log reports how
 //! long after the first audio the face was ready. `--live` speaks through the live model
-//! (`bevy_voca::embedded::LIVE_MODEL`: 89 ms behind the sound, pieces of 20 ms; its lips seal
+//! (`bevy_voca::embedded::LIVE_MODEL`: 73 ms behind the sound, pieces of 20 ms; its lips seal
 //! less often than the default model's, see `docs/model.md`). With `--screenshot` no sound is played: the
 //! face is held at `--at` seconds once the stream has reached it, and a PNG is written.
 

@@ -2,7 +2,7 @@
 //! head playing the baked clip of the demo line (`assets/voice/demo.glb`, `--baked`: no model is
 //! loaded, so the test checks the plugin and not the model's training) at three moments of the line: a bilabial, an open vowel and the
 //! pause between the sentences, and checks in the images that the mouth is open only at the
-//! vowel. Skips, saying why, where `xvfb-run` is not installed (`.ci/run` installs it).
+//! vowel and that no teeth show between the lips at the bilabial. Skips, saying why, where `xvfb-run` is not installed (`.ci/run` installs it).
 //!
 //! The same two moments of the line streamed through `examples/streaming_voice`, with the model.
 //!
@@ -43,6 +43,11 @@ fn example_binary(name: &str) -> PathBuf {
 
 /// Runs an example under Xvfb with `args`, which make it write `png`, and counts the mouth pixels.
 fn shoot(bin: &Path, args: &[&str], png: &Path, what: &str) -> usize {
+    shoot_counts(bin, args, png, what).0
+}
+
+/// [`shoot`], with the mouth pixels and the teeth pixels among them.
+fn shoot_counts(bin: &Path, args: &[&str], png: &Path, what: &str) -> (usize, usize) {
     let run = Command::new("xvfb-run")
         .args(["-a", "-s", "-screen 0 1280x720x24"])
         .arg(bin)
@@ -56,24 +61,25 @@ fn shoot(bin: &Path, args: &[&str], png: &Path, what: &str) -> usize {
         "{what}: the example failed: {}",
         String::from_utf8_lossy(&run.stderr).lines().rev().take(20).collect::<Vec<_>>().join("\n")
     );
-    let n = mouth_pixels(png);
-    println!("{what}: {n} mouth pixels");
+    let (n, teeth) = mouth_pixels(png);
+    println!("{what}: {n} mouth pixels, {teeth} of them teeth");
     if let Ok(dir) = std::env::var("VOCA_SCREENSHOT_DIR") {
         std::fs::copy(png, Path::new(&dir).join(png.file_name().unwrap())).unwrap();
     }
-    n
+    (n, teeth)
 }
 
-/// Pixels in the mouth box that an open mouth shows: the teeth and the dark interior. (Pink is
-/// not counted: the head's skin texture colours the lips, which show when the mouth is shut.)
-fn mouth_pixels(png_path: &Path) -> usize {
+/// Pixels in the mouth box that an open mouth shows: the teeth and the dark interior, and the
+/// teeth alone (near-white: no skin or lip colour is). (Pink is not counted: the head's skin
+/// texture colours the lips, which show when the mouth is shut.)
+fn mouth_pixels(png_path: &Path) -> (usize, usize) {
     let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(png_path).unwrap()));
     let mut reader = decoder.read_info().unwrap();
     let mut buf = vec![0; reader.output_buffer_size().unwrap()];
     let info = reader.next_frame(&mut buf).unwrap();
     let (w, h) = (info.width as usize, info.height as usize);
     let channels = info.line_size / w;
-    let mut n = 0;
+    let (mut n, mut teeth) = (0, 0);
     for y in (h * 45 / 100)..(h * 62 / 100) {
         for x in (w * 36 / 100)..(w * 64 / 100) {
             let i = y * info.line_size + x * channels;
@@ -87,9 +93,12 @@ fn mouth_pixels(png_path: &Path) -> usize {
             if dark || white {
                 n += 1;
             }
+            if white {
+                teeth += 1;
+            }
         }
     }
-    n
+    (n, teeth)
 }
 
 #[test]
@@ -109,15 +118,26 @@ fn the_mouth_opens_on_the_vowel_and_closes_on_the_bilabial_and_in_the_pause() {
     ];
     let out = tempfile_dir();
     let mut counts = Vec::new();
+    let mut teeth = Vec::new();
     for (name, at) in shots {
         let png = out.join(format!("talking_head_{name}.png"));
         let at = format!("{at:.3}");
-        counts.push(shoot(&bin, &["--baked", "voice/demo.glb", "--at", &at], &png, &format!("{name} at {at} s")));
+        let (n, t) = shoot_counts(&bin, &["--baked", "voice/demo.glb", "--at", &at], &png, &format!("{name} at {at} s"));
+        counts.push(n);
+        teeth.push(t);
     }
     let (closed, open, pause) = (counts[0], counts[1], counts[2]);
     assert!(open > 2 * closed.max(1), "open vowel {open} vs bilabial {closed} mouth pixels");
     assert!(open > 2 * pause.max(1), "open vowel {open} vs pause {pause} mouth pixels");
+    // a seal a player sees: no teeth between the lips at the bilabial (the model before its seal
+    // layer left a slit of 120–160 teeth pixels there; the sealed lips show none), while the
+    // open vowel shows them, so the count sees teeth where there are some
+    assert!(teeth[0] <= MAX_SEALED_TEETH_PIXELS, "teeth show at the bilabial: {} pixels", teeth[0]);
+    assert!(teeth[1] > 10 * MAX_SEALED_TEETH_PIXELS, "the open vowel shows its teeth: {} pixels", teeth[1]);
 }
+
+/// Teeth pixels the mouth box may show at a sealed bilabial.
+const MAX_SEALED_TEETH_PIXELS: usize = 20;
 
 fn tempfile_dir() -> PathBuf {
     let d = std::env::temp_dir().join(format!("voca-screenshot-{}", std::process::id()));

@@ -185,12 +185,17 @@ fn the_shipped_model_lip_syncs_real_speech_better_than_loudness() {
     println!("model {m:?}\nloudness {l:?}");
     assert!(m.openness_r >= 0.75, "openness r {}", m.openness_r);
     assert!(m.width_r >= 0.6, "width r {}", m.width_r);
-    assert!((-3.0..=1.0).contains(&m.openness_lag), "lag {}", m.openness_lag);
+    // the face one frame later than the network's own (`voca-train delay`): lag −1 (it was −2)
+    assert!((-1.0..=1.0).contains(&m.openness_lag), "lag {}", m.openness_lag);
+    assert!(m.openness_r >= 0.85 && m.width_r >= 0.75, "openness r {}, width r {}", m.openness_r, m.width_r);
     assert!(m.openness_r > l.openness_r + 0.05 && m.width_r > l.width_r + 0.1);
     assert!(m.closure_rate > l.closure_rate, "closures {:?} vs {:?}", m.closures, l.closures);
     // the acceptance target on the 43 bilabials (measured 41/43; the nearest hit is at 0.24 of
     // the 0.25 threshold, far above any float difference between machines)
     assert!(m.closure_rate >= 0.95, "closures {:?}", m.closures);
+    // seals a player sees (the seal layer): ≤ 1 mm at ≥ 90 % of them (measured 41/43, the two
+    // misses the /b/ of "clubs" that no path closes)
+    assert!(m.seals.0 as f64 >= 0.9 * m.seals.1 as f64, "sealed ≤ 1 mm: {:?}", m.seals);
 }
 
 #[test]
@@ -204,8 +209,12 @@ fn the_shipped_models_arkit_output_lip_syncs_real_speech_too() {
     let (a, l) = (&arkit.real, &loud.real);
     println!("ARKit output {a:?}");
     assert!(a.openness_r >= 0.75 && a.width_r >= 0.6, "{a:?}");
-    assert!((-3.0..=1.0).contains(&a.openness_lag), "lag {}", a.openness_lag);
-    assert!(a.closure_rate >= 0.8 && a.closure_rate > l.closure_rate, "closures {:?}", a.closures);
+    assert!((-1.0..=1.0).contains(&a.openness_lag), "lag {}", a.openness_lag);
+    assert!(a.closure_rate > l.closure_rate, "closures {:?}", a.closures);
+    // the seal layer seals the ARKit head too (measured: closures and seals 41/43, as the
+    // vertex output; before it, 39/43 and 20/43)
+    assert!(a.closure_rate >= 0.95, "closures {:?}", a.closures);
+    assert!(a.seals.0 as f64 >= 0.9 * a.seals.1 as f64, "sealed ≤ 1 mm: {:?}", a.seals);
 }
 
 #[test]

@@ -190,6 +190,7 @@ impl VocaNet {
             arkit: self.arkit.as_ref().map(linear_to_layer).unwrap_or_else(|| LinearLayer::zeros(0, CODE_DIM)),
             gate: None,
             emotions: None,
+            seal: None,
             jaw: linear_to_layer(&self.jaw),
             meta,
         };
@@ -285,6 +286,7 @@ pub mod jaw;
 pub mod pca;
 pub mod plot;
 pub mod run;
+pub mod seal;
 pub mod train;
 pub mod visemes;
 pub mod vocaset;
@@ -305,6 +307,8 @@ mod flame_tests;
 mod gate_tests;
 #[cfg(test)]
 mod jaw_tests;
+#[cfg(test)]
+mod seal_tests;
 #[cfg(test)]
 mod tests;
 #[cfg(test)]

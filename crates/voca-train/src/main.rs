@@ -369,6 +369,56 @@ enum Command {
         #[arg(long)]
         f16: bool,
     },
+    /// Gives a model its seal layer (`voca_train::seal`): a detector of sealed lips on the code
+    /// and the code change that seals the vertex and ARKit paths, fitted on a corpus's training
+    /// utterances heard by the model's network against the teacher's faces. Replaces a seal
+    /// layer the model has; the network and decoders are untouched.
+    FitSeal {
+        /// The model file.
+        #[arg(long)]
+        model: PathBuf,
+        /// A corpus folder (`voca-corpus generate`): its train and validation utterances.
+        #[arg(long)]
+        corpus: PathBuf,
+        /// Head file (the model's topology, with the ARKit shapes its teacher used).
+        #[arg(long, default_value = "assets/heads/default.vhead")]
+        head: PathBuf,
+        /// Training utterances to fit on.
+        #[arg(long, default_value_t = 600)]
+        utterances: usize,
+        /// Detector probability at and below which codes pass unchanged.
+        #[arg(long, default_value_t = 0.5)]
+        low: f32,
+        /// Detector probability at and above which codes are sealed fully.
+        #[arg(long, default_value_t = 0.85)]
+        high: f32,
+        /// How firmly the correction holds the ARKit weights still (0: not at all).
+        #[arg(long, default_value_t = 10.0)]
+        arkit_stiffness: f64,
+        /// Where to write the model with its seal layer (may be the input).
+        #[arg(long)]
+        out: PathBuf,
+        /// Write f16 weights (the live model ships so).
+        #[arg(long)]
+        f16: bool,
+    },
+    /// Delays a model's face by whole frames: its window reads that many rows less ahead, so
+    /// each frame gets the code the frame before had (the speech gate and seal layer follow);
+    /// look-ahead and latency fall by as much. The network and decoders are untouched.
+    Delay {
+        /// The model file.
+        #[arg(long)]
+        model: PathBuf,
+        /// Frames (60 fps) to delay by.
+        #[arg(long, default_value_t = 1)]
+        frames: usize,
+        /// Where to write the delayed model (may be the input).
+        #[arg(long)]
+        out: PathBuf,
+        /// Write f16 weights (the live model ships so).
+        #[arg(long)]
+        f16: bool,
+    },
     /// Distils a live model (`voca_train::distil`): the network on frame-local log-mel features
     /// with a window that reads `--ahead` rows after its frame, trained to give the teacher's
     /// codes; the teacher's decoders are copied. Writes `OUT/model.onnx` (no speech gate yet:
@@ -893,6 +943,68 @@ fn main() -> anyhow::Result<()> {
             let onnx = w.to_onnx(precision).map_err(|e| anyhow::anyhow!(e))?;
             std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
             println!("wrote {} with {} emotions", out.display(), voca::emotion::NUM_EMOTIONS);
+        }
+        Command::FitSeal { model, corpus, head, utterances, low, high, arkit_stiffness, out, f16 } => {
+            let bytes = std::fs::read(&model).with_context(|| format!("reading {}", model.display()))?;
+            let mut w = voca::net::VocaWeights::from_onnx_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
+            w.seal = None;
+            let head = HeadModel::load(&head)?;
+            let t0 = std::time::Instant::now();
+            let opts = voca_train::seal::SealOptions { utterances, low, high, arkit_stiffness, ..Default::default() };
+            let plain = w.to_onnx(voca::net::onnx::Precision::F32).map_err(|e| anyhow::anyhow!(e))?;
+            let net = voca::net::VocaModel::from_bytes(&plain, &model.display().to_string())?;
+            let fit = voca_train::seal::fit(&w, &net, &head, &corpus, &opts)?;
+            println!("fitted in {:.0} s", t0.elapsed().as_secs_f64());
+            for (what, r) in [("train", &fit.train), ("held out", &fit.held_out)] {
+                println!(
+                    "{what}: {} frames; teacher sealed {}: sealed fully {:.1} %, touched {:.1} %; gap {:.2} → {:.2} mm (ARKit {:.2} → {:.2}), \
+                     widest along the seam {:.2} → {:.2} mm (teacher {:.2}); teacher open {}: touched {:.1} %",
+                    r.frames,
+                    r.sealed,
+                    100.0 * r.sealed_full as f64 / r.sealed.max(1) as f64,
+                    100.0 * r.sealed_touched as f64 / r.sealed.max(1) as f64,
+                    r.sealed_gap_mm[0],
+                    r.sealed_gap_mm[1],
+                    r.sealed_arkit_gap_mm[0],
+                    r.sealed_arkit_gap_mm[1],
+                    r.sealed_seam_mm[0],
+                    r.sealed_seam_mm[1],
+                    r.teacher_seam_mm,
+                    r.open,
+                    100.0 * r.open_touched as f64 / r.open.max(1) as f64
+                );
+            }
+            let name = corpus.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let mut layer = fit.layer;
+            let h = &fit.held_out;
+            layer.description = format!(
+                "fitted by voca-train fit-seal on {} frames of corpus {name}; held out: {:.1} % of the teacher's sealed frames sealed, \
+                 {:.1} % of its open frames touched",
+                fit.train.frames,
+                100.0 * h.sealed_full as f64 / h.sealed.max(1) as f64,
+                100.0 * h.open_touched as f64 / h.open.max(1) as f64
+            );
+            w.seal = Some(layer);
+            let precision = if f16 { voca::net::onnx::Precision::F16 } else { voca::net::onnx::Precision::F32 };
+            let onnx = w.to_onnx(precision).map_err(|e| anyhow::anyhow!(e))?;
+            std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
+            println!("wrote {} with a seal layer", out.display());
+        }
+        Command::Delay { model, frames, out, f16 } => {
+            let bytes = std::fs::read(&model).with_context(|| format!("reading {}", model.display()))?;
+            let mut w = voca::net::VocaWeights::from_onnx_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
+            let ahead = w.meta.window_ahead;
+            anyhow::ensure!(frames <= ahead, "{}: its window reads {ahead} rows ahead, it cannot be delayed by {frames}", model.display());
+            w.meta.window_ahead = ahead - frames;
+            let precision = if f16 { voca::net::onnx::Precision::F16 } else { voca::net::onnx::Precision::F32 };
+            let onnx = w.to_onnx(precision).map_err(|e| anyhow::anyhow!(e))?;
+            std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
+            println!(
+                "wrote {}: its window reads {} rows ahead (was {ahead}), the face {frames} frame{} later",
+                out.display(),
+                ahead - frames,
+                if frames == 1 { "" } else { "s" }
+            );
         }
         Command::FitJaw { model, head, out } => {
             let bytes = std::fs::read(&model).with_context(|| format!("reading {}", model.display()))?;

@@ -370,3 +370,75 @@ fn a_speech_gate_travels_in_the_model_file_and_rests_the_codes_it_rejects() {
     bad.gate.as_mut().unwrap().weight.pop();
     assert!(bad.to_onnx(Precision::F32).unwrap_err().contains("speech gate"));
 }
+
+#[test]
+fn a_seal_layer_travels_in_the_model_file_and_seals_the_codes_it_detects() {
+    let mut w = VocaWeights::random(meta(16, 30), 5);
+    let plain = VocaModel::from_bytes(&w.to_onnx(Precision::F32).unwrap(), "plain.onnx").unwrap();
+    assert!(plain.seal().is_none());
+    let windows = random_windows(40, 16, 6);
+    let raw = plain.codes(&windows).unwrap();
+    // the detector reads code 0 (sure where it is above its median); one path whose y gap is
+    // code 1 + 2 mm, corrected through code 1 alone
+    let mut c0: Vec<f32> = raw.slice(s![.., .., 0]).iter().copied().collect();
+    c0.sort_by(f32::total_cmp);
+    let median = c0[c0.len() / 2];
+    let mut weight = vec![0.0; CODE_DIM];
+    weight[0] = 1e4;
+    let mut gap = vec![0.0; 3 * CODE_DIM];
+    gap[CODE_DIM + 1] = 1.0;
+    let mut correction = vec![0.0; CODE_DIM * 3];
+    correction[3 + 1] = 1.0;
+    w.seal = Some(voca::net::SealLayer {
+        weight,
+        bias: -1e4 * median,
+        low: 0.5,
+        high: 0.9,
+        paths: vec!["vertices".into()],
+        gap,
+        gap_offset: vec![0.0, 2.0, 0.0],
+        target: vec![0.0, 0.1, 0.0],
+        correction,
+        pairs: Vec::new(),
+        description: "test".into(),
+    });
+    let bytes = w.to_onnx(Precision::F32).unwrap();
+    assert_eq!(VocaWeights::from_onnx_bytes(&bytes).unwrap().seal, w.seal, "the layer reads back as written");
+    let sealed = VocaModel::from_bytes(&bytes, "sealed.onnx").unwrap();
+    let codes = sealed.codes(&windows).unwrap();
+    assert_eq!(sealed.network_codes_range(&windows, 0..40).unwrap(), raw, "the network is the same with or without a seal layer");
+    let (mut touched, mut kept) = (0, 0);
+    for t in 0..40usize {
+        for k in 0..NUM_STYLES {
+            let (r, c) = (raw.slice(s![t, k, ..]), codes.slice(s![t, k, ..]));
+            if r[0] > median + 1e-3 {
+                assert!((c[1] + 2.0 - 0.1).abs() < 1e-4, "a detected code seals to the target: {} → {}", r[1], c[1]);
+                touched += 1;
+            } else if r[0] < median - 1e-3 {
+                assert_eq!(r, c, "an undetected code passes unchanged");
+                kept += 1;
+            }
+            assert_eq!(r.slice(s![2..]), c.slice(s![2..]), "only the correction's code moves");
+        }
+    }
+    assert!(touched > 100 && kept > 100, "{touched} sealed, {kept} kept");
+    assert_eq!(sealed.codes_range(&windows, 10..30).unwrap(), codes.slice(s![10..30, .., ..]), "a range seals as the whole");
+    let mut bad = w.clone();
+    bad.seal.as_mut().unwrap().gap_offset.pop();
+    assert!(bad.to_onnx(Precision::F32).unwrap_err().contains("seal layer"));
+}
+
+#[test]
+fn a_model_whose_window_reads_one_row_less_ahead_gives_each_frame_the_code_before() {
+    let mut w = VocaWeights::random(meta(12, 30), 8);
+    let on_time = VocaModel::from_bytes(&w.to_onnx(Precision::F32).unwrap(), "on_time.onnx").unwrap();
+    w.meta.window_ahead -= 1;
+    let late = VocaModel::from_bytes(&w.to_onnx(Precision::F32).unwrap(), "late.onnx").unwrap();
+    let windows = random_windows(40, 12, 2);
+    let (a, b) = (on_time.codes(&windows).unwrap(), late.codes(&windows).unwrap());
+    // away from the clip's start and end, where windows are padded
+    for t in WINDOW..40 - WINDOW {
+        let worst = (&b.slice(s![t, .., ..]) - &a.slice(s![t - 1, .., ..])).mapv(f32::abs).fold(0.0f32, |m, &x| m.max(x));
+        assert!(worst < 1e-5, "frame {t}: {worst}");
+    }
+}

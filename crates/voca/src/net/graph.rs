@@ -148,6 +148,9 @@ pub struct VocaWeights {
     /// The emotions, when the model has them: JSON in the file's `voca.emotions` metadata
     /// ([`crate::emotion`]).
     pub emotions: Option<crate::emotion::EmotionLayer>,
+    /// The seal layer on the codes (bilabials that seal), when the model has one: JSON in the
+    /// file's `voca.seal` metadata, applied by [`crate::net::VocaModel::codes`] after the gate.
+    pub seal: Option<super::SealLayer>,
 }
 
 /// A small deterministic generator (SplitMix64) so initial weights are reproducible.
@@ -219,6 +222,7 @@ impl VocaWeights {
             jaw: LinearLayer::zeros(3, CODE_DIM),
             gate: None,
             emotions: None,
+            seal: None,
             meta,
         }
     }
@@ -289,6 +293,9 @@ impl VocaWeights {
         if let Some(e) = &self.emotions {
             e.validate()?;
         }
+        if let Some(s) = &self.seal {
+            s.validate()?;
+        }
         Ok(())
     }
 
@@ -347,6 +354,10 @@ impl VocaWeights {
             },
             emotions: match metadata(proto).find(|(k, _)| *k == "voca.emotions") {
                 Some((_, v)) => Some(serde_json::from_str(v).map_err(|e| format!("bad `voca.emotions` metadata: {e}"))?),
+                None => None,
+            },
+            seal: match metadata(proto).find(|(k, _)| *k == "voca.seal") {
+                Some((_, v)) => Some(serde_json::from_str(v).map_err(|e| format!("bad `voca.seal` metadata: {e}"))?),
                 None => None,
             },
             meta,
@@ -518,12 +529,16 @@ impl VocaWeights {
         let meta = serde_json::to_string(&self.meta).map_err(|e| e.to_string())?;
         let gate = self.gate.as_ref().map(serde_json::to_string).transpose().map_err(|e| e.to_string())?;
         let emotions = self.emotions.as_ref().map(serde_json::to_string).transpose().map_err(|e| e.to_string())?;
+        let seal = self.seal.as_ref().map(serde_json::to_string).transpose().map_err(|e| e.to_string())?;
         let mut props = vec![("voca", meta.as_str())];
         if let Some(gate) = &gate {
             props.push(("voca.gate", gate));
         }
         if let Some(emotions) = &emotions {
             props.push(("voca.emotions", emotions));
+        }
+        if let Some(seal) = &seal {
+            props.push(("voca.seal", seal));
         }
         Ok(g.to_bytes(&props))
     }

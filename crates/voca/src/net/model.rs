@@ -72,6 +72,7 @@ pub struct VocaModel {
     arkit: LinearLayer,
     jaw: LinearLayer,
     gate: Option<super::SpeechGate>,
+    seal: Option<super::SealLayer>,
     emotions: Option<Arc<crate::emotion::EmotionLayer>>,
 }
 
@@ -113,11 +114,11 @@ impl VocaModel {
             .and_then(|m| m.into_optimized())
             .and_then(|m| m.into_runnable())
             .map_err(tract_err)?;
-        let VocaWeights { meta, decoder, arkit, jaw, gate, emotions, .. } = w;
+        let VocaWeights { meta, decoder, arkit, jaw, gate, emotions, seal, .. } = w;
         let emotions = emotions.map(Arc::new);
         let jaw = if meta.has_jaw { jaw } else { LinearLayer::zeros(0, CODE_DIM) };
         let decoder_fingerprint = fingerprint(&decoder);
-        Ok(VocaModel { meta, name: name.into(), plan, decoder, decoder_fingerprint, arkit, jaw, gate, emotions })
+        Ok(VocaModel { meta, name: name.into(), plan, decoder, decoder_fingerprint, arkit, jaw, gate, seal, emotions })
     }
 
     /// What the model says about itself.
@@ -126,14 +127,15 @@ impl VocaModel {
     }
 
     /// Runs the encoder on all windows for all 8 styles: codes `[T, 8, 50]`, through the
-    /// model's speech gate when it has one.
+    /// model's speech gate and seal layer when it has them.
     pub fn codes(&self, windows: &FrameWindows) -> Result<Array3<f32>, ModelError> {
         self.codes_range(windows, 0..windows.len())
     }
 
     /// Codes `[frames.len(), 8, 50]` of the windows centred on `frames` only (each window still
     /// reads its neighbours): what streaming needs from a window of audio. Through the model's
-    /// speech gate ([`crate::net::SpeechGate`]), when it has one, which reads the same windows.
+    /// speech gate ([`crate::net::SpeechGate`]), when it has one, which reads the same windows,
+    /// then its seal layer ([`crate::net::SealLayer`]), which reads each frame's code alone.
     ///
     /// # Panics
     /// If `frames` reaches past the windows.
@@ -141,6 +143,9 @@ impl VocaModel {
         let mut codes = self.network_codes_range(windows, frames.clone())?;
         if let Some(gate) = &self.gate {
             gate.apply(windows, frames, self.meta.window_ahead, &mut codes);
+        }
+        if let Some(seal) = &self.seal {
+            seal.apply(&mut codes);
         }
         Ok(codes)
     }
@@ -150,12 +155,17 @@ impl VocaModel {
         self.gate.as_ref()
     }
 
+    /// The seal layer, when the model has one.
+    pub fn seal(&self) -> Option<&super::SealLayer> {
+        self.seal.as_ref()
+    }
+
     /// The emotions, when the model has them ([`crate::emotion`]).
     pub fn emotions(&self) -> Option<&Arc<crate::emotion::EmotionLayer>> {
         self.emotions.as_ref()
     }
 
-    /// The network's own codes for `frames`, without the speech gate (what the ONNX graph's
+    /// The network's own codes for `frames`, without the speech gate or seal layer (what the ONNX graph's
     /// `code` output gives; the trainer compares its weights with these).
     ///
     /// # Panics

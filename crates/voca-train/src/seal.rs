@@ -1,0 +1,473 @@
+//! Fitting a model's seal layer (`voca-train fit-seal`): bilabials that seal on every path.
+//!
+//! The layer ([`voca::net::SealLayer`]) has three parts, each fitted here on the corpus's
+//! training utterances, heard by the model's own network (its codes through the speech gate, as
+//! a game gets them), against the teacher's faces of the same utterances:
+//! - the **gap rows**: the inner lips' gap vector (`lip_upper_inner − lip_lower_inner`, mm) and
+//!   the vertical gaps of [`seam_pairs`] along the inner lips to either corner, of a code on each
+//!   path, exact for the linear decoders: the vertex decoder, and the ARKit head on the head's own
+//!   expression shapes (unclamped);
+//! - the **detector**: logistic regression of "the teacher's lips are sealed" (gap below
+//!   [`SEALED_MM`]) on the code, the sealed frames weighted to balance the classes, a ridge on
+//!   the weights;
+//! - the **correction**: the most likely code change, under the covariance of the network's
+//!   codes, that brings every path's gap rows to the teacher's mean sealed ones:
+//!   `K = Σ Gᵀ (G Σ Gᵀ + εI)⁻¹` (a Gaussian conditioned on `G z = t`, with a little observation
+//!   noise `ε` so that rows the code cannot meet at once are met in least squares).
+//!
+//! The report counts, on held-out utterances, the teacher-sealed frames the layer seals and the
+//! open frames it touches.
+
+use std::path::Path;
+
+use anyhow::Context;
+use ndarray::{Array1, Array2, Axis};
+use voca::CODE_DIM;
+use voca::head::{FaceParams, HeadModel};
+use voca::net::{SealLayer, VocaModel, VocaWeights};
+use voca_corpus::corpus::Split;
+
+use crate::data::Dataset;
+use crate::pca::floored_inverse;
+
+/// The teacher's lips count as sealed below this inner-lip gap, mm.
+pub const SEALED_MM: f32 = 0.5;
+/// The teacher's lips count as open above this gap, mm (for the report).
+pub const OPEN_MM: f32 = 3.0;
+
+/// How to fit.
+#[derive(Clone, Debug)]
+pub struct SealOptions {
+    /// Training utterances used (spread over the corpus's train split).
+    pub utterances: usize,
+    /// Held-out utterances for the report (the validation split).
+    pub held_out: usize,
+    /// Detector probability at and below which codes pass unchanged.
+    pub low: f32,
+    /// Probability at and above which codes are sealed fully.
+    pub high: f32,
+    /// Ridge on the detector's weights, relative to the frame count.
+    pub ridge: f64,
+    /// Seam pairs either side of the centre ([`seam_pairs`]).
+    pub pairs_per_side: usize,
+    /// How softly the correction meets the targets: the observation noise of the conditioning,
+    /// relative to the mean prior variance of a gap row (0: exactly, where it can).
+    pub softness: f64,
+    /// How firmly the correction holds the ARKit weights still outside the ARKit path's own
+    /// rows (relative weight of `AᵀA` in the prior's precision; 0: not at all).
+    pub arkit_stiffness: f64,
+    /// Whether the correction holds the mouth's width and the jaw still ([`held_rows`]).
+    pub hold: bool,
+}
+
+impl Default for SealOptions {
+    fn default() -> Self {
+        SealOptions {
+            utterances: 600,
+            held_out: 150,
+            low: 0.5,
+            high: 0.85,
+            ridge: 1e-3,
+            pairs_per_side: 4,
+            softness: 1e-4,
+            arkit_stiffness: 10.0,
+            hold: true,
+        }
+    }
+}
+
+/// Frame counts on one set of utterances.
+#[derive(Clone, Debug, Default)]
+pub struct SealReport {
+    /// Frames.
+    pub frames: usize,
+    /// Frames where the teacher seals.
+    pub sealed: usize,
+    /// Of those, sealed by the layer at full strength.
+    pub sealed_full: usize,
+    /// Of those, touched at all.
+    pub sealed_touched: usize,
+    /// Frames where the teacher's lips are open (gap above [`OPEN_MM`]).
+    pub open: usize,
+    /// Of those, touched by the layer.
+    pub open_touched: usize,
+    /// Mean vertex-path gap (mm) at the teacher's sealed frames: network, through the layer.
+    pub sealed_gap_mm: [f64; 2],
+    /// Mean ARKit-path gap (mm, the weights clamped to [0, 1] as a character shows them) at the
+    /// teacher's sealed frames: network, layer.
+    pub sealed_arkit_gap_mm: [f64; 2],
+    /// Mean over the teacher's sealed frames of the widest vertical gap along the seam (mm, the
+    /// centre and every pair), on the vertex path: network, layer.
+    pub sealed_seam_mm: [f64; 2],
+    /// The same for the teacher's own face.
+    pub teacher_seam_mm: f64,
+}
+
+/// The fitted layer and its reports.
+#[derive(Clone, Debug)]
+pub struct SealFit {
+    /// The layer for the model file.
+    pub layer: SealLayer,
+    /// On the training utterances.
+    pub train: SealReport,
+    /// On the held-out utterances.
+    pub held_out: SealReport,
+}
+
+/// Pairs of skin vertices (upper lip, lower lip) along the inner lips, either side of the
+/// centre: at each of `per_side` evenly spaced points between the centre and each mouth corner,
+/// the upper- and lower-lip vertices of the lip region nearest each other at rest (the inner
+/// edges the lips seal along). Together with the centre's `lip_upper_inner` / `lip_lower_inner`
+/// they span the mouth, so a seal closes its whole width, not a point.
+pub fn seam_pairs(head: &HeadModel, per_side: usize) -> anyhow::Result<Vec<[u32; 2]>> {
+    let t = &head.template;
+    let p = |name: &str| -> anyhow::Result<[f32; 3]> {
+        let r = t.row(head.landmark(name)?);
+        Ok([r[0], r[1], r[2]])
+    };
+    let (u, l, cl, cr) = (p("lip_upper_inner")?, p("lip_lower_inner")?, p("mouth_corner_left")?, p("mouth_corner_right")?);
+    let seam_y = 0.5 * (u[1] + l[1]);
+    let centre_x = 0.5 * (u[0] + l[0]);
+    let lips = head.lip_region()?;
+    let (upper, lower): (Vec<usize>, Vec<usize>) = lips.iter().partition(|&&v| t[[v, 1]] > seam_y);
+    let mut pairs = Vec::new();
+    for corner in [cl, cr] {
+        for k in 1..=per_side {
+            let x = centre_x + (corner[0] - centre_x) * k as f32 / (per_side + 1) as f32;
+            let near = |v: &usize| (t[[*v, 0]] - x).abs() < 3e-3;
+            let (us, ls): (Vec<usize>, Vec<usize>) =
+                (upper.iter().copied().filter(near).collect(), lower.iter().copied().filter(near).collect());
+            let best = us
+                .iter()
+                .flat_map(|&a| ls.iter().map(move |&b| (a, b)))
+                .map(|(a, b)| ((0..3).map(|c| (t[[a, c]] - t[[b, c]]).powi(2)).sum::<f32>(), a, b))
+                .min_by(|x, y| x.0.total_cmp(&y.0));
+            let (_, a, b) = best.with_context(|| format!("no lip vertices near x = {x:.4} between the mouth's centre and corner"))?;
+            pairs.push([a as u32, b as u32]);
+        }
+    }
+    Ok(pairs)
+}
+
+/// Row `r` of a path: the centre's gap vector (rows 0–2), then each pair's vertical gap.
+fn row_points(head: &HeadModel, pairs: &[[u32; 2]]) -> anyhow::Result<Vec<(usize, usize, usize)>> {
+    let (u, l) = (head.landmark("lip_upper_inner")?, head.landmark("lip_lower_inner")?);
+    Ok((0..3).map(|c| (u, l, c)).chain(pairs.iter().map(|p| (p[0] as usize, p[1] as usize, 1))).collect())
+}
+
+/// Gap rows `[P·R, 50]` and offsets `[P·R]` (mm) of codes on the vertex and ARKit paths (rows as
+/// [`voca::net::SealLayer::gap`] lays them out).
+pub fn gap_rows(weights: &VocaWeights, head: &HeadModel, pairs: &[[u32; 2]]) -> anyhow::Result<(Array2<f64>, Array1<f64>)> {
+    let d = &weights.decoder;
+    anyhow::ensure!(
+        d.out_features == head.vertex_count() * 3,
+        "the model's decoder is for {} vertices, the head has {}",
+        d.out_features / 3,
+        head.vertex_count()
+    );
+    let points = row_points(head, pairs)?;
+    let r = points.len();
+    let rest = head.vertices(&FaceParams::default())?;
+    let mut g = Array2::<f64>::zeros((2 * r, CODE_DIM));
+    let mut g0 = Array1::<f64>::zeros(2 * r);
+    let a = &weights.arkit;
+    let names = &weights.meta.arkit_names;
+    anyhow::ensure!(a.out_features == names.len() && !names.is_empty(), "the model has no ARKit output to seal");
+    let shapes: Vec<Option<usize>> = names.iter().map(|n| head.expression.index(n)).collect();
+    for (row, &(u, l, c)) in points.iter().enumerate() {
+        let r0 = f64::from(rest[[u, c]] - rest[[l, c]]) * 1e3;
+        // vertices: decoder rows of the two vertices
+        for k in 0..CODE_DIM {
+            g[[row, k]] = f64::from(d.weight[(u * 3 + c) * CODE_DIM + k] - d.weight[(l * 3 + c) * CODE_DIM + k]) * 1e3;
+        }
+        g0[row] = r0 + f64::from(d.bias[u * 3 + c] - d.bias[l * 3 + c]) * 1e3;
+        // ARKit: each weight's shape moves the gap by its vertices' difference
+        g0[r + row] = r0;
+        for (j, s) in shapes.iter().enumerate() {
+            let Some(s) = *s else { continue };
+            let shape = head.expression.data.index_axis(Axis(0), s);
+            let dg = f64::from(shape[[u, c]] - shape[[l, c]]) * 1e3;
+            for k in 0..CODE_DIM {
+                g[[r + row, k]] += dg * f64::from(a.weight[j * CODE_DIM + k]);
+            }
+            g0[r + row] += dg * f64::from(a.bias[j]);
+        }
+    }
+    Ok((g, g0))
+}
+
+/// Rows the correction holds still (per unit code): the mouth's width vector
+/// (`mouth_corner_left − mouth_corner_right`, mm) on the vertex and ARKit paths, so a seal
+/// neither narrows nor widens the mouth; and the jaw: the lower teeth's mean displacement on the
+/// vertex path (mm) and the jaw output (the model's jaw rotation, when it has one), so the lips
+/// seal by themselves and the jaw output keeps turning as the vertex output's jaw does.
+fn held_rows(weights: &VocaWeights, head: &HeadModel) -> anyhow::Result<Array2<f64>> {
+    let (a, b) = (head.landmark("mouth_corner_left")?, head.landmark("mouth_corner_right")?);
+    let d = &weights.decoder;
+    let names = &weights.meta.arkit_names;
+    let mut rows: Vec<Array1<f64>> = Vec::new();
+    for c in 0..3 {
+        rows.push(
+            (0..CODE_DIM).map(|k| f64::from(d.weight[(a * 3 + c) * CODE_DIM + k] - d.weight[(b * 3 + c) * CODE_DIM + k]) * 1e3).collect(),
+        );
+        let mut w = Array1::<f64>::zeros(CODE_DIM);
+        for (j, n) in names.iter().enumerate() {
+            let Some(s) = head.expression.index(n) else { continue };
+            let shape = head.expression.data.index_axis(Axis(0), s);
+            let dw = f64::from(shape[[a, c]] - shape[[b, c]]) * 1e3;
+            for k in 0..CODE_DIM {
+                w[k] += dw * f64::from(weights.arkit.weight[j * CODE_DIM + k]);
+            }
+        }
+        rows.push(w);
+    }
+    let teeth = crate::jaw::jaw_vertices(head);
+    if !teeth.is_empty() {
+        for c in 0..3 {
+            let mut w = Array1::<f64>::zeros(CODE_DIM);
+            for &v in &teeth {
+                for k in 0..CODE_DIM {
+                    w[k] += f64::from(d.weight[(v * 3 + c) * CODE_DIM + k]) * 1e3 / teeth.len() as f64;
+                }
+            }
+            rows.push(w);
+        }
+    }
+    if weights.meta.has_jaw {
+        for c in 0..3 {
+            // radians, as milliradians to sit with the millimetres
+            rows.push((0..CODE_DIM).map(|k| f64::from(weights.jaw.weight[c * CODE_DIM + k]) * 1e3).collect());
+        }
+    }
+    let views: Vec<_> = rows.iter().map(|r| r.view().insert_axis(Axis(0))).collect();
+    Ok(ndarray::concatenate(Axis(0), &views)?)
+}
+
+/// Frames of a set: the network's codes and the teacher's gap rows (mm, on the head).
+struct Frames {
+    codes: Array2<f64>,
+    teacher: Array2<f64>,
+}
+
+fn frames(corpus: &Path, model: &VocaModel, head: &HeadModel, pairs: &[[u32; 2]], split: Split, count: usize) -> anyhow::Result<Frames> {
+    let data = Dataset::load_named(corpus, &model.meta().encoder, &[split], Some(count.max(1)))?;
+    anyhow::ensure!(!data.clips.is_empty(), "{}: no {split:?} utterances", corpus.display());
+    let names = &data.manifest.arkit_names;
+    let points = row_points(head, pairs)?;
+    let rest = head.vertices(&FaceParams::default())?;
+    let rest_rows: Vec<f64> = points.iter().map(|&(u, l, c)| f64::from(rest[[u, c]] - rest[[l, c]]) * 1e3).collect();
+    let dshape: Vec<Vec<f64>> = names
+        .iter()
+        .map(|n| {
+            let s = head.expression.index(n).with_context(|| format!("the head has no `{n}`"))?;
+            let shape = head.expression.data.index_axis(Axis(0), s);
+            Ok(points.iter().map(|&(u, l, c)| f64::from(shape[[u, c]] - shape[[l, c]]) * 1e3).collect())
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let (mut codes, mut teacher) = (Vec::new(), Vec::new());
+    for clip in &data.clips {
+        let Some(r) = clip.renderings.first() else { continue };
+        let z = model.codes(&clip.windows)?;
+        let t = z.dim().0.min(r.weights.nrows());
+        for i in 0..t {
+            codes.extend(z.slice(ndarray::s![i, r.style.min(voca::NUM_STYLES - 1), ..]).iter().map(|&v| f64::from(v)));
+            let mut g = rest_rows.clone();
+            for (k, &w) in r.weights.row(i).iter().enumerate() {
+                for (x, d) in g.iter_mut().zip(&dshape[k]) {
+                    *x += f64::from(w) * d;
+                }
+            }
+            teacher.extend(g);
+        }
+    }
+    let n = codes.len() / CODE_DIM;
+    Ok(Frames { codes: Array2::from_shape_vec((n, CODE_DIM), codes)?, teacher: Array2::from_shape_vec((n, points.len()), teacher)? })
+}
+
+/// The centre's gap (mm) of a frame's rows.
+fn norm(v: ndarray::ArrayView1<f64>) -> f64 {
+    v.iter().take(3).map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// Logistic regression by Newton's method with a ridge on the weights (not the bias); rows of
+/// `x` are `[features…, 1]`.
+fn logistic(x: &Array2<f64>, y: &[bool], weight: &[f64], ridge: f64) -> Array1<f64> {
+    let p = x.ncols();
+    let mut beta = Array1::<f64>::zeros(p);
+    for _ in 0..25 {
+        let logits = x.dot(&beta);
+        let mut grad = Array1::<f64>::zeros(p);
+        let mut xs = x.clone();
+        for (i, (&s, mut row)) in logits.iter().zip(xs.outer_iter_mut()).enumerate() {
+            let q = 1.0 / (1.0 + (-s).exp());
+            let target = if y[i] { 1.0 } else { 0.0 };
+            grad.scaled_add(weight[i] * (q - target), &x.row(i));
+            row *= (weight[i] * q * (1.0 - q)).sqrt();
+        }
+        let mut h = xs.t().dot(&xs);
+        for a in 0..p - 1 {
+            h[[a, a]] += ridge;
+            grad[a] += ridge * beta[a];
+        }
+        let step = floored_inverse(&h).dot(&grad);
+        beta -= &step;
+        if step.mapv(f64::abs).sum() < 1e-8 {
+            break;
+        }
+    }
+    beta
+}
+
+/// The centre's gap (mm) of a code on the ARKit path as a character shows it: the weights
+/// clamped to [0, 1] on the head's shapes.
+struct ClampedArkit {
+    a: Array2<f64>,
+    a0: Array1<f64>,
+    rest: Array1<f64>,
+    shapes: Array2<f64>,
+}
+
+impl ClampedArkit {
+    fn new(weights: &VocaWeights, head: &HeadModel) -> anyhow::Result<Self> {
+        let (u, l) = (head.landmark("lip_upper_inner")?, head.landmark("lip_lower_inner")?);
+        let rest = head.vertices(&FaceParams::default())?;
+        let k = weights.arkit.out_features;
+        let mut shapes = Array2::<f64>::zeros((k, 3));
+        for (j, n) in weights.meta.arkit_names.iter().enumerate() {
+            if let Some(s) = head.expression.index(n) {
+                let shape = head.expression.data.index_axis(Axis(0), s);
+                for c in 0..3 {
+                    shapes[[j, c]] = f64::from(shape[[u, c]] - shape[[l, c]]) * 1e3;
+                }
+            }
+        }
+        Ok(ClampedArkit {
+            a: Array2::from_shape_vec((k, CODE_DIM), weights.arkit.weight.iter().map(|&x| f64::from(x)).collect())?,
+            a0: weights.arkit.bias.iter().map(|&x| f64::from(x)).collect(),
+            rest: (0..3).map(|c| f64::from(rest[[u, c]] - rest[[l, c]]) * 1e3).collect(),
+            shapes,
+        })
+    }
+
+    fn gap(&self, code: &[f32]) -> f64 {
+        let z: Array1<f64> = code.iter().map(|&x| f64::from(x)).collect();
+        let w = (self.a.dot(&z) + &self.a0).mapv(|x| x.clamp(0.0, 1.0));
+        (w.dot(&self.shapes) + &self.rest).mapv(|x| x * x).sum().sqrt()
+    }
+}
+
+fn report(layer: &SealLayer, f: &Frames, arkit: &ClampedArkit) -> SealReport {
+    let mut r = SealReport { frames: f.codes.nrows(), ..Default::default() };
+    for (z, t) in f.codes.outer_iter().zip(f.teacher.outer_iter()) {
+        let code: Vec<f32> = z.iter().map(|&v| v as f32).collect();
+        let mut sealed = code.clone();
+        let s = layer.apply_code(&mut sealed);
+        let tg = norm(t);
+        if tg < f64::from(SEALED_MM) {
+            r.sealed += 1;
+            r.sealed_full += usize::from(s >= 1.0);
+            r.sealed_touched += usize::from(s > 0.0);
+            let (before, after) = (layer.gaps(&code), layer.gaps(&sealed));
+            let per = before.len() / 2;
+            let mag = |g: &[f32], p: usize| f64::from(g[per * p..per * p + 3].iter().map(|x| x * x).sum::<f32>().sqrt());
+            // the widest vertical gap along the seam (the centre and every pair)
+            let seam = |g: &[f32], p: usize| {
+                f64::from(g[per * p + 1]).max(g[per * p + 3..per * (p + 1)].iter().fold(0.0f64, |m, &x| m.max(f64::from(x))))
+            };
+            r.sealed_gap_mm[0] += mag(&before, 0);
+            r.sealed_gap_mm[1] += mag(&after, 0);
+            r.sealed_arkit_gap_mm[0] += arkit.gap(&code);
+            r.sealed_arkit_gap_mm[1] += arkit.gap(&sealed);
+            r.sealed_seam_mm[0] += seam(&before, 0);
+            r.sealed_seam_mm[1] += seam(&after, 0);
+            r.teacher_seam_mm += t.iter().skip(3).fold(t[1].max(0.0), |m, &x| m.max(x));
+        } else if tg > f64::from(OPEN_MM) {
+            r.open += 1;
+            r.open_touched += usize::from(s > 0.0);
+        }
+    }
+    let n = r.sealed.max(1) as f64;
+    r.sealed_gap_mm = r.sealed_gap_mm.map(|v| v / n);
+    r.sealed_arkit_gap_mm = r.sealed_arkit_gap_mm.map(|v| v / n);
+    r.sealed_seam_mm = r.sealed_seam_mm.map(|v| v / n);
+    r.teacher_seam_mm /= n;
+    r
+}
+
+/// Fits the seal layer for `model` (its `weights` as read from the file, without a seal layer;
+/// `model` built from them; the decoder is for `head`) on `corpus`.
+pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &Path, opts: &SealOptions) -> anyhow::Result<SealFit> {
+    anyhow::ensure!(model.seal().is_none(), "fit the seal layer on a model without one (its codes are the network's own)");
+    let pairs = seam_pairs(head, opts.pairs_per_side)?;
+    let (mut g, mut g0) = gap_rows(weights, head, &pairs)?;
+    let rows = g.nrows();
+    // the ARKit path is held to the centre only: closing the sides needs weights below zero,
+    // which an ARKit character clamps away (and asking for them costs the centre its seal)
+    for row in rows / 2 + 3..rows {
+        g.row_mut(row).fill(0.0);
+        g0[row] = 0.0;
+    }
+    let train = frames(corpus, model, head, &pairs, Split::Train, opts.utterances)?;
+    let n = train.codes.nrows();
+    // the detector
+    let sealed: Vec<bool> = train.teacher.outer_iter().map(|t| norm(t) < f64::from(SEALED_MM)).collect();
+    let positives = sealed.iter().filter(|&&s| s).count();
+    anyhow::ensure!(positives > 0, "{}: the teacher seals no frame of the utterances used", corpus.display());
+    let wpos = (n - positives) as f64 / positives as f64;
+    let weight: Vec<f64> = sealed.iter().map(|&s| if s { wpos } else { 1.0 }).collect();
+    let mut x = Array2::<f64>::ones((n, CODE_DIM + 1));
+    x.slice_mut(ndarray::s![.., ..CODE_DIM]).assign(&train.codes);
+    let beta = logistic(&x, &sealed, &weight, opts.ridge * n as f64);
+    // the target: the teacher's mean sealed gap rows, on both paths
+    let mut t = Array1::<f64>::zeros(rows / 2);
+    for (row, &s) in train.teacher.outer_iter().zip(&sealed) {
+        if s {
+            t += &row;
+        }
+    }
+    t /= positives as f64;
+    // along the seam the lips touch: the teacher's own sealed face leaves the sides open (its
+    // shapes close the centre), so the pairs' vertical gaps aim at zero
+    t.slice_mut(ndarray::s![3..]).fill(0.0);
+    // the correction: the code covariance conditioned on every path's gap
+    let mean = train.codes.mean_axis(Axis(0)).context("no frames")?;
+    let centred = &train.codes - &mean;
+    let mut sigma = centred.t().dot(&centred) / n as f64;
+    if opts.arkit_stiffness > 0.0 {
+        // a prior that also holds the ARKit weights still: precision Σ⁻¹ + λ AᵀA, λ relative
+        let a =
+            Array2::from_shape_vec((weights.arkit.out_features, CODE_DIM), weights.arkit.weight.iter().map(|&x| f64::from(x)).collect())?;
+        let ata = a.t().dot(&a);
+        let precision = floored_inverse(&sigma);
+        let trace = |m: &Array2<f64>| (0..CODE_DIM).map(|i| m[[i, i]]).sum::<f64>();
+        let lambda = opts.arkit_stiffness * trace(&precision) / trace(&ata).max(1e-12);
+        sigma = floored_inverse(&(&precision + &(ata * lambda)));
+    }
+    // rows the correction holds: the mouth's width on both paths and the jaw ([`held_rows`])
+    let hold = if opts.hold { held_rows(weights, head)? } else { Array2::zeros((0, CODE_DIM)) };
+    let h = ndarray::concatenate(Axis(0), &[g.view(), hold.view()])?;
+    let all = h.nrows();
+    let hsh = h.dot(&sigma).dot(&h.t());
+    let eps = opts.softness * (0..all).map(|i| hsh[[i, i]]).sum::<f64>() / all as f64;
+    let k_all = sigma.dot(&h.t()).dot(&floored_inverse(&(&hsh + &(Array2::<f64>::eye(all) * eps))));
+    // the held rows' errors are zero by definition: only the gap rows' columns are kept
+    let k = k_all.slice(ndarray::s![.., ..rows]).to_owned();
+    let f = |v: &mut dyn Iterator<Item = f64>| v.map(|x| x as f32).collect::<Vec<f32>>();
+    let layer = SealLayer {
+        weight: f(&mut beta.iter().take(CODE_DIM).copied()),
+        bias: beta[CODE_DIM] as f32,
+        low: opts.low,
+        high: opts.high,
+        paths: vec!["vertices".into(), "arkit".into()],
+        gap: f(&mut g.iter().copied()),
+        gap_offset: f(&mut g0.iter().copied()),
+        target: f(&mut t.iter().chain(t.iter()).copied()),
+        correction: f(&mut k.iter().copied()),
+        pairs,
+        description: String::new(),
+    };
+    layer.validate().map_err(|e| anyhow::anyhow!(e))?;
+    let held = frames(corpus, model, head, &layer.pairs, Split::Val, opts.held_out)?;
+    let arkit = ClampedArkit::new(weights, head)?;
+    Ok(SealFit { train: report(&layer, &train, &arkit), held_out: report(&layer, &held, &arkit), layer })
+}

@@ -1,0 +1,93 @@
+//! `fit-seal` on a small teacher-rendered corpus with an untrained network: a valid layer for
+//! the vertex and ARKit paths whose gap rows are the decoders' own, which seals the frames it
+//! detects and travels in the model file. (The shipped model's seals on real speech are checked
+//! in `eval_tests`.)
+
+use std::path::PathBuf;
+
+use ndarray::Array1;
+use voca::head::{ARKIT_52, FaceParams, HeadModel};
+use voca::net::onnx::Precision;
+use voca::net::{ModelMeta, VocaModel, VocaWeights};
+use voca_corpus::corpus::Split;
+
+use crate::seal::{SealOptions, fit, gap_rows, seam_pairs};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+#[test]
+fn a_fitted_seal_layer_reads_the_decoders_gaps_and_seals_what_it_detects() {
+    let dir = tempfile::tempdir().unwrap();
+    let head = HeadModel::load(root().join("assets/heads/default.vhead")).unwrap();
+    let specs: [voca_corpus::fixture::Spec<'_>; 4] = [
+        ("u000000", &["sil", "m", "aa", "p", "aa", "b", "iy", "sil"], &[0], Split::Train, "espeak-"),
+        ("u000001", &["sil", "b", "ow", "m", "ae", "p", "sil"], &[3], Split::Train, "espeak-"),
+        ("u000002", &["sil", "p", "aa", "m", "uw", "b", "sil"], &[5], Split::Train, "flite-"),
+        ("u000003", &["sil", "m", "ae", "b", "iy", "sil"], &[0], Split::Val, "flite-"),
+    ];
+    voca_corpus::fixture::tone_corpus(dir.path(), &head, &specs).unwrap();
+    let meta = ModelMeta {
+        encoder: voca::features::LogMel::NAME.into(),
+        feature_dim: 80,
+        feature_fps: 50.0,
+        vertex_count: head.vertex_count(),
+        styles: (0..8).map(|i| format!("s{i}")).collect(),
+        arkit_names: ARKIT_52.iter().map(|s| s.to_string()).collect(),
+        has_jaw: false,
+        head: "default".into(),
+        description: String::new(),
+        window_ahead: voca::net::CENTRED_AHEAD,
+        widths: voca::net::VOCA_WIDTHS,
+    };
+    let w = VocaWeights::random(meta, 7);
+    let net = VocaModel::from_bytes(&w.to_onnx(Precision::F32).unwrap(), "random.onnx").unwrap();
+    let f = fit(&w, &net, &head, dir.path(), &SealOptions { utterances: 8, held_out: 2, ..Default::default() }).unwrap();
+    f.layer.validate().unwrap();
+    assert_eq!(f.layer.paths, ["vertices", "arkit"]);
+    println!("train {:?}\nheld out {:?}", f.train, f.held_out);
+    assert!(f.train.sealed > 10 && f.held_out.frames > 30, "{:?} {:?}", f.train, f.held_out);
+
+    // the gap rows are the decoders': a code's vertex gap, and its ARKit weights' gap on the head
+    let pairs = seam_pairs(&head, 4).unwrap();
+    assert_eq!(pairs, f.layer.pairs);
+    let (g, g0) = gap_rows(&w, &head, &pairs).unwrap();
+    let (u, l) = (head.landmark("lip_upper_inner").unwrap(), head.landmark("lip_lower_inner").unwrap());
+    let code: Vec<f32> = (0..voca::CODE_DIM).map(|k| ((k * 7 % 11) as f32 - 5.0) * 0.1).collect();
+    let v = &head.template + &net.decode_offsets(ndarray::ArrayView1::from(&code));
+    let arkit = net.decode_arkit(ndarray::ArrayView1::from(&code));
+    let expression: Vec<f32> =
+        head.expression.names.iter().map(|n| ARKIT_52.iter().position(|a| a == n).map_or(0.0, |k| arkit[k])).collect();
+    let va = head.vertices(&FaceParams { expression: &expression, ..Default::default() }).unwrap();
+    let gz = g.dot(&Array1::from_iter(code.iter().map(|&x| f64::from(x)))) + &g0;
+    // rows per path: the centre's 3, then one per pair
+    let r = g.nrows() / 2;
+    assert_eq!(r, 3 + pairs.len());
+    for c in 0..3 {
+        let (vert, ark) = (f64::from(v[[u, c]] - v[[l, c]]) * 1e3, f64::from(va[[u, c]] - va[[l, c]]) * 1e3);
+        assert!((gz[c] - vert).abs() < 1e-3, "vertex gap {c}: rows {} against the decoder's {vert}", gz[c]);
+        assert!((gz[r + c] - ark).abs() < 1e-3, "ARKit gap {c}: rows {} against the head's {ark}", gz[r + c]);
+    }
+    for (i, p) in pairs.iter().enumerate() {
+        let (a, b) = (p[0] as usize, p[1] as usize);
+        let vert = f64::from(v[[a, 1]] - v[[b, 1]]) * 1e3;
+        assert!((gz[3 + i] - vert).abs() < 1e-3, "pair {i}: rows {} against the decoder's {vert}", gz[3 + i]);
+        // the upper vertex above the lower at rest, either side of the centre
+        assert!(head.template[[a, 1]] > head.template[[b, 1]], "pair {i} {p:?}");
+    }
+    let centre = head.template[[u, 0]];
+    assert_eq!(pairs.iter().filter(|p| head.template[[p[0] as usize, 0]] > centre).count(), 4, "four pairs each side");
+
+    // what it detects, it seals: the teacher's sealed frames come nearer on both paths
+    assert!(f.train.sealed_touched > 0, "{:?}", f.train);
+    assert!(f.train.sealed_gap_mm[1] < f.train.sealed_gap_mm[0] - 0.1, "vertex gap {:?}", f.train.sealed_gap_mm);
+    assert!(f.train.sealed_arkit_gap_mm[1] < f.train.sealed_arkit_gap_mm[0] - 0.1, "ARKit gap {:?}", f.train.sealed_arkit_gap_mm);
+    // and the layer travels in the model file
+    let mut with = w.clone();
+    with.seal = Some(f.layer.clone());
+    let back = VocaWeights::from_onnx_bytes(&with.to_onnx(Precision::F32).unwrap()).unwrap();
+    assert_eq!(back.seal.as_ref(), Some(&f.layer));
+    let sealed = VocaModel::from_bytes(&with.to_onnx(Precision::F32).unwrap(), "sealed.onnx").unwrap();
+    assert!(fit(&with, &sealed, &head, dir.path(), &SealOptions::default()).is_err(), "a fit needs the network's own codes");
+}
