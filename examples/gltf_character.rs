@@ -11,8 +11,8 @@
 //! ```
 //!
 //! The character (`assets/characters/remeshed.glb`, written by
-//! `voca-head-build --character`) is the default head remeshed by Loop subdivision: 32 717
-//! vertices against the model's 8421, so the model's vertex output cannot drive it. It has
+//! `voca-head-build --character`) is the default head remeshed by Loop subdivision: 34 183
+//! vertices against the model's 8847, so the model's vertex output cannot drive it. It has
 //! ARKit blendshapes instead, eight of them under other names (`Jaw_Open`, `Mouth_Close`, …),
 //! two missing (`tongueOut`, `cheekPuff`) and one of its own (`Brows_Raise`). Bevy's glTF loader
 //! loads it as any other scene; [`ArkitFace`] writes the model's ARKit-52 output into its morph

@@ -277,6 +277,10 @@ fn part_material(
         base_color_texture: texture,
         perceptual_roughness: m.roughness,
         metallic: m.metallic,
+        // strand cards (lashes, brows): cut out by their texture's alpha, seen from both sides
+        alpha_mode: m.alpha_cutoff.map_or(AlphaMode::Opaque, AlphaMode::Mask),
+        double_sided: m.double_sided,
+        cull_mode: if m.double_sided { None } else { Some(bevy::render::render_resource::Face::Back) },
         ..Default::default()
     }
 }

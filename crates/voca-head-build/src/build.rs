@@ -59,6 +59,11 @@ pub struct Report {
     pub jaw_transfers: Vec<(String, String)>,
     /// Largest displacement of the neck ring removed from an identity component, metres.
     pub identity_anchor: f64,
+    /// Largest gap between the data's motion of a lash card vertex under a face shape and the
+    /// motion of the skin vertices it rides on, metres ([`crate::detail::lashes`]).
+    pub detail_fit: f64,
+    /// Skin texels darkened as the lips' seam (weight over 0.5).
+    pub crease_texels: usize,
 }
 
 /// One output vertex before seam duplication: a weighted mean of base-mesh vertices.
@@ -68,6 +73,9 @@ struct OutVertex {
     part: usize,
     /// Share of the jaw's motion (1 but in the generated mouth interior).
     jaw_share: f64,
+    /// Rest position minus the stencil's point, metres (zero but for the parts riding on the
+    /// skin, [`crate::detail`]); fields move a vertex by its stencil alone.
+    offset: DVec3,
 }
 
 /// A polygon corner: output vertex and texture coordinate (glTF convention: v down).
@@ -155,6 +163,22 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
         }
         h
     };
+    // the skin as the parts riding on it see it
+    let base_pos: Vec<DVec3> = obj.positions.iter().map(|p| DVec3::from_array(*p) * cfg.scale).collect();
+    let surface = crate::detail::Surface {
+        positions: &base_pos,
+        triangles: part_polys[0]
+            .iter()
+            .flat_map(|&i| {
+                let v = &obj.polygons[i].verts;
+                (1..v.len() - 1).map(move |k| [v[0], v[k], v[k + 1]])
+            })
+            .collect(),
+    };
+    let mut skin_verts: Vec<u32> = surface.triangles.iter().flatten().copied().collect();
+    skin_verts.sort_unstable();
+    skin_verts.dedup();
+    let detail = DetailInput { obj, scale: cfg.scale, surface: &surface, skin: &skin_verts, fields: &expr_fields };
     let mut out: Vec<OutVertex> = Vec::new();
     let mut obj_to_out: Vec<Option<u32>> = vec![None; n_obj];
     let mut pupils: Vec<(usize, u32)> = Vec::new();
@@ -176,7 +200,7 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
                     .with_context(|| format!("part `{}` is flat and cannot be moved", part_specs[pi].name))?,
                 None => vec![(v, 1.0)],
             };
-            out.push(OutVertex { stencil, part: pi, jaw_share: 1.0 });
+            out.push(OutVertex { stencil, part: pi, jaw_share: 1.0, offset: DVec3::ZERO });
         }
         let corner = |poly: usize, k: usize| -> Corner {
             let p = &obj.polygons[poly];
@@ -187,7 +211,11 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
             Corner { v: obj_to_out[p.verts[k] as usize].expect("vertex of this part"), uv }
         };
         let mut part: Vec<Vec<Corner>> = list.iter().map(|&i| (0..obj.polygons[i].verts.len()).map(|k| corner(i, k)).collect()).collect();
-        if let Some(g) = part_specs[pi].generate {
+        if let Some(g @ (Generate::Brows | Generate::Lashes)) = part_specs[pi].generate {
+            let (poly, fit) = add_detail(&mut out, pi, g, &part_specs[pi], &helper_of, &detail)?;
+            report.detail_fit = report.detail_fit.max(fit);
+            part = poly;
+        } else if let Some(g) = part_specs[pi].generate {
             let (poly, poles) = add_generated(&mut out, pi, g, &part_specs[pi], &helper_of, obj, cfg.scale)?;
             part = poly;
             if let Some(front) = poles.0 {
@@ -203,7 +231,8 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
     report.base_vertex = out.iter().map(|o| (o.stencil.len() == 1).then(|| o.stencil[0].0)).collect();
     report.stencils = out.iter().map(|o| o.stencil.clone()).collect();
     let pos_obj = |v: u32| DVec3::from_array(obj.positions[v as usize]);
-    let positions: Vec<DVec3> = out.iter().map(|o| o.stencil.iter().map(|&(v, w)| pos_obj(v) * w).sum::<DVec3>() * cfg.scale).collect();
+    let positions: Vec<DVec3> =
+        out.iter().map(|o| o.stencil.iter().map(|&(v, w)| pos_obj(v) * w).sum::<DVec3>() * cfg.scale + o.offset).collect();
 
     // triangles, grouped by part
     let mut tris: Vec<[Corner; 3]> = Vec::new();
@@ -469,15 +498,49 @@ pub fn build(src: &Source, cfg: &Config) -> Result<Built> {
     // materials: the skin textured from the region masks, the rest plain
     let mut textures = BTreeMap::new();
     if cfg.texture_size > 0 {
-        let png =
-            crate::texture::bake_skin(&src.root.join(crate::texture::MASK_DIR), cfg.texture_size).context("baking the skin texture")?;
+        let crease = lip_crease(&tris, &positions, &skin_topo, &landmarks, &out)?;
+        report.crease_texels = crate::texture::rasterize(&crease, cfg.texture_size).iter().filter(|&&w| w > 0.5).count();
+        let png = crate::texture::bake_skin(&src.root.join(crate::texture::MASK_DIR), cfg.texture_size, &crease)
+            .context("baking the skin texture")?;
         textures.insert("skin".to_string(), png);
+    }
+    // the detail parts' own images
+    let own_texture = |p: &PartSpec| -> Option<&'static str> {
+        match p.generate {
+            Some(Generate::Eye(crate::generate::EyeLayer::Iris)) => Some("iris"),
+            Some(Generate::Brows) => Some("brows"),
+            Some(Generate::Lashes) => Some("lashes"),
+            _ => None,
+        }
+    };
+    for p in &part_specs {
+        let colour = p.look.map_or([0.1; 3], |l| l.0.map(f64::from));
+        let png = match own_texture(p) {
+            Some("iris") => crate::strands::iris_png(
+                crate::config::IRIS_TEXTURE,
+                p.look.map_or(crate::config::IRIS_SRGB, |l| l.0),
+                crate::generate::PUPIL_SHARE,
+            )?,
+            Some("brows") => crate::strands::brows_png(256, 64, colour)?,
+            Some("lashes") => crate::strands::lashes_png(256, 64, colour)?,
+            _ => continue,
+        };
+        textures.entry(own_texture(p).expect("matched").to_string()).or_insert(png);
     }
     let materials = part_specs
         .iter()
         .map(|p| {
-            if p.name == "skin" && !textures.is_empty() {
-                Material { part: p.name.clone(), base_color: [1.0; 4], roughness: 0.5, metallic: 0.0, texture: Some("skin".into()) }
+            if let Some(t) = own_texture(p) {
+                let roughness = p.look.map_or(0.5, |l| l.1);
+                let card = t != "iris";
+                Material {
+                    texture: Some(t.into()),
+                    alpha_cutoff: card.then_some(0.5),
+                    double_sided: card,
+                    ..Material::srgb(&p.name, [1.0; 3], roughness)
+                }
+            } else if p.name == "skin" && textures.contains_key("skin") {
+                Material { texture: Some("skin".into()), ..Material::srgb(&p.name, [1.0; 3], 0.5) }
             } else if let Some((c, roughness)) = p.look {
                 Material::srgb(&p.name, c, roughness)
             } else {
@@ -553,7 +616,8 @@ type Poles = (Option<u32>, Option<Vec<(u32, f64)>>);
 
 /// Adds the vertices of a generated part ([`crate::generate`]), each following the part's
 /// helper groups through an affine stencil, and returns its polygons, its front pole (a
-/// pupil's centre) and the weights of its centre (an eyeball's white). Generated vertices get the texture coordinate (0, 0) (their materials are plain).
+/// pupil's centre) and the weights of its centre (an eyeball's white). Generated vertices without
+/// texture coordinates of their own (plain materials) get (0, 0).
 fn add_generated(
     out: &mut Vec<OutVertex>,
     pi: usize,
@@ -595,6 +659,7 @@ fn add_generated(
             let (up, lo, tongue) = (helper(0)?, helper(1)?, helper(2)?);
             (generate::mouth_interior(bounds(&up), bounds(&lo), bounds(&tongue)), vec![up, lo])
         }
+        Generate::Brows | Generate::Lashes => bail!("part `{}` rides on the skin (add_detail)", spec.name),
     };
     let first = out.len() as u32;
     for (&p, &share) in mesh.positions.iter().zip(&mesh.jaw_share) {
@@ -607,11 +672,130 @@ fn add_generated(
         } else {
             stencil(&helpers[0], p)?
         };
-        out.push(OutVertex { stencil, part: pi, jaw_share: share });
+        out.push(OutVertex { stencil, part: pi, jaw_share: share, offset: DVec3::ZERO });
     }
-    let polys = mesh.polys.iter().map(|poly| poly.iter().map(|&v| Corner { v: first + v, uv: Some([0.0, 0.0]) }).collect()).collect();
+    let uv = |v: u32| mesh.uvs.get(v as usize).copied().unwrap_or([0.0, 0.0]);
+    let polys = mesh.polys.iter().map(|poly| poly.iter().map(|&v| Corner { v: first + v, uv: Some(uv(v)) }).collect()).collect();
     let centre = mesh.centre.map(|c| c.into_iter().map(|(v, w)| (first + v, w)).collect());
     Ok((polys, (mesh.front_pole.map(|v| first + v), centre)))
+}
+
+/// What the parts riding on the skin are made from.
+struct DetailInput<'a> {
+    obj: &'a crate::obj::ObjMesh,
+    /// Metres per unit of the data (the fields' units).
+    scale: f64,
+    surface: &'a crate::detail::Surface<'a>,
+    /// The skin's base-mesh vertices.
+    skin: &'a [u32],
+    /// The face shapes over the base mesh (data units; only their ratios matter to the fit).
+    fields: &'a [Vec<[f64; 3]>],
+}
+
+/// Adds the vertices of a part riding on the skin ([`crate::detail`]) and returns its polygons
+/// and the largest fit error of its stencils, metres.
+fn add_detail(
+    out: &mut Vec<OutVertex>,
+    pi: usize,
+    g: Generate,
+    spec: &PartSpec,
+    helper_of: &BTreeMap<String, Vec<u32>>,
+    inp: &DetailInput,
+) -> Result<(Vec<Vec<Corner>>, f64)> {
+    let pos = |v: u32| inp.surface.positions[v as usize];
+    let eye = |group: &str| -> Result<(DVec3, f64)> {
+        let vs = helper_of.get(group).with_context(|| format!("part `{}` needs the helper eye `{group}`", spec.name))?;
+        let c = vs.iter().map(|&v| pos(v)).sum::<DVec3>() / vs.len() as f64;
+        Ok((c, vs.iter().map(|&v| pos(v).distance(c)).sum::<f64>() / vs.len() as f64))
+    };
+    let mut pieces = Vec::new();
+    match g {
+        Generate::Brows => {
+            let [l, r] = [&spec.groups[0], &spec.groups[1]];
+            for (group, side) in [(l, 1.0), (r, -1.0)] {
+                let (c, radius) = eye(group)?;
+                pieces.push(crate::detail::brow(inp.surface, c, radius, side)?);
+            }
+        }
+        Generate::Lashes => {
+            let eyes: Vec<&String> = spec.groups.iter().filter(|g| !g.contains("lash")).collect();
+            if eyes.len() != 2 {
+                bail!("part `{}` needs the left and right helper eyes after its lash groups", spec.name);
+            }
+            for group in spec.groups.iter().filter(|g| g.contains("lash")) {
+                let (c, _) = eye(if group.contains("-l-") { eyes[0] } else { eyes[1] })?;
+                let card = inp.card(group)?;
+                let lower = group.ends_with("-1");
+                pieces.push(crate::detail::lashes(inp.surface, &card.0, &card.1, inp.skin, inp.fields, c, lower)?);
+            }
+        }
+        _ => bail!("part `{}` is not a detail part", spec.name),
+    }
+    let mut polys = Vec::new();
+    let mut fit: f64 = 0.0;
+    for piece in pieces {
+        let first = out.len() as u32;
+        for a in &piece.attach {
+            out.push(OutVertex { stencil: a.stencil.clone(), part: pi, jaw_share: 0.0, offset: a.offset });
+        }
+        let uv = &piece.mesh.uvs;
+        polys.extend(piece.mesh.polys.iter().map(|p| p.iter().map(|&v| Corner { v: first + v, uv: Some(uv[v as usize]) }).collect()));
+        fit = fit.max(piece.fit_error * inp.scale);
+    }
+    Ok((polys, fit))
+}
+
+impl DetailInput<'_> {
+    /// One of the data's polygon groups as a card: its vertices with their positions and
+    /// texture coordinates, and its polygons over indices into that list.
+    fn card(&self, group: &str) -> Result<(Vec<(u32, DVec3, [f64; 2])>, Vec<Vec<u32>>)> {
+        let gi = self.obj.group(group).with_context(|| format!("the mesh has no group `{group}`"))?;
+        let mut index: BTreeMap<u32, u32> = BTreeMap::new();
+        let mut card: Vec<(u32, DVec3, [f64; 2])> = Vec::new();
+        let mut polys = Vec::new();
+        for q in self.obj.polygons.iter().filter(|q| q.group == gi) {
+            let uvs = q.uvs.as_ref().with_context(|| format!("group `{group}` has no texture coordinates"))?;
+            let mut poly = Vec::new();
+            for (k, &v) in q.verts.iter().enumerate() {
+                let next = card.len() as u32;
+                let i = *index.entry(v).or_insert(next);
+                if i == next {
+                    card.push((v, self.surface.positions[v as usize], self.obj.uvs[uvs[k] as usize]));
+                }
+                poly.push(i);
+            }
+            polys.push(poly);
+        }
+        Ok((card, polys))
+    }
+}
+
+/// The lips' seam in texture space: the skin triangles round the mouth opening, weighted by
+/// how close each corner lies to the edge ring round the opening (1 on it, falling off over
+/// about two millimetres).
+fn lip_crease(
+    tris: &[[Corner; 3]],
+    positions: &[DVec3],
+    skin: &Topology,
+    landmarks: &BTreeMap<String, u32>,
+    out: &[OutVertex],
+) -> Result<Vec<crate::texture::WeightedTriangle>> {
+    let pos: Vec<[f64; 3]> = positions.iter().map(|p| p.to_array()).collect();
+    let ring = landmarks::mouth_ring(skin, &pos, landmarks["lip_upper_inner"])?;
+    let sigma = 0.0018;
+    let weight = |v: u32| -> f32 {
+        let d = ring.iter().map(|&r| positions[r as usize].distance(positions[v as usize])).fold(f64::MAX, f64::min);
+        let w = (-(d / sigma).powi(2)).exp();
+        if w < 1e-3 { 0.0 } else { w as f32 }
+    };
+    let mut list = Vec::new();
+    for t in tris.iter().filter(|t| t.iter().all(|c| out[c.v as usize].part == 0)) {
+        let w = t.map(|c| weight(c.v));
+        if w.iter().any(|&x| x > 0.0) {
+            list.push((t.map(|c| c.uv.unwrap_or([0.0, 0.0])), w));
+        }
+    }
+    Ok(list)
 }
 
 /// Splits a polygon into triangles: a quad along its shorter diagonal, larger polygons as a fan.

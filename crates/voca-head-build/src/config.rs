@@ -14,6 +14,15 @@ use crate::generate::EyeLayer;
 /// its iris with fibres and a dark limbal ring that a plain colour does not have.
 pub const IRIS_SRGB: [f32; 3] = [0.30, 0.45, 0.64];
 
+/// The iris texture's size in pixels ([`crate::strands::iris`]).
+pub const IRIS_TEXTURE: usize = 256;
+
+/// The brows' hair colour, sRGB: a dark brown.
+pub const BROW_SRGB: [f32; 3] = [0.13, 0.085, 0.055];
+
+/// The lashes' colour, sRGB: near black, a little brown.
+pub const LASH_SRGB: [f32; 3] = [0.035, 0.027, 0.024];
+
 /// The shapes that move the lower jaw (and so the lower teeth and the tongue).
 pub const JAW_SHAPES: [&str; 4] = ["jawOpen", "jawForward", "jawLeft", "jawRight"];
 
@@ -50,6 +59,13 @@ pub enum Generate {
     },
     /// The mouth interior round the helpers `[upper teeth, lower teeth, tongue]`.
     MouthInterior,
+    /// Both brows, over the eyes of the helpers `[left eye, right eye]`, riding on the skin
+    /// ([`crate::detail::brow`]).
+    Brows,
+    /// The lash cards of the helper groups (upper lids' groups end in `-2`, lower lids' in `-1`;
+    /// a `-l-` group is the left eye's), riding on the skin ([`crate::detail::lashes`]); the
+    /// last two groups are the left and right helper eyes.
+    Lashes,
 }
 
 /// One material part of the head.
@@ -245,12 +261,12 @@ impl Config {
             parts.push(generated(
                 PartSpec { name: format!("{side}_iris"), ..eye.clone() },
                 Generate::Eye(EyeLayer::Iris),
-                Some((IRIS_SRGB, 0.12)),
+                Some((IRIS_SRGB, 0.22)),
             ));
             parts.push(generated(
                 PartSpec { name: format!("{side}_pupil"), ..eye },
                 Generate::Eye(EyeLayer::Pupil),
-                Some(([0.015, 0.015, 0.02], 0.08)),
+                Some(([0.015, 0.015, 0.02], 0.22)),
             ));
         }
         // the upper teeth and gum are part of the skull and no expression moves them
@@ -282,9 +298,32 @@ impl Config {
             Generate::MouthInterior,
             Some(([0.16, 0.045, 0.045], 0.85)),
         ));
-        // (the data's eyelash helpers are flat cards made for an alpha-textured strand image;
-        // drawn solid they read as heavy black wedges round the eyes, so the head leaves them
-        // out)
+        // brows and lashes: strand cards cut out by generated strand images, riding on the
+        // skin (their vertices follow skin vertices, so a model trained on the skin drives
+        // them); the lashes are the data's eyelash cards, the brows generated over the brow ridge
+        parts.push(generated(
+            part("brows", &["helper-l-eye", "helper-r-eye"], Skinning::Fold { fallback: NECK }, None, false),
+            Generate::Brows,
+            Some((BROW_SRGB, 1.0)),
+        ));
+        parts.push(generated(
+            part(
+                "lashes",
+                &[
+                    "helper-l-eyelashes-2",
+                    "helper-l-eyelashes-1",
+                    "helper-r-eyelashes-2",
+                    "helper-r-eyelashes-1",
+                    "helper-l-eye",
+                    "helper-r-eye",
+                ],
+                Skinning::Fold { fallback: NECK },
+                None,
+                false,
+            ),
+            Generate::Lashes,
+            Some((LASH_SRGB, 1.0)),
+        ));
         Config {
             name: s("default"),
             source: s("MakeHuman hm08 base mesh, standard rig and skin weights (anny/data/mpfb2) and ARKit face units \
@@ -300,10 +339,7 @@ impl Config {
             expressions: ARKIT_52.iter().map(|x| s(x)).collect(),
             identity: Vec::new(),
             texture_size: 1024,
-            left_out: ["helper-l-eyelashes-1", "helper-l-eyelashes-2", "helper-r-eyelashes-1", "helper-r-eyelashes-2"]
-                .iter()
-                .map(|g| s(g))
-                .collect(),
+            left_out: Vec::new(),
         }
     }
 }

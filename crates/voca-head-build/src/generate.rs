@@ -24,6 +24,9 @@ pub struct GenMesh {
     pub jaw_share: Vec<f64>,
     /// Polygons (triangles and quads), local vertex indices.
     pub polys: Vec<Vec<u32>>,
+    /// Texture coordinates per vertex (glTF convention), or empty for a plain material (every
+    /// vertex then gets (0, 0)).
+    pub uvs: Vec<[f32; 2]>,
     /// The front pole of an eyeball layer (its pupil centre), if it has one.
     pub front_pole: Option<u32>,
     /// The back pole of an eyeball layer, if it has one.
@@ -45,6 +48,7 @@ impl GenMesh {
         let base = self.positions.len() as u32;
         self.positions.extend(other.positions);
         self.jaw_share.extend(other.jaw_share);
+        self.uvs.extend(other.uvs);
         self.polys.extend(other.polys.into_iter().map(|p| p.into_iter().map(|v| v + base).collect()));
     }
 }
@@ -114,8 +118,8 @@ pub const PUPIL_SHARE: f64 = 0.34;
 pub const EYE_SEGMENTS: usize = 32;
 
 /// One layer of an eyeball of `radius` round `centre`, looking along +z: latitude rings from
-/// the front pole, the pupil and iris bands flattened slightly (an iris lies behind the cornea's
-/// bulge, not on the sphere).
+/// the front pole, every layer on the sphere. The pupil and iris lie where the cornea over them
+/// does, so that with their low roughness the light gives them the cornea's highlight.
 pub fn eyeball(centre: DVec3, radius: f64, layer: EyeLayer) -> GenMesh {
     let iris = IRIS_SIN.asin();
     let pupil = (IRIS_SIN * PUPIL_SHARE).asin();
@@ -129,15 +133,9 @@ pub fn eyeball(centre: DVec3, radius: f64, layer: EyeLayer) -> GenMesh {
             (r, false, true)
         }
     };
-    let flat_z = centre.z + radius * iris.cos();
     let point = |theta: f64, phi: f64| -> DVec3 {
         let dir = DVec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos());
-        let mut p = centre + dir * radius;
-        if theta < iris {
-            // the iris disc: a shallow dome between the sphere and the plane of its rim
-            p.z = flat_z + (p.z - flat_z) * 0.35;
-        }
-        p
+        centre + dir * radius
     };
     let mut m = GenMesh::default();
     let seg = EYE_SEGMENTS;
@@ -165,6 +163,16 @@ pub fn eyeball(centre: DVec3, radius: f64, layer: EyeLayer) -> GenMesh {
         let mut w: Vec<(u32, f64)> = (0..seg as u32).map(|j| (ring_start[0] + j, a / seg as f64)).collect();
         w.push((m.back_pole.expect("the white has a back pole"), 1.0 - a));
         m.centre = Some(w);
+    }
+    if layer == EyeLayer::Iris {
+        // the iris texture lies flat over the disc: (0.5, 0.5) at the pupil's centre, the
+        // iris's rim on the circle of radius 0.5 (u to the eye's +x, v down)
+        let rim = radius * IRIS_SIN;
+        m.uvs = m
+            .positions
+            .iter()
+            .map(|p| [(0.5 + (p.x - centre.x) / (2.0 * rim)) as f32, (0.5 - (p.y - centre.y) / (2.0 * rim)) as f32])
+            .collect();
     }
     let is_pole = |k: usize| (front && k == 0) || (back && k == rings.len() - 1);
     for k in 0..rings.len() - 1 {

@@ -80,13 +80,7 @@ pub fn find(inp: &Input) -> Result<BTreeMap<String, u32>> {
     let lower_outer = back[climb(&back, &|v| z(v))];
 
     // the ring round the mouth opening through the upper inner lip
-    let side = inp.skin.neighbours[upper_inner as usize]
-        .iter()
-        .copied()
-        .filter(|&v| p[v as usize][0] > MIDLINE_TOLERANCE)
-        .min()
-        .context("the upper inner lip has no neighbour on the left")?;
-    let ring = inp.skin.ring(upper_inner, side, p.len()).context("no closed edge ring runs round the mouth through the upper inner lip")?;
+    let ring = mouth_ring(inp.skin, p, upper_inner)?;
     if !ring.iter().any(|&v| inp.jaw_weight[v as usize] >= 0.5) {
         bail!("the ring through the upper inner lip does not reach the lower lip");
     }
@@ -110,6 +104,18 @@ pub fn find(inp: &Input) -> Result<BTreeMap<String, u32>> {
     }
     check(&lm, p)?;
     Ok(lm)
+}
+
+/// The closed edge ring of the skin that runs sideways through the upper inner lip round the
+/// mouth opening.
+pub fn mouth_ring(skin: &Topology, p: &[[f64; 3]], upper_inner: u32) -> Result<Vec<u32>> {
+    let side = skin.neighbours[upper_inner as usize]
+        .iter()
+        .copied()
+        .filter(|&v| p[v as usize][0] > MIDLINE_TOLERANCE)
+        .min()
+        .context("the upper inner lip has no neighbour on the left")?;
+    skin.ring(upper_inner, side, p.len()).context("no closed edge ring runs round the mouth through the upper inner lip")
 }
 
 /// Walks the midline from `start` through `next`, keeping the vertex where `f` is largest, and

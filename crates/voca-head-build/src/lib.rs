@@ -23,9 +23,15 @@
 //!    `eye_left_pupil`, the same on the right), dental arches of 16 crowns each with their gums
 //!    (`teeth_upper`, `gums_upper`, `teeth_lower`, `gums_lower`) and a dark `mouth_interior`
 //!    whose floor follows the jaw, each fitted to its helper and following it through affine
-//!    stencils. The `tongue` is the data's, set 8 mm lower; the eyelash cards are left out.
-//! 3. **Materials** ([`texture`]): a skin texture baked from the data's region masks (lips,
-//!    ears, lids, face) and plain materials for the other parts, stored in the head file.
+//!    stencils. The `tongue` is the data's, set 8 mm lower. The `brows` (generated over the brow
+//!    ridge) and `lashes` (the data's eyelash cards) ride on the skin ([`detail`]): strand cards
+//!    cut out by generated strand images ([`strands`]), each vertex following skin vertices, so
+//!    a model trained on the skin drives them.
+//! 3. **Materials** ([`texture`], [`strands`]): a skin texture baked from the data's region masks
+//!    (lips, ears, lids, face) with a darker seam where the lips meet, an iris with a pattern
+//!    (glossy, so the light gives it a corneal highlight), alpha-cut strand images for the brows
+//!    and lashes (glTF `alphaMode: MASK`, double-sided) and plain materials for the other parts,
+//!    stored in the head file.
 //! 4. **Joints** ([`config::Bones`]): `global` = head of `neck01` (base of the neck), `neck` =
 //!    head of `head` (the skull's pivot), `jaw` = head of `jaw`, `eye_L` / `eye_R` = heads of
 //!    `eye.L` / `eye.R` (the character's left is +x). Skin weights fold onto them by the bone
@@ -46,6 +52,7 @@ pub mod build;
 pub mod character;
 pub mod config;
 pub mod cut;
+pub mod detail;
 pub mod generate;
 pub mod jaw_rig;
 pub mod landmarks;
@@ -54,6 +61,7 @@ pub mod regress;
 pub mod remap;
 pub mod rig;
 pub mod source;
+pub mod strands;
 pub mod target;
 pub mod texture;
 pub mod topo;

@@ -78,6 +78,8 @@ fn main() -> Result<()> {
         println!("  {shape}: jaw motion transferred to {part}");
     }
     println!("  identity components: largest neck-ring shift removed {:.1} mm", r.identity_anchor * 1e3);
+    println!("  lashes: largest gap between the data's card motion and the skin's under a face shape {:.3} mm", r.detail_fit * 1e3);
+    println!("  lips' seam: {} skin texels darkened", r.crease_texels);
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
@@ -95,9 +97,15 @@ fn main() -> Result<()> {
         let w = voca::net::VocaWeights::from_onnx_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
         let base: Vec<[f64; 3]> = src.obj.positions.clone();
         let carried = voca_head_build::remap::carry_decoder(&w, &old, h, &r.stencils, &base, cfg.scale)?;
-        std::fs::write(&model_out, carried.to_onnx(voca::net::onnx::Precision::F32).map_err(|e| anyhow::anyhow!(e))?)?;
+        // the carried model keeps the precision its weights were stored in: a file well under
+        // the size of its weights in 32-bit floats holds 16-bit ones (rows carried over as they
+        // are then round-trip exactly)
+        use voca::net::onnx::Precision;
+        let as_f32 = w.to_onnx(Precision::F32).map_err(|e| anyhow::anyhow!(e))?.len();
+        let precision = if (bytes.len() as f64) < 0.75 * as_f32 as f64 { Precision::F16 } else { Precision::F32 };
+        std::fs::write(&model_out, carried.to_onnx(precision).map_err(|e| anyhow::anyhow!(e))?)?;
         println!(
-            "carried {} ({} vertices) over to {} ({} vertices)",
+            "carried {} ({} vertices) over to {} ({} vertices, {precision:?})",
             model.display(),
             old.vertex_count(),
             model_out.display(),

@@ -7,6 +7,13 @@
 //! the same affine stencils that carry the face shapes over from the helpers they replace. So
 //! the new decoder row of vertex `i` is `Σ w · (old row of base vertex b)` over the stencil
 //! `(b, w)` of `i`.
+//!
+//! A vertex of the new head that the old head has at exactly the same rest position (the
+//! vertices of every part both builds generate the same way: eyeballs, teeth, the mouth
+//! interior) keeps the old head's row as it is; the stencils carry the rest (parts the old head
+//! did not have, such as the brows and lashes riding on the skin). A generated part whose shape
+//! changed but whose vertex count did not (an eyeball layer reshaped) keeps the old part's rows
+//! vertex for vertex, as it follows the same helper the same way.
 
 use std::collections::HashMap;
 
@@ -26,6 +33,21 @@ pub fn old_vertices(old: &HeadModel, base_positions: &[[f64; 3]], scale: f64) ->
     base_positions.iter().map(|p| by_pos.get(&key(p.map(|x| (x * scale) as f32))).copied()).collect()
 }
 
+/// Each part's original vertices, as a range (a build lays a part's vertices out together).
+fn part_vertices(h: &HeadModel) -> Vec<(String, std::ops::Range<usize>)> {
+    let original = h.original_vertex_count();
+    h.parts
+        .iter()
+        .filter_map(|p| {
+            let faces = &h.faces[p.first_face..p.first_face + p.face_count];
+            let src = |v: u32| if (v as usize) < original { v as usize } else { h.seam_source[v as usize - original] as usize };
+            let lo = faces.iter().flatten().map(|&v| src(v)).min()?;
+            let hi = faces.iter().flatten().map(|&v| src(v)).max()?;
+            Some((p.name.clone(), lo..hi + 1))
+        })
+        .collect()
+}
+
 /// The model's weights with the decoder carried from `old` to `new` (see the module notes).
 /// Fails when a stencil reaches a base vertex the old head does not have.
 pub fn carry_decoder(
@@ -43,6 +65,11 @@ pub fn carry_decoder(
         bail!("{} stencils for {} vertices", stencils.len(), new.original_vertex_count());
     }
     let map = old_vertices(old, base_positions, scale);
+    let key = |h: &HeadModel, i: usize| [h.template[[i, 0]], h.template[[i, 1]], h.template[[i, 2]]].map(f32::to_bits);
+    let mut same: HashMap<[u32; 3], usize> = HashMap::new();
+    for i in 0..old.original_vertex_count() {
+        same.entry(key(old, i)).or_insert(i);
+    }
     let k = w.decoder.in_features;
     let n = new.vertex_count();
     let mut out = w.clone();
@@ -50,12 +77,27 @@ pub fn carry_decoder(
     out.decoder.weight = vec![0.0; n * 3 * k];
     out.decoder.bias = vec![0.0; n * 3];
     let original = new.original_vertex_count();
+    let (old_parts, new_parts) = (part_vertices(old), part_vertices(new));
+    let same_part = |v: usize| -> Option<usize> {
+        let (name, range) = new_parts.iter().find(|(_, r)| r.contains(&v))?;
+        let (_, old_range) = old_parts.iter().find(|(n, r)| n == name && r.len() == range.len())?;
+        Some(old_range.start + (v - range.start))
+    };
     for i in 0..n {
         let src = if i < original { i } else { new.seam_source[i - original] as usize };
-        for &(b, wt) in &stencils[src] {
-            let Some(o) = map.get(b as usize).copied().flatten() else {
-                bail!("vertex {i} of the new head follows base vertex {b}, which the old head does not have");
-            };
+        let reaches_all = stencils[src].iter().all(|&(b, _)| map.get(b as usize).copied().flatten().is_some());
+        let kept = same.get(&key(new, src)).copied().or_else(|| if reaches_all { None } else { same_part(src) }).map(|o| vec![(o, 1.0)]);
+        let rows = match kept {
+            Some(rows) => rows,
+            None => stencils[src]
+                .iter()
+                .map(|&(b, wt)| match map.get(b as usize).copied().flatten() {
+                    Some(o) => Ok((o, wt)),
+                    None => bail!("vertex {i} of the new head follows base vertex {b}, which the old head does not have"),
+                })
+                .collect::<Result<Vec<_>>>()?,
+        };
+        for (o, wt) in rows {
             for c in 0..3 {
                 let (ro, rn) = (3 * o + c, 3 * i + c);
                 out.decoder.bias[rn] += (wt * w.decoder.bias[ro] as f64) as f32;

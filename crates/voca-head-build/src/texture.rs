@@ -80,14 +80,57 @@ pub fn skin_colour(m: [f32; 5]) -> [f32; 3] {
     mix(c, [0.42, 0.16, 0.16], inside)
 }
 
-/// Bakes the `n`×`n` sRGB skin texture from the masks in `dir` and encodes it as PNG.
-pub fn bake_skin(dir: &Path, n: usize) -> Result<Vec<u8>> {
+/// The colour of the crease where the lips meet, sRGB: a darker, redder lip.
+pub const CREASE_SRGB: [f32; 3] = [0.40, 0.17, 0.17];
+
+/// How strongly the crease darkens the lips where its weight is one.
+pub const CREASE_STRENGTH: f32 = 0.85;
+
+/// A triangle in texture space (glTF convention, 0–1) with a weight at each corner.
+pub type WeightedTriangle = ([[f32; 2]; 3], [f32; 3]);
+
+/// The largest corner-interpolated weight of `triangles` at each texel of an `n`×`n` image.
+pub fn rasterize(triangles: &[WeightedTriangle], n: usize) -> Vec<f32> {
+    let mut out = vec![0.0f32; n * n];
+    for (uv, w) in triangles {
+        let p = uv.map(|t| [t[0] as f64 * n as f64, t[1] as f64 * n as f64]);
+        let (x0, x1) = (p.iter().map(|q| q[0]).fold(f64::MAX, f64::min), p.iter().map(|q| q[0]).fold(f64::MIN, f64::max));
+        let (y0, y1) = (p.iter().map(|q| q[1]).fold(f64::MAX, f64::min), p.iter().map(|q| q[1]).fold(f64::MIN, f64::max));
+        let area = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1]);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        // texels whose centre is inside, and those the edges cross (one texel's slack)
+        for y in (y0.floor().max(0.0) as usize)..(y1.ceil().max(0.0) as usize).min(n) {
+            for x in (x0.floor().max(0.0) as usize)..(x1.ceil().max(0.0) as usize).min(n) {
+                let q = [x as f64 + 0.5, y as f64 + 0.5];
+                let edge = |a: [f64; 2], b: [f64; 2]| ((b[0] - a[0]) * (q[1] - a[1]) - (q[0] - a[0]) * (b[1] - a[1])) / area;
+                let b = [edge(p[1], p[2]), edge(p[2], p[0]), edge(p[0], p[1])];
+                let slack = 1.0 / (area.abs().sqrt() + 1.0);
+                if b.iter().all(|&t| t >= -slack) {
+                    let v = (b[0].max(0.0) * w[0] as f64 + b[1].max(0.0) * w[1] as f64 + b[2].max(0.0) * w[2] as f64)
+                        / (b[0].max(0.0) + b[1].max(0.0) + b[2].max(0.0)).max(1e-12);
+                    let o = &mut out[y * n + x];
+                    *o = o.max(v as f32);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Bakes the `n`×`n` sRGB skin texture from the masks in `dir` and encodes it as PNG; `crease`
+/// (texture-space triangles weighted 0–1 at their corners) darkens the lips where they meet,
+/// so that a closed mouth shows its seam.
+pub fn bake_skin(dir: &Path, n: usize, crease: &[WeightedTriangle]) -> Result<Vec<u8>> {
     let masks: Vec<Mask> = MASKS.iter().map(|f| Mask::load(&dir.join(f))).collect::<Result<_>>()?;
+    let seam = rasterize(crease, n);
     let mut rgb = Vec::with_capacity(n * n * 3);
     for y in 0..n {
         for x in 0..n {
             let v: [f32; 5] = std::array::from_fn(|k| masks[k].texel(x, y, n));
-            for c in skin_colour(v) {
+            let c = mix(skin_colour(v), CREASE_SRGB, CREASE_STRENGTH * seam[y * n + x]);
+            for c in c {
                 rgb.push((c * 255.0).round().clamp(0.0, 255.0) as u8);
             }
         }
@@ -97,16 +140,25 @@ pub fn bake_skin(dir: &Path, n: usize) -> Result<Vec<u8>> {
 
 /// Encodes 8-bit RGB pixels as PNG with fixed settings (the same pixels, the same bytes).
 pub fn encode_png(width: usize, height: usize, rgb: &[u8]) -> Result<Vec<u8>> {
+    encode(width, height, rgb, png::ColorType::Rgb)
+}
+
+/// Encodes 8-bit RGBA pixels as PNG with fixed settings.
+pub fn encode_png_rgba(width: usize, height: usize, rgba: &[u8]) -> Result<Vec<u8>> {
+    encode(width, height, rgba, png::ColorType::Rgba)
+}
+
+fn encode(width: usize, height: usize, px: &[u8], color: png::ColorType) -> Result<Vec<u8>> {
     let mut out = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut out, width as u32, height as u32);
-        enc.set_color(png::ColorType::Rgb);
+        enc.set_color(color);
         enc.set_depth(png::BitDepth::Eight);
         enc.set_compression(png::Compression::High);
         enc.set_filter(png::Filter::Paeth);
         enc.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
         let mut w = enc.write_header().context("PNG header")?;
-        w.write_image_data(rgb).context("PNG data")?;
+        w.write_image_data(px).context("PNG data")?;
     }
     Ok(out)
 }
@@ -134,5 +186,14 @@ mod tests {
         let a = encode_png(2, 2, &px).unwrap();
         assert_eq!(a, encode_png(2, 2, &px).unwrap());
         assert!(a.starts_with(b"\x89PNG\r\n\x1a\n"));
+    }
+
+    #[test]
+    fn weighted_triangles_rasterize_with_their_corner_weights() {
+        let t: WeightedTriangle = ([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], [1.0, 0.0, 0.0]);
+        let img = rasterize(&[t], 16);
+        assert!(img[0] > 0.85, "near the weighted corner: {}", img[0]);
+        assert!(img[15 * 16 + 15] == 0.0, "outside the triangle");
+        assert!(img[8] < 0.55 && img[8] > 0.3, "halfway along an edge: {}", img[8]);
     }
 }

@@ -113,7 +113,9 @@ fn the_cut_is_one_clean_piece() {
             "teeth_lower",
             "gums_lower",
             "tongue",
-            "mouth_interior"
+            "mouth_interior",
+            "brows",
+            "lashes"
         ]
     );
     assert!(h.parts.iter().all(|p| p.face_count > 0));
@@ -166,10 +168,13 @@ fn arkit_shapes_move_only_head_vertices() {
     let Some((src, b)) = real() else { return };
     let h = &b.head;
     assert_eq!(h.expression.names, ARKIT_52);
-    // the head's base-mesh vertices, and the helpers its generated eyes, teeth and mouth follow
-    // (and the eyelash cards, which sit on the lids and which the head leaves out)
+    // the head's base-mesh vertices, and the helpers its generated parts follow or replace
+    // (the eyelash cards, whose motion the lashes riding on the lids take) and any groups it
+    // leaves out
     let mut head: BTreeSet<u32> = b.report.stencils.iter().flatten().map(|&(v, _)| v).collect();
-    for g in &Config::base().left_out {
+    let cfg = Config::base();
+    let helpers = cfg.parts.iter().filter(|p| p.generate.is_some()).flat_map(|p| p.groups.iter());
+    for g in cfg.left_out.iter().chain(helpers) {
         let gi = src.obj.group(g).unwrap();
         head.extend(src.obj.polygons.iter().filter(|q| q.group == gi).flat_map(|q| q.verts.iter().copied()));
     }
@@ -351,4 +356,100 @@ fn identity_basis_and_joint_regressor() {
     let k = h.shape.index("eye-trans-in-out").unwrap();
     let moved = r.dot(&h.shape.data.index_axis(Axis(0), k));
     assert!(row(&moved, joint::EYE_L).x > 0.002 && row(&moved, joint::EYE_R).x < -0.002);
+}
+
+/// Mean displacement of the vertices `rows` of the head under one face shape, metres.
+fn mean_motion(h: &HeadModel, shape: &str, rows: &[usize]) -> Vec3 {
+    let e = h.expression.data.index_axis(Axis(0), h.expression.index(shape).unwrap());
+    rows.iter().map(|&v| Vec3::new(e[[v, 0]], e[[v, 1]], e[[v, 2]])).sum::<Vec3>() / rows.len() as f32
+}
+
+#[test]
+fn brows_and_lashes_ride_on_the_skin_and_follow_its_shapes() {
+    let Some((_, b)) = real() else { return };
+    let h = &b.head;
+    let at = |v: usize| row(&h.template, v);
+    let eye = at(h.landmarks["eye_left"] as usize);
+    let lashes: Vec<usize> = part_rows(b, "lashes").collect();
+    let brows: Vec<usize> = part_rows(b, "brows").collect();
+    assert!(lashes.len() > 100 && brows.len() > 100, "{} lash and {} brow vertices", lashes.len(), brows.len());
+    // every one rides on skin vertices (which any build of the head has), weights summing to one
+    for &v in lashes.iter().chain(&brows) {
+        let st = &b.report.stencils[v];
+        assert!((st.iter().map(|x| x.1).sum::<f64>() - 1.0).abs() < 1e-9, "vertex {v}: weights sum to one");
+        assert!(st.iter().all(|&(s, _)| b.report.base_vertex.contains(&Some(s))), "vertex {v} rides on a vertex the head does not have");
+    }
+    // the left upper lashes close with the left lid; the right ones stay
+    let upper_left: Vec<usize> = lashes.iter().copied().filter(|&v| at(v).x > 0.0 && at(v).y > eye.y + 0.001).collect();
+    let upper_right: Vec<usize> = lashes.iter().copied().filter(|&v| at(v).x < 0.0 && at(v).y > eye.y + 0.001).collect();
+    assert!(!upper_left.is_empty() && !upper_right.is_empty());
+    let blink = mean_motion(h, "eyeBlinkLeft", &upper_left);
+    assert!(blink.y < -0.004, "eyeBlinkLeft moves the left upper lashes down: {blink}");
+    assert!(mean_motion(h, "eyeBlinkLeft", &upper_right).length() < 2e-4, "and leaves the right ones");
+    assert!(b.report.detail_fit < 0.002, "the lashes ride on the lids within {:.2} mm of the data's own motion", b.report.detail_fit * 1e3);
+    // the brows: over the eyes, raised by browInnerUp at their heads, lowered by browDownLeft
+    let (lo, hi) = brows.iter().fold((f32::MAX, f32::MIN), |(lo, hi), &v| (lo.min(at(v).y), hi.max(at(v).y)));
+    assert!(lo > eye.y + 0.008 && hi < eye.y + 0.03, "brows {:.1}..{:.1} mm above the pupil", (lo - eye.y) * 1e3, (hi - eye.y) * 1e3);
+    let heads: Vec<usize> = brows.iter().copied().filter(|&v| at(v).x.abs() < 0.022).collect();
+    let left: Vec<usize> = brows.iter().copied().filter(|&v| at(v).x > 0.0).collect();
+    let right: Vec<usize> = brows.iter().copied().filter(|&v| at(v).x < 0.0).collect();
+    assert!(mean_motion(h, "browInnerUp", &heads).y > 0.001, "browInnerUp raises the brows' heads");
+    assert!(mean_motion(h, "browDownLeft", &left).y < -0.001, "browDownLeft lowers the left brow");
+    assert!(mean_motion(h, "browDownLeft", &right).length() < 2e-4, "and not the right one");
+    // an identity component moves them with the skin: a brow vertex and the skin under it move
+    // alike
+    let k = h.shape.index("eyebrows-trans-down-up").unwrap();
+    let v = brows[brows.len() / 2];
+    let d = |v: usize| Vec3::new(h.shape.data[[k, v, 0]], h.shape.data[[k, v, 1]], h.shape.data[[k, v, 2]]);
+    let under = b.report.stencils[v]
+        .iter()
+        .map(|&(s, w)| d(b.report.base_vertex.iter().position(|&x| x == Some(s)).unwrap()) * w as f32)
+        .sum::<Vec3>();
+    assert!(d(v).length() > 1e-3 && (d(v) - under).length() < 1e-4, "{} vs {under}", d(v));
+}
+
+/// Decodes a PNG into (channels, pixels).
+fn decode_png(bytes: &[u8]) -> (usize, Vec<u8>) {
+    let mut r = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size().unwrap()];
+    let info = r.next_frame(&mut buf).unwrap();
+    buf.truncate(info.buffer_size());
+    (info.color_type.samples(), buf)
+}
+
+#[test]
+fn strand_cards_are_cut_out_and_the_iris_has_a_pattern() {
+    let Some((_, b)) = real() else { return };
+    let h = &b.head;
+    for part in ["brows", "lashes"] {
+        let m = h.material(part);
+        assert!(m.alpha_cutoff.is_some() && m.double_sided, "{part}: an alpha-cut, double-sided card");
+        let (channels, px) = decode_png(h.texture(&m).expect("a strand texture"));
+        assert_eq!(channels, 4, "{part}: RGBA");
+        let alpha: Vec<u8> = px.chunks(4).map(|p| p[3]).collect();
+        let kept = alpha.iter().filter(|&&a| a as f32 / 255.0 >= m.alpha_cutoff.unwrap()).count() as f64 / alpha.len() as f64;
+        assert!(kept > 0.05 && kept < 0.9, "{part}: strands and gaps ({:.0} % kept)", kept * 100.0);
+    }
+    let m = h.material("eye_left_iris");
+    assert_eq!(m.texture.as_deref(), Some("iris"));
+    assert!(m.roughness <= 0.25, "a glossy iris catches the light");
+    let (channels, px) = decode_png(h.texture(&m).expect("an iris texture"));
+    let n = ((px.len() / channels) as f64).sqrt() as usize;
+    // the band between pupil and rim varies (fibres, crypts, collarette)
+    let lum: Vec<f64> = (0..n * n)
+        .filter(|&i| {
+            let (x, y) = ((i % n) as f64 / n as f64 - 0.5, (i / n) as f64 / n as f64 - 0.5);
+            let r = 2.0 * (x * x + y * y).sqrt();
+            r > 0.45 && r < 0.9
+        })
+        .map(|i| px[i * channels..i * channels + 3].iter().map(|&c| c as f64).sum::<f64>() / 3.0)
+        .collect();
+    let mean = lum.iter().sum::<f64>() / lum.len() as f64;
+    let sd = (lum.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / lum.len() as f64).sqrt();
+    assert!(sd > 0.1 * mean, "the iris has a pattern: sd {sd:.1} of mean {mean:.1}");
+    // the iris's texture coordinates lie flat over the disc round its centre
+    let uv = h.uvs.as_ref().unwrap();
+    let iris = part_rows(b, "eye_left_iris");
+    assert!(iris.clone().all(|v| (0.0..=1.0).contains(&uv[[v, 0]]) && (0.0..=1.0).contains(&uv[[v, 1]])));
+    assert!(iris.clone().any(|v| uv[[v, 0]] > 0.9) && iris.clone().any(|v| uv[[v, 0]] < 0.1));
 }

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use glam::{Quat, Vec3};
 use voca::head::{FaceParams, HeadModel, Joints, Pose};
-use voca_head_build::config::{ARKIT_52, Config, IdentitySpec, joint};
+use voca_head_build::config::{ARKIT_52, Config, Generate, IdentitySpec, joint};
 use voca_head_build::{Built, Source, build};
 
 /// Segments around each ring of the sphere.
@@ -341,10 +341,12 @@ fn temp_dir(name: &str) -> PathBuf {
 }
 
 /// The base configuration with the two generated identity modifiers (the small data has no
-/// texture masks: no skin texture).
+/// texture masks: no skin texture; and no brow ridge or lids for the brow and lash cards, which
+/// the real data's tests cover).
 fn config(src: &Source) -> Config {
     let mut cfg = Config::base();
     cfg.texture_size = 0;
+    cfg.parts.retain(|p| !matches!(p.generate, Some(Generate::Brows | Generate::Lashes)));
     for (group, cat) in [("nose", "nose-hump-decr-incr"), ("head", "head-oval")] {
         let t = src.category(group, cat).unwrap();
         let two = t.iter().any(|x| x.1 < 0.0);

@@ -532,6 +532,9 @@ fn material(doc: &mut Doc, head: &HeadModel, part: &str, images: &mut Vec<(Strin
             roughness_factor: json::material::StrengthFactor(m.roughness),
             ..Default::default()
         },
+        alpha_mode: Valid(if m.alpha_cutoff.is_some() { json::material::AlphaMode::Mask } else { json::material::AlphaMode::Opaque }),
+        alpha_cutoff: m.alpha_cutoff.map(json::material::AlphaCutoff),
+        double_sided: m.double_sided,
         ..Default::default()
     }
 }

@@ -236,6 +236,8 @@ mod tests {
             roughness: 0.5,
             metallic: 0.0,
             texture: Some("skin".into()),
+            alpha_cutoff: Some(0.4),
+            double_sided: true,
         });
         let back = HeadModel::from_bytes(&head.to_bytes().unwrap(), "toy").unwrap();
         assert_eq!(back.materials, head.materials);

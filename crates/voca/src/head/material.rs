@@ -22,6 +22,14 @@ pub struct Material {
     /// sRGB base colour.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub texture: Option<String>,
+    /// Alpha cut-off (glTF's `alphaMode: MASK`): where the texture's alpha times the base
+    /// colour's is below it the surface is not drawn (strand cards: lashes, brows). `None`:
+    /// opaque.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha_cutoff: Option<f32>,
+    /// Drawn from both sides (thin cards seen from behind).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub double_sided: bool,
 }
 
 /// sRGB (0–1) to linear.
@@ -66,6 +74,8 @@ impl Material {
             roughness,
             metallic: 0.0,
             texture: None,
+            alpha_cutoff: None,
+            double_sided: false,
         }
     }
 }
