@@ -921,7 +921,10 @@ fn head_info(path: &Path) -> Result<serde_json::Value> {
         "parts": h.parts.iter().map(|p| serde_json::json!({"name": p.name, "faces": p.face_count})).collect::<Vec<_>>(),
         "materials": h.parts.iter().map(|p| {
             let m = h.material(&p.name);
-            serde_json::json!({"part": p.name, "base_color": m.base_color, "roughness": m.roughness, "texture": m.texture})
+            serde_json::json!({
+                "part": p.name, "base_color": m.base_color, "roughness": m.roughness, "texture": m.texture,
+                "alpha_cutoff": m.alpha_cutoff, "double_sided": m.double_sided,
+            })
         }).collect::<Vec<_>>(),
         "textures": h.textures.iter().map(|(name, png)| serde_json::json!({"name": name, "bytes": png.len()})).collect::<Vec<_>>(),
         "source": h.source,

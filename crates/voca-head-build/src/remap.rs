@@ -86,7 +86,12 @@ pub fn carry_decoder(
     for i in 0..n {
         let src = if i < original { i } else { new.seam_source[i - original] as usize };
         let reaches_all = stencils[src].iter().all(|&(b, _)| map.get(b as usize).copied().flatten().is_some());
-        let kept = same.get(&key(new, src)).copied().or_else(|| if reaches_all { None } else { same_part(src) }).map(|o| vec![(o, 1.0)]);
+        // (the same index first: vertices may coincide, as a pole's ring does)
+        let at_same_index = (src < old.original_vertex_count() && key(old, src) == key(new, src)).then_some(src);
+        let kept = at_same_index
+            .or_else(|| same.get(&key(new, src)).copied())
+            .or_else(|| if reaches_all { None } else { same_part(src) })
+            .map(|o| vec![(o, 1.0)]);
         let rows = match kept {
             Some(rows) => rows,
             None => stencils[src]
@@ -112,4 +117,90 @@ pub fn carry_decoder(
     out.meta.head = new.name.clone();
     out.validate().map_err(|e| anyhow::anyhow!("the carried model is inconsistent: {e}"))?;
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use voca::net::ModelMeta;
+
+    fn weights(n: usize) -> VocaWeights {
+        let meta = ModelMeta {
+            encoder: "logmel80".into(),
+            feature_dim: 80,
+            feature_fps: 50.0,
+            vertex_count: n,
+            styles: (0..8).map(|i| format!("style{i}")).collect(),
+            arkit_names: Vec::new(),
+            has_jaw: false,
+            head: "toy".into(),
+            description: "test network".into(),
+            window_ahead: voca::net::CENTRED_AHEAD,
+            widths: voca::net::VOCA_WIDTHS,
+        };
+        let mut w = VocaWeights::random(meta, 3);
+        // rows that tell vertices apart
+        for (i, x) in w.decoder.weight.iter_mut().enumerate() {
+            *x = (i % 997) as f32 * 1e-3 - 0.4;
+        }
+        for (i, x) in w.decoder.bias.iter_mut().enumerate() {
+            *x = (i % 89) as f32 * 1e-3;
+        }
+        w
+    }
+
+    /// The decoder row (weights and bias) of coordinate `c` of vertex `v`.
+    fn row(w: &VocaWeights, v: usize, c: usize) -> (Vec<f32>, f32) {
+        let k = w.decoder.in_features;
+        let r = 3 * v + c;
+        (w.decoder.weight[r * k..(r + 1) * k].to_vec(), w.decoder.bias[r])
+    }
+
+    #[test]
+    fn kept_reshaped_and_new_vertices_carry_over() {
+        let old = voca::head::synthetic::toy_head();
+        assert!(old.seam_source.is_empty(), "the toy head has no seams");
+        let n = old.vertex_count();
+        // the base mesh: the old head's vertices (scale 1), and 8 helper vertices it does not have
+        let mut base: Vec<[f64; 3]> = (0..n).map(|i| [0, 1, 2].map(|c| old.template[[i, c]] as f64)).collect();
+        base.extend((0..8).map(|i| [10.0 + i as f64, 0.0, 0.0]));
+        // the new head: the old one with the last part reshaped (moved 1 mm, following helper
+        // vertices the old head lacks) and one vertex more, riding on two old vertices (neither at a
+        // pole, where the toy's vertices coincide)
+        let mut new = old.clone();
+        let last = old.parts.last().unwrap();
+        let faces = &old.faces[last.first_face..last.first_face + last.face_count];
+        let lo = faces.iter().flatten().copied().min().unwrap() as usize;
+        let hi = faces.iter().flatten().copied().max().unwrap() as usize + 1;
+        let mut template = old.template.clone();
+        for v in lo..hi {
+            template[[v, 1]] += 0.001;
+        }
+        let extra = [0, 1, 2].map(|c| (old.template[[100, c]] + old.template[[101, c]]) / 2.0);
+        template.push_row(ndarray::ArrayView1::from(&extra)).unwrap();
+        new.template = template;
+        let mut stencils: Vec<Vec<(u32, f64)>> = (0..n as u32).map(|v| vec![(v, 1.0)]).collect();
+        for (v, st) in stencils.iter_mut().enumerate().take(hi).skip(lo) {
+            *st = vec![(n as u32 + (v % 8) as u32, 1.0)];
+        }
+        stencils.push(vec![(100, 0.5), (101, 0.5)]);
+        let w = weights(n);
+        let nv = n + 1;
+        let carried = carry_decoder(&w, &old, &new, &stencils, &base, 1.0).unwrap();
+        assert_eq!(carried.meta.vertex_count, nv);
+        for c in 0..3 {
+            // a vertex at the same rest position keeps its row; so does a reshaped part's
+            for v in [0, 5, lo, hi - 1] {
+                assert_eq!(row(&carried, v, c), row(&w, v, c), "vertex {v}");
+            }
+            // the new vertex takes the mean of the rows it rides on
+            let (a, b, x) = (row(&w, 100, c), row(&w, 101, c), row(&carried, n, c));
+            assert!(x.0.iter().zip(a.0.iter().zip(&b.0)).all(|(x, (a, b))| (x - (a + b) / 2.0).abs() < 1e-6));
+            assert!((x.1 - (a.1 + b.1) / 2.0).abs() < 1e-6);
+        }
+        // a reshaped part the old head has no part of its name and size for cannot be carried
+        let mut renamed = new.clone();
+        renamed.parts.last_mut().unwrap().name = "something else".into();
+        assert!(carry_decoder(&w, &old, &renamed, &stencils, &base, 1.0).is_err());
+    }
 }
