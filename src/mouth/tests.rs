@@ -140,7 +140,9 @@ fn viseme_rigs_sprites_and_jaw_bones_follow_the_demo_line() {
     let q = r.app.world().get::<Transform>(r.jaw_joint).unwrap().rotation;
     let opening = r.app.world().get::<JawBone>(r.jaw).unwrap().opening;
     let want = Quat::from_rotation_y(0.1) * Quat::from_rotation_x(0.35 * opening);
-    assert!(q.angle_between(want) < 1e-4, "{q:?} vs {want:?}");
+    // (compared by components: `angle_between` of two equal f32 quaternions can read 3e-4 rad,
+    // `acos` near 1 losing the last bits)
+    assert!(q.abs_diff_eq(want, 1e-5) || q.abs_diff_eq(-want, 1e-5), "{q:?} vs {want:?}");
     let w = r.app.world().get::<MorphWeights>(r.rhubarb_mesh).unwrap().weights().to_vec();
     assert!(w.iter().all(|x| (0.0..=1.0).contains(x)) && w.iter().sum::<f32>() <= 1.0 + 1e-4, "{w:?}");
     // after the line: neutral again
