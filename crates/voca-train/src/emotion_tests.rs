@@ -65,9 +65,8 @@ fn the_shipped_emotions_keep_the_seals_and_change_articulation_as_described() {
 /// than leaving the codes as they are.
 #[test]
 fn a_fitted_layer_is_complete_and_beats_no_map() {
-    use voca::head::ARKIT_52;
+    use voca::net::VocaWeights;
     use voca::net::onnx::Precision;
-    use voca::net::{ModelMeta, VocaModel, VocaWeights};
 
     use crate::emotion::{FitOptions, fit};
 
@@ -81,21 +80,7 @@ fn a_fitted_layer_is_complete_and_beats_no_map() {
         ("u000002", &["sil", "b", "aa", "m", "uw", "sil"], &[5], Split::Train, "flite-"),
     ];
     voca_corpus::fixture::tone_corpus(dir.path(), &head, &specs).unwrap();
-    let meta = ModelMeta {
-        encoder: voca::features::LogMel::NAME.into(),
-        feature_dim: 80,
-        feature_fps: 50.0,
-        vertex_count: head.vertex_count(),
-        styles: (0..8).map(|i| format!("s{i}")).collect(),
-        arkit_names: ARKIT_52.iter().map(|s| s.to_string()).collect(),
-        has_jaw: false,
-        head: "default".into(),
-        description: String::new(),
-        window_ahead: voca::net::CENTRED_AHEAD,
-        widths: voca::net::VOCA_WIDTHS,
-    };
-    let w = VocaWeights::random(meta, 5);
-    let net = VocaModel::from_bytes(&w.to_onnx(Precision::F32).unwrap(), "random.onnx").unwrap();
+    let (w, net) = crate::fixture::untrained_model(&head, 5);
     let f = fit(&w, &net, &head, dir.path(), &FitOptions { utterances: 6, ..Default::default() }).unwrap();
     assert!(f.frames > 60, "{} frames", f.frames);
     f.layer.validate().unwrap();

@@ -85,3 +85,24 @@ pub fn write_corpus(dir: &Path, per_split: [usize; 3]) -> Manifest {
     std::fs::write(dir.join("manifest.json"), serde_json::to_string_pretty(&manifest).unwrap()).unwrap();
     manifest
 }
+
+/// An untrained network for `head` on 80-d log-mel features with the ARKit-52 output (the
+/// fitting tests' model): its weights and the model tract runs.
+pub fn untrained_model(head: &voca::head::HeadModel, seed: u64) -> (voca::net::VocaWeights, voca::net::VocaModel) {
+    let meta = voca::net::ModelMeta {
+        encoder: voca::features::LogMel::NAME.into(),
+        feature_dim: 80,
+        feature_fps: 50.0,
+        vertex_count: head.vertex_count(),
+        styles: (0..8).map(|i| format!("s{i}")).collect(),
+        arkit_names: voca::head::ARKIT_52.iter().map(|s| s.to_string()).collect(),
+        has_jaw: false,
+        head: "default".into(),
+        description: String::new(),
+        window_ahead: voca::net::CENTRED_AHEAD,
+        widths: voca::net::VOCA_WIDTHS,
+    };
+    let w = voca::net::VocaWeights::random(meta, seed);
+    let net = voca::net::VocaModel::from_bytes(&w.to_onnx(voca::net::onnx::Precision::F32).unwrap(), "random.onnx").unwrap();
+    (w, net)
+}

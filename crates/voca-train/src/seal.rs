@@ -24,7 +24,7 @@ use anyhow::Context;
 use ndarray::{Array1, Array2, Axis};
 use voca::CODE_DIM;
 use voca::head::{FaceParams, HeadModel};
-use voca::net::{SealLayer, VocaModel, VocaWeights};
+use voca::net::{LinearLayer, SealLayer, VocaModel, VocaWeights};
 use voca_corpus::corpus::Split;
 
 use crate::data::Dataset;
@@ -155,6 +155,38 @@ fn row_points(head: &HeadModel, pairs: &[[u32; 2]]) -> anyhow::Result<Vec<(usize
     Ok((0..3).map(|c| (u, l, c)).chain(pairs.iter().map(|p| (p[0] as usize, p[1] as usize, 1))).collect())
 }
 
+/// Per ARKit name, how far its shape at weight 1 moves vertex `a` less vertex `b` along axis
+/// `c`, mm (0 for a name the head has no shape for).
+fn shape_differences(head: &HeadModel, names: &[String], a: usize, b: usize, c: usize) -> Vec<f64> {
+    names
+        .iter()
+        .map(|n| {
+            head.expression.index(n).map_or(0.0, |s| f64::from(head.expression.data[[s, a, c]] - head.expression.data[[s, b, c]]) * 1e3)
+        })
+        .collect()
+}
+
+/// Vertex `a` less vertex `b` along axis `c` (mm) as a linear function of the code on the vertex
+/// decoder: its row `[50]` and its offset (the decoder's bias).
+fn decoder_row(d: &LinearLayer, a: usize, b: usize, c: usize) -> (Array1<f64>, f64) {
+    let row = (0..CODE_DIM).map(|k| f64::from(d.weight[(a * 3 + c) * CODE_DIM + k] - d.weight[(b * 3 + c) * CODE_DIM + k]) * 1e3).collect();
+    (row, f64::from(d.bias[a * 3 + c] - d.bias[b * 3 + c]) * 1e3)
+}
+
+/// The same on the ARKit head, from the shapes' [`shape_differences`]: each weight of the ARKit
+/// output moves it by its shape's difference.
+fn arkit_row(arkit: &LinearLayer, differences: &[f64]) -> (Array1<f64>, f64) {
+    let mut row = Array1::<f64>::zeros(CODE_DIM);
+    let mut offset = 0.0;
+    for (j, &dg) in differences.iter().enumerate() {
+        for k in 0..CODE_DIM {
+            row[k] += dg * f64::from(arkit.weight[j * CODE_DIM + k]);
+        }
+        offset += dg * f64::from(arkit.bias[j]);
+    }
+    (row, offset)
+}
+
 /// Gap rows `[P·R, 50]` and offsets `[P·R]` (mm) of codes on the vertex and ARKit paths (rows as
 /// [`voca::net::SealLayer::gap`] lays them out).
 pub fn gap_rows(weights: &VocaWeights, head: &HeadModel, pairs: &[[u32; 2]]) -> anyhow::Result<(Array2<f64>, Array1<f64>)> {
@@ -173,25 +205,14 @@ pub fn gap_rows(weights: &VocaWeights, head: &HeadModel, pairs: &[[u32; 2]]) -> 
     let a = &weights.arkit;
     let names = &weights.meta.arkit_names;
     anyhow::ensure!(a.out_features == names.len() && !names.is_empty(), "the model has no ARKit output to seal");
-    let shapes: Vec<Option<usize>> = names.iter().map(|n| head.expression.index(n)).collect();
     for (row, &(u, l, c)) in points.iter().enumerate() {
         let r0 = f64::from(rest[[u, c]] - rest[[l, c]]) * 1e3;
-        // vertices: decoder rows of the two vertices
-        for k in 0..CODE_DIM {
-            g[[row, k]] = f64::from(d.weight[(u * 3 + c) * CODE_DIM + k] - d.weight[(l * 3 + c) * CODE_DIM + k]) * 1e3;
-        }
-        g0[row] = r0 + f64::from(d.bias[u * 3 + c] - d.bias[l * 3 + c]) * 1e3;
-        // ARKit: each weight's shape moves the gap by its vertices' difference
-        g0[r + row] = r0;
-        for (j, s) in shapes.iter().enumerate() {
-            let Some(s) = *s else { continue };
-            let shape = head.expression.data.index_axis(Axis(0), s);
-            let dg = f64::from(shape[[u, c]] - shape[[l, c]]) * 1e3;
-            for k in 0..CODE_DIM {
-                g[[r + row, k]] += dg * f64::from(a.weight[j * CODE_DIM + k]);
-            }
-            g0[r + row] += dg * f64::from(a.bias[j]);
-        }
+        let (dv, dv0) = decoder_row(d, u, l, c);
+        g.row_mut(row).assign(&dv);
+        g0[row] = r0 + dv0;
+        let (da, da0) = arkit_row(a, &shape_differences(head, names, u, l, c));
+        g.row_mut(r + row).assign(&da);
+        g0[r + row] = r0 + da0;
     }
     Ok((g, g0))
 }
@@ -207,19 +228,8 @@ fn held_rows(weights: &VocaWeights, head: &HeadModel) -> anyhow::Result<Array2<f
     let names = &weights.meta.arkit_names;
     let mut rows: Vec<Array1<f64>> = Vec::new();
     for c in 0..3 {
-        rows.push(
-            (0..CODE_DIM).map(|k| f64::from(d.weight[(a * 3 + c) * CODE_DIM + k] - d.weight[(b * 3 + c) * CODE_DIM + k]) * 1e3).collect(),
-        );
-        let mut w = Array1::<f64>::zeros(CODE_DIM);
-        for (j, n) in names.iter().enumerate() {
-            let Some(s) = head.expression.index(n) else { continue };
-            let shape = head.expression.data.index_axis(Axis(0), s);
-            let dw = f64::from(shape[[a, c]] - shape[[b, c]]) * 1e3;
-            for k in 0..CODE_DIM {
-                w[k] += dw * f64::from(weights.arkit.weight[j * CODE_DIM + k]);
-            }
-        }
-        rows.push(w);
+        rows.push(decoder_row(d, a, b, c).0);
+        rows.push(arkit_row(&weights.arkit, &shape_differences(head, names, a, b, c)).0);
     }
     let teeth = crate::jaw::jaw_vertices(head);
     if !teeth.is_empty() {
@@ -333,13 +343,8 @@ impl ClampedArkit {
         let rest = head.vertices(&FaceParams::default())?;
         let k = weights.arkit.out_features;
         let mut shapes = Array2::<f64>::zeros((k, 3));
-        for (j, n) in weights.meta.arkit_names.iter().enumerate() {
-            if let Some(s) = head.expression.index(n) {
-                let shape = head.expression.data.index_axis(Axis(0), s);
-                for c in 0..3 {
-                    shapes[[j, c]] = f64::from(shape[[u, c]] - shape[[l, c]]) * 1e3;
-                }
-            }
+        for c in 0..3 {
+            shapes.column_mut(c).assign(&Array1::from(shape_differences(head, &weights.meta.arkit_names, u, l, c)));
         }
         Ok(ClampedArkit {
             a: Array2::from_shape_vec((k, CODE_DIM), weights.arkit.weight.iter().map(|&x| f64::from(x)).collect())?,

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use ndarray::Array1;
 use voca::head::{ARKIT_52, FaceParams, HeadModel};
 use voca::net::onnx::Precision;
-use voca::net::{ModelMeta, VocaModel, VocaWeights};
+use voca::net::{VocaModel, VocaWeights};
 use voca_corpus::corpus::Split;
 
 use crate::seal::{SealOptions, fit, gap_rows, seam_pairs};
@@ -28,21 +28,7 @@ fn a_fitted_seal_layer_reads_the_decoders_gaps_and_seals_what_it_detects() {
         ("u000003", &["sil", "m", "ae", "b", "iy", "sil"], &[0], Split::Val, "flite-"),
     ];
     voca_corpus::fixture::tone_corpus(dir.path(), &head, &specs).unwrap();
-    let meta = ModelMeta {
-        encoder: voca::features::LogMel::NAME.into(),
-        feature_dim: 80,
-        feature_fps: 50.0,
-        vertex_count: head.vertex_count(),
-        styles: (0..8).map(|i| format!("s{i}")).collect(),
-        arkit_names: ARKIT_52.iter().map(|s| s.to_string()).collect(),
-        has_jaw: false,
-        head: "default".into(),
-        description: String::new(),
-        window_ahead: voca::net::CENTRED_AHEAD,
-        widths: voca::net::VOCA_WIDTHS,
-    };
-    let w = VocaWeights::random(meta, 7);
-    let net = VocaModel::from_bytes(&w.to_onnx(Precision::F32).unwrap(), "random.onnx").unwrap();
+    let (w, net) = crate::fixture::untrained_model(&head, 7);
     let f = fit(&w, &net, &head, dir.path(), &SealOptions { utterances: 8, held_out: 2, ..Default::default() }).unwrap();
     f.layer.validate().unwrap();
     assert_eq!(f.layer.paths, ["vertices", "arkit"]);
