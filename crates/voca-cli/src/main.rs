@@ -898,6 +898,7 @@ fn model_info(path: &Path) -> Result<serde_json::Value> {
         // silence is rest: the speech detector on the codes (`voca.gate` metadata), if any
         "speech_gate": m.gate().map(|g| g.description.clone()),
         "seal_layer": m.seal().map(|s| s.description.clone()),
+        "labiodental_layer": m.tuck().map(|s| s.description.clone()),
         // the emotions `--emotion` can set (`voca.emotions` metadata), if any
         "emotions": m.emotions().map(|l| l.kinds().map(|e| e.name()).collect::<Vec<_>>()),
     }))

@@ -296,6 +296,7 @@ pub fn distil(dc: &DistilConfig, cfg: &TrainConfig) -> anyhow::Result<VocaWeight
     best.gate = None;
     best.emotions = tw.emotions.clone();
     best.seal = None;
+    best.tuck = None;
     let data_name = format!("the synthetic corpora {}, taught by {}", names.join(", "), dc.teacher.display());
     run::finish(cfg, &data_name, &best, &outcome, train_seqs.len(), serde_json::Value::Null)?;
     Ok(best)

@@ -196,6 +196,26 @@ fn the_shipped_model_lip_syncs_real_speech_better_than_loudness() {
     // seals a player sees (the seal layer): ≤ 1 mm at ≥ 90 % of them (measured 41/43, the two
     // misses the /b/ of "clubs" that no path closes)
     assert!(m.seals.0 as f64 >= 0.9 * m.seals.1 as f64, "sealed ≤ 1 mm: {:?}", m.seals);
+    // labiodentals (the labiodental layer): the lower lip within 2 mm of the upper incisor edge
+    // at ≥ 85 % of the 32 /f v/ (measured 28/32; 0/32 before the layer)
+    assert_eq!(m.labiodentals.1, 32, "the 32 /f v/ of the set");
+    assert!(m.labiodentals.0 as f64 >= 0.85 * m.labiodentals.1 as f64, "labiodentals {:?}", m.labiodentals);
+}
+
+#[test]
+fn the_shipped_models_streamed_face_seals_and_tucks_as_its_whole_line_face() {
+    // the face a live stream shows (`voca bake --stream`, the plugin's `VoiceStream`)
+    let Some(clips) = real_clips() else { return };
+    let head = HeadModel::load(root().join("assets/heads/default.vhead")).unwrap();
+    let p = pipeline(&root().join("assets/models/voca-default.onnx")).unwrap();
+    let s = evaluate_face(&Face::Streamed(&p, voca::stream::StreamOptions::default()), &head, &[], &clips, &[]).unwrap().real;
+    println!("streamed {s:?}");
+    // measured: closures 41/43, sealed ≤ 1 mm 39/43, labiodentals 28/32, openness r 0.852
+    assert!(s.closure_rate >= 0.95, "closures {:?}", s.closures);
+    assert!(s.seals.0 as f64 >= 0.9 * s.seals.1 as f64, "sealed ≤ 1 mm: {:?}", s.seals);
+    assert!(s.labiodentals.0 as f64 >= 0.85 * s.labiodentals.1 as f64, "labiodentals {:?}", s.labiodentals);
+    assert!(s.openness_r >= 0.85 && s.width_r >= 0.75, "openness r {}, width r {}", s.openness_r, s.width_r);
+    assert!((-1.0..=1.0).contains(&s.openness_lag), "lag {}", s.openness_lag);
 }
 
 #[test]

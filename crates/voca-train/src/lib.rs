@@ -191,6 +191,7 @@ impl VocaNet {
             gate: None,
             emotions: None,
             seal: None,
+            tuck: None,
             jaw: linear_to_layer(&self.jaw),
             meta,
         };
@@ -288,6 +289,7 @@ pub mod plot;
 pub mod run;
 pub mod seal;
 pub mod train;
+pub mod tuck;
 pub mod visemes;
 pub mod vocaset;
 
@@ -313,5 +315,7 @@ mod seal_tests;
 mod tests;
 #[cfg(test)]
 mod train_tests;
+#[cfg(test)]
+mod tuck_tests;
 #[cfg(test)]
 mod vocaset_tests;

@@ -395,7 +395,52 @@ enum Command {
         /// How firmly the correction holds the ARKit weights still (0: not at all).
         #[arg(long, default_value_t = 10.0)]
         arkit_stiffness: f64,
+        /// The detector reads the frame's features as well as its code.
+        #[arg(long)]
+        features: bool,
         /// Where to write the model with its seal layer (may be the input).
+        #[arg(long)]
+        out: PathBuf,
+        /// Write f16 weights (the live model ships so).
+        #[arg(long)]
+        f16: bool,
+    },
+    /// Fits a model's labiodental layer on a corpus: at /f v/ the lower lip comes to the upper
+    /// incisors (a detector of the teacher's tuck on the codes, and the most likely code change
+    /// that brings the lower lip to the incisor edge), after the seal layer.
+    FitTuck {
+        /// The model file.
+        #[arg(long)]
+        model: PathBuf,
+        /// A corpus folder (`voca-corpus generate`): its train and validation utterances.
+        #[arg(long)]
+        corpus: PathBuf,
+        /// Head file (the model's topology, with the ARKit shapes its teacher used).
+        #[arg(long, default_value = "assets/heads/default.vhead")]
+        head: PathBuf,
+        /// Training utterances to fit on.
+        #[arg(long, default_value_t = 600)]
+        utterances: usize,
+        /// Detector probability at and below which codes pass unchanged.
+        #[arg(long, default_value_t = 0.5)]
+        low: f32,
+        /// Detector probability at and above which codes are tucked fully.
+        #[arg(long, default_value_t = 0.85)]
+        high: f32,
+        /// Distance (mm) from the incisor edge the lower lip is brought to.
+        #[arg(long, default_value_t = 1.0)]
+        contact_mm: f64,
+        /// Leave the ARKit output as the network gives it.
+        #[arg(long)]
+        no_arkit: bool,
+        /// The detector reads the code alone, not the frame's features as well.
+        #[arg(long)]
+        code_only: bool,
+        /// The layer's reach, `FULL,NONE` (mm of lower lip to incisor edge): full strength up
+        /// to the first, none from the second.
+        #[arg(long, value_delimiter = ',')]
+        reach_mm: Vec<f32>,
+        /// Where to write the model with its labiodental layer (may be the input).
         #[arg(long)]
         out: PathBuf,
         /// Write f16 weights (the live model ships so).
@@ -944,13 +989,16 @@ fn main() -> anyhow::Result<()> {
             std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
             println!("wrote {} with {} emotions", out.display(), voca::emotion::NUM_EMOTIONS);
         }
-        Command::FitSeal { model, corpus, head, utterances, low, high, arkit_stiffness, out, f16 } => {
+        Command::FitSeal { model, corpus, head, utterances, low, high, arkit_stiffness, features, out, f16 } => {
             let bytes = std::fs::read(&model).with_context(|| format!("reading {}", model.display()))?;
             let mut w = voca::net::VocaWeights::from_onnx_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
             w.seal = None;
+            if w.tuck.take().is_some() {
+                println!("the labiodental layer was fitted on the old seal's codes: left out (fit it again with fit-tuck)");
+            }
             let head = HeadModel::load(&head)?;
             let t0 = std::time::Instant::now();
-            let opts = voca_train::seal::SealOptions { utterances, low, high, arkit_stiffness, ..Default::default() };
+            let opts = voca_train::seal::SealOptions { utterances, low, high, arkit_stiffness, features, ..Default::default() };
             let plain = w.to_onnx(voca::net::onnx::Precision::F32).map_err(|e| anyhow::anyhow!(e))?;
             let net = voca::net::VocaModel::from_bytes(&plain, &model.display().to_string())?;
             let fit = voca_train::seal::fit(&w, &net, &head, &corpus, &opts)?;
@@ -989,6 +1037,72 @@ fn main() -> anyhow::Result<()> {
             let onnx = w.to_onnx(precision).map_err(|e| anyhow::anyhow!(e))?;
             std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
             println!("wrote {} with a seal layer", out.display());
+        }
+        Command::FitTuck { model, corpus, head, utterances, low, high, contact_mm, no_arkit, code_only, reach_mm, out, f16 } => {
+            let bytes = std::fs::read(&model).with_context(|| format!("reading {}", model.display()))?;
+            let mut w = voca::net::VocaWeights::from_onnx_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
+            w.tuck = None;
+            let head = HeadModel::load(&head)?;
+            let t0 = std::time::Instant::now();
+            let reach_mm = match reach_mm[..] {
+                [] => None,
+                [a, b] => Some([a, b]),
+                _ => anyhow::bail!("--reach-mm takes two distances, FULL,NONE"),
+            };
+            let opts = voca_train::tuck::TuckOptions {
+                utterances,
+                low,
+                high,
+                contact_mm,
+                arkit: !no_arkit,
+                features: !code_only,
+                reach_mm,
+                ..Default::default()
+            };
+            let plain = w.to_onnx(voca::net::onnx::Precision::F32).map_err(|e| anyhow::anyhow!(e))?;
+            let net = voca::net::VocaModel::from_bytes(&plain, &model.display().to_string())?;
+            let fit = voca_train::tuck::fit(&w, &net, &head, &corpus, &opts)?;
+            println!("fitted in {:.0} s", t0.elapsed().as_secs_f64());
+            for (what, r) in [("train", &fit.train), ("held out", &fit.held_out)] {
+                println!(
+                    "{what}: {} frames; teacher tucked {}: tucked fully {:.1} %, touched {:.1} %; lower lip to incisor edge {:.2} → {:.2} mm \
+                     (ARKit {:.2} → {:.2}), inner lips {:.2} → {:.2} mm (teacher {:.2}); other frames {}: touched {:.1} %",
+                    r.frames,
+                    r.tucked,
+                    100.0 * r.tucked_full as f64 / r.tucked.max(1) as f64,
+                    100.0 * r.tucked_touched as f64 / r.tucked.max(1) as f64,
+                    r.tucked_mm[0],
+                    r.tucked_mm[1],
+                    r.tucked_arkit_mm[0],
+                    r.tucked_arkit_mm[1],
+                    r.tucked_lip_gap_mm[0],
+                    r.tucked_lip_gap_mm[1],
+                    r.tucked_lip_gap_mm[2],
+                    r.other,
+                    100.0 * r.other_touched as f64 / r.other.max(1) as f64
+                );
+            }
+            let name = corpus.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let mut layer = fit.layer;
+            let h = &fit.held_out;
+            layer.description = format!(
+                "fitted by voca-train fit-tuck on {} frames of corpus {name} (detector on the code{}; contact at {contact_mm} mm{}); held \
+                 out: at the teacher's tucked frames the lower lip {:.2} → {:.2} mm from the upper incisor edge ({:.1} % touched, {:.1} % \
+                 fully), {:.1} % of its other frames touched",
+                fit.train.frames,
+                if code_only { "" } else { " and the frame's features" },
+                reach_mm.map(|[a, b]| format!(", reach {a}–{b} mm")).unwrap_or_default(),
+                h.tucked_mm[0],
+                h.tucked_mm[1],
+                100.0 * h.tucked_touched as f64 / h.tucked.max(1) as f64,
+                100.0 * h.tucked_full as f64 / h.tucked.max(1) as f64,
+                100.0 * h.other_touched as f64 / h.other.max(1) as f64
+            );
+            w.tuck = Some(layer);
+            let precision = if f16 { voca::net::onnx::Precision::F16 } else { voca::net::onnx::Precision::F32 };
+            let onnx = w.to_onnx(precision).map_err(|e| anyhow::anyhow!(e))?;
+            std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
+            println!("wrote {} with a labiodental layer", out.display());
         }
         Command::Delay { model, frames, out, f16 } => {
             let bytes = std::fs::read(&model).with_context(|| format!("reading {}", model.display()))?;

@@ -58,6 +58,9 @@ pub struct SealOptions {
     pub arkit_stiffness: f64,
     /// Whether the correction holds the mouth's width and the jaw still ([`held_rows`]).
     pub hold: bool,
+    /// Whether the detector also reads the frame's feature row (the encoder's features at the
+    /// frame), not the code alone.
+    pub features: bool,
 }
 
 impl Default for SealOptions {
@@ -72,6 +75,7 @@ impl Default for SealOptions {
             softness: 1e-4,
             arkit_stiffness: 10.0,
             hold: true,
+            features: false,
         }
     }
 }
@@ -157,7 +161,7 @@ fn row_points(head: &HeadModel, pairs: &[[u32; 2]]) -> anyhow::Result<Vec<(usize
 
 /// Per ARKit name, how far its shape at weight 1 moves vertex `a` less vertex `b` along axis
 /// `c`, mm (0 for a name the head has no shape for).
-fn shape_differences(head: &HeadModel, names: &[String], a: usize, b: usize, c: usize) -> Vec<f64> {
+pub(crate) fn shape_differences(head: &HeadModel, names: &[String], a: usize, b: usize, c: usize) -> Vec<f64> {
     names
         .iter()
         .map(|n| {
@@ -168,14 +172,14 @@ fn shape_differences(head: &HeadModel, names: &[String], a: usize, b: usize, c: 
 
 /// Vertex `a` less vertex `b` along axis `c` (mm) as a linear function of the code on the vertex
 /// decoder: its row `[50]` and its offset (the decoder's bias).
-fn decoder_row(d: &LinearLayer, a: usize, b: usize, c: usize) -> (Array1<f64>, f64) {
+pub(crate) fn decoder_row(d: &LinearLayer, a: usize, b: usize, c: usize) -> (Array1<f64>, f64) {
     let row = (0..CODE_DIM).map(|k| f64::from(d.weight[(a * 3 + c) * CODE_DIM + k] - d.weight[(b * 3 + c) * CODE_DIM + k]) * 1e3).collect();
     (row, f64::from(d.bias[a * 3 + c] - d.bias[b * 3 + c]) * 1e3)
 }
 
 /// The same on the ARKit head, from the shapes' [`shape_differences`]: each weight of the ARKit
 /// output moves it by its shape's difference.
-fn arkit_row(arkit: &LinearLayer, differences: &[f64]) -> (Array1<f64>, f64) {
+pub(crate) fn arkit_row(arkit: &LinearLayer, differences: &[f64]) -> (Array1<f64>, f64) {
     let mut row = Array1::<f64>::zeros(CODE_DIM);
     let mut offset = 0.0;
     for (j, &dg) in differences.iter().enumerate() {
@@ -222,7 +226,7 @@ pub fn gap_rows(weights: &VocaWeights, head: &HeadModel, pairs: &[[u32; 2]]) -> 
 /// neither narrows nor widens the mouth; and the jaw: the lower teeth's mean displacement on the
 /// vertex path (mm) and the jaw output (the model's jaw rotation, when it has one), so the lips
 /// seal by themselves and the jaw output keeps turning as the vertex output's jaw does.
-fn held_rows(weights: &VocaWeights, head: &HeadModel) -> anyhow::Result<Array2<f64>> {
+pub(crate) fn held_rows(weights: &VocaWeights, head: &HeadModel) -> anyhow::Result<Array2<f64>> {
     let (a, b) = (head.landmark("mouth_corner_left")?, head.landmark("mouth_corner_right")?);
     let d = &weights.decoder;
     let names = &weights.meta.arkit_names;
@@ -253,9 +257,11 @@ fn held_rows(weights: &VocaWeights, head: &HeadModel) -> anyhow::Result<Array2<f
     Ok(ndarray::concatenate(Axis(0), &views)?)
 }
 
-/// Frames of a set: the network's codes and the teacher's gap rows (mm, on the head).
+/// Frames of a set: the network's codes, their feature rows and the teacher's gap rows (mm, on
+/// the head).
 struct Frames {
     codes: Array2<f64>,
+    features: Array2<f32>,
     teacher: Array2<f64>,
 }
 
@@ -274,13 +280,14 @@ fn frames(corpus: &Path, model: &VocaModel, head: &HeadModel, pairs: &[[u32; 2]]
             Ok(points.iter().map(|&(u, l, c)| f64::from(shape[[u, c]] - shape[[l, c]]) * 1e3).collect())
         })
         .collect::<anyhow::Result<_>>()?;
-    let (mut codes, mut teacher) = (Vec::new(), Vec::new());
+    let (mut codes, mut features, mut teacher) = (Vec::new(), Vec::new(), Vec::new());
     for clip in &data.clips {
         let Some(r) = clip.renderings.first() else { continue };
         let z = model.codes(&clip.windows)?;
         let t = z.dim().0.min(r.weights.nrows());
         for i in 0..t {
             codes.extend(z.slice(ndarray::s![i, r.style.min(voca::NUM_STYLES - 1), ..]).iter().map(|&v| f64::from(v)));
+            features.extend(clip.windows.frames.row(i).iter().copied());
             let mut g = rest_rows.clone();
             for (k, &w) in r.weights.row(i).iter().enumerate() {
                 for (x, d) in g.iter_mut().zip(&dshape[k]) {
@@ -291,7 +298,12 @@ fn frames(corpus: &Path, model: &VocaModel, head: &HeadModel, pairs: &[[u32; 2]]
         }
     }
     let n = codes.len() / CODE_DIM;
-    Ok(Frames { codes: Array2::from_shape_vec((n, CODE_DIM), codes)?, teacher: Array2::from_shape_vec((n, points.len()), teacher)? })
+    let d = model.meta().feature_dim;
+    Ok(Frames {
+        codes: Array2::from_shape_vec((n, CODE_DIM), codes)?,
+        features: Array2::from_shape_vec((n, d), features)?,
+        teacher: Array2::from_shape_vec((n, points.len()), teacher)?,
+    })
 }
 
 /// The centre's gap (mm) of a frame's rows.
@@ -301,7 +313,7 @@ fn norm(v: ndarray::ArrayView1<f64>) -> f64 {
 
 /// Logistic regression by Newton's method with a ridge on the weights (not the bias); rows of
 /// `x` are `[features…, 1]`.
-fn logistic(x: &Array2<f64>, y: &[bool], weight: &[f64], ridge: f64) -> Array1<f64> {
+pub(crate) fn logistic(x: &Array2<f64>, y: &[bool], weight: &[f64], ridge: f64) -> Array1<f64> {
     let p = x.ncols();
     let mut beta = Array1::<f64>::zeros(p);
     for _ in 0..25 {
@@ -328,9 +340,52 @@ fn logistic(x: &Array2<f64>, y: &[bool], weight: &[f64], ridge: f64) -> Array1<f
     beta
 }
 
+/// A detector fitted by [`logistic`]: weights on the code, on the feature row (empty when it
+/// reads none) and a bias.
+pub(crate) struct Detector {
+    pub(crate) code: Vec<f32>,
+    pub(crate) features: Vec<f32>,
+    pub(crate) bias: f32,
+}
+
+/// Fits a detector of `labels` on the codes and, when given, the feature rows, the positives
+/// weighted to balance the classes, a ridge of `ridge · n` on the weights. Feature columns are
+/// fitted standardized (so the ridge treats them alike) and folded back to raw weights.
+pub(crate) fn detector(codes: &Array2<f64>, features: Option<&Array2<f32>>, labels: &[bool], ridge: f64) -> anyhow::Result<Detector> {
+    let n = codes.nrows();
+    let positives = labels.iter().filter(|&&s| s).count();
+    anyhow::ensure!(positives > 0 && positives < n, "the detector needs frames of both kinds ({positives} of {n} positive)");
+    let wpos = (n - positives) as f64 / positives as f64;
+    let weight: Vec<f64> = labels.iter().map(|&s| if s { wpos } else { 1.0 }).collect();
+    let d = features.map_or(0, |f| f.ncols());
+    let (mut mean, mut scale) = (vec![0.0f64; d], vec![1.0f64; d]);
+    let mut x = Array2::<f64>::ones((n, CODE_DIM + d + 1));
+    x.slice_mut(ndarray::s![.., ..CODE_DIM]).assign(codes);
+    if let Some(f) = features {
+        for c in 0..d {
+            let col = f.column(c);
+            let m = col.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64;
+            let var = col.iter().map(|&v| (f64::from(v) - m).powi(2)).sum::<f64>() / n as f64;
+            mean[c] = m;
+            scale[c] = var.sqrt().max(1e-6);
+            for (dst, &v) in x.column_mut(CODE_DIM + c).iter_mut().zip(col) {
+                *dst = (f64::from(v) - m) / scale[c];
+            }
+        }
+    }
+    let beta = logistic(&x, labels, &weight, ridge * n as f64);
+    let fw: Vec<f64> = (0..d).map(|c| beta[CODE_DIM + c] / scale[c]).collect();
+    let bias = beta[CODE_DIM + d] - fw.iter().zip(&mean).map(|(w, m)| w * m).sum::<f64>();
+    Ok(Detector {
+        code: beta.iter().take(CODE_DIM).map(|&v| v as f32).collect(),
+        features: fw.iter().map(|&v| v as f32).collect(),
+        bias: bias as f32,
+    })
+}
+
 /// The centre's gap (mm) of a code on the ARKit path as a character shows it: the weights
 /// clamped to [0, 1] on the head's shapes.
-struct ClampedArkit {
+pub(crate) struct ClampedArkit {
     a: Array2<f64>,
     a0: Array1<f64>,
     rest: Array1<f64>,
@@ -339,7 +394,11 @@ struct ClampedArkit {
 
 impl ClampedArkit {
     fn new(weights: &VocaWeights, head: &HeadModel) -> anyhow::Result<Self> {
-        let (u, l) = (head.landmark("lip_upper_inner")?, head.landmark("lip_lower_inner")?);
+        Self::between(weights, head, head.landmark("lip_upper_inner")?, head.landmark("lip_lower_inner")?)
+    }
+
+    /// The distance (mm) between vertices `u` and `l` instead.
+    pub(crate) fn between(weights: &VocaWeights, head: &HeadModel, u: usize, l: usize) -> anyhow::Result<Self> {
         let rest = head.vertices(&FaceParams::default())?;
         let k = weights.arkit.out_features;
         let mut shapes = Array2::<f64>::zeros((k, 3));
@@ -354,7 +413,7 @@ impl ClampedArkit {
         })
     }
 
-    fn gap(&self, code: &[f32]) -> f64 {
+    pub(crate) fn gap(&self, code: &[f32]) -> f64 {
         let z: Array1<f64> = code.iter().map(|&x| f64::from(x)).collect();
         let w = (self.a.dot(&z) + &self.a0).mapv(|x| x.clamp(0.0, 1.0));
         (w.dot(&self.shapes) + &self.rest).mapv(|x| x * x).sum().sqrt()
@@ -363,10 +422,10 @@ impl ClampedArkit {
 
 fn report(layer: &SealLayer, f: &Frames, arkit: &ClampedArkit) -> SealReport {
     let mut r = SealReport { frames: f.codes.nrows(), ..Default::default() };
-    for (z, t) in f.codes.outer_iter().zip(f.teacher.outer_iter()) {
+    for ((z, t), x) in f.codes.outer_iter().zip(f.teacher.outer_iter()).zip(f.features.outer_iter()) {
         let code: Vec<f32> = z.iter().map(|&v| v as f32).collect();
         let mut sealed = code.clone();
-        let s = layer.apply_code(&mut sealed);
+        let s = layer.apply_code(&mut sealed, &x.to_vec());
         let tg = norm(t);
         if tg < f64::from(SEALED_MM) {
             r.sealed += 1;
@@ -418,11 +477,7 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
     let sealed: Vec<bool> = train.teacher.outer_iter().map(|t| norm(t) < f64::from(SEALED_MM)).collect();
     let positives = sealed.iter().filter(|&&s| s).count();
     anyhow::ensure!(positives > 0, "{}: the teacher seals no frame of the utterances used", corpus.display());
-    let wpos = (n - positives) as f64 / positives as f64;
-    let weight: Vec<f64> = sealed.iter().map(|&s| if s { wpos } else { 1.0 }).collect();
-    let mut x = Array2::<f64>::ones((n, CODE_DIM + 1));
-    x.slice_mut(ndarray::s![.., ..CODE_DIM]).assign(&train.codes);
-    let beta = logistic(&x, &sealed, &weight, opts.ridge * n as f64);
+    let det = detector(&train.codes, opts.features.then_some(&train.features), &sealed, opts.ridge)?;
     // the target: the teacher's mean sealed gap rows, on both paths
     let mut t = Array1::<f64>::zeros(rows / 2);
     for (row, &s) in train.teacher.outer_iter().zip(&sealed) {
@@ -459,8 +514,9 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
     let k = k_all.slice(ndarray::s![.., ..rows]).to_owned();
     let f = |v: &mut dyn Iterator<Item = f64>| v.map(|x| x as f32).collect::<Vec<f32>>();
     let layer = SealLayer {
-        weight: f(&mut beta.iter().take(CODE_DIM).copied()),
-        bias: beta[CODE_DIM] as f32,
+        weight: det.code,
+        feature_weight: det.features,
+        bias: det.bias,
         low: opts.low,
         high: opts.high,
         paths: vec!["vertices".into(), "arkit".into()],
@@ -469,6 +525,8 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
         target: f(&mut t.iter().chain(t.iter()).copied()),
         correction: f(&mut k.iter().copied()),
         pairs,
+        reach_mm: None,
+        centre: None,
         description: String::new(),
     };
     layer.validate().map_err(|e| anyhow::anyhow!(e))?;

@@ -391,6 +391,7 @@ fn a_seal_layer_travels_in_the_model_file_and_seals_the_codes_it_detects() {
     correction[3 + 1] = 1.0;
     w.seal = Some(voca::net::SealLayer {
         weight,
+        feature_weight: Vec::new(),
         bias: -1e4 * median,
         low: 0.5,
         high: 0.9,
@@ -400,6 +401,8 @@ fn a_seal_layer_travels_in_the_model_file_and_seals_the_codes_it_detects() {
         target: vec![0.0, 0.1, 0.0],
         correction,
         pairs: Vec::new(),
+        reach_mm: None,
+        centre: None,
         description: "test".into(),
     });
     let bytes = w.to_onnx(Precision::F32).unwrap();
@@ -426,6 +429,81 @@ fn a_seal_layer_travels_in_the_model_file_and_seals_the_codes_it_detects() {
     let mut bad = w.clone();
     bad.seal.as_mut().unwrap().gap_offset.pop();
     assert!(bad.to_onnx(Precision::F32).unwrap_err().contains("seal layer"));
+}
+
+#[test]
+fn a_labiodental_layer_reads_the_frames_features_acts_after_the_seal_and_yields_to_it() {
+    let mut w = VocaWeights::random(meta(16, 30), 9);
+    let windows = random_windows(40, 16, 4);
+    let plain = VocaModel::from_bytes(&w.to_onnx(Precision::F32).unwrap(), "plain.onnx").unwrap();
+    let raw = plain.codes(&windows).unwrap();
+    // the seal fires on code 0 above its median and moves code 1; the tuck's detector reads
+    // feature 3 alone (sure where it is positive) and moves code 2 to its target
+    let mut c0: Vec<f32> = raw.slice(s![.., .., 0]).iter().copied().collect();
+    c0.sort_by(f32::total_cmp);
+    let median = c0[c0.len() / 2];
+    let layer = |weight: Vec<f32>, feature_weight: Vec<f32>, bias: f32, code: usize, target: f32| {
+        let mut gap = vec![0.0; 3 * CODE_DIM];
+        gap[CODE_DIM + code] = 1.0;
+        let mut correction = vec![0.0; CODE_DIM * 3];
+        correction[code * 3 + 1] = 1.0;
+        voca::net::SealLayer {
+            weight,
+            feature_weight,
+            bias,
+            low: 0.5,
+            high: 0.9,
+            paths: vec!["vertices".into()],
+            gap,
+            gap_offset: vec![0.0; 3],
+            target: vec![0.0, target, 0.0],
+            correction,
+            pairs: Vec::new(),
+            reach_mm: None,
+            centre: Some([1, 2]),
+            description: "test".into(),
+        }
+    };
+    let mut seal_w = vec![0.0; CODE_DIM];
+    seal_w[0] = 1e4;
+    w.seal = Some(layer(seal_w, Vec::new(), -1e4 * median, 1, 5.0));
+    let mut feat = vec![0.0; 16];
+    feat[3] = 1e4;
+    w.tuck = Some(layer(vec![0.0; CODE_DIM], feat, 0.0, 2, -3.0));
+    let bytes = w.to_onnx(Precision::F32).unwrap();
+    let back = VocaWeights::from_onnx_bytes(&bytes).unwrap();
+    assert_eq!((&back.seal, &back.tuck), (&w.seal, &w.tuck), "both layers read back as written");
+    let m = VocaModel::from_bytes(&bytes, "tucked.onnx").unwrap();
+    let codes = m.codes(&windows).unwrap();
+    let (sealed_only, strengths) = m.sealed_codes_range(&windows, 0..40).unwrap();
+    let strengths = strengths.unwrap();
+    let (mut tucked, mut yielded, mut kept) = (0, 0, 0);
+    for t in 0..40usize {
+        let x = windows.frames[[t, 3]];
+        for k in 0..NUM_STYLES {
+            let (r, c) = (raw.slice(s![t, k, ..]), codes.slice(s![t, k, ..]));
+            assert_eq!(c[1], sealed_only[[t, k, 1]], "the tuck leaves the seal's code alone");
+            let sealed = strengths[[t, k]];
+            if x > 1e-3 && sealed == 0.0 {
+                assert!((c[2] + 3.0).abs() < 1e-4, "a frame whose feature fires is tucked: {} → {}", r[2], c[2]);
+                tucked += 1;
+            } else if sealed >= 1.0 {
+                assert_eq!(c[2], r[2], "a sealed code is not tucked");
+                yielded += 1;
+            } else if x < -1e-3 {
+                assert_eq!(c[2], r[2], "a frame whose feature does not fire is not tucked");
+                kept += 1;
+            }
+        }
+    }
+    assert!(tucked > 20 && yielded > 20 && kept > 20, "{tucked} tucked, {yielded} sealed, {kept} kept");
+    assert_eq!(m.codes_range(&windows, 10..30).unwrap(), codes.slice(s![10..30, .., ..]), "a range tucks as the whole");
+    let mut bad = w.clone();
+    bad.tuck.as_mut().unwrap().feature_weight.push(0.0);
+    assert!(bad.to_onnx(Precision::F32).unwrap_err().contains("labiodental layer"));
+    bad.tuck.as_mut().unwrap().feature_weight.pop();
+    bad.tuck.as_mut().unwrap().reach_mm = Some([3.0, 2.0]);
+    assert!(bad.to_onnx(Precision::F32).unwrap_err().contains("reach"));
 }
 
 #[test]

@@ -151,6 +151,11 @@ pub struct VocaWeights {
     /// The seal layer on the codes (bilabials that seal), when the model has one: JSON in the
     /// file's `voca.seal` metadata, applied by [`crate::net::VocaModel::codes`] after the gate.
     pub seal: Option<super::SealLayer>,
+    /// The labiodental layer on the codes (the lower lip against the upper incisors at /f v/),
+    /// when the model has one: a [`super::SealLayer`] whose rows are the vector from the upper
+    /// incisor edge to a lower-lip vertex, JSON in the file's `voca.tuck` metadata, applied by
+    /// [`crate::net::VocaModel::codes`] after the seal layer.
+    pub tuck: Option<super::SealLayer>,
 }
 
 /// A small deterministic generator (SplitMix64) so initial weights are reproducible.
@@ -223,6 +228,7 @@ impl VocaWeights {
             gate: None,
             emotions: None,
             seal: None,
+            tuck: None,
             meta,
         }
     }
@@ -295,6 +301,10 @@ impl VocaWeights {
         }
         if let Some(s) = &self.seal {
             s.validate()?;
+            s.validate_features(d).map_err(|e| format!("seal layer: {e}"))?;
+        }
+        if let Some(s) = &self.tuck {
+            s.validate().and_then(|()| s.validate_features(d)).map_err(|e| format!("labiodental layer: {e}"))?;
         }
         Ok(())
     }
@@ -358,6 +368,10 @@ impl VocaWeights {
             },
             seal: match metadata(proto).find(|(k, _)| *k == "voca.seal") {
                 Some((_, v)) => Some(serde_json::from_str(v).map_err(|e| format!("bad `voca.seal` metadata: {e}"))?),
+                None => None,
+            },
+            tuck: match metadata(proto).find(|(k, _)| *k == "voca.tuck") {
+                Some((_, v)) => Some(serde_json::from_str(v).map_err(|e| format!("bad `voca.tuck` metadata: {e}"))?),
                 None => None,
             },
             meta,
@@ -530,6 +544,7 @@ impl VocaWeights {
         let gate = self.gate.as_ref().map(serde_json::to_string).transpose().map_err(|e| e.to_string())?;
         let emotions = self.emotions.as_ref().map(serde_json::to_string).transpose().map_err(|e| e.to_string())?;
         let seal = self.seal.as_ref().map(serde_json::to_string).transpose().map_err(|e| e.to_string())?;
+        let tuck = self.tuck.as_ref().map(serde_json::to_string).transpose().map_err(|e| e.to_string())?;
         let mut props = vec![("voca", meta.as_str())];
         if let Some(gate) = &gate {
             props.push(("voca.gate", gate));
@@ -539,6 +554,9 @@ impl VocaWeights {
         }
         if let Some(seal) = &seal {
             props.push(("voca.seal", seal));
+        }
+        if let Some(tuck) = &tuck {
+            props.push(("voca.tuck", tuck));
         }
         Ok(g.to_bytes(&props))
     }

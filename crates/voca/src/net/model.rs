@@ -73,6 +73,7 @@ pub struct VocaModel {
     jaw: LinearLayer,
     gate: Option<super::SpeechGate>,
     seal: Option<super::SealLayer>,
+    tuck: Option<super::SealLayer>,
     emotions: Option<Arc<crate::emotion::EmotionLayer>>,
 }
 
@@ -114,11 +115,11 @@ impl VocaModel {
             .and_then(|m| m.into_optimized())
             .and_then(|m| m.into_runnable())
             .map_err(tract_err)?;
-        let VocaWeights { meta, decoder, arkit, jaw, gate, emotions, seal, .. } = w;
+        let VocaWeights { meta, decoder, arkit, jaw, gate, emotions, seal, tuck, .. } = w;
         let emotions = emotions.map(Arc::new);
         let jaw = if meta.has_jaw { jaw } else { LinearLayer::zeros(0, CODE_DIM) };
         let decoder_fingerprint = fingerprint(&decoder);
-        Ok(VocaModel { meta, name: name.into(), plan, decoder, decoder_fingerprint, arkit, jaw, gate, seal, emotions })
+        Ok(VocaModel { meta, name: name.into(), plan, decoder, decoder_fingerprint, arkit, jaw, gate, seal, tuck, emotions })
     }
 
     /// What the model says about itself.
@@ -135,19 +136,36 @@ impl VocaModel {
     /// Codes `[frames.len(), 8, 50]` of the windows centred on `frames` only (each window still
     /// reads its neighbours): what streaming needs from a window of audio. Through the model's
     /// speech gate ([`crate::net::SpeechGate`]), when it has one, which reads the same windows,
-    /// then its seal layer ([`crate::net::SealLayer`]), which reads each frame's code alone.
+    /// then its seal layer ([`crate::net::SealLayer`]) and its labiodental layer (the same kind),
+    /// which read each frame's code alone.
     ///
     /// # Panics
     /// If `frames` reaches past the windows.
     pub fn codes_range(&self, windows: &FrameWindows, frames: std::ops::Range<usize>) -> Result<Array3<f32>, ModelError> {
-        let mut codes = self.network_codes_range(windows, frames.clone())?;
-        if let Some(gate) = &self.gate {
-            gate.apply(windows, frames, self.meta.window_ahead, &mut codes);
-        }
-        if let Some(seal) = &self.seal {
-            seal.apply(&mut codes);
+        let (mut codes, sealed) = self.sealed_codes_range(windows, frames.clone())?;
+        if let Some(tuck) = &self.tuck {
+            tuck.apply(&mut codes, windows, frames, sealed.as_ref());
         }
         Ok(codes)
+    }
+
+    /// The codes of [`VocaModel::codes_range`] before the labiodental layer, and the seal
+    /// layer's strength `[frames.len(), 8]` at each (`None` without a seal layer): what the
+    /// labiodental layer reads and yields to (its fitting uses them).
+    ///
+    /// # Panics
+    /// If `frames` reaches past the windows.
+    pub fn sealed_codes_range(
+        &self,
+        windows: &FrameWindows,
+        frames: std::ops::Range<usize>,
+    ) -> Result<(Array3<f32>, Option<ndarray::Array2<f32>>), ModelError> {
+        let mut codes = self.network_codes_range(windows, frames.clone())?;
+        if let Some(gate) = &self.gate {
+            gate.apply(windows, frames.clone(), self.meta.window_ahead, &mut codes);
+        }
+        let sealed = self.seal.as_ref().map(|seal| seal.apply(&mut codes, windows, frames, None));
+        Ok((codes, sealed))
     }
 
     /// The speech gate, when the model has one.
@@ -158,6 +176,12 @@ impl VocaModel {
     /// The seal layer, when the model has one.
     pub fn seal(&self) -> Option<&super::SealLayer> {
         self.seal.as_ref()
+    }
+
+    /// The labiodental layer (the lower lip to the upper incisors at /f v/), when the model has
+    /// one: a [`super::SealLayer`] on the incisor edge's vector to the lower lip.
+    pub fn tuck(&self) -> Option<&super::SealLayer> {
+        self.tuck.as_ref()
     }
 
     /// The emotions, when the model has them ([`crate::emotion`]).

@@ -12,10 +12,15 @@
 //! (`z + Σ Gᵀ (G Σ Gᵀ)⁻¹ (t − g(z))`, a fixed `[50 × 3P]` matrix). Between confident and not, a
 //! linear blend. Being frame-local and on the code, it reaches every output built from the code
 //! (vertices, ARKit weights, jaw, visemes, streams) and changes neither look-ahead nor latency.
+//!
+//! The same kind of layer brings the lower lip to the upper incisors at /f v/ (a model file's
+//! `voca.tuck`, fitted by `voca-train fit-tuck`): its rows are the vector from the incisor edge to
+//! a lower-lip vertex ([`SealLayer::centre`]) and its detector fires on the teacher's tuck.
 
-use ndarray::{Array3, Axis};
+use ndarray::{Array2, Array3, Axis};
 use serde::{Deserialize, Serialize};
 
+use super::windows::FrameWindows;
 use crate::CODE_DIM;
 
 /// The seal layer a model file may carry (JSON in its `voca.seal` metadata).
@@ -23,6 +28,11 @@ use crate::CODE_DIM;
 pub struct SealLayer {
     /// Detector weights over the code `[50]`: logit = weight · code + bias.
     pub weight: Vec<f32>,
+    /// Detector weights over the frame's own feature row `[D]` (the encoder's features at the
+    /// frame, which the network's window reads already, so no look-ahead is added): logit += weight
+    /// · feature. Empty: the detector reads the code alone.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub feature_weight: Vec<f32>,
     /// Detector bias.
     pub bias: f32,
     /// Probability (0…1) at and below which the code passes unchanged.
@@ -44,6 +54,17 @@ pub struct SealLayer {
     /// The vertex pairs (upper, lower) of the rows after the first three of each path.
     #[serde(default)]
     pub pairs: Vec<[u32; 2]>,
+    /// How far the layer reaches: the correction's strength falls from full where the first
+    /// path's first three rows (the centre's vector) measure at most `reach_mm[0]` to none at
+    /// `reach_mm[1]` and beyond, so a detector's false alarm on a wide-open mouth leaves it open.
+    /// `None`: no limit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reach_mm: Option<[f32; 2]>,
+    /// The vertices (from, to) of the first three rows of each path when they are not the
+    /// `lip_upper_inner` and `lip_lower_inner` landmarks: the labiodental layer's lower-lip
+    /// vertex and upper incisor edge.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub centre: Option<[u32; 2]>,
     /// How it was made (data, accuracy), free text.
     #[serde(default)]
     pub description: String,
@@ -79,16 +100,44 @@ impl SealLayer {
         if !((0.0..1.0).contains(&self.low) && self.low < self.high && self.high <= 1.0) {
             return Err(format!("seal layer's ramp {}…{} is not within 0…1", self.low, self.high));
         }
-        let values = self.weight.iter().chain(&self.gap).chain(&self.gap_offset).chain(&self.target).chain(&self.correction);
+        if let Some([a, b]) = self.reach_mm
+            && !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b)
+        {
+            return Err(format!("seal layer's reach {a}…{b} mm is not an increasing range from 0"));
+        }
+        let values = self
+            .weight
+            .iter()
+            .chain(&self.feature_weight)
+            .chain(&self.gap)
+            .chain(&self.gap_offset)
+            .chain(&self.target)
+            .chain(&self.correction);
         if values.chain([&self.bias, &self.low, &self.high]).any(|x| !x.is_finite()) {
             return Err("seal layer has a value that is not finite".into());
         }
         Ok(())
     }
 
-    /// The detector's probability that a code's lips should be sealed.
-    pub fn probability(&self, code: &[f32]) -> f32 {
-        let logit: f32 = code.iter().zip(&self.weight).map(|(z, w)| z * w).sum::<f32>() + self.bias;
+    /// Checks the detector's feature weights against the model's feature dimension.
+    pub fn validate_features(&self, feature_dim: usize) -> Result<(), String> {
+        if !self.feature_weight.is_empty() && self.feature_weight.len() != feature_dim {
+            return Err(format!("detector has {} feature weights, the features are {feature_dim}-d", self.feature_weight.len()));
+        }
+        Ok(())
+    }
+
+    /// The detector's probability that a frame's lips should be sealed, from its code and its
+    /// feature row (read only when the detector has feature weights).
+    ///
+    /// # Panics
+    /// If the detector reads features and `features` is not a row of them.
+    pub fn probability(&self, code: &[f32], features: &[f32]) -> f32 {
+        let mut logit: f32 = code.iter().zip(&self.weight).map(|(z, w)| z * w).sum::<f32>() + self.bias;
+        if !self.feature_weight.is_empty() {
+            assert_eq!(features.len(), self.feature_weight.len(), "a feature row of the detector's dimension");
+            logit += features.iter().zip(&self.feature_weight).map(|(x, w)| x * w).sum::<f32>();
+        }
         1.0 / (1.0 + (-logit).exp())
     }
 
@@ -106,9 +155,23 @@ impl SealLayer {
             .collect()
     }
 
-    /// Seals one code in place, by its own detector's strength; returns the strength.
-    pub fn apply_code(&self, code: &mut [f32]) -> f32 {
-        let s = self.strength(self.probability(code));
+    /// Seals one code in place, by its own detector's strength (on the code and the frame's
+    /// feature row, as [`SealLayer::probability`]) within the layer's reach; returns the strength.
+    pub fn apply_code(&self, code: &mut [f32], features: &[f32]) -> f32 {
+        self.apply_code_scaled(code, features, 1.0)
+    }
+
+    /// [`SealLayer::apply_code`] with the strength scaled by `scale` (0…1): the labiodental layer
+    /// yields to the bilabial seal so.
+    pub fn apply_code_scaled(&self, code: &mut [f32], features: &[f32], scale: f32) -> f32 {
+        let mut s = self.strength(self.probability(code, features)) * scale.clamp(0.0, 1.0);
+        if s > 0.0
+            && let Some([a, b]) = self.reach_mm
+        {
+            let g = self.gaps(code);
+            let d = g[..3].iter().map(|x| x * x).sum::<f32>().sqrt();
+            s *= ((b - d) / (b - a)).clamp(0.0, 1.0);
+        }
         if s > 0.0 {
             let r = self.rows();
             let err: Vec<f32> = self.gaps(code).iter().zip(&self.target).map(|(g, t)| s * (t - g)).collect();
@@ -119,20 +182,42 @@ impl SealLayer {
         s
     }
 
-    /// Seals every code of `[T, styles, 50]` (each style's code by its own detector, so a mix
-    /// of sealed codes is sealed).
-    pub fn apply(&self, codes: &mut Array3<f32>) {
-        for mut frame in codes.axis_iter_mut(Axis(0)) {
-            for mut code in frame.outer_iter_mut() {
-                if let Some(c) = code.as_slice_mut() {
-                    self.apply_code(c);
+    /// Seals every code of `[T, styles, 50]`, the codes of `frames` of `windows` (each style's
+    /// code by its own detector, so a mix of sealed codes is sealed); returns the strengths
+    /// `[T, styles]`. With `yield_to` (another layer's strengths), each code's strength is
+    /// scaled by one less that layer's: the labiodental layer yields to the seal.
+    ///
+    /// # Panics
+    /// If `frames` is not as long as the codes or reaches past the windows, or `yield_to` is not
+    /// `[T, styles]`.
+    pub fn apply(
+        &self,
+        codes: &mut Array3<f32>,
+        windows: &FrameWindows,
+        frames: std::ops::Range<usize>,
+        yield_to: Option<&Array2<f32>>,
+    ) -> Array2<f32> {
+        let (t, k, _) = codes.dim();
+        assert_eq!(frames.len(), t, "a code per frame");
+        if let Some(y) = yield_to {
+            assert_eq!(y.dim(), (t, k), "a strength per code");
+        }
+        let mut strengths = Array2::<f32>::zeros((t, k));
+        for (i, (mut frame, j)) in codes.axis_iter_mut(Axis(0)).zip(frames).enumerate() {
+            let row = if self.feature_weight.is_empty() { Vec::new() } else { windows.frames.row(j).to_vec() };
+            for (s, mut code) in frame.outer_iter_mut().enumerate() {
+                let scale = yield_to.map_or(1.0, |y| 1.0 - y[[i, s]]);
+                strengths[[i, s]] = if let Some(c) = code.as_slice_mut() {
+                    self.apply_code_scaled(c, &row, scale)
                 } else {
                     let mut owned = code.to_vec();
-                    self.apply_code(&mut owned);
+                    let v = self.apply_code_scaled(&mut owned, &row, scale);
                     code.assign(&ndarray::Array1::from(owned));
-                }
+                    v
+                };
             }
         }
+        strengths
     }
 }
 
@@ -151,6 +236,7 @@ mod tests {
         correction[1] = 1.0; // code 0 += 1 · (y error)
         SealLayer {
             weight,
+            feature_weight: Vec::new(),
             bias: 0.0,
             low: 0.2,
             high: 0.8,
@@ -160,6 +246,8 @@ mod tests {
             target: vec![0.0, 0.1, 0.0],
             correction,
             pairs: Vec::new(),
+            reach_mm: None,
+            centre: None,
             description: String::new(),
         }
     }
@@ -171,19 +259,19 @@ mod tests {
         let mut sealed = vec![0.0; CODE_DIM];
         sealed[0] = 3.0; // gap 3.5 mm
         sealed[1] = 1.0; // detector sure
-        let s = l.apply_code(&mut sealed);
+        let s = l.apply_code(&mut sealed, &[]);
         assert_eq!(s, 1.0);
         assert!((l.gaps(&sealed)[1] - 0.1).abs() < 1e-6, "{:?}", l.gaps(&sealed));
         let mut open = vec![0.0; CODE_DIM];
         open[0] = 3.0;
         open[1] = -1.0;
         let before = open.clone();
-        assert_eq!(l.apply_code(&mut open), 0.0);
+        assert_eq!(l.apply_code(&mut open, &[]), 0.0);
         assert_eq!(open, before);
         // logit 0: probability 0.5, half way
         let mut half = vec![0.0; CODE_DIM];
         half[0] = 3.0;
-        assert!((l.apply_code(&mut half) - 0.5).abs() < 1e-6);
+        assert!((l.apply_code(&mut half, &[]) - 0.5).abs() < 1e-6);
         assert!((l.gaps(&half)[1] - (3.5 + 0.1) / 2.0).abs() < 1e-5);
         // a clip: every style's code by its own detector
         let mut codes = Array3::<f32>::zeros((2, 2, CODE_DIM));
@@ -191,7 +279,9 @@ mod tests {
         codes[[0, 1, 1]] = 1.0;
         codes[[1, 0, 0]] = 2.0;
         codes[[1, 0, 1]] = -1.0;
-        l.apply(&mut codes);
+        let strengths = l.apply(&mut codes, &FrameWindows { frames: ndarray::Array2::zeros((2, 4)) }, 0..2, None);
+        assert_eq!(strengths[[0, 1]], 1.0);
+        assert_eq!(strengths[[1, 0]], 0.0);
         assert!((codes[[0, 1, 0]] - -0.4).abs() < 1e-6);
         assert_eq!(codes[[1, 0, 0]], 2.0);
     }
