@@ -7,10 +7,11 @@
 //! ```
 //!
 //! A thread stands in for the synthesiser: it reads the line and pushes it in 0.1 s pieces at
-//! `--pace` × real time (1.0: exactly as fast as it plays, the hardest case for a stream). When
-//! the first frames are out ([`SpeechReady`], half a second of audio after the first piece), the
-//! sound starts through bevy_kira_audio and the face follows its position. The log reports how
-//! long after the first audio the face was ready. `--live` speaks through the live model
+//! `--pace` × real time (1.0: exactly as fast as it plays, the hardest case for a stream). The
+//! stream plays its own sound ([`VoiceStream::with_sound`]): when the first frames are out
+//! ([`SpeechReady`], half a second of audio after the first piece) the plugin starts a kira sound
+//! fed from the same pushes, and the face follows its position; the game plays nothing itself.
+//! The log reports how long after the first audio the face was ready. `--live` speaks through the live model
 //! (`bevy_voca::embedded::LIVE_MODEL`: 73 ms behind the sound, pieces of 20 ms; its lips seal
 //! less often than the default model's, see `docs/model.md`). With `--screenshot` no sound is played: the
 //! face is held at `--at` seconds once the stream has reached it, and a PNG is written.
@@ -18,9 +19,6 @@
 use std::time::{Duration, Instant};
 
 use bevy::prelude::*;
-use bevy_kira_audio::prelude::*;
-// kira's, not bevy_audio's (both preludes have one)
-use bevy_kira_audio::AudioSource;
 use bevy_voca::prelude::*;
 
 mod common;
@@ -66,7 +64,6 @@ fn main() {
                 }),
                 ..default()
             }),
-            AudioPlugin,
             VocaPlugin::default(),
             common::ScreenshotPlugin::new(args.screenshot.clone(), 120),
         ))
@@ -74,14 +71,15 @@ fn main() {
         .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.2)))
         .add_systems(Startup, setup)
         .add_systems(Update, (frame_camera, screenshot_when_ready, report))
-        .add_observer(start_the_sound)
+        .add_observer(ready)
         .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.error))
         .add_observer(|_: On<SpeechFinished>| info!("the streamed line has ended"))
         .run();
 }
 
 fn setup(mut commands: Commands, assets: Res<AssetServer>, args: Res<Args>) {
-    let voice = VoiceStream::default();
+    // the plugin plays the pushed audio itself (with --screenshot, silent: the clock is held)
+    let voice = if args.screenshot.is_some() { VoiceStream::default() } else { VoiceStream::default().with_sound() };
     commands.spawn((
         Speaker,
         TalkingHead::new(
@@ -129,23 +127,9 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, args: Res<Args>) {
     commands.insert_resource(GlobalAmbientLight { brightness: 250.0, ..default() });
 }
 
-/// The first frames are out: the sound starts, and the face follows its position.
-fn start_the_sound(
-    e: On<SpeechReady>,
-    args: Res<Args>,
-    start: Res<StreamStart>,
-    assets: Res<AssetServer>,
-    audio: Res<Audio>,
-    voices: Query<&VoiceStream>,
-) {
+/// The first frames are out: the plugin starts the stream's sound, and the face follows it.
+fn ready(_: On<SpeechReady>, start: Res<StreamStart>) {
     info!("the face is ready {:.2} s after the first audio arrived", start.0.elapsed().as_secs_f32());
-    if args.screenshot.is_some() {
-        return;
-    }
-    let Ok(voice) = voices.get(e.entity) else { return };
-    // the same line as a sound (a streaming game plays the synthesiser's audio here)
-    let instance = audio.play(assets.load::<AudioSource>(args.line.clone())).handle();
-    voice.follow(instance);
 }
 
 /// Once a second: where the sound is, how far the face's frames reach, how much audio is in.

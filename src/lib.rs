@@ -94,6 +94,8 @@ pub use line::{
     BLEND_SECONDS, BakedLine, ClipCache, FaceCode, LineSound, LineState, Playback, STOP_BLEND_SECONDS, STYLE_BLEND_SECONDS, SpeechClock,
     SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted, Unseen, VoiceLine, VoiceStream,
 };
+#[cfg(feature = "kira")]
+pub use line::{PlayPushed, PushedAudio, PushedOutput, PushedPlayback, PushedSoundData, STOP_FADE_S};
 pub use mouth::{CharacterJoints, JawBone, MouthState, SpriteMouth, VisemeBinding, VisemeFace, VisemeSet};
 pub use schedule::VocaSystems;
 pub use settings::VocaSettings;

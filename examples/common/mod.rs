@@ -55,6 +55,7 @@ impl Args {
     }
 
     /// `--name` read as a `T`, or `default` (with a warning when the value does not parse).
+    #[allow(dead_code)] // (not every example takes a number)
     pub fn parse<T: FromStr>(&mut self, name: &str, default: T) -> T {
         match self.value(name) {
             Some(v) => v.parse().unwrap_or_else(|_| {

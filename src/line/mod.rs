@@ -17,6 +17,8 @@ mod components;
 mod cull;
 mod events;
 mod infer;
+#[cfg(feature = "kira")]
+mod pushed;
 mod reload;
 mod sample;
 mod sound;
@@ -30,6 +32,8 @@ pub(crate) use components::{LineClip, Plays, Speaker};
 pub use cull::Unseen;
 pub(crate) use events::report;
 pub use events::{SpeechFailed, SpeechFinished, SpeechReady, SpeechStarted};
+#[cfg(feature = "kira")]
+pub use pushed::{PlayPushed, PushedAudio, PushedOutput, PushedPlayback, PushedSoundData, STOP_FADE_S};
 pub(crate) use reload::{changed_and_removed, modified};
 pub(crate) use sample::sample_faces;
 pub use sample::{BLEND_SECONDS, STOP_BLEND_SECONDS, STYLE_BLEND_SECONDS};
@@ -62,6 +66,10 @@ pub(crate) fn plugin(app: &mut App) {
         )
         .add_systems(PostUpdate, (cull::mark_unseen, sample::sample_faces).chain().in_set(VocaSystems::Sample));
     // clips of sounds that are gone are dropped, for each enabled audio backend
+    // a stream that plays its own sound starts it with its first frames, before the clocks read it
+    #[cfg(feature = "kira")]
+    app.init_non_send::<pushed::PushedOutput>()
+        .add_systems(PostUpdate, stream::play_pushed_sounds.in_set(LineSystems).after(stream::run_streams).before(clock::advance_clocks));
     #[cfg(feature = "kira")]
     app.add_systems(PostUpdate, reload::forget_sounds::<bevy_kira_audio::AudioSource>.in_set(LineSystems).before(reload::reload_lines));
     #[cfg(feature = "bevy_audio")]

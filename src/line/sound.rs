@@ -69,6 +69,9 @@ pub enum Playback {
     /// entity an `AudioPlayer` was spawned on; Bevy adds the sink once the sound starts).
     #[cfg(feature = "bevy_audio")]
     Sink(Entity),
+    /// The sound the plugin plays for a [`crate::VoiceStream::with_sound`] stream.
+    #[cfg(feature = "kira")]
+    Pushed(super::pushed::PushedPlayback),
 }
 
 #[cfg(feature = "kira")]
@@ -96,6 +99,16 @@ pub(crate) fn kira_state(state: &bevy_kira_audio::PlaybackState) -> PlayState {
         (Some(p), _) => PlayState::At(p as f32),
         (None, bevy_kira_audio::PlaybackState::Stopped) => PlayState::Stopped,
         (None, _) => PlayState::Waiting,
+    }
+}
+
+/// Where a stream's own sound is ([`crate::VoiceStream::with_sound`]).
+#[cfg(feature = "kira")]
+pub(crate) fn pushed_state(audio: &super::pushed::PushedAudio) -> PlayState {
+    match audio.progress() {
+        (_, true) => PlayState::Stopped,
+        (None, false) => PlayState::Waiting,
+        (Some(t), false) => PlayState::At(t),
     }
 }
 
@@ -194,6 +207,8 @@ impl Sounds<'_, '_> {
                 let instances = self.instances.as_ref()?;
                 Some(instances.get(h).map_or(PlayState::Stopped, |i| kira_state(&i.state())))
             }
+            #[cfg(feature = "kira")]
+            Playback::Pushed(ref p) => Some(pushed_state(&p.0)),
             #[cfg(feature = "bevy_audio")]
             Playback::Sink(entity) => Some(match self.sinks.get(entity) {
                 // a sink with nothing left to play has ended (or was stopped)

@@ -39,6 +39,9 @@ use crate::error::{AssetRole, SpeechError};
 pub struct VoiceStream {
     input: Arc<Mutex<StreamInput>>,
     options: StreamOptions,
+    /// The audio the plugin plays itself ([`VoiceStream::with_sound`]).
+    #[cfg(feature = "kira")]
+    sound: Option<Arc<super::pushed::PushedAudio>>,
 }
 
 #[derive(Debug, Default)]
@@ -61,7 +64,31 @@ impl VoiceStream {
     /// A new, empty stream with these options ([`StreamOptions::default`]: 0.5 s behind the
     /// sound).
     pub fn new(options: StreamOptions) -> Self {
-        Self { input: Arc::default(), options }
+        Self {
+            input: Arc::default(),
+            options,
+            #[cfg(feature = "kira")]
+            sound: None,
+        }
+    }
+
+    /// The plugin plays the pushed audio itself (feature `kira`): a kira sound fed from the same
+    /// pushes, started with the first frames ([`crate::SpeechReady`]) and followed by the head's
+    /// clock, so there is no sound for the game to start or to keep in step. Where the pushes
+    /// run dry the sound and the face hold together; taking the stream off the head fades the
+    /// sound out within 10 ms. (The plugin opens its own kira output for these sounds, as
+    /// bevy_kira_audio plays whole assets only; without an audio device the face runs on game
+    /// time.)
+    #[cfg(feature = "kira")]
+    pub fn with_sound(mut self) -> Self {
+        self.sound = Some(super::pushed::PushedAudio::new(self.options.sample_rate));
+        self
+    }
+
+    /// The audio the plugin plays, for a stream [`VoiceStream::with_sound`].
+    #[cfg(feature = "kira")]
+    pub fn pushed_audio(&self) -> Option<&Arc<super::pushed::PushedAudio>> {
+        self.sound.as_ref()
     }
 
     fn input(&self) -> MutexGuard<'_, StreamInput> {
@@ -80,12 +107,20 @@ impl VoiceStream {
         }
         input.pending.extend_from_slice(samples);
         input.received += samples.len();
+        #[cfg(feature = "kira")]
+        if let Some(sound) = &self.sound {
+            sound.push(samples);
+        }
     }
 
     /// Marks the end of the line: the last frames are computed and
     /// [`crate::SpeechFinished`] fires when the clock passes the end.
     pub fn finish(&self) {
         self.input().finished = true;
+        #[cfg(feature = "kira")]
+        if let Some(sound) = &self.sound {
+            sound.finish();
+        }
     }
 
     /// The playing sound whose position drives the head's clock from now on (as a
@@ -131,9 +166,33 @@ pub(crate) struct StreamRun {
     task: Option<Task<StepResult>>,
     done: bool,
     starved: bool,
+    /// The stream's own sound, once started: stopped when the run is dropped (the stream taken
+    /// off, replaced, or the head despawned).
+    #[cfg(feature = "kira")]
+    pub(crate) sound: Option<Arc<super::pushed::PushedAudio>>,
+}
+
+#[cfg(feature = "kira")]
+impl Drop for StreamRun {
+    fn drop(&mut self) {
+        if let Some(sound) = &self.sound {
+            sound.stop();
+        }
+    }
 }
 
 impl StreamRun {
+    fn new(stream: Option<SpeechStream>) -> Self {
+        StreamRun {
+            done: stream.is_none(),
+            stream,
+            task: None,
+            starved: false,
+            #[cfg(feature = "kira")]
+            sound: None,
+        }
+    }
+
     /// Whether the stream still runs steps on its model (it has not ended or failed).
     pub(crate) fn needs_model(&self) -> bool {
         !self.done
@@ -147,13 +206,13 @@ pub(crate) fn reset_streams(mut commands: Commands, mut heads: Query<(Entity, &V
         let run = match SpeechStream::new(voice.options) {
             Ok(stream) => {
                 commands.entity(entity).insert(LineState::default());
-                StreamRun { stream: Some(stream), task: None, done: false, starved: false }
+                StreamRun::new(Some(stream))
             }
             Err(e) => {
                 let mut state = LineState::default();
                 fail_line(&mut commands, entity, &mut state, SpeechError::from(e));
                 commands.entity(entity).insert(state);
-                StreamRun { stream: None, task: None, done: true, starved: false }
+                StreamRun::new(None)
             }
         };
         commands.entity(entity).insert(run);
@@ -255,5 +314,28 @@ pub(crate) fn run_streams(
             };
             Ok((stream, out, finished))
         }));
+    }
+}
+
+/// Starts the sound of each stream that plays itself once its first frames are out, and has the
+/// head's clock follow it (on game time where it cannot play).
+#[cfg(feature = "kira")]
+pub(crate) fn play_pushed_sounds(
+    mut output: NonSendMut<super::pushed::PushedOutput>,
+    mut heads: Query<(Entity, &VoiceStream, &mut StreamRun, &LineState, &mut SpeechClock)>,
+) {
+    for (entity, voice, mut run, state, mut clock) in &mut heads {
+        let Some(audio) = voice.pushed_audio() else { continue };
+        if run.sound.is_some() || !matches!(state.0, LinePhase::Ready { .. }) {
+            continue;
+        }
+        run.sound = Some(audio.clone());
+        match output.play(audio) {
+            Ok(()) => voice.follow(Playback::Pushed(super::pushed::PushedPlayback(audio.clone()))),
+            Err(why) => {
+                warn!("talking head {entity}: the voice stream's sound cannot play ({why}); the face runs on game time");
+                clock.running = true;
+            }
+        }
     }
 }

@@ -16,6 +16,9 @@ use crate::face::{Decoder, FaceSource, baked_decoder};
 use crate::tests::*;
 use crate::*;
 
+#[cfg(feature = "kira")]
+mod pushed;
+
 fn clip_of(app: &App, e: Entity) -> Option<std::sync::Arc<voca::anim::CodeClip>> {
     app.world().get::<LineState>(e)?.codes().cloned()
 }
