@@ -4,7 +4,7 @@
 //!
 //! ```sh
 //! cargo run --example tts_voice --features inspector -- [--live] [--voice en-us] [--say "Hello there."]
-//!                                                        [--screenshot OUT.png]
+//!                                                        [--repeat N] [--screenshot OUT.png]
 //! ```
 //!
 //! Type in the box and press Enter. `espeak-ng --stdout` writes a WAV as it synthesises; a thread
@@ -13,7 +13,8 @@
 //! start-up (Enter to the first frames and sound) is the synthesiser's first audio plus the
 //! stream's delay: about 0.5 s with the default model, under 0.1 s of audio with `--live`
 //! (`bevy_voca::embedded::LIVE_MODEL`). A new line typed while one speaks replaces it: the old
-//! sound fades out and the face turns to the new one. `--say` speaks a line at start;
+//! sound fades out and the face turns to the new one. `--say` speaks a line at start (and
+//! `--repeat N` times more, each after the last has ended, then exits);
 //! `--screenshot` writes a PNG a little after the face is ready, then exits.
 
 use std::io::Read;
@@ -33,6 +34,7 @@ struct Args {
     live: bool,
     voice: String,
     say: Option<String>,
+    repeat: u32,
     screenshot: Option<String>,
 }
 
@@ -60,8 +62,13 @@ struct Speaker;
 
 fn main() {
     let mut a = common::Args::from_env("tts_voice");
-    let args =
-        Args { live: a.flag("--live"), voice: a.string("--voice", "en-us"), say: a.value("--say"), screenshot: a.value("--screenshot") };
+    let args = Args {
+        live: a.flag("--live"),
+        voice: a.string("--voice", "en-us"),
+        say: a.value("--say"),
+        repeat: a.parse("--repeat", 0),
+        screenshot: a.value("--screenshot"),
+    };
     a.finish();
     App::new()
         .add_plugins((
@@ -85,6 +92,7 @@ fn main() {
         .add_systems(EguiPrimaryContextPass, panel)
         .add_observer(ready)
         .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.error))
+        .add_observer(again)
         .run();
 }
 
@@ -191,6 +199,19 @@ fn receive(mut commands: Commands, mut talk: ResMut<Talk>, heads: Query<Entity, 
             talk.error = Some(e);
         }
         Err(_) => {}
+    }
+}
+
+/// `--repeat`: the `--say` line again once it has ended (the later start-ups are warm: the
+/// model and encoder are loaded).
+fn again(_: On<SpeechFinished>, args: Res<Args>, mut talk: ResMut<Talk>, mut left: Local<Option<u32>>, mut exit: MessageWriter<AppExit>) {
+    info!("the line has ended");
+    let left = left.get_or_insert(args.repeat);
+    if *left > 0 && args.say.is_some() {
+        *left -= 1;
+        speak(&mut talk, &args.voice);
+    } else if args.repeat > 0 {
+        exit.write(AppExit::Success); // the last repeat has ended
     }
 }
 
