@@ -166,6 +166,36 @@ fn a_streamed_line_opens_the_mouth_on_the_vowel_and_not_on_the_bilabial() {
     assert!(counts[1] > 2 * counts[0].max(1), "open vowel {} vs bilabial {} mouth pixels", counts[1], counts[0]);
 }
 
+/// Typed text spoken by a real TTS engine (`examples/tts_voice`: eSpeak NG as a subprocess, its
+/// audio streamed into a stream that plays its own sound, through the live model): it renders,
+/// and logs its start-up delay.
+#[test]
+fn the_tts_example_speaks_a_line_through_espeak_ng() {
+    if Command::new("xvfb-run").arg("--help").output().is_err() {
+        bevy_voca::voca::testing::missing("xvfb-run is not installed (apt-get install xvfb mesa-vulkan-drivers)");
+        return;
+    }
+    if Command::new("espeak-ng").arg("--version").output().is_err() {
+        bevy_voca::voca::testing::missing("espeak-ng is not installed (apt-get install espeak-ng)");
+        return;
+    }
+    let bin = example_binary("tts_voice");
+    assert!(bin.exists(), "{} not built (cargo test builds the examples)", bin.display());
+    let png = tempfile_dir().join("tts_voice.png");
+    let run = Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1280x720x24"])
+        .arg(&bin)
+        .args(["--live", "--say", "Father, pass the paper map, please.", "--screenshot", png.to_str().unwrap()])
+        .env("BEVY_ASSET_ROOT", root())
+        .output()
+        .unwrap();
+    let log = format!("{}{}", String::from_utf8_lossy(&run.stdout), String::from_utf8_lossy(&run.stderr));
+    assert!(run.status.success() && png.exists(), "tts_voice failed: {}", log.lines().rev().take(20).collect::<Vec<_>>().join("\n"));
+    let line = log.lines().find(|l| l.contains("start-up")).unwrap_or_else(|| panic!("no start-up logged: {log}"));
+    println!("{line}");
+    assert!(line.contains("eSpeak NG's first audio after"), "{line}");
+}
+
 /// A 2D portrait (`examples/visual_novel`: a sprite mouth, one atlas frame per Rhubarb shape,
 /// picked by `SpriteMouth` through the built-in model) shows its open frame on the vowel and a
 /// closed one on the bilabial.
