@@ -70,7 +70,7 @@ fn main() {
         .insert_resource(args)
         .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.2)))
         .add_systems(Startup, setup)
-        .add_systems(Update, (frame_camera, screenshot_when_ready, report))
+        .add_systems(Update, (common::frame_face::<Speaker>, screenshot_when_ready, report))
         .add_observer(ready)
         .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.error))
         .add_observer(|_: On<SpeechFinished>| info!("the streamed line has ended"))
@@ -146,31 +146,6 @@ fn report(time: Res<Time>, heads: Query<(&SpeechClock, &LineState, &VoiceStream)
         frames as f32 / 60.0,
         voice.seconds_received()
     );
-}
-
-/// Frames the face once the head has loaded: the camera looks at the mouth from the front.
-fn frame_camera(
-    heads: Query<&TalkingHead, With<Speaker>>,
-    head_assets: Res<Assets<HeadAsset>>,
-    mut camera: Query<&mut Transform, With<Camera3d>>,
-    mut pose: Query<&mut HeadPose, With<Speaker>>,
-    mut done: Local<bool>,
-) {
-    if *done {
-        return;
-    }
-    let Ok(th) = heads.single() else { return };
-    let Some(head) = head_assets.get(&th.head) else { return };
-    let Ok(i) = head.0.landmark("nose_tip") else { return };
-    let nose = Vec3::new(head.0.template[[i, 0]], head.0.template[[i, 1]], head.0.template[[i, 2]]);
-    let target = nose - Vec3::new(0.0, 0.02, 0.06);
-    if let Ok(mut cam) = camera.single_mut() {
-        *cam = Transform::from_translation(target + Vec3::new(0.0, 0.01, 0.42)).looking_at(target, Vec3::Y);
-    }
-    if let Ok(mut p) = pose.single_mut() {
-        p.gaze = Some(target + Vec3::new(0.0, 0.0, 0.42));
-    }
-    *done = true;
 }
 
 /// With `--screenshot`: once the stream's frames reach `--at`, holds the face there; the scene

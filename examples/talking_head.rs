@@ -84,7 +84,7 @@ fn main() {
         .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.2)))
         .add_systems(Startup, setup)
         .add_plugins(Inspector(args_panel))
-        .add_systems(Update, (frame_camera, screenshot_when_ready))
+        .add_systems(Update, (common::frame_face::<Speaker>, screenshot_when_ready))
         .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.error))
         .run();
 }
@@ -136,32 +136,6 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, audio: Res<Audio>, ar
         Transform::from_xyz(-0.8, 1.7, 0.8),
     ));
     commands.insert_resource(GlobalAmbientLight { brightness: 250.0, ..default() });
-}
-
-/// Frames the face once the head has loaded: the camera looks at the nose from the front.
-fn frame_camera(
-    heads: Query<&TalkingHead, With<Speaker>>,
-    head_assets: Res<Assets<HeadAsset>>,
-    mut camera: Query<&mut Transform, With<Camera3d>>,
-    mut pose: Query<&mut HeadPose, With<Speaker>>,
-    mut done: Local<bool>,
-) {
-    if *done {
-        return;
-    }
-    let Ok(th) = heads.single() else { return };
-    let Some(head) = head_assets.get(&th.head) else { return };
-    let nose =
-        head.0.landmark("nose_tip").ok().map(|i| Vec3::new(head.0.template[[i, 0]], head.0.template[[i, 1]], head.0.template[[i, 2]]));
-    let Some(nose) = nose else { return };
-    let target = nose - Vec3::new(0.0, 0.02, 0.06);
-    if let Ok(mut cam) = camera.single_mut() {
-        *cam = Transform::from_translation(target + Vec3::new(0.0, 0.01, 0.42)).looking_at(target, Vec3::Y);
-    }
-    if let Ok(mut p) = pose.single_mut() {
-        p.gaze = Some(target + Vec3::new(0.0, 0.0, 0.42));
-    }
-    *done = true;
 }
 
 /// With `--screenshot`: holds the clock at `--at`; the scene is ready once the face is built

@@ -88,7 +88,7 @@ fn main() {
         .init_resource::<Talk>()
         .insert_resource(ClearColor(Color::srgb(0.16, 0.17, 0.2)))
         .add_systems(Startup, (setup, say_at_start))
-        .add_systems(Update, (receive, frame_camera))
+        .add_systems(Update, (receive, common::frame_face::<Speaker>))
         .add_systems(EguiPrimaryContextPass, panel)
         .add_observer(ready)
         .add_observer(|e: On<SpeechFailed>| warn!("speech failed: {}", e.error))
@@ -257,29 +257,4 @@ fn panel(mut contexts: EguiContexts, mut talk: ResMut<Talk>, args: Res<Args>, he
         }
     });
     Ok(())
-}
-
-/// Frames the face once the head has loaded: the camera looks at the mouth from the front.
-fn frame_camera(
-    heads: Query<&TalkingHead, With<Speaker>>,
-    head_assets: Res<Assets<HeadAsset>>,
-    mut camera: Query<&mut Transform, With<Camera3d>>,
-    mut pose: Query<&mut HeadPose, With<Speaker>>,
-    mut done: Local<bool>,
-) {
-    if *done {
-        return;
-    }
-    let Ok(th) = heads.single() else { return };
-    let Some(head) = head_assets.get(&th.head) else { return };
-    let Ok(i) = head.0.landmark("nose_tip") else { return };
-    let nose = Vec3::new(head.0.template[[i, 0]], head.0.template[[i, 1]], head.0.template[[i, 2]]);
-    let target = nose - Vec3::new(0.0, 0.03, 0.06);
-    if let Ok(mut cam) = camera.single_mut() {
-        *cam = Transform::from_translation(target + Vec3::new(0.0, 0.01, 0.5)).looking_at(target, Vec3::Y);
-    }
-    if let Ok(mut p) = pose.single_mut() {
-        p.gaze = Some(target + Vec3::new(0.0, 0.0, 0.5));
-    }
-    *done = true;
 }

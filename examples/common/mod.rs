@@ -193,3 +193,30 @@ pub fn spawn_studio(commands: &mut Commands) {
     ));
     commands.insert_resource(GlobalAmbientLight { brightness: 250.0, ..default() });
 }
+
+/// Frames a talking head's face once its head has loaded: the camera 0.42 m in front of the
+/// mouth, looking at it, and the head (of the entities marked `M`) looking back at the camera.
+#[allow(dead_code)] // (not every example shows a talking head's face)
+pub fn frame_face<M: Component>(
+    heads: Query<&bevy_voca::TalkingHead, With<M>>,
+    head_assets: Res<Assets<bevy_voca::HeadAsset>>,
+    mut camera: Query<&mut Transform, With<Camera3d>>,
+    mut pose: Query<&mut bevy_voca::HeadPose, With<M>>,
+    mut done: Local<bool>,
+) {
+    if *done {
+        return;
+    }
+    let Ok(th) = heads.single() else { return };
+    let Some(head) = head_assets.get(&th.head) else { return };
+    let Ok(i) = head.0.landmark("nose_tip") else { return };
+    let nose = Vec3::new(head.0.template[[i, 0]], head.0.template[[i, 1]], head.0.template[[i, 2]]);
+    let target = nose - Vec3::new(0.0, 0.02, 0.06);
+    if let Ok(mut cam) = camera.single_mut() {
+        *cam = Transform::from_translation(target + Vec3::new(0.0, 0.01, 0.42)).looking_at(target, Vec3::Y);
+    }
+    if let Ok(mut p) = pose.single_mut() {
+        p.gaze = Some(target + Vec3::new(0.0, 0.0, 0.42));
+    }
+    *done = true;
+}
