@@ -190,7 +190,7 @@ pub(crate) fn write_arkit(
 ) {
     for (entity, face, code, binding, state, prosody) in &faces {
         let baked_names = match state.and_then(LineState::clip) {
-            Some(LineClip::Arkit(b)) => Some(&b.names),
+            Some(LineClip::Arkit(b, _)) => Some(&b.names),
             _ => None,
         };
         let (names, raw): (Option<&Vec<String>>, Vec<f32>) = if code.activity <= 0.0 {

@@ -238,12 +238,17 @@ fn the_shipped_remeshed_character_talks_through_its_mapping_file() {
 
 #[test]
 fn an_arkit_face_raises_its_brows_on_the_lines_stressed_syllables() {
-    let Setup { mut app, .. } = setup(true, None);
+    // inferred, and baked to ARKit curves that carry the line's accents
+    for baked in [false, true] {
+        arkit_brows(baked);
+    }
+}
+
+fn arkit_brows(baked: bool) {
     let mut names: Vec<String> = (0..52).map(|i| format!("shape{i}")).collect();
     names[0] = "jawOpen".into();
     names[1] = "browInnerUp".into();
     let model = model_with(10, names, 5);
-    let model = app.world_mut().resource_mut::<Assets<VocaModelAsset>>().add(VocaModelAsset(Arc::new(model)));
     // syllables every 0.25 s at 120 Hz, every fourth one 8 dB louder and 4 semitones higher
     let stressed = |t: f32| (t / 0.25) as usize % 4 == 1;
     let mut phase = 0.0f32;
@@ -257,6 +262,11 @@ fn an_arkit_face_raises_its_brows_on_the_lines_stressed_syllables() {
             amp * (1..=8).map(|k| (phase * k as f32).sin() / k as f32).sum::<f32>()
         })
         .collect();
+    let accents = voca::prosody::analyse(&voca::audio::AudioClip::new(line.clone(), 16_000), &voca::prosody::ProsodyConfig::default());
+    let bake = curves(&random_clip(120, 6).with_prosody(accents), &model, MorphTargets::Arkit, false);
+    let Setup { mut app, .. } = setup_files(true, None, head(), vec![("line.vcurve", bake)]);
+    let model = app.world_mut().resource_mut::<Assets<VocaModelAsset>>().add(VocaModelAsset(Arc::new(model)));
+    let file: Handle<BakedClip> = app.world().resource::<AssetServer>().load("line.vcurve");
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&line));
     let mut mesh = Mesh::new(bevy::mesh::PrimitiveTopology::TriangleList, bevy::asset::RenderAssetUsages::default());
     mesh.set_morph_target_names(vec!["jawOpen".into(), "browInnerUp".into()]);
@@ -264,12 +274,17 @@ fn an_arkit_face_raises_its_brows_on_the_lines_stressed_syllables() {
     // one character with the default ProsodyLife, one with its brow raise off
     let mut spawn = |life: ProsodyLife| {
         let c = app.world_mut().spawn((ArkitFace::new(model.clone()), VoiceLine::new(audio.clone()), life)).id();
+        if baked {
+            app.world_mut().entity_mut(c).insert(BakedLine(file.clone()));
+        }
         let node = app.world_mut().spawn((MorphWeights::new(vec![0.0; 2], Some(mesh.clone())).unwrap(), ChildOf(c))).id();
         (c, node)
     };
     let (on, on_node) = spawn(ProsodyLife::default());
     let (off, off_node) = spawn(ProsodyLife { brow: 0.0, ..default() });
     assert!(update_until(&mut app, |a| [on, off].iter().all(|&c| is_ready(a, c) && a.world().get::<ArkitBinding>(c).is_some())));
+    // a baked line plays its ARKit weights, not the model's inference
+    assert_eq!(app.world().get::<LineState>(on).unwrap().codes().is_none(), baked);
     for c in [on, off] {
         app.world_mut().get_mut::<SpeechClock>(c).unwrap().running = true;
     }
@@ -284,6 +299,6 @@ fn an_arkit_face_raises_its_brows_on_the_lines_stressed_syllables() {
         raised += usize::from(a[1] > b[1]);
     }
     let brow = app.world().get::<FaceCode>(on).unwrap().brow;
-    assert!(most > 0.1, "the brows go up on the stressed syllables: at most {most} (raw {brow})");
-    assert!(raised < 100, "and only around them: {raised} of 110 frames");
+    assert!(most > 0.1, "baked {baked}: the brows go up on the stressed syllables: at most {most} (raw {brow})");
+    assert!(raised < 100, "baked {baked}: and only around them: {raised} of 110 frames");
 }

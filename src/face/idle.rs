@@ -32,11 +32,12 @@ impl Default for IdleLife {
 }
 
 /// Life from the voice: small head nods (with a little turn and tilt) and brow raises on the
-/// stressed syllables of an inferred line, found from its pitch and energy
-/// (`voca::prosody`). Layered on [`IdleLife`]'s head motion on the neck (where [`HeadPose`]
-/// sets it) and written into the head's brow-raise morph target (its ARKit `browInnerUp` and
-/// `browOuterUp*` shapes, when it has them); an [`crate::ArkitFace`] gets the brow raise on
-/// those shapes. Zero in silence and for baked lines, which carry no prosody.
+/// stressed syllables of a line, found from its pitch and energy (`voca::prosody`): of an
+/// inferred line's audio, of the accents a bake carries (`voca bake` writes them), or as a
+/// stream finds them while its audio arrives. Layered on [`IdleLife`]'s head motion on the neck
+/// (where [`HeadPose`] sets it) and written into the head's brow-raise morph target (its ARKit
+/// `browInnerUp` and `browOuterUp*` shapes, when it has them); an [`crate::ArkitFace`] gets the
+/// brow raise on those shapes. Zero in silence, and for bakes that carry no accents.
 ///
 /// Added with [`IdleLife`] and [`crate::ArkitFace`]; set a field to 0 to turn that part off, or
 /// remove the component.

@@ -387,8 +387,25 @@ fn head_motion_energy(frames: &[(f32, Quat)], spans: &[(f32, f32)]) -> f32 {
     v.iter().sum::<f32>() / v.len().max(1) as f32
 }
 
+/// How a line reaches the heads of the prosody test.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Given {
+    /// Audio, inferred by the plugin.
+    Inferred,
+    /// A curve file baked from it (its codes and accents), with the audio.
+    Baked,
+    /// Pushed into a stream.
+    Streamed,
+}
+
 #[test]
 fn the_voice_nods_the_head_and_raises_the_brows_in_speech_and_silence_stays_idle() {
+    for given in [Given::Inferred, Given::Baked, Given::Streamed] {
+        voice_nods_the_head(given);
+    }
+}
+
+fn voice_nods_the_head(given: Given) {
     // the demo line with 1 s of digital silence before and after it
     let demo = voca::audio::AudioClip::load(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/voice/demo.wav"), &Default::default()).unwrap();
     let demo_seconds = demo.duration();
@@ -397,28 +414,48 @@ fn the_voice_nods_the_head_and_raises_the_brows_in_speech_and_silence_stays_idle
     samples.extend(std::iter::repeat_n(0.0, 16_000));
     let total = samples.len() as f32 / 16_000.0;
     let default_head = voca::head::HeadModel::load(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/heads/default.vhead")).unwrap();
-    let Setup { mut app, model, head } = setup_with(true, None, default_head);
+    // a bake of the padded line: codes (random: the mouth is not what is measured) and accents
+    let padded = voca::audio::AudioClip::new(samples.clone(), 16_000);
+    let codes = crate::tests::random_clip(voca::net::frame_count(total), 8)
+        .with_prosody(voca::prosody::analyse(&padded, &voca::prosody::ProsodyConfig::default()));
+    let files = vec![(
+        "line.vcurve",
+        crate::tests::curves(&codes, &crate::tests::model_for(default_head.vertex_count()), voca::export::MorphTargets::Code, false),
+    )];
+    let Setup { mut app, model, head } = crate::tests::setup_files(true, None, default_head, files);
     let audio = app.world_mut().resource_mut::<Assets<AudioSource>>().add(sound(&samples));
+    let baked: Handle<crate::BakedClip> = app.world().resource::<AssetServer>().load("line.vcurve");
     // two heads with the same idle life, one without life from the voice
     let mut spawn = |prosody: ProsodyLife| {
-        app.world_mut()
-            .spawn((
-                TalkingHead::new(model.clone(), head.clone()),
-                VoiceLine::new(audio.clone()),
-                IdleLife { seed: 5, ..Default::default() },
-                prosody,
-                HeadPose { neck: Some(Quat::IDENTITY), ..Default::default() },
-            ))
-            .id()
+        let mut e = app.world_mut().spawn((
+            TalkingHead::new(model.clone(), head.clone()),
+            IdleLife { seed: 5, ..Default::default() },
+            prosody,
+            HeadPose { neck: Some(Quat::IDENTITY), ..Default::default() },
+        ));
+        match given {
+            Given::Inferred => e.insert(VoiceLine::new(audio.clone())),
+            Given::Baked => e.insert((VoiceLine::new(audio.clone()), crate::BakedLine(baked.clone()))),
+            Given::Streamed => {
+                let stream = crate::VoiceStream::default();
+                stream.push(&samples);
+                stream.finish();
+                e.insert(stream)
+            }
+        };
+        e.id()
     };
     let on = spawn(ProsodyLife::default());
     let off = spawn(ProsodyLife { nod_radians: 0.0, brow: 0.0 });
-    let ready = |a: &mut App| [on, off].iter().all(|&e| is_ready(a, e) && a.world().get::<FaceJoints>(e).is_some());
-    assert!(update_until(&mut app, ready));
+    let complete = |a: &App, e: Entity| a.world().get::<LineState>(e).and_then(|s| s.codes()).is_some_and(|c| c.duration.is_finite());
+    let ready = |a: &mut App| [on, off].iter().all(|&e| complete(a, e) && a.world().get::<FaceJoints>(e).is_some());
+    assert!(update_until(&mut app, ready), "{given:?}: {:?}", crate::tests::seen(&app));
     let brow = app.world().get::<FaceBuilt>(on).unwrap().brow.expect("the default head has ARKit brow shapes");
     let necks = [on, off].map(|e| app.world().get::<FaceJoints>(e).unwrap().entities[1]);
     for e in [on, off] {
-        app.world_mut().get_mut::<SpeechClock>(e).unwrap().running = true;
+        let mut clock = app.world_mut().get_mut::<SpeechClock>(e).unwrap();
+        clock.time = 0.0;
+        clock.running = true;
     }
     let (mut with, mut without, mut brows) = (Vec::new(), Vec::new(), Vec::new());
     loop {
@@ -433,32 +470,36 @@ fn the_voice_nods_the_head_and_raises_the_brows_in_speech_and_silence_stays_idle
         brows.push((t, w(on), w(off)));
     }
     // speech: the line's own span; silence: the padding, once the face has blended in and the
-    // last bump has decayed (0.3 s)
+    // last bump has decayed (0.3 s; a live model's stream moves its bumps 0.2 s later, the
+    // Whisper model's stream does not)
     let speech = [(1.0, 1.0 + demo_seconds)];
     let silence = [(0.3, 0.95), (1.0 + demo_seconds + 0.35, total - 0.05)];
     let in_silence = |t: f32| silence.iter().any(|(a, b)| t >= *a && t <= *b);
     let (speech_on, silence_on) = (head_motion_energy(&with, &speech), head_motion_energy(&with, &silence));
     let (speech_off, silence_off) = (head_motion_energy(&without, &speech), head_motion_energy(&without, &silence));
     println!(
-        "head-motion energy, mean squared angular velocity (rad/s)²: with prosody {speech_on:.5} in speech, {silence_on:.5} in \
-         silence (ratio {:.2}); idle alone {speech_off:.5} in speech, {silence_off:.5} in silence (ratio {:.2})",
+        "{given:?} line: head-motion energy, mean squared angular velocity (rad/s)²: with prosody {speech_on:.5} in speech, \
+         {silence_on:.5} in silence (ratio {:.2}); idle alone {speech_off:.5} in speech, {silence_off:.5} in silence (ratio {:.2})",
         speech_on / silence_on,
         speech_off / silence_off
     );
     // in silence the head moves exactly as idle life alone moves it
     for (a, b) in with.iter().zip(&without).filter(|(a, _)| in_silence(a.0)) {
-        assert!(a.1.abs_diff_eq(b.1, 1e-6), "at {} s in silence: {:?} against idle alone {:?}", a.0, a.1, b.1);
+        assert!(a.1.abs_diff_eq(b.1, 1e-6), "{given:?}: at {} s in silence: {:?} against idle alone {:?}", a.0, a.1, b.1);
     }
     // in speech the voice's nods add clearly to it (idle motion alone is no livelier in speech
     // than in silence: 0.5 times as much here, for the phase its slow sines are in)
-    assert!(speech_on > 2.5 * silence_on, "speech {speech_on} against silence {silence_on}");
-    assert!(speech_on > 4.0 * speech_off, "speech {speech_on} against idle alone in speech {speech_off}");
-    assert!(speech_off < 2.0 * silence_off && silence_off > 0.0, "idle alone: speech {speech_off}, silence {silence_off}");
+    // (a stream leaves its first 0.75 s of speech without accents: the speaker's level is not
+    // known yet, so it nods less)
+    let bar = if given == Given::Streamed { 2.0 } else { 2.5 };
+    assert!(speech_on > bar * silence_on, "{given:?}: speech {speech_on} against silence {silence_on}");
+    assert!(speech_on > 4.0 * speech_off, "{given:?}: speech {speech_on} against idle alone in speech {speech_off}");
+    assert!(speech_off < 2.0 * silence_off && silence_off > 0.0, "{given:?}: idle alone: speech {speech_off}, silence {silence_off}");
     let most = with.iter().zip(&without).map(|(a, b)| a.1.angle_between(b.1)).fold(0.0f32, f32::max);
-    assert!(most > 0.02 && most < 0.07, "the largest nod is a few degrees: {most} rad");
+    assert!(most > 0.02 && most < 0.07, "{given:?}: the largest nod is a few degrees: {most} rad");
     // brows go up in speech only, and not at all on the head without prosody
     let most_brow = brows.iter().map(|b| b.1).fold(0.0f32, f32::max);
-    assert!(most_brow > 0.1 && most_brow <= ProsodyLife::default().brow, "brow raise {most_brow}");
-    assert!(brows.iter().filter(|b| in_silence(b.0)).all(|b| b.1 == 0.0));
-    assert!(brows.iter().all(|b| b.2 == 0.0));
+    assert!(most_brow > 0.1 && most_brow <= ProsodyLife::default().brow, "{given:?}: brow raise {most_brow}");
+    assert!(brows.iter().filter(|b| in_silence(b.0)).all(|b| b.1 == 0.0), "{given:?}");
+    assert!(brows.iter().all(|b| b.2 == 0.0), "{given:?}");
 }

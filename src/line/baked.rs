@@ -31,7 +31,8 @@ fn decoder_matches(model: &voca::net::VocaModel, bake: &voca::baked::BakedClip) 
     })
 }
 
-/// A bake as a line to play: code bakes become a code clip whose 8 styles are all the baked mix.
+/// A bake as a line to play: code bakes become a code clip whose 8 styles are all the baked mix;
+/// the accents the bake carries become its prosody.
 pub(crate) fn baked_line_clip(bake: &Arc<voca::baked::BakedClip>) -> LineClip {
     match bake.targets {
         MorphTargets::Code => {
@@ -43,9 +44,10 @@ pub(crate) fn baked_line_clip(bake: &Arc<voca::baked::BakedClip>) -> LineClip {
             };
             let mut clip = CodeClip::new(codes, bake.duration);
             clip.fps = bake.fps;
+            clip.prosody = bake.prosody().map(Arc::new);
             LineClip::Codes(Arc::new(clip))
         }
-        MorphTargets::Arkit => LineClip::Arkit(bake.clone()),
+        MorphTargets::Arkit => LineClip::Arkit(bake.clone(), bake.prosody().map(Arc::new)),
     }
 }
 

@@ -87,8 +87,9 @@ pub struct FaceCode {
     /// 0 (neutral) to 1 (speaking).
     pub activity: f32,
     /// The line's prosodic head motion at the clock (yaw, pitch, roll), radians, as analysed
-    /// (`voca::prosody`): nods on stressed syllables, zero away from speech, for lines with no
-    /// prosody (baked ones) and when the face is neutral. Faces scale it by their
+    /// (`voca::prosody`): nods on stressed syllables (of an inferred line, of the accents a
+    /// bake carries, or as a stream finds them), zero away from speech, for bakes that carry no
+    /// accents and when the face is neutral. Faces scale it by their
     /// [`crate::ProsodyLife`] and fade it with `activity`.
     pub head_motion: Vec3,
     /// The line's brow raise at the clock, 0..1, as analysed; as `head_motion`.
@@ -168,7 +169,7 @@ impl LineState {
     pub fn frames(&self) -> usize {
         match self.clip() {
             Some(LineClip::Codes(c)) => c.frames(),
-            Some(LineClip::Arkit(b)) => b.frames(),
+            Some(LineClip::Arkit(b, _)) => b.frames(),
             None => 0,
         }
     }
@@ -193,8 +194,9 @@ pub(crate) enum LineClip {
     /// Codes of all 8 styles (inferred, or a baked line of the model's code targets, whose
     /// styles are all the baked mix).
     Codes(Arc<CodeClip>),
-    /// A baked line of ARKit weights, for an [`crate::ArkitFace`].
-    Arkit(Arc<voca::baked::BakedClip>),
+    /// A baked line of ARKit weights, for an [`crate::ArkitFace`], with the prosody of the
+    /// accents it carries.
+    Arkit(Arc<voca::baked::BakedClip>, Option<Arc<voca::prosody::Prosody>>),
 }
 
 impl LineClip {
@@ -202,7 +204,7 @@ impl LineClip {
     pub(crate) fn duration(&self) -> f32 {
         match self {
             LineClip::Codes(c) => c.duration,
-            LineClip::Arkit(b) => b.duration,
+            LineClip::Arkit(b, _) => b.duration,
         }
     }
 
@@ -210,7 +212,7 @@ impl LineClip {
     pub(crate) fn codes(&self) -> Option<&Arc<CodeClip>> {
         match self {
             LineClip::Codes(c) => Some(c),
-            LineClip::Arkit(_) => None,
+            LineClip::Arkit(..) => None,
         }
     }
 }

@@ -87,9 +87,10 @@ pub(crate) fn sample_faces(
                         face.head_motion = Vec3::new(p.yaw, p.nod, p.roll);
                         face.brow = p.brow;
                     }
-                    LineClip::Arkit(bake) => {
-                        face.head_motion = Vec3::ZERO;
-                        face.brow = 0.0;
+                    LineClip::Arkit(bake, prosody) => {
+                        let p = prosody.as_ref().map(|p| p.at(t.max(0.0))).unwrap_or_default();
+                        face.head_motion = Vec3::new(p.yaw, p.nod, p.roll);
+                        face.brow = p.brow;
                         face.code.clear();
                         face.arkit.resize(bake.names.len(), 0.0);
                         bake.sample_into(t.max(0.0), &mut face.arkit);

@@ -14,6 +14,10 @@
 //! runs ahead of the frames (the audio arrives slower than real time), the face holds its last
 //! frame, a warning is logged, and it catches up when frames arrive.
 //!
+//! The stream finds the voice's stressed syllables as it goes (`voca::prosody::ProsodyStream`),
+//! so a [`crate::ProsodyLife`] head nods on them too: with the Whisper model's 0.3 s look-ahead
+//! where a whole line would, with a live model's 73 ms about 0.2 s after each syllable.
+//!
 //! Bad samples (NaN or infinite) or a failing model end the line with
 //! [`crate::SpeechFailed`] and a neutral face.
 
@@ -24,6 +28,7 @@ use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 use ndarray::{Array3, Axis, concatenate};
 use voca::FPS;
 use voca::anim::CodeClip;
+use voca::prosody::ProsodyPose;
 use voca::stream::{SpeechStream, StreamOptions};
 
 use super::cache::{ClipCache, cached_encoder};
@@ -156,7 +161,7 @@ impl VoiceStream {
     }
 }
 
-type StepResult = Result<(SpeechStream, Array3<f32>, bool), SpeechError>;
+type StepResult = Result<(SpeechStream, Array3<f32>, Vec<ProsodyPose>, bool), SpeechError>;
 
 /// The plugin's side of a [`VoiceStream`]: the core stream (on the task while a step runs) and
 /// the running step. The frames so far are the line's clip (its [`LineState`]).
@@ -242,19 +247,25 @@ pub(crate) fn run_streams(
         {
             run.task = None;
             match result {
-                Ok((stream, new, finished)) => {
+                Ok((stream, new, poses, finished)) => {
                     voice.input().delay = Some(stream.delay_s());
                     run.stream = Some(stream);
                     run.done = finished;
                     if new.len_of(Axis(0)) > 0 || finished {
-                        let codes = match state.codes() {
+                        let so_far = state.codes();
+                        let codes = match so_far {
                             Some(so_far) => {
                                 concatenate(Axis(0), &[so_far.codes.view(), new.view()]).expect("code blocks share their shape")
                             }
                             None => new,
                         };
                         let duration = if finished { codes.len_of(Axis(0)) as f32 / FPS } else { f32::INFINITY };
-                        let clip = LineClip::Codes(Arc::new(CodeClip::new(codes, duration)));
+                        // the nods of the frames so far; an unfinished stream holds its last one
+                        let mut prosody = so_far.and_then(|c| c.prosody.as_deref().cloned()).unwrap_or_default();
+                        prosody.fps = FPS;
+                        prosody.duration = duration;
+                        prosody.poses.extend(poses);
+                        let clip = LineClip::Codes(Arc::new(CodeClip::new(codes, duration).with_prosody(prosody)));
                         match &mut state.0 {
                             LinePhase::Ready { clip: c, .. } => *c = clip,
                             _ => {
@@ -312,7 +323,8 @@ pub(crate) fn run_streams(
             } else {
                 out
             };
-            Ok((stream, out, finished))
+            let poses = stream.take_poses();
+            Ok((stream, out, poses, finished))
         }));
     }
 }

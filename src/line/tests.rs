@@ -78,6 +78,11 @@ fn a_streamed_line_gives_the_face_the_core_streams_frames_as_the_audio_arrives()
     let whole = voca::audio::AudioClip::new(audio.clone(), 16_000);
     let (baked, _) = voca::stream::stream_clip(&pipeline, &whole, 320, StreamOptions::default()).unwrap();
     assert_eq!(baked.codes, clip.codes, "`voca bake --stream` bakes the plugin's frames");
+    // and the plugin's nods, frame for frame, are the core stream's and the stream bake's
+    let nods = |c: &voca::anim::CodeClip| c.prosody.as_ref().map(|p| p.poses.clone()).unwrap_or_default();
+    assert_eq!(nods(&clip).len(), clip.frames());
+    assert_eq!(nods(&clip), core.prosody().unwrap().poses);
+    assert_eq!(nods(&baked), nods(&clip), "`voca bake --stream` bakes the plugin's nods");
     // the line ends like any other: finished, then neutral
     assert!(update_until(&mut app, |a| seen(a).contains(&"finished".to_string())));
     for _ in 0..30 {

@@ -16,6 +16,7 @@ use voca::features::encoder_by_name;
 use voca::head::HeadModel;
 use voca::net::{StyleMix, VocaModel};
 use voca::pipeline::Pipeline;
+use voca::prosody::{ProsodyConfig, analyse};
 use voca::stream::{StreamOptions, StreamStats, stream_clip};
 
 mod whisper_cmd;
@@ -295,6 +296,11 @@ enum Command {
         /// Code curves (.vcurve) of all 8 styles, so the style can be mixed at run time.
         #[arg(long)]
         all_styles: bool,
+        /// Leave the line's stressed syllables out of .glb and .vcurve bakes (by default they
+        /// carry them, and a player nods the head and raises the brows on them; finding them
+        /// reads the audio's pitch and energy once more).
+        #[arg(long)]
+        no_prosody: bool,
         /// Longest accepted voice line, seconds.
         #[arg(long, default_value_t = 600.0)]
         max_seconds: f32,
@@ -438,6 +444,7 @@ fn main() -> ExitCode {
             dat_use_preston_blair,
             targets,
             all_styles,
+            no_prosody,
             max_seconds,
             jobs,
             stream,
@@ -468,6 +475,7 @@ fn main() -> ExitCode {
                     cue_opts,
                     targets,
                     all_styles,
+                    prosody: !no_prosody,
                     opts: AudioOptions { max_seconds, ..Default::default() },
                     jobs,
                     stream: stream.then_some(chunk_ms),
@@ -508,6 +516,8 @@ struct BakeArgs {
     cue_opts: CueOptions,
     targets: Option<Targets>,
     all_styles: bool,
+    /// Whether .glb and .vcurve bakes carry the line's accents.
+    prosody: bool,
     opts: AudioOptions,
     jobs: Option<usize>,
     /// Stream each line in chunks of this many milliseconds.
@@ -613,6 +623,8 @@ fn bake(args: BakeArgs) -> Result<bool> {
     {
         bail!("--chunk-ms must be a positive number of milliseconds, not {ms}");
     }
+    // the formats that carry accents ask for them
+    let with_prosody = args.prosody && matches!(single_format, Format::Glb | Format::Vcurve);
     let failures = Mutex::new(Vec::<(PathBuf, String)>::new());
     let streamed = Mutex::new(Vec::<StreamStats>::new());
     let bar = ProgressBar::new(jobs.len() as u64);
@@ -627,10 +639,12 @@ fn bake(args: BakeArgs) -> Result<bool> {
         let codes = match args.stream {
             Some(ms) => {
                 let chunk = ((ms / 1000.0 * clip.sample_rate as f32).round() as usize).max(1);
-                let (codes, stats) = stream_clip(&pipeline, &clip, chunk, StreamOptions::default())?;
+                let opts = StreamOptions { prosody: with_prosody, ..Default::default() };
+                let (codes, stats) = stream_clip(&pipeline, &clip, chunk, opts)?;
                 streamed.lock().expect("no panics hold the lock").push(stats);
                 codes
             }
+            None if with_prosody => pipeline.run(&clip)?.with_prosody(analyse(&clip, &ProsodyConfig::default())),
             None => pipeline.run(&clip)?,
         };
         let bytes = match single_format {
@@ -841,6 +855,7 @@ fn info(path: &Path, json: bool) -> Result<()> {
                 "shape": clip.shape,
                 "head": clip.head,
                 "decoder": clip.decoder.map(|d| format!("{d:016x}")),
+                "accents": clip.accents.len(),
             })
         }
         FileKind::StylePreset => {

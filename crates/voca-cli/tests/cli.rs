@@ -168,6 +168,11 @@ fn bakes_to_curve_files_of_one_or_all_styles_or_arkit_weights() {
         let c = voca::curves::read_curves(&std::fs::read(&out).unwrap(), name).unwrap();
         assert_eq!(c.frames(), 60, "{name}");
         assert_eq!(c.styles.is_some(), name == "all.vcurve");
+        assert_eq!(
+            c.accents.len(),
+            voca::prosody::analyse(&voca::audio::AudioClip::load(&wav, &Default::default()).unwrap(), &Default::default()).accents.len(),
+            "{name}"
+        );
         sizes.push(std::fs::metadata(&out).unwrap().len());
     }
     // the one-style code curve holds the .glb bake's weights, to f16 precision
@@ -334,13 +339,23 @@ fn the_bundled_demo_bake_is_the_bake_of_the_shipped_defaults() {
         let fresh = voca::curves::read_curves(&std::fs::read(&out).unwrap(), file).unwrap();
         let shipped = voca::curves::read_curves(&std::fs::read(root.join("assets/voice").join(file)).unwrap(), file).unwrap();
         assert_eq!(
-            (fresh.names.clone(), fresh.decoder, fresh.frames()),
-            (shipped.names.clone(), shipped.decoder, shipped.frames()),
+            (fresh.names.clone(), fresh.decoder, fresh.frames(), fresh.accents.len()),
+            (shipped.names.clone(), shipped.decoder, shipped.frames(), shipped.accents.len()),
             "{file} is stale"
         );
+        assert!(!shipped.accents.is_empty(), "{file} carries the demo line's accents");
         let worst = fresh.weights.iter().zip(shipped.weights.iter()).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
         assert!(worst < 1e-2, "assets/voice/{file} is stale (weights differ by {worst}): rebake it");
     }
+    // --no-prosody leaves the accents out
+    let out = dir.path().join("quiet.vcurve");
+    let run = Command::new(env!("CARGO_BIN_EXE_voca"))
+        .current_dir(&root)
+        .args(["bake", "assets/voice/demo.wav", "-o", out.to_str().unwrap(), "--no-prosody"])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    assert!(voca::curves::read_curves(&std::fs::read(&out).unwrap(), "quiet").unwrap().accents.is_empty());
 }
 
 #[test]

@@ -107,7 +107,8 @@ fn main() {
 
 /// Live streams (`voca::stream::Live`): a log-mel model reading 4 rows ahead, 20 ms pushes;
 /// CPU per stream with 1, 10 and 50 streams interleaved on one thread (as a game's frame loop
-/// serves them), per-push cost, and the whole-line throughput of the same model.
+/// serves them), with their prosody and without, per-push cost, and the whole-line throughput
+/// of the same model and of the prosody alone.
 fn live(budget: Duration, quick: bool, n: usize) {
     let model = bench_model(LogMel::LIVE, 80, n);
     let pipeline = Pipeline::new(Box::new(LogMel::new(LogMelConfig::live())), model).expect("encoder matches");
@@ -119,8 +120,14 @@ fn live(budget: Duration, quick: bool, n: usize) {
         black_box(pipeline.run(&clip).unwrap());
     });
     row("live: features + network → codes, whole line", secs, d);
+    // what finding the prosody adds, on the same line: whole (a bake) and as a stream
+    let d = time(budget, || {
+        black_box(voca::prosody::analyse(&clip, &voca::prosody::ProsodyConfig::default()));
+    });
+    row("prosody (energy, YIN pitch, accents), whole", secs, d);
     let chunk = 320; // 20 ms
-    for streams in [1usize, 10, 50] {
+    // streams find the prosody as the plugin runs them, and without it for comparison
+    for (streams, prosody) in [(1usize, true), (1, false), (10, true), (50, true), (50, false)] {
         if quick && streams > 10 {
             break;
         }
@@ -129,8 +136,9 @@ fn live(budget: Duration, quick: bool, n: usize) {
         let mut pushes: Vec<Duration> = Vec::new();
         let mut run = 0usize;
         let d = time(budget, || {
-            let mut all: Vec<SpeechStream> =
-                (0..streams).map(|_| SpeechStream::for_model(StreamOptions::default(), &pipeline.model).unwrap()).collect();
+            let mut all: Vec<SpeechStream> = (0..streams)
+                .map(|_| SpeechStream::for_model(StreamOptions { prosody, ..Default::default() }, &pipeline.model).unwrap())
+                .collect();
             for piece in clip.samples.chunks(chunk) {
                 for s in &mut all {
                     let t = Instant::now();
@@ -152,7 +160,7 @@ fn live(budget: Duration, quick: bool, n: usize) {
         let latency = |push: Duration| (f64::from(look) + chunk as f64 / 16_000.0 + push.as_secs_f64()) * 1e3;
         println!(
             "{:<44} {:>8.1} {:>12.2} {:>13.2}%   push p99 {:.2} ms, slowest {:.2} ms of {}; latency ≤ {:.0} ms (p99), {:.0} ms (slowest)",
-            format!("live: {streams} streams, 20 ms pushes, per stream"),
+            format!("live: {streams} streams{}, 20 ms pushes, per stream", if prosody { "" } else { ", no prosody" }),
             secs,
             d.as_secs_f64() * 1e3 / streams as f64,
             100.0 * share,

@@ -11,6 +11,7 @@
 use ndarray::{Array2, Array3};
 
 use crate::export::glb::{ANIMATION_NAME, MorphTargets};
+use crate::prosody::{Accent, Prosody, ProsodyConfig};
 
 /// Why a `.glb` could not be read as a bake.
 #[derive(Debug, thiserror::Error)]
@@ -52,6 +53,10 @@ pub struct BakedClip {
     /// For a curve file baked with all 8 styles: their codes `[T, 8, 50]` (`weights` is then
     /// the baked mix of them).
     pub styles: Option<Array3<f32>>,
+    /// The line's stressed syllables, when the bake carries them (`voca bake` writes them,
+    /// whole-line or as streamed); [`BakedClip::prosody`] makes the head nods and brow raises
+    /// of them.
+    pub accents: Vec<Accent>,
 }
 
 impl BakedClip {
@@ -63,6 +68,13 @@ impl BakedClip {
     /// Whether the bake carries its morph targets (a `.glb`), or weights only (a curve file).
     pub fn has_targets(&self) -> bool {
         self.deltas.dim().0 > 0
+    }
+
+    /// The line's prosodic motion (head nods, brow raises), from its accents under the default
+    /// [`ProsodyConfig`]; `None` for a bake that carries no accents (written before they were,
+    /// or by another tool).
+    pub fn prosody(&self) -> Option<Prosody> {
+        (!self.accents.is_empty()).then(|| Prosody::from_accents(self.accents.clone(), self.duration, &ProsodyConfig::default()))
     }
 
     /// Number of vertices of the baked mesh.
@@ -323,12 +335,31 @@ impl Doc<'_> {
             head: voca["head"].as_str().unwrap_or_default().to_string(),
             decoder: None,
             styles: None,
+            accents: accents_of(&voca["accents"])?,
         })
     }
 }
 
+/// The accents a bake's metadata lists (none where it lists none).
+pub(crate) fn accents_of(v: &serde_json::Value) -> Result<Vec<Accent>, String> {
+    if v.is_null() {
+        return Ok(Vec::new());
+    }
+    let accents: Vec<Accent> = serde_json::from_value(v.clone()).map_err(|e| format!("accents: {e}"))?;
+    check_accents(&accents)?;
+    Ok(accents)
+}
+
+/// Whether every accent of a bake holds numbers.
+pub(crate) fn check_accents(accents: &[Accent]) -> Result<(), String> {
+    match accents.iter().find(|a| ![a.time, a.strength, a.excursion].iter().all(|x| x.is_finite())) {
+        Some(a) => Err(format!("accents: {a:?} holds a value that is not a number")),
+        None => Ok(()),
+    }
+}
+
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::anim::CodeClip;
     use crate::export::BakeSettings;
@@ -338,6 +369,18 @@ mod tests {
 
     fn toy_bake(targets: MorphTargets) -> (Vec<u8>, crate::export::glb::MorphClip, CodeClip) {
         let head = toy_head();
+        let model = toy_model(&head);
+        let mut rng = SplitMix(5);
+        let codes = ndarray::Array3::from_shape_fn((30, crate::NUM_STYLES, crate::CODE_DIM), |_| rng.uniform());
+        let clip = CodeClip::new(codes, 30.0 / 60.0);
+        let settings = BakeSettings { style: StyleMix::one_hot(3).unwrap(), ..Default::default() };
+        let opts = GlbOptions { targets, ..Default::default() };
+        let bytes = clip_glb(&clip, &model, &head, &settings, &opts).unwrap();
+        (bytes, morph_clip(&clip, &model, &head, &settings, targets).unwrap(), clip)
+    }
+
+    /// An untrained model of the toy head, with its ARKit output.
+    fn toy_model(head: &crate::head::HeadModel) -> crate::net::VocaModel {
         let meta = crate::net::ModelMeta {
             encoder: crate::features::LogMel::NAME.into(),
             feature_dim: 80,
@@ -352,14 +395,7 @@ mod tests {
             widths: crate::net::VOCA_WIDTHS,
         };
         let onnx = crate::net::VocaWeights::random(meta, 7).to_onnx(crate::net::onnx::Precision::F32).unwrap();
-        let model = crate::net::VocaModel::from_bytes(&onnx, "toy.onnx").unwrap();
-        let mut rng = SplitMix(5);
-        let codes = ndarray::Array3::from_shape_fn((30, crate::NUM_STYLES, crate::CODE_DIM), |_| rng.uniform());
-        let clip = CodeClip::new(codes, 30.0 / 60.0);
-        let settings = BakeSettings { style: StyleMix::one_hot(3).unwrap(), ..Default::default() };
-        let opts = GlbOptions { targets, ..Default::default() };
-        let bytes = clip_glb(&clip, &model, &head, &settings, &opts).unwrap();
-        (bytes, morph_clip(&clip, &model, &head, &settings, targets).unwrap(), clip)
+        crate::net::VocaModel::from_bytes(&onnx, "toy.onnx").unwrap()
     }
 
     #[test]
@@ -385,6 +421,39 @@ mod tests {
         b.sample_into(0.6, &mut w);
         assert!(w.iter().all(|x| *x == 0.0), "neutral after the end");
         assert_eq!(b.targets_fingerprint(), BakedClip::from_glb(&bytes, "again").unwrap().targets_fingerprint());
+    }
+
+    /// Two accents within half a second.
+    pub(crate) fn toy_accents() -> Vec<Accent> {
+        let accent = |time: f32, strength: f32, excursion: f32| Accent { time, strength, excursion, loudness_db: 6.0, prominence_db: 9.0 };
+        vec![accent(0.1, 0.9, 3.5), accent(0.35, 0.5, -1.0)]
+    }
+
+    #[test]
+    fn a_bake_carries_its_lines_accents_and_makes_their_motion() {
+        let (bytes, _, _) = toy_bake(MorphTargets::Code);
+        let b = BakedClip::from_glb(&bytes, "toy.glb").unwrap();
+        assert!(b.accents.is_empty() && b.prosody().is_none(), "a clip without prosody has none");
+        let (_, _, clip) = toy_bake(MorphTargets::Code);
+        let duration = clip.duration;
+        let clip = clip.with_prosody(Prosody::from_accents(toy_accents(), duration, &ProsodyConfig::default()));
+        let head = crate::head::synthetic::toy_head();
+        let model = toy_model(&head);
+        for targets in [MorphTargets::Code, MorphTargets::Arkit] {
+            let opts = GlbOptions { targets, ..Default::default() };
+            let bytes = clip_glb(&clip, &model, &head, &BakeSettings::default(), &opts).unwrap();
+            let b = BakedClip::from_glb(&bytes, "toy.glb").unwrap();
+            assert_eq!(b.accents, toy_accents(), "{targets:?}");
+            let p = b.prosody().unwrap();
+            assert_eq!(p.poses, clip.prosody.as_ref().unwrap().poses, "{targets:?}: the bake's motion is the line's");
+            assert!(p.at(0.1).nod > 0.0 && p.at(0.1).brow > 0.0);
+        }
+        // an accent that is not a number is refused with the reason
+        assert!(
+            accents_of(&serde_json::json!([{ "time": 1.0, "strength": "x", "excursion": 0.0, "loudness_db": 0.0, "prominence_db": 0.0 }]))
+                .is_err()
+        );
+        assert!(check_accents(&[Accent { time: f32::INFINITY, ..toy_accents()[0] }]).unwrap_err().contains("not a number"));
     }
 
     #[test]

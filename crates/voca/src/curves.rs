@@ -63,6 +63,10 @@ pub struct CurveMeta {
     /// [`VocaModel::decoder_fingerprint`] as 16 hex digits (code curves; JSON numbers cannot
     /// hold 64 bits).
     pub decoder: String,
+    /// The line's stressed syllables ([`crate::prosody::Accent`]), from which a player makes
+    /// its head nods and brow raises (empty in files written before them, or with none found).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub accents: Vec<crate::prosody::Accent>,
 }
 
 /// The curve file of a line: `clip`'s codes through `model`, in `settings.style` (or all 8
@@ -128,6 +132,7 @@ pub fn clip_curves(
         encoder: meta.encoder.clone(),
         vertex_count: if code { meta.vertex_count } else { 0 },
         decoder: if code { format!("{:016x}", model.decoder_fingerprint()) } else { String::new() },
+        accents: clip.prosody.as_ref().map(|p| p.accents.clone()).unwrap_or_default(),
     };
     let json = serde_json::to_vec_pretty(&m).map_err(|e| ExportError::Json(e.to_string()))?;
     let io = |e: crate::npy::NpyError| ExportError::Gltf(format!("writing the curve file: {e}"));
@@ -147,6 +152,7 @@ pub fn read_curves(bytes: &[u8], name: &str) -> Result<BakedClip, BakeReadError>
     let npz = Npz::from_bytes(bytes).map_err(|e| fail(format!("not a curve file: {e}")))?;
     let meta = npz.files.get("meta.json").ok_or_else(|| fail("no meta.json".into()))?;
     let m: CurveMeta = serde_json::from_slice(meta).map_err(|e| fail(format!("meta.json: {e}")))?;
+    crate::baked::check_accents(&m.accents).map_err(fail)?;
     if m.format != FORMAT {
         return Err(fail(format!("format `{}`, not `{FORMAT}`", m.format)));
     }
@@ -198,6 +204,7 @@ pub fn read_curves(bytes: &[u8], name: &str) -> Result<BakedClip, BakeReadError>
         head: String::new(),
         decoder,
         styles: m.all_styles.then_some(w),
+        accents: m.accents,
     })
 }
 
@@ -256,6 +263,26 @@ mod tests {
         assert!(worst < 1e-3);
         let worst = mixed.iter().zip(all.weights.iter()).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
         assert!(worst < 3e-3, "the baked mix of the 8 styles: {worst}");
+    }
+
+    #[test]
+    fn curve_files_carry_the_lines_accents_and_files_without_them_still_read() {
+        let m = model(4);
+        let accents = crate::baked::tests::toy_accents();
+        let cfg = crate::prosody::ProsodyConfig::default();
+        let c = clip(60);
+        let with = c.clone().with_prosody(crate::prosody::Prosody::from_accents(accents.clone(), c.duration, &cfg));
+        for targets in [MorphTargets::Code, MorphTargets::Arkit] {
+            let b = read_curves(&clip_curves(&with, &m, &BakeSettings::default(), targets, false).unwrap(), "a.vcurve").unwrap();
+            assert_eq!(b.accents, accents, "{targets:?}");
+            assert_eq!(b.prosody().unwrap().poses, with.prosody.as_ref().unwrap().poses);
+            // a line without prosody writes no accents (the files of version 1 before them)
+            let bytes = clip_curves(&c, &m, &BakeSettings::default(), targets, false).unwrap();
+            let npz = Npz::from_bytes(&bytes).unwrap();
+            assert!(!String::from_utf8_lossy(&npz.files["meta.json"]).contains("accents"));
+            let b = read_curves(&bytes, "b.vcurve").unwrap();
+            assert!(b.accents.is_empty() && b.prosody().is_none());
+        }
     }
 
     #[test]

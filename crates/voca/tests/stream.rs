@@ -311,3 +311,58 @@ fn the_shipped_live_model_streams_73_ms_behind_the_sound_and_rests_in_silence() 
     let off = (&silence - &rest).iter().fold(0.0f32, |m, v| m.max(v.abs()));
     assert!(off < 1e-4, "silence is {off} from the rest code");
 }
+
+/// The demo line streamed in pushes of `chunk`: the codes and poses handed out after each push
+/// (their counts), and the finished stream's prosody.
+fn stream_prosody(p: &Pipeline, chunk: usize) -> (Vec<(usize, usize)>, Vec<voca::prosody::ProsodyPose>, voca::prosody::Prosody) {
+    let clip = demo();
+    let mut s = SpeechStream::for_model(StreamOptions::default(), &p.model).unwrap();
+    let (mut counts, mut poses) = (Vec::new(), Vec::new());
+    let (mut codes, mut frames) = (0usize, 0usize);
+    for c in clip.samples.chunks(chunk) {
+        codes += s.push(p, c).unwrap().len_of(Axis(0));
+        let new = s.take_poses();
+        frames += new.len();
+        poses.extend(new);
+        counts.push((codes, frames));
+    }
+    codes += s.finish(p).unwrap().len_of(Axis(0));
+    poses.extend(s.take_poses());
+    counts.push((codes, poses.len()));
+    (counts, poses, s.prosody().unwrap())
+}
+
+#[test]
+fn a_stream_hands_out_each_frames_nod_with_its_code_and_nods_as_the_whole_line_does() {
+    let whole = voca::prosody::analyse(&demo(), &voca::prosody::ProsodyConfig::default());
+    let live = Pipeline::for_model(VocaModel::load(root().join("assets/models/voca-live.onnx")).unwrap()).unwrap();
+    for (name, p) in [("whisper", pipeline()), ("live", live)] {
+        let (counts, poses, prosody) = stream_prosody(&p, 320);
+        // a pose for every code, push by push: the face never waits for its nod
+        for (k, (codes, frames)) in counts.iter().enumerate() {
+            assert_eq!(codes, frames, "{name}: push {k}");
+        }
+        assert_eq!(poses, prosody.poses, "{name}: the poses handed out are the finished stream's");
+        assert_eq!(poses.len(), whole.frames());
+        // however the audio is cut
+        let (_, again, _) = stream_prosody(&p, 7_777);
+        assert_eq!(again, poses, "{name}");
+        // the whole line's accents after the speaker's first 0.75 s of speech, each with a
+        // bump of the stream's within 0.3 s after it
+        let first_speech = whole.speech.iter().position(|s| *s).unwrap() as f32 / 60.0;
+        let due: Vec<f32> = whole.accents.iter().map(|a| a.time).filter(|t| *t > first_speech + 1.0).collect();
+        let found = due.iter().filter(|t| prosody.accents.iter().any(|a| a.time >= **t - 0.05 && a.time <= **t + 0.3)).count();
+        let stray =
+            prosody.accents.iter().filter(|a| !whole.accents.iter().any(|w| a.time >= w.time - 0.05 && a.time <= w.time + 0.3)).count();
+        println!(
+            "{name}: look-ahead {:.3} s, whole line {} accents ({} due), stream {} accents, {found} of them found, {stray} stray; shift {:?}",
+            SpeechStream::for_model(StreamOptions::default(), &p.model).unwrap().lookahead_s(),
+            whole.accents.len(),
+            due.len(),
+            prosody.accents.len(),
+            prosody.accents.iter().map(|a| a.time).collect::<Vec<_>>()
+        );
+        assert!(found * 4 >= due.len() * 3, "{name}: {found} of {} accents found", due.len());
+        assert!(stray * 4 <= prosody.accents.len(), "{name}: {stray} of {} accents not the whole line's", prosody.accents.len());
+    }
+}

@@ -22,6 +22,11 @@
 //!   morph animation alone moves the face (engines apply morph targets before skinning, in
 //!   the order of [`HeadModel::vertices`]).
 //!
+//! `asset.extras.voca` describes the bake (targets, frames, styles, head, model) and lists the
+//! line's stressed syllables as `accents` ([`crate::prosody::Accent`]; absent for a clip without
+//! any), from which a player makes its head nods and brow raises
+//! ([`crate::baked::BakedClip::prosody`]).
+//!
 //! The mesh node is a root node without a transform (as the glTF spec asks of skinned
 //! meshes), named after the head; the joint hierarchy is the other root of the scene.
 
@@ -190,7 +195,7 @@ pub fn clip_glb(
 ) -> Result<Vec<u8>, ExportError> {
     let morph = morph_clip(clip, model, head, settings, options.targets)?;
     let meta = model.meta();
-    let extras = serde_json::json!({
+    let mut extras = serde_json::json!({
         "voca": {
             "targets": options.targets.name(),
             "fps": clip.fps,
@@ -206,6 +211,9 @@ pub fn clip_glb(
             "model": meta.description,
         }
     });
+    if let Some(p) = clip.prosody.as_ref().filter(|p| !p.accents.is_empty()) {
+        extras["voca"]["accents"] = serde_json::json!(p.accents);
+    }
     write_glb(head, &morph, settings, options.interpolation, Some(extras))
 }
 

@@ -25,6 +25,9 @@
 //! ```
 
 mod pitch;
+mod stream;
+
+pub use stream::ProsodyStream;
 
 use serde::{Deserialize, Serialize};
 
@@ -130,7 +133,10 @@ impl ProsodyPose {
 /// A stressed syllable found in the voice.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Accent {
-    /// Time of the syllable's energy peak, seconds.
+    /// Time of its bump's top, seconds: the syllable's energy peak for a whole line
+    /// ([`analyse`]); in a stream ([`ProsodyStream`]) that or, where the stream learns of the
+    /// syllable too late for the bump to rise before it, as soon after it as the bump can rise
+    /// from a frame not yet handed out.
     pub time: f32,
     /// Strength, 0..1: half from the loudness, half from the pitch excursion.
     pub strength: f32,
@@ -177,6 +183,20 @@ pub fn analyse(clip: &AudioClip, config: &ProsodyConfig) -> Prosody {
     let measures: Vec<FrameMeasure> =
         (0..frames).map(|i| analyser.measure(&clip.samples, 0, (i as f64 * per_frame).round() as usize)).collect();
     from_measures(&measures, duration, config)
+}
+
+impl Prosody {
+    /// The prosody of a line known by its accents only (as a bake stores them, see
+    /// [`crate::curves`]): the motion of `duration` seconds at 60 fps, with no frame measures.
+    /// `from_accents(analyse(c).accents, …)` has `analyse(c)`'s motion exactly.
+    pub fn from_accents(mut accents: Vec<Accent>, duration: f32, config: &ProsodyConfig) -> Prosody {
+        accents.retain(|a| a.time.is_finite() && a.strength.is_finite() && a.excursion.is_finite());
+        accents.sort_by(|a, b| a.time.total_cmp(&b.time));
+        let duration = if duration.is_finite() { duration.max(0.0) } else { 0.0 };
+        let frames = if duration > 0.0 { crate::net::frame_count(duration) } else { 0 };
+        let poses = (0..frames).map(|i| pose_at(&accents, i as f32 / FPS, config)).collect();
+        Prosody { fps: FPS, duration, accents, poses, ..Default::default() }
+    }
 }
 
 /// The prosody of frames already measured.
@@ -311,10 +331,15 @@ fn sign(k: usize, salt: u64) -> f32 {
     if h & 1 == 0 { 1.0 } else { -1.0 }
 }
 
-/// The motion at `t` seconds: the sum of the accents' bumps, limited.
+/// The motion at `t` seconds: the sum of the accents' bumps (`accents` in time order), limited.
 fn pose_at(accents: &[Accent], t: f32, config: &ProsodyConfig) -> ProsodyPose {
     let (mut nod, mut yaw, mut roll, mut brow) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
-    for (k, a) in accents.iter().enumerate() {
+    // the accents are in time order: only those within a bump of t can reach it
+    let first = accents.partition_point(|a| a.time <= t - config.decay);
+    for (k, a) in accents.iter().enumerate().skip(first) {
+        if a.time >= t + config.attack {
+            break;
+        }
         let b = bump(t - a.time, config.attack, config.decay);
         if b == 0.0 {
             continue;

@@ -26,6 +26,7 @@ pub(crate) struct FrameMeasure {
 }
 
 /// Measures frames of a signal at one sample rate: the windows, lags and FFT plans, made once.
+#[derive(Clone)]
 pub(crate) struct FrameAnalyser {
     rate: f32,
     energy_len: usize,
@@ -79,6 +80,11 @@ impl FrameAnalyser {
             seg: vec![0.0; span],
             cmnd: vec![1.0; tau_max + 2],
         }
+    }
+
+    /// Samples after a frame's centre that its measures read.
+    pub(crate) fn reach(&self) -> usize {
+        (self.span / 2).max(self.energy_len / 2) + 1
     }
 
     /// The measures of the frame centred at sample `centre` of `samples` (whose first sample

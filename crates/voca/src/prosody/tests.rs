@@ -148,3 +148,138 @@ fn prosody_round_trips_through_json() {
     let back: Prosody = serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
     assert_eq!(back, p);
 }
+
+/// `samples` streamed in pushes of `chunk` with `lookahead`, the poses taken after each push:
+/// the stream, and the poses handed out after each push.
+fn streamed(samples: &[f32], rate: u32, lookahead: f32, chunk: usize) -> (ProsodyStream, Vec<Vec<ProsodyPose>>) {
+    let mut s = ProsodyStream::new(rate, lookahead, ProsodyConfig::default());
+    let mut handed = Vec::new();
+    for piece in samples.chunks(chunk.max(1)) {
+        s.push(piece);
+        handed.push(s.take_poses(usize::MAX));
+    }
+    s.finish();
+    handed.push(s.take_poses(usize::MAX));
+    (s, handed)
+}
+
+#[test]
+fn a_stream_with_the_whisper_models_lookahead_nods_where_the_whole_line_does() {
+    let x = syllables(16, &[1, 5, 9, 13]);
+    let whole = analyse(&AudioClip::new(x.clone(), RATE), &ProsodyConfig::default());
+    let (s, handed) = streamed(&x, RATE, 0.3, 1_600);
+    let p = s.prosody();
+    // the first 0.75 s of speech set the speaker's level; from then on a stream 0.3 s behind
+    // the sound has the whole line's bumps
+    let times = |a: &[Accent]| a.iter().map(|a| a.time).filter(|t| *t > 1.0).collect::<Vec<_>>();
+    assert_eq!(times(&whole.accents).len(), 3);
+    assert_eq!(times(&p.accents), times(&whole.accents), "the bumps of a stream 0.3 s behind the sound are the whole line's");
+    assert_eq!(p.accents.len(), 3, "{:?}", p.accents);
+    assert_eq!(p.frames(), whole.frames());
+    assert_eq!(p.energy_db, whole.energy_db, "each frame is measured as in the whole line");
+    // the poses handed out are the finished stream's, frame for frame
+    let all: Vec<ProsodyPose> = handed.concat();
+    assert_eq!(all, p.poses);
+    assert_eq!(all, Prosody::from_accents(p.accents.clone(), p.duration, &ProsodyConfig::default()).poses);
+    for (a, w) in p.accents.iter().zip(&whole.accents[1..]) {
+        assert!((a.strength - w.strength).abs() < 0.2, "{a:?} against the whole line's {w:?}");
+    }
+}
+
+#[test]
+fn a_stream_does_not_depend_on_how_the_audio_is_cut_and_never_changes_a_pose_handed_out() {
+    let mut x = syllables(16, &[1, 5, 8, 11, 14]);
+    x.extend(std::iter::repeat_n(0.0, RATE as usize / 2));
+    for lookahead in [0.073f32, 0.3] {
+        let (reference, handed) = streamed(&x, RATE, lookahead, x.len());
+        let p = reference.prosody();
+        assert!(p.accents.len() >= 3, "{lookahead} s: {:?}", p.accents);
+        for chunk in [1usize, 160, 7_919] {
+            let (s, handed_here) = streamed(&x, RATE, lookahead, chunk);
+            assert_eq!(s.prosody(), p, "{lookahead} s look-ahead, pushes of {chunk} samples");
+            // what was handed out, push by push, is the finished stream's, and each push hands
+            // out every frame with the look-ahead after it
+            let flat: Vec<ProsodyPose> = handed_here.concat();
+            assert_eq!(flat, p.poses, "{lookahead} s, {chunk}");
+            let mut at = 0usize;
+            for (k, poses) in handed_here.iter().enumerate().take(handed_here.len() - 1) {
+                at += poses.len();
+                let received = ((k + 1) * chunk).min(x.len()) as f64 / f64::from(RATE);
+                let due = if received < f64::from(lookahead) { 0 } else { ((received - f64::from(lookahead)) * 60.0).floor() as usize + 1 };
+                assert_eq!(at, due.min(p.frames()), "{lookahead} s, {chunk}: push {k}");
+            }
+        }
+        assert_eq!(handed.concat(), p.poses);
+    }
+}
+
+#[test]
+fn a_short_lookahead_moves_the_bumps_after_their_syllables_but_keeps_them() {
+    let accented = [1, 5, 9, 13];
+    let x = syllables(16, &accented);
+    let c = ProsodyConfig::default();
+    let (s, _) = streamed(&x, RATE, 0.073, 320);
+    let p = s.prosody();
+    // all but the first, which comes before 0.75 s of speech have set the speaker's level
+    assert_eq!(p.accents.len(), accented.len() - 1, "{:?}", p.accents);
+    for (a, k) in p.accents.iter().zip(&accented[1..]) {
+        let peak = (*k as f32 + 0.5) * 0.25;
+        // decided when its energy has fallen (at least 6 smoothed frames later), then the bump
+        // rises from the first frame not yet handed out
+        assert!(a.time > peak && a.time < peak + 0.3, "the bump of the syllable at {peak} s tops at {} s", a.time);
+        assert!(a.strength > 0.8, "{a:?}");
+        assert!(p.at(a.time).nod > 0.7 * c.nod_radians);
+    }
+}
+
+#[test]
+fn a_stream_of_silence_noise_or_a_tone_does_not_move() {
+    let mut rng = 0x2545_f491_4f6c_dd1du64;
+    let noise: Vec<f32> = (0..2 * RATE as usize)
+        .map(|_| {
+            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((rng >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0) * 0.05
+        })
+        .collect();
+    let tone: Vec<f32> = (0..2 * RATE as usize).map(|i| 0.5 * (TAU * 440.0 * i as f32 / RATE as f32).sin()).collect();
+    for (what, x) in [("silence", vec![0.0; 2 * RATE as usize]), ("noise", noise), ("a tone", tone), ("nothing", Vec::new())] {
+        let (s, handed) = streamed(&x, RATE, 0.073, 640);
+        let p = s.prosody();
+        assert!(p.accents.is_empty() && still(&p), "{what}: {:?}", p.accents);
+        assert_eq!(
+            handed.concat().len(),
+            crate::net::frame_count(x.len() as f32 / RATE as f32).min(if x.is_empty() { 0 } else { usize::MAX }),
+            "{what}"
+        );
+    }
+    // non-finite samples count as silence
+    let (s, _) = streamed(&[f32::NAN; 3_200], RATE, 0.073, 100);
+    assert!(s.prosody().accents.is_empty() && still(&s.prosody()));
+}
+
+#[test]
+fn a_stream_at_a_synthesisers_rate_finds_the_same_accents() {
+    let x16 = syllables(16, &[1, 5, 9, 13]);
+    let x22 = crate::audio::resample(&x16, RATE, 22_050);
+    let (a, _) = streamed(&x16, RATE, 0.1, 1_000);
+    let (b, _) = streamed(&x22, 22_050, 0.1, 1_000);
+    let (a, b) = (a.prosody(), b.prosody());
+    assert_eq!(a.accents.len(), b.accents.len(), "{:?} against {:?}", a.accents, b.accents);
+    for (x, y) in a.accents.iter().zip(&b.accents) {
+        assert!((x.time - y.time).abs() <= 1.5 / FPS, "{x:?} against {y:?}");
+    }
+}
+
+#[test]
+fn a_bakes_accents_give_back_the_whole_lines_motion() {
+    let p = analyse(&AudioClip::new(syllables(16, &[1, 5, 9, 13]), RATE), &ProsodyConfig::default());
+    let back = Prosody::from_accents(p.accents.clone(), p.duration, &ProsodyConfig::default());
+    assert_eq!(back.poses, p.poses);
+    assert_eq!(back.at(p.accents[1].time), p.at(p.accents[1].time));
+    // accents out of order, or not numbers, are sorted and dropped
+    let mut shuffled = p.accents.clone();
+    shuffled.reverse();
+    shuffled.push(Accent { time: f32::NAN, ..p.accents[0] });
+    assert_eq!(Prosody::from_accents(shuffled, p.duration, &ProsodyConfig::default()).poses, p.poses);
+    assert_eq!(Prosody::from_accents(Vec::new(), f32::INFINITY, &ProsodyConfig::default()).frames(), 0);
+}

@@ -48,7 +48,11 @@ use crate::audio::{AudioClip, resample};
 use crate::features::{FeatureError, SpeechEncoder};
 use crate::net::{FrameWindows, ModelError, VocaModel, frame_count};
 use crate::pipeline::{Pipeline, PipelineError};
+use crate::prosody::{Prosody, ProsodyConfig, ProsodyPose, ProsodyStream};
 use crate::{CODE_DIM, FPS, NUM_STYLES, SAMPLE_RATE, WINDOW};
+
+/// How much earlier than the codes a frame's prosodic pose is taken as final, seconds.
+const POSE_MARGIN_S: f32 = 0.005;
 
 /// Samples per 0.1 s: the grid on which both the encoder's 50 fps frames and the 60 fps output
 /// frames start together, so a step's window starts on it.
@@ -69,11 +73,15 @@ pub struct StreamOptions {
     /// 384 kHz, e.g. a TTS engine's 22 050 or 24 000). Each step resamples its window to the
     /// model's 16 kHz, so the stream needs no resampler state of its own.
     pub sample_rate: u32,
+    /// Whether the stream also finds the voice's prosody (head nods and brow raises on its
+    /// stressed syllables, [`crate::prosody::ProsodyStream`]) for the frames it hands out
+    /// ([`SpeechStream::take_poses`]; default true).
+    pub prosody: bool,
 }
 
 impl Default for StreamOptions {
     fn default() -> Self {
-        Self { hop_s: 0.2, context_s: 3.0, lookahead_s: 0.3, sample_rate: SAMPLE_RATE }
+        Self { hop_s: 0.2, context_s: 3.0, lookahead_s: 0.3, sample_rate: SAMPLE_RATE, prosody: true }
     }
 }
 
@@ -133,6 +141,10 @@ pub struct SpeechStream {
     live: Option<Box<Live>>,
     /// A live model's look-ahead, seconds.
     live_lookahead: f32,
+    /// Whether to find the prosody ([`StreamOptions::prosody`]).
+    with_prosody: bool,
+    /// The prosody, from the first push on.
+    prosody: Option<Box<ProsodyStream>>,
 }
 
 impl SpeechStream {
@@ -177,6 +189,8 @@ impl SpeechStream {
             finished: false,
             live: None,
             live_lookahead: 0.0,
+            with_prosody: opts.prosody,
+            prosody: None,
         })
     }
 
@@ -222,6 +236,22 @@ impl SpeechStream {
         self.live.as_ref().map_or(self.emitted, |l| l.emitted())
     }
 
+    /// The prosodic poses (head nods, brow raises) of the frames handed out since the last call,
+    /// one per frame in order; empty without [`StreamOptions::prosody`]. Together with the codes
+    /// they are the face: a pose handed out never changes, and a finished stream's poses are
+    /// [`crate::prosody::Prosody::from_accents`] of its accents.
+    pub fn take_poses(&mut self) -> Vec<ProsodyPose> {
+        let upto = self.frames_emitted();
+        self.prosody.as_mut().map(|p| p.take_poses(upto)).unwrap_or_default()
+    }
+
+    /// What the stream knows of the voice's prosody so far (after [`SpeechStream::finish`], the
+    /// whole line's as streamed); `None` without [`StreamOptions::prosody`] or before the first
+    /// push.
+    pub fn prosody(&self) -> Option<Prosody> {
+        self.prosody.as_ref().map(|p| p.prosody())
+    }
+
     /// Seconds of audio received.
     pub fn seconds_received(&self) -> f32 {
         (self.received as f64 / f64::from(self.rate)) as f32
@@ -257,6 +287,13 @@ impl SpeechStream {
         if self.live.is_none() && self.received == 0 && is_live(model) {
             self.go_live(model);
         }
+        if self.with_prosody {
+            // a frame's pose is final once the frame's codes can be: at the stream's look-ahead
+            // (less a little, so the poses are never behind the codes)
+            let lookahead = (self.lookahead_s() - POSE_MARGIN_S).max(0.0);
+            let rate = self.rate;
+            self.prosody.get_or_insert_with(|| Box::new(ProsodyStream::new(rate, lookahead, ProsodyConfig::default()))).push(samples);
+        }
         if let Some(live) = &mut self.live {
             self.received += samples.len();
             return Ok(live.push(model, samples)?);
@@ -287,6 +324,9 @@ impl SpeechStream {
             return Err(StreamError::Finished);
         }
         self.finished = true;
+        if let Some(p) = &mut self.prosody {
+            p.finish();
+        }
         if self.received == 0 {
             return Ok(no_codes());
         }
@@ -378,8 +418,9 @@ impl StreamStats {
 }
 
 /// A whole clip streamed as a game streams it: its samples pushed `chunk` at a time (at the
-/// options' sample rate), then [`SpeechStream::finish`]: the frames a live stream shows, and
-/// what computing them cost. The clip must be at the options' rate.
+/// options' sample rate), then [`SpeechStream::finish`]: the frames a live stream shows (with
+/// the prosody it found, [`StreamOptions::prosody`]), and what computing them cost. The clip
+/// must be at the options' rate.
 pub fn stream_clip(
     pipeline: &Pipeline,
     clip: &AudioClip,
@@ -405,5 +446,12 @@ pub fn stream_clip(
     parts.push(stream.finish(pipeline)?);
     total += t.elapsed().as_secs_f64();
     stats.cpu_per_audio_s = total / f64::from(clip.duration()).max(1e-9);
-    Ok((crate::anim::CodeClip::new(join(&parts), clip.duration()), stats))
+    let out = crate::anim::CodeClip::new(join(&parts), clip.duration());
+    Ok((
+        match stream.prosody() {
+            Some(p) => out.with_prosody(p),
+            None => out,
+        },
+        stats,
+    ))
 }
