@@ -4,6 +4,7 @@
 
 Input: the TSV written by
     cargo run --release -p voca-core --example prosody -- LINE.wav > LINE.prosody.tsv
+(with the nod of the line streamed 0.3 s and 73 ms behind the sound, drawn dashed).
 Output: a PNG with four panels on one time axis; with --phones, the phone labels of a
 `start_s end_s phone` file (assets/voice/demo.phones.tsv) along the top.
 
@@ -65,8 +66,12 @@ def main():
     ax[2].plot(t, nod, color="#1f5fa8", label="nod")
     ax[2].plot(t, yaw, color="#6aa84f", lw=1, label="turn")
     ax[2].plot(t, roll, color="#a64d79", lw=1, label="tilt")
+    # the same line streamed (the example writes these columns too)
+    for key, colour, label in (("nod_stream_300ms", "#1f5fa8", "nod, streamed 0.3 s behind"), ("nod_stream_73ms", "#e69138", "nod, streamed 73 ms behind")):
+        if rows and key in rows[0]:
+            ax[2].plot(t, deg(key), color=colour, lw=1.2, ls="--", label=label)
     ax[2].set_ylabel("head (°)")
-    ax[2].legend(loc="upper right", fontsize=8, ncol=3)
+    ax[2].legend(loc="upper right", fontsize=7, ncol=5)
     ax[3].plot(t, brow, color="#7f6000")
     ax[3].set_ylabel("brow raise")
     ax[3].set_ylim(-0.02, 1.0)
