@@ -115,16 +115,7 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, args: Res<Args>) {
             voice.finish();
         }
     });
-    commands.spawn((Camera3d::default(), Transform::from_xyz(0.0, 1.6, 1.0).looking_at(Vec3::new(0.0, 1.6, 0.0), Vec3::Y)));
-    commands.spawn((
-        DirectionalLight { illuminance: 9000.0, shadow_maps_enabled: false, ..default() },
-        Transform::from_xyz(0.6, 2.2, 1.5).looking_at(Vec3::new(0.0, 1.6, 0.0), Vec3::Y),
-    ));
-    commands.spawn((
-        PointLight { intensity: 60_000.0, range: 5.0, shadow_maps_enabled: false, ..default() },
-        Transform::from_xyz(-0.8, 1.7, 0.8),
-    ));
-    commands.insert_resource(GlobalAmbientLight { brightness: 250.0, ..default() });
+    common::spawn_face_studio(&mut commands);
 }
 
 /// The first frames are out: the plugin starts the stream's sound, and the face follows it.

@@ -182,14 +182,28 @@ pub fn frame_character(
 /// where a system does), a key light, a fill light and ambient light.
 #[allow(dead_code)] // (not every example shows a 3D head)
 pub fn spawn_studio(commands: &mut Commands) {
-    commands.spawn((Camera3d::default(), Transform::from_xyz(0.0, 0.7, 0.6).looking_at(Vec3::new(0.0, 0.68, 0.0), Vec3::Y)));
+    studio(commands, 0.68, Vec3::new(0.0, 0.7, 0.6), 1.3, 0.8);
+}
+
+/// The same studio for a talking head in the plugin's placement (its mouth about 1.6 m up;
+/// reframed by [`frame_face`]).
+#[allow(dead_code)] // (not every example shows a talking head)
+pub fn spawn_face_studio(commands: &mut Commands) {
+    studio(commands, 1.6, Vec3::new(0.0, 1.6, 1.0), 2.2, 1.7);
+}
+
+/// A camera at `camera` and a key light at height `key_y`, both looking at the point `look_y` up
+/// the axis, a fill light at height `fill_y` and ambient light.
+fn studio(commands: &mut Commands, look_y: f32, camera: Vec3, key_y: f32, fill_y: f32) {
+    let look = Vec3::new(0.0, look_y, 0.0);
+    commands.spawn((Camera3d::default(), Transform::from_translation(camera).looking_at(look, Vec3::Y)));
     commands.spawn((
         DirectionalLight { illuminance: 9000.0, shadow_maps_enabled: false, ..default() },
-        Transform::from_xyz(0.6, 1.3, 1.5).looking_at(Vec3::new(0.0, 0.68, 0.0), Vec3::Y),
+        Transform::from_xyz(0.6, key_y, 1.5).looking_at(look, Vec3::Y),
     ));
     commands.spawn((
         PointLight { intensity: 60_000.0, range: 5.0, shadow_maps_enabled: false, ..default() },
-        Transform::from_xyz(-0.8, 0.8, 0.8),
+        Transform::from_xyz(-0.8, fill_y, 0.8),
     ));
     commands.insert_resource(GlobalAmbientLight { brightness: 250.0, ..default() });
 }

@@ -106,3 +106,20 @@ pub fn untrained_model(head: &voca::head::HeadModel, seed: u64) -> (voca::net::V
     let net = voca::net::VocaModel::from_bytes(&w.to_onnx(voca::net::onnx::Precision::F32).unwrap(), "random.onnx").unwrap();
     (w, net)
 }
+
+/// The shipped default head, a teacher-rendered corpus in `dir` of four utterances of these
+/// phones (three for training, the last held out; eSpeak NG and flite voices) and an untrained
+/// network of `seed` on it: the material the layers' fits are tested on.
+pub fn layer_fixture(dir: &Path, phones: [&[&str]; 4], seed: u64) -> (voca::head::HeadModel, voca::net::VocaWeights, voca::net::VocaModel) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let head = voca::head::HeadModel::load(root.join("assets/heads/default.vhead")).unwrap();
+    let specs: [voca_corpus::fixture::Spec<'_>; 4] = [
+        ("u000000", phones[0], &[0], Split::Train, "espeak-"),
+        ("u000001", phones[1], &[3], Split::Train, "espeak-"),
+        ("u000002", phones[2], &[5], Split::Train, "flite-"),
+        ("u000003", phones[3], &[0], Split::Val, "flite-"),
+    ];
+    voca_corpus::fixture::tone_corpus(dir, &head, &specs).unwrap();
+    let (w, net) = untrained_model(&head, seed);
+    (head, w, net)
+}

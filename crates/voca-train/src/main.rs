@@ -188,6 +188,64 @@ fn vocaset_eval(
     Ok((md, rows))
 }
 
+/// What fitting a layer of the seal's kind (`fit-seal`, `fit-tuck`) reads and writes.
+#[derive(clap::Args)]
+struct LayerFit {
+    /// The model file.
+    #[arg(long)]
+    model: PathBuf,
+    /// A corpus folder (`voca-corpus generate`): its train and validation utterances.
+    #[arg(long)]
+    corpus: PathBuf,
+    /// Head file (the model's topology, with the ARKit shapes its teacher used).
+    #[arg(long, default_value = "assets/heads/default.vhead")]
+    head: PathBuf,
+    /// Training utterances to fit on.
+    #[arg(long, default_value_t = 600)]
+    utterances: usize,
+    /// Detector probability at and below which codes pass unchanged.
+    #[arg(long, default_value_t = 0.5)]
+    low: f32,
+    /// Detector probability at and above which the layer acts fully.
+    #[arg(long, default_value_t = 0.85)]
+    high: f32,
+    /// Where to write the model with its layer (may be the input).
+    #[arg(long)]
+    out: PathBuf,
+    /// Write f16 weights (the live model ships so).
+    #[arg(long)]
+    f16: bool,
+}
+
+impl LayerFit {
+    /// The model's weights and the head.
+    fn read(&self) -> anyhow::Result<(voca::net::VocaWeights, HeadModel)> {
+        let bytes = std::fs::read(&self.model).with_context(|| format!("reading {}", self.model.display()))?;
+        let w = voca::net::VocaWeights::from_onnx_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", self.model.display()))?;
+        Ok((w, HeadModel::load(&self.head)?))
+    }
+
+    /// The weights as a model to run (the codes the layer is fitted on).
+    fn network(&self, w: &voca::net::VocaWeights) -> anyhow::Result<voca::net::VocaModel> {
+        let plain = w.to_onnx(voca::net::onnx::Precision::F32).map_err(|e| anyhow::anyhow!(e))?;
+        Ok(voca::net::VocaModel::from_bytes(&plain, &self.model.display().to_string())?)
+    }
+
+    /// The corpus folder's name, for the layer's description.
+    fn corpus_name(&self) -> String {
+        self.corpus.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+    }
+
+    /// Writes the model with its new layer.
+    fn write(&self, w: &voca::net::VocaWeights, what: &str) -> anyhow::Result<()> {
+        let precision = if self.f16 { voca::net::onnx::Precision::F16 } else { voca::net::onnx::Precision::F32 };
+        let onnx = w.to_onnx(precision).map_err(|e| anyhow::anyhow!(e))?;
+        std::fs::write(&self.out, onnx).with_context(|| format!("writing {}", self.out.display()))?;
+        println!("wrote {} with {what}", self.out.display());
+        Ok(())
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Trains and exports `OUT/model.onnx` (best by validation, with the ARKit head fitted).
@@ -374,59 +432,21 @@ enum Command {
     /// utterances heard by the model's network against the teacher's faces. Replaces a seal
     /// layer the model has; the network and decoders are untouched.
     FitSeal {
-        /// The model file.
-        #[arg(long)]
-        model: PathBuf,
-        /// A corpus folder (`voca-corpus generate`): its train and validation utterances.
-        #[arg(long)]
-        corpus: PathBuf,
-        /// Head file (the model's topology, with the ARKit shapes its teacher used).
-        #[arg(long, default_value = "assets/heads/default.vhead")]
-        head: PathBuf,
-        /// Training utterances to fit on.
-        #[arg(long, default_value_t = 600)]
-        utterances: usize,
-        /// Detector probability at and below which codes pass unchanged.
-        #[arg(long, default_value_t = 0.5)]
-        low: f32,
-        /// Detector probability at and above which codes are sealed fully.
-        #[arg(long, default_value_t = 0.85)]
-        high: f32,
+        #[command(flatten)]
+        layer: LayerFit,
         /// How firmly the correction holds the ARKit weights still (0: not at all).
         #[arg(long, default_value_t = 10.0)]
         arkit_stiffness: f64,
         /// The detector reads the frame's features as well as its code.
         #[arg(long)]
         features: bool,
-        /// Where to write the model with its seal layer (may be the input).
-        #[arg(long)]
-        out: PathBuf,
-        /// Write f16 weights (the live model ships so).
-        #[arg(long)]
-        f16: bool,
     },
     /// Fits a model's labiodental layer on a corpus: at /f v/ the lower lip comes to the upper
     /// incisors (a detector of the teacher's tuck on the codes, and the most likely code change
     /// that brings the lower lip to the incisor edge), after the seal layer.
     FitTuck {
-        /// The model file.
-        #[arg(long)]
-        model: PathBuf,
-        /// A corpus folder (`voca-corpus generate`): its train and validation utterances.
-        #[arg(long)]
-        corpus: PathBuf,
-        /// Head file (the model's topology, with the ARKit shapes its teacher used).
-        #[arg(long, default_value = "assets/heads/default.vhead")]
-        head: PathBuf,
-        /// Training utterances to fit on.
-        #[arg(long, default_value_t = 600)]
-        utterances: usize,
-        /// Detector probability at and below which codes pass unchanged.
-        #[arg(long, default_value_t = 0.5)]
-        low: f32,
-        /// Detector probability at and above which codes are tucked fully.
-        #[arg(long, default_value_t = 0.85)]
-        high: f32,
+        #[command(flatten)]
+        layer: LayerFit,
         /// Distance (mm) from the incisor edge the lower lip is brought to.
         #[arg(long, default_value_t = 1.0)]
         contact_mm: f64,
@@ -440,12 +460,6 @@ enum Command {
         /// to the first, none from the second.
         #[arg(long, value_delimiter = ',')]
         reach_mm: Vec<f32>,
-        /// Where to write the model with its labiodental layer (may be the input).
-        #[arg(long)]
-        out: PathBuf,
-        /// Write f16 weights (the live model ships so).
-        #[arg(long)]
-        f16: bool,
     },
     /// Delays a model's face by whole frames: its window reads that many rows less ahead, so
     /// each frame gets the code the frame before had (the speech gate and seal layer follow);
@@ -989,19 +1003,17 @@ fn main() -> anyhow::Result<()> {
             std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
             println!("wrote {} with {} emotions", out.display(), voca::emotion::NUM_EMOTIONS);
         }
-        Command::FitSeal { model, corpus, head, utterances, low, high, arkit_stiffness, features, out, f16 } => {
-            let bytes = std::fs::read(&model).with_context(|| format!("reading {}", model.display()))?;
-            let mut w = voca::net::VocaWeights::from_onnx_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
+        Command::FitSeal { layer: args, arkit_stiffness, features } => {
+            let (mut w, head) = args.read()?;
             w.seal = None;
             if w.tuck.take().is_some() {
                 println!("the labiodental layer was fitted on the old seal's codes: left out (fit it again with fit-tuck)");
             }
-            let head = HeadModel::load(&head)?;
             let t0 = std::time::Instant::now();
+            let (utterances, low, high) = (args.utterances, args.low, args.high);
             let opts = voca_train::seal::SealOptions { utterances, low, high, arkit_stiffness, features, ..Default::default() };
-            let plain = w.to_onnx(voca::net::onnx::Precision::F32).map_err(|e| anyhow::anyhow!(e))?;
-            let net = voca::net::VocaModel::from_bytes(&plain, &model.display().to_string())?;
-            let fit = voca_train::seal::fit(&w, &net, &head, &corpus, &opts)?;
+            let net = args.network(&w)?;
+            let fit = voca_train::seal::fit(&w, &net, &head, &args.corpus, &opts)?;
             println!("fitted in {:.0} s", t0.elapsed().as_secs_f64());
             for (what, r) in [("train", &fit.train), ("held out", &fit.held_out)] {
                 println!(
@@ -1022,7 +1034,7 @@ fn main() -> anyhow::Result<()> {
                     100.0 * r.open_touched as f64 / r.open.max(1) as f64
                 );
             }
-            let name = corpus.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let name = args.corpus_name();
             let mut layer = fit.layer;
             let h = &fit.held_out;
             layer.description = format!(
@@ -1033,16 +1045,11 @@ fn main() -> anyhow::Result<()> {
                 100.0 * h.open_touched as f64 / h.open.max(1) as f64
             );
             w.seal = Some(layer);
-            let precision = if f16 { voca::net::onnx::Precision::F16 } else { voca::net::onnx::Precision::F32 };
-            let onnx = w.to_onnx(precision).map_err(|e| anyhow::anyhow!(e))?;
-            std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
-            println!("wrote {} with a seal layer", out.display());
+            args.write(&w, "a seal layer")?;
         }
-        Command::FitTuck { model, corpus, head, utterances, low, high, contact_mm, no_arkit, code_only, reach_mm, out, f16 } => {
-            let bytes = std::fs::read(&model).with_context(|| format!("reading {}", model.display()))?;
-            let mut w = voca::net::VocaWeights::from_onnx_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
+        Command::FitTuck { layer: args, contact_mm, no_arkit, code_only, reach_mm } => {
+            let (mut w, head) = args.read()?;
             w.tuck = None;
-            let head = HeadModel::load(&head)?;
             let t0 = std::time::Instant::now();
             let reach_mm = match reach_mm[..] {
                 [] => None,
@@ -1050,18 +1057,17 @@ fn main() -> anyhow::Result<()> {
                 _ => anyhow::bail!("--reach-mm takes two distances, FULL,NONE"),
             };
             let opts = voca_train::tuck::TuckOptions {
-                utterances,
-                low,
-                high,
+                utterances: args.utterances,
+                low: args.low,
+                high: args.high,
                 contact_mm,
                 arkit: !no_arkit,
                 features: !code_only,
                 reach_mm,
                 ..Default::default()
             };
-            let plain = w.to_onnx(voca::net::onnx::Precision::F32).map_err(|e| anyhow::anyhow!(e))?;
-            let net = voca::net::VocaModel::from_bytes(&plain, &model.display().to_string())?;
-            let fit = voca_train::tuck::fit(&w, &net, &head, &corpus, &opts)?;
+            let net = args.network(&w)?;
+            let fit = voca_train::tuck::fit(&w, &net, &head, &args.corpus, &opts)?;
             println!("fitted in {:.0} s", t0.elapsed().as_secs_f64());
             for (what, r) in [("train", &fit.train), ("held out", &fit.held_out)] {
                 println!(
@@ -1082,7 +1088,7 @@ fn main() -> anyhow::Result<()> {
                     100.0 * r.other_touched as f64 / r.other.max(1) as f64
                 );
             }
-            let name = corpus.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let name = args.corpus_name();
             let mut layer = fit.layer;
             let h = &fit.held_out;
             layer.description = format!(
@@ -1099,10 +1105,7 @@ fn main() -> anyhow::Result<()> {
                 100.0 * h.other_touched as f64 / h.other.max(1) as f64
             );
             w.tuck = Some(layer);
-            let precision = if f16 { voca::net::onnx::Precision::F16 } else { voca::net::onnx::Precision::F32 };
-            let onnx = w.to_onnx(precision).map_err(|e| anyhow::anyhow!(e))?;
-            std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
-            println!("wrote {} with a labiodental layer", out.display());
+            args.write(&w, "a labiodental layer")?;
         }
         Command::Delay { model, frames, out, f16 } => {
             let bytes = std::fs::read(&model).with_context(|| format!("reading {}", model.display()))?;

@@ -340,6 +340,67 @@ pub(crate) fn logistic(x: &Array2<f64>, y: &[bool], weight: &[f64], ridge: f64) 
     beta
 }
 
+/// The prior of a layer's correction: the codes' covariance (`codes`: `[frames, 50]`), and where
+/// `arkit_stiffness` > 0, one that also holds the model's ARKit weights still: precision
+/// `Σ⁻¹ + λ AᵀA` with `λ` relative to the traces.
+pub(crate) fn code_prior(codes: &Array2<f64>, weights: &VocaWeights, arkit_stiffness: f64) -> anyhow::Result<Array2<f64>> {
+    let mean = codes.mean_axis(Axis(0)).context("no frames")?;
+    let centred = codes - &mean;
+    let sigma = centred.t().dot(&centred) / codes.nrows() as f64;
+    if arkit_stiffness <= 0.0 {
+        return Ok(sigma);
+    }
+    let a = Array2::from_shape_vec((weights.arkit.out_features, CODE_DIM), weights.arkit.weight.iter().map(|&x| f64::from(x)).collect())?;
+    let ata = a.t().dot(&a);
+    let precision = floored_inverse(&sigma);
+    let trace = |m: &Array2<f64>| (0..CODE_DIM).map(|i| m[[i, i]]).sum::<f64>();
+    let lambda = arkit_stiffness * trace(&precision) / trace(&ata).max(1e-12);
+    Ok(floored_inverse(&(&precision + &(ata * lambda))))
+}
+
+/// The most likely code change under the prior `sigma` that moves the rows `g` by a given error
+/// while the rows `hold` stay: `K = Σ Hᵀ (H Σ Hᵀ + εI)⁻¹` over `H = [g; hold]`, `ε` = `softness`
+/// times the mean of its diagonal, of which the columns of `g`'s rows are kept (the held
+/// rows' errors are zero by definition). `[50, g rows]`.
+pub(crate) fn correction(sigma: &Array2<f64>, g: &Array2<f64>, hold: &Array2<f64>, softness: f64) -> anyhow::Result<Array2<f64>> {
+    let h = ndarray::concatenate(Axis(0), &[g.view(), hold.view()])?;
+    let all = h.nrows();
+    let hsh = h.dot(sigma).dot(&h.t());
+    let eps = softness * (0..all).map(|i| hsh[[i, i]]).sum::<f64>() / all as f64;
+    let k_all = sigma.dot(&h.t()).dot(&floored_inverse(&(&hsh + &(Array2::<f64>::eye(all) * eps))));
+    Ok(k_all.slice(ndarray::s![.., ..g.nrows()]).to_owned())
+}
+
+/// A layer on the vertex and ARKit paths from its detector, its `[low, high]` strengths, its
+/// rows `g` with their offsets `g0`, its targets and its correction `k` (no seam pairs, reach or
+/// centre: the caller sets those it has).
+pub(crate) fn layer_of(
+    det: Detector,
+    [low, high]: [f32; 2],
+    g: &Array2<f64>,
+    g0: &Array1<f64>,
+    target: &[f64],
+    k: &Array2<f64>,
+) -> SealLayer {
+    let f = |v: &mut dyn Iterator<Item = f64>| v.map(|x| x as f32).collect::<Vec<f32>>();
+    SealLayer {
+        weight: det.code,
+        feature_weight: det.features,
+        bias: det.bias,
+        low,
+        high,
+        paths: vec!["vertices".into(), "arkit".into()],
+        gap: f(&mut g.iter().copied()),
+        gap_offset: f(&mut g0.iter().copied()),
+        target: f(&mut target.iter().copied()),
+        correction: f(&mut k.iter().copied()),
+        pairs: Vec::new(),
+        reach_mm: None,
+        centre: None,
+        description: String::new(),
+    }
+}
+
 /// A detector fitted by [`logistic`]: weights on the code, on the feature row (empty when it
 /// reads none) and a bias.
 pub(crate) struct Detector {
@@ -472,7 +533,6 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
         g0[row] = 0.0;
     }
     let train = frames(corpus, model, head, &pairs, Split::Train, opts.utterances)?;
-    let n = train.codes.nrows();
     // the detector
     let sealed: Vec<bool> = train.teacher.outer_iter().map(|t| norm(t) < f64::from(SEALED_MM)).collect();
     let positives = sealed.iter().filter(|&&s| s).count();
@@ -489,46 +549,13 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
     // along the seam the lips touch: the teacher's own sealed face leaves the sides open (its
     // shapes close the centre), so the pairs' vertical gaps aim at zero
     t.slice_mut(ndarray::s![3..]).fill(0.0);
-    // the correction: the code covariance conditioned on every path's gap
-    let mean = train.codes.mean_axis(Axis(0)).context("no frames")?;
-    let centred = &train.codes - &mean;
-    let mut sigma = centred.t().dot(&centred) / n as f64;
-    if opts.arkit_stiffness > 0.0 {
-        // a prior that also holds the ARKit weights still: precision Σ⁻¹ + λ AᵀA, λ relative
-        let a =
-            Array2::from_shape_vec((weights.arkit.out_features, CODE_DIM), weights.arkit.weight.iter().map(|&x| f64::from(x)).collect())?;
-        let ata = a.t().dot(&a);
-        let precision = floored_inverse(&sigma);
-        let trace = |m: &Array2<f64>| (0..CODE_DIM).map(|i| m[[i, i]]).sum::<f64>();
-        let lambda = opts.arkit_stiffness * trace(&precision) / trace(&ata).max(1e-12);
-        sigma = floored_inverse(&(&precision + &(ata * lambda)));
-    }
-    // rows the correction holds: the mouth's width on both paths and the jaw ([`held_rows`])
+    // the correction: the code covariance conditioned on every path's gap, holding the mouth's
+    // width on both paths and the jaw ([`held_rows`])
+    let sigma = code_prior(&train.codes, weights, opts.arkit_stiffness)?;
     let hold = if opts.hold { held_rows(weights, head)? } else { Array2::zeros((0, CODE_DIM)) };
-    let h = ndarray::concatenate(Axis(0), &[g.view(), hold.view()])?;
-    let all = h.nrows();
-    let hsh = h.dot(&sigma).dot(&h.t());
-    let eps = opts.softness * (0..all).map(|i| hsh[[i, i]]).sum::<f64>() / all as f64;
-    let k_all = sigma.dot(&h.t()).dot(&floored_inverse(&(&hsh + &(Array2::<f64>::eye(all) * eps))));
-    // the held rows' errors are zero by definition: only the gap rows' columns are kept
-    let k = k_all.slice(ndarray::s![.., ..rows]).to_owned();
-    let f = |v: &mut dyn Iterator<Item = f64>| v.map(|x| x as f32).collect::<Vec<f32>>();
-    let layer = SealLayer {
-        weight: det.code,
-        feature_weight: det.features,
-        bias: det.bias,
-        low: opts.low,
-        high: opts.high,
-        paths: vec!["vertices".into(), "arkit".into()],
-        gap: f(&mut g.iter().copied()),
-        gap_offset: f(&mut g0.iter().copied()),
-        target: f(&mut t.iter().chain(t.iter()).copied()),
-        correction: f(&mut k.iter().copied()),
-        pairs,
-        reach_mm: None,
-        centre: None,
-        description: String::new(),
-    };
+    let k = correction(&sigma, &g, &hold, opts.softness)?;
+    let target: Vec<f64> = t.iter().chain(t.iter()).copied().collect();
+    let layer = SealLayer { pairs, ..layer_of(det, [opts.low, opts.high], &g, &g0, &target, &k) };
     layer.validate().map_err(|e| anyhow::anyhow!(e))?;
     let held = frames(corpus, model, head, &layer.pairs, Split::Val, opts.held_out)?;
     let arkit = ClampedArkit::new(weights, head)?;

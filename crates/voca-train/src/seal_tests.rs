@@ -3,32 +3,23 @@
 //! detects and travels in the model file. (The shipped model's seals on real speech are checked
 //! in `eval_tests`.)
 
-use std::path::PathBuf;
-
 use ndarray::Array1;
-use voca::head::{ARKIT_52, FaceParams, HeadModel};
+use voca::head::{ARKIT_52, FaceParams};
 use voca::net::onnx::Precision;
 use voca::net::{VocaModel, VocaWeights};
-use voca_corpus::corpus::Split;
 
 use crate::seal::{SealOptions, fit, gap_rows, seam_pairs};
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
 
 #[test]
 fn a_fitted_seal_layer_reads_the_decoders_gaps_and_seals_what_it_detects() {
     let dir = tempfile::tempdir().unwrap();
-    let head = HeadModel::load(root().join("assets/heads/default.vhead")).unwrap();
-    let specs: [voca_corpus::fixture::Spec<'_>; 4] = [
-        ("u000000", &["sil", "m", "aa", "p", "aa", "b", "iy", "sil"], &[0], Split::Train, "espeak-"),
-        ("u000001", &["sil", "b", "ow", "m", "ae", "p", "sil"], &[3], Split::Train, "espeak-"),
-        ("u000002", &["sil", "p", "aa", "m", "uw", "b", "sil"], &[5], Split::Train, "flite-"),
-        ("u000003", &["sil", "m", "ae", "b", "iy", "sil"], &[0], Split::Val, "flite-"),
+    let phones: [&[&str]; 4] = [
+        &["sil", "m", "aa", "p", "aa", "b", "iy", "sil"],
+        &["sil", "b", "ow", "m", "ae", "p", "sil"],
+        &["sil", "p", "aa", "m", "uw", "b", "sil"],
+        &["sil", "m", "ae", "b", "iy", "sil"],
     ];
-    voca_corpus::fixture::tone_corpus(dir.path(), &head, &specs).unwrap();
-    let (w, net) = crate::fixture::untrained_model(&head, 7);
+    let (head, w, net) = crate::fixture::layer_fixture(dir.path(), phones, 7);
     let f = fit(&w, &net, &head, dir.path(), &SealOptions { utterances: 8, held_out: 2, ..Default::default() }).unwrap();
     f.layer.validate().unwrap();
     assert_eq!(f.layer.paths, ["vertices", "arkit"]);

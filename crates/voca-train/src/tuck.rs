@@ -32,8 +32,7 @@ use voca::net::{SealLayer, VocaModel, VocaWeights};
 use voca_corpus::corpus::Split;
 
 use crate::data::Dataset;
-use crate::pca::floored_inverse;
-use crate::seal::{ClampedArkit, arkit_row, decoder_row, detector, held_rows, shape_differences};
+use crate::seal::{ClampedArkit, arkit_row, code_prior, correction, decoder_row, detector, held_rows, layer_of, shape_differences};
 
 /// The teacher's tuck drives `mouthRollLower` to 0.3 × its amount (0.8…1): a frame counts as
 /// tucked at half of the smallest full tuck.
@@ -297,7 +296,6 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
     }
     let gap = LipGap::new(weights, head, &voca_corpus::corpus::Manifest::load(corpus)?.arkit_names)?;
     let train = frames(corpus, model, &gap, Split::Train, opts.utterances)?;
-    let n = train.codes.nrows();
     let tucked: Vec<bool> = train.roll.iter().map(|&r| r >= TUCKED_ROLL).collect();
     anyhow::ensure!(tucked.iter().any(|&t| t), "{}: the teacher tucks at no frame of the utterances used", corpus.display());
     let det = detector(&train.codes, opts.features.then_some(&train.features), &tucked, opts.ridge)?;
@@ -309,42 +307,15 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
     let target: Vec<f64> = v.iter().map(|x| x * opts.contact_mm / len).collect();
     let target: Vec<f64> =
         if opts.arkit { target.iter().chain(&target).copied().collect() } else { target.iter().copied().chain([0.0; 3]).collect() };
-    // the correction, under the codes' covariance (with the ARKit prior, as the seal's)
-    let mean = train.codes.mean_axis(Axis(0)).context("no frames")?;
-    let centred = &train.codes - &mean;
-    let mut sigma = centred.t().dot(&centred) / n as f64;
-    if opts.arkit_stiffness > 0.0 {
-        let a =
-            Array2::from_shape_vec((weights.arkit.out_features, CODE_DIM), weights.arkit.weight.iter().map(|&x| f64::from(x)).collect())?;
-        let ata = a.t().dot(&a);
-        let precision = floored_inverse(&sigma);
-        let trace = |m: &Array2<f64>| (0..CODE_DIM).map(|i| m[[i, i]]).sum::<f64>();
-        let lambda = opts.arkit_stiffness * trace(&precision) / trace(&ata).max(1e-12);
-        sigma = floored_inverse(&(&precision + &(ata * lambda)));
-    }
+    // the correction, under the codes' covariance (with the ARKit prior, as the seal's),
+    // holding the mouth's width, the jaw and the upper lip's height
+    let sigma = code_prior(&train.codes, weights, opts.arkit_stiffness)?;
     let hold = ndarray::concatenate(Axis(0), &[held_rows(weights, head)?.view(), upper_lip_rows(weights, head)?.view()])?;
-    let h = ndarray::concatenate(Axis(0), &[g.view(), hold.view()])?;
-    let all = h.nrows();
-    let hsh = h.dot(&sigma).dot(&h.t());
-    let eps = opts.softness * (0..all).map(|i| hsh[[i, i]]).sum::<f64>() / all as f64;
-    let k_all = sigma.dot(&h.t()).dot(&floored_inverse(&(&hsh + &(Array2::<f64>::eye(all) * eps))));
-    let k = k_all.slice(ndarray::s![.., ..6]).to_owned();
-    let f = |v: &mut dyn Iterator<Item = f64>| v.map(|x| x as f32).collect::<Vec<f32>>();
+    let k = correction(&sigma, &g, &hold, opts.softness)?;
     let layer = SealLayer {
-        weight: det.code,
-        feature_weight: det.features,
-        bias: det.bias,
-        low: opts.low,
-        high: opts.high,
-        paths: vec!["vertices".into(), "arkit".into()],
-        gap: f(&mut g.iter().copied()),
-        gap_offset: f(&mut g0.iter().copied()),
-        target: f(&mut target.iter().copied()),
-        correction: f(&mut k.iter().copied()),
-        pairs: Vec::new(),
         reach_mm: opts.reach_mm,
         centre: Some([lip as u32, edge as u32]),
-        description: String::new(),
+        ..layer_of(det, [opts.low, opts.high], &g, &g0, &target, &k)
     };
     layer.validate().map_err(|e| anyhow::anyhow!(e))?;
     let held = frames(corpus, model, &gap, Split::Val, opts.held_out)?;

@@ -4,32 +4,23 @@
 //! to the seal and travels in the model file. (The shipped model's labiodentals on real speech
 //! are checked in `eval_tests`.)
 
-use std::path::PathBuf;
-
 use ndarray::Array1;
-use voca::head::{ARKIT_52, FaceParams, HeadModel};
+use voca::head::{ARKIT_52, FaceParams};
 use voca::net::VocaModel;
 use voca::net::onnx::Precision;
-use voca_corpus::corpus::Split;
 
 use crate::tuck::{TuckOptions, fit, tuck_points, tuck_rows};
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
 
 #[test]
 fn a_fitted_labiodental_layer_brings_the_lower_lip_to_the_incisors_where_the_teacher_tucks() {
     let dir = tempfile::tempdir().unwrap();
-    let head = HeadModel::load(root().join("assets/heads/default.vhead")).unwrap();
-    let specs: [voca_corpus::fixture::Spec<'_>; 4] = [
-        ("u000000", &["sil", "f", "aa", "v", "iy", "f", "aa", "sil"], &[0], Split::Train, "espeak-"),
-        ("u000001", &["sil", "v", "ow", "f", "ae", "m", "aa", "sil"], &[3], Split::Train, "espeak-"),
-        ("u000002", &["sil", "f", "uw", "v", "aa", "f", "sil"], &[5], Split::Train, "flite-"),
-        ("u000003", &["sil", "v", "ae", "f", "iy", "sil"], &[0], Split::Val, "flite-"),
+    let phones: [&[&str]; 4] = [
+        &["sil", "f", "aa", "v", "iy", "f", "aa", "sil"],
+        &["sil", "v", "ow", "f", "ae", "m", "aa", "sil"],
+        &["sil", "f", "uw", "v", "aa", "f", "sil"],
+        &["sil", "v", "ae", "f", "iy", "sil"],
     ];
-    voca_corpus::fixture::tone_corpus(dir.path(), &head, &specs).unwrap();
-    let (w, net) = crate::fixture::untrained_model(&head, 11);
+    let (head, w, net) = crate::fixture::layer_fixture(dir.path(), phones, 11);
     let opts = TuckOptions { utterances: 8, held_out: 2, ..Default::default() };
     let f = fit(&w, &net, &head, dir.path(), &opts).unwrap();
     f.layer.validate().unwrap();
