@@ -597,3 +597,57 @@ fn baked_glb_loads_and_plays_with_bevys_gltf_loader() {
     assert!(between_keys > 30, "only {between_keys} samples between keys");
     assert!(seen.windows(2).any(|w| w[0].1 != w[1].1), "the weights change over time");
 }
+
+#[test]
+fn a_baked_glbs_prosody_animation_nods_the_neck_through_bevys_gltf_loader() {
+    use bevy::animation::AnimationPlayer;
+    use bevy::gltf::Gltf;
+    use bevy::world_serialization::WorldAssetRoot;
+    use voca::export::BakeSettings;
+    use voca::export::glb::{ANIMATION_NAME, GlbOptions, PROSODY_ANIMATION_NAME, clip_glb};
+
+    // 2 s of random codes with one stressed syllable at 0.5 s
+    let head = voca::head::synthetic::toy_head();
+    let model = crate::tests::model_with(head.vertex_count(), Vec::new(), 11);
+    let accent = voca::prosody::Accent { time: 0.5, strength: 1.0, excursion: 3.0, loudness_db: 8.0, prominence_db: 10.0 };
+    let clip = random_clip(120, 3);
+    let duration = clip.duration;
+    let clip = clip.with_prosody(voca::prosody::Prosody::from_accents(vec![accent], duration, &Default::default()));
+    let bytes = clip_glb(&clip, &model, &head, &BakeSettings::default(), &GlbOptions::default()).unwrap();
+    let (mut app, handle) = gltf_app(bytes, false);
+    let gltf = app.world().resource::<Assets<Gltf>>().get(&handle).unwrap();
+    assert_eq!(gltf.animations.len(), 2);
+    assert!(gltf.named_animations.contains_key(ANIMATION_NAME));
+    let nods = gltf.named_animations.get(PROSODY_ANIMATION_NAME).expect("a clip named prosody").clone();
+    let scene = gltf.default_scene.clone().expect("a default scene");
+    app.world_mut().spawn(WorldAssetRoot(scene));
+    let mut neck = None;
+    for _ in 0..100 {
+        app.update();
+        let world = app.world_mut();
+        neck = world.query::<(Entity, &Name)>().iter(world).find(|(_, n)| n.as_str() == "neck").map(|(e, _)| e);
+        if neck.is_some() && world.query::<&AnimationPlayer>().iter(world).next().is_some() {
+            break;
+        }
+    }
+    let neck = neck.expect("the scene has the neck joint");
+    // the clip plays on the player of the neck's tree
+    let (graph, node) = AnimationGraph::from_clip(nods);
+    let graph = app.world_mut().resource_mut::<Assets<AnimationGraph>>().add(graph);
+    let players: Vec<Entity> = {
+        let world = app.world_mut();
+        world.query_filtered::<Entity, With<AnimationPlayer>>().iter(world).collect()
+    };
+    for &p in &players {
+        app.world_mut().entity_mut(p).insert(AnimationGraphHandle(graph.clone()));
+        app.world_mut().get_mut::<AnimationPlayer>(p).unwrap().play(node);
+    }
+    let rest = app.world().get::<Transform>(neck).unwrap().rotation;
+    let mut most = 0.0f32;
+    for _ in 0..60 {
+        app.update();
+        let r = app.world().get::<Transform>(neck).unwrap().rotation;
+        most = most.max(r.angle_between(rest));
+    }
+    assert!(most > 0.03 && most < 0.07, "the neck nods by {most} rad");
+}

@@ -1,5 +1,6 @@
 //! glTF export: a `.glb` bake read back with the `gltf` crate must hold the head in its own
-//! vertex order, the morph targets, the `speech` animation and the skin, and reproduce the
+//! vertex order, the morph targets, the `speech` animation (and the `prosody` one on the neck)
+//! and the skin, and reproduce the
 //! `.npy` bake frame by frame; the shipped default head's bake must pass the Khronos
 //! glTF-Validator (when it is installed).
 
@@ -8,7 +9,7 @@ use std::path::{Path, PathBuf};
 use glam::{Mat4, Quat, Vec3};
 use ndarray::{Array2, Array3};
 use voca::anim::CodeClip;
-use voca::export::glb::{ANIMATION_NAME, GlbOptions, Interpolation, MorphTargets, clip_glb, morph_clip};
+use voca::export::glb::{ANIMATION_NAME, GlbOptions, Interpolation, MorphTargets, PROSODY_ANIMATION_NAME, clip_glb, morph_clip};
 use voca::export::{BakeSettings, ExportError, clip_vertices};
 use voca::features::LogMel;
 use voca::head::synthetic::{TOY_EXPRESSIONS, toy_head};
@@ -255,6 +256,48 @@ fn glb_of_the_toy_head_reads_back_in_head_order_and_reproduces_the_npy_bake() {
     assert!(rest.iter().zip(&skinned).all(|(a, b)| (*a - *b).length() < 1e-6));
 }
 
+/// A clip with two stressed syllables (at 0.4 s and 1.0 s).
+fn nodding(clip: CodeClip) -> CodeClip {
+    let accent = |time: f32, excursion: f32| voca::prosody::Accent { time, strength: 0.9, excursion, loudness_db: 6.0, prominence_db: 9.0 };
+    let p = voca::prosody::Prosody::from_accents(vec![accent(0.4, 3.0), accent(1.0, -2.0)], clip.duration, &Default::default());
+    clip.with_prosody(p)
+}
+
+#[test]
+fn a_bake_with_prosody_nods_its_neck_joint_in_an_animation_of_its_own() {
+    let head = toy_head();
+    let model = model_for(&head, &TOY_EXPRESSIONS, 6);
+    let clip = nodding(random_clip(90, 2));
+    let mut pose = Pose::default();
+    pose.rotations[1] = Quat::from_rotation_y(0.2); // a neck turned at rest
+    let bytes = clip_glb(&clip, &model, &head, &settings(pose), &GlbOptions::default()).unwrap();
+    let g = read_back(&bytes);
+    let anim = g.doc.animations().find(|a| a.name() == Some(PROSODY_ANIMATION_NAME)).expect("a prosody animation");
+    assert_eq!(g.doc.animations().next().unwrap().name(), Some(ANIMATION_NAME), "the speech animation comes first");
+    let channel = anim.channels().next().unwrap();
+    assert_eq!(anim.channels().count(), 1);
+    assert_eq!(channel.target().node().name(), Some("neck"));
+    let r = channel.reader(|_| Some(&g.blob));
+    let times: Vec<f32> = r.read_inputs().unwrap().collect();
+    assert_eq!(times, g.times, "one key per frame, as the speech animation");
+    let rotations: Vec<[f32; 4]> = match r.read_outputs().unwrap() {
+        gltf::animation::util::ReadOutputs::Rotations(q) => q.into_f32().collect(),
+        _ => panic!("a rotation channel"),
+    };
+    let p = clip.prosody.as_ref().unwrap();
+    for (i, q) in rotations.iter().enumerate() {
+        let n = p.at(i as f32 / 60.0);
+        let want = pose.rotations[1] * Quat::from_euler(glam::EulerRot::YXZ, n.yaw, n.nod, n.roll);
+        assert!(Quat::from_array(*q).angle_between(want) < 1e-5, "frame {i}: {q:?} against {want:?}");
+    }
+    // the neck nods at the accents and rests between (chin down: about +x)
+    let nod = |i: usize| (pose.rotations[1].inverse() * Quat::from_array(rotations[i])).to_euler(glam::EulerRot::YXZ).1;
+    assert!(nod(24) > 0.03 && nod(60) > 0.03 && nod(42).abs() < 1e-6, "{} {} {}", nod(24), nod(60), nod(42));
+    // a clip without prosody has no prosody animation
+    let plain = clip_glb(&random_clip(30, 2), &model, &head, &settings(pose), &GlbOptions::default()).unwrap();
+    assert_eq!(read_back(&plain).doc.animations().count(), 1);
+}
+
 #[test]
 fn a_posed_bake_skins_to_the_same_vertices_as_the_npy_bake() {
     let head = toy_head();
@@ -351,7 +394,7 @@ fn shipped_default_head_bakes_pass_the_khronos_validator() {
     }
     let head = HeadModel::load(root.join("assets/heads/default.vhead")).unwrap();
     let model = model_for(&head, &ARKIT_52, 9);
-    let clip = random_clip(90, 5);
+    let clip = nodding(random_clip(90, 5));
     let dir = tempfile::tempdir().unwrap();
     let mut files = Vec::new();
     for targets in [MorphTargets::Code, MorphTargets::Arkit] {

@@ -14,7 +14,10 @@
 //! - Morph targets (position deltas only) named in `mesh.extras.targetNames`, the
 //!   convention Bevy and Blender read: the model's 50 decoder columns `voca_code_00` …
 //!   `voca_code_49`, or the head's ARKit-named expression shapes ([`MorphTargets`]).
-//! - An animation `speech` with one `weights` channel: one key per 60 fps frame.
+//! - An animation `speech` with one `weights` channel: one key per 60 fps frame; and, for a clip
+//!   with prosody, an animation `prosody` with one `rotation` channel on the neck joint (its
+//!   rest rotation, then the line's nod, turn and tilt of each frame), apart so that a player
+//!   can leave the neck to its own animation.
 //! - A skin over the five joints `global → neck → {jaw, eye_L, eye_R}` (nodes named after
 //!   [`JOINT_NAMES`]), with `JOINTS_0`/`WEIGHTS_0` from the head's skinning weights (the 4
 //!   largest of 5, renormalised), so an engine can turn the head and the eyes. The joints
@@ -42,6 +45,10 @@ use crate::net::VocaModel;
 
 /// Name of the animation a `.glb` bake carries.
 pub const ANIMATION_NAME: &str = "speech";
+/// Name of the animation of the line's nods on the neck joint, in a bake that carries accents.
+pub const PROSODY_ANIMATION_NAME: &str = "prosody";
+/// The neck joint ([`JOINT_NAMES`]).
+const NECK: usize = 1;
 
 /// Which morph targets a `.glb` carries, and what weights animate them.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -211,10 +218,27 @@ pub fn clip_glb(
             "model": meta.description,
         }
     });
-    if let Some(p) = clip.prosody.as_ref().filter(|p| !p.accents.is_empty()) {
+    let prosody = clip.prosody.as_ref().filter(|p| !p.accents.is_empty());
+    if let Some(p) = prosody {
         extras["voca"]["accents"] = serde_json::json!(p.accents);
     }
-    write_glb(head, &morph, settings, options.interpolation, Some(extras))
+    // the nods as the neck's rotation, frame by frame (a head that does not nod has none)
+    let nods: Option<Vec<Quat>> = prosody.map(|p| {
+        (0..morph.weights.nrows())
+            .map(|i| {
+                let q = p.at(i as f32 / morph.fps);
+                Quat::from_euler(glam::EulerRot::YXZ, q.yaw, q.nod, q.roll)
+            })
+            .collect()
+    });
+    build_glb(head, &morph, settings, options.interpolation, Some(extras), Some(Animated { nods: nods.as_deref() }))
+}
+
+/// What a bake animates: the morph weights always, the neck's nods when given.
+#[derive(Clone, Copy)]
+struct Animated<'a> {
+    /// The head motion per frame, applied to the neck after its rest rotation.
+    nods: Option<&'a [Quat]>,
 }
 
 /// Writes a [`MorphClip`] of `head` as `.glb` bytes, the joints placed by `settings.pose` on
@@ -226,7 +250,7 @@ pub fn write_glb(
     interpolation: Interpolation,
     extras: Option<serde_json::Value>,
 ) -> Result<Vec<u8>, ExportError> {
-    build_glb(head, morph, settings, interpolation, extras, true)
+    build_glb(head, morph, settings, interpolation, extras, Some(Animated { nods: None }))
 }
 
 /// The head itself as `.glb` bytes, for engines and tools: the template in zero pose, the skin
@@ -252,7 +276,7 @@ pub fn head_glb(head: &HeadModel) -> Result<Vec<u8>, ExportError> {
             "head_license": head.license,
         }
     });
-    build_glb(head, &morph, &BakeSettings::default(), Interpolation::Linear, Some(extras), false)
+    build_glb(head, &morph, &BakeSettings::default(), Interpolation::Linear, Some(extras), None)
 }
 
 fn build_glb(
@@ -261,7 +285,7 @@ fn build_glb(
     settings: &BakeSettings,
     interpolation: Interpolation,
     extras: Option<serde_json::Value>,
-    animate: bool,
+    animate: Option<Animated<'_>>,
 ) -> Result<Vec<u8>, ExportError> {
     let n = head.vertex_count();
     let (frames, k) = morph.weights.dim();
@@ -438,18 +462,24 @@ fn build_glb(
     let head_node = doc.root.push(json::Node { name: Some(mesh_name), mesh: Some(mesh), skin: Some(skin), ..Default::default() });
 
     // the speech animation
-    if animate && k > 0 {
-        let times: Vec<f32> = (0..frames).map(|t| t as f32 / morph.fps).collect();
-        let v = doc.view(f32_bytes(&times), None);
-        let input = doc.accessor(
-            v,
-            frames,
-            json::accessor::ComponentType::F32,
-            json::accessor::Type::Scalar,
-            Some(serde_json::json!([times[0]])),
-            Some(serde_json::json!([times[frames - 1]])),
-            "speech times",
-        );
+    let times: Vec<f32> = (0..frames).map(|t| t as f32 / morph.fps).collect();
+    let mut input = None;
+    let mut times_accessor = |doc: &mut Doc| {
+        *input.get_or_insert_with(|| {
+            let v = doc.view(f32_bytes(&times), None);
+            doc.accessor(
+                v,
+                frames,
+                json::accessor::ComponentType::F32,
+                json::accessor::Type::Scalar,
+                Some(serde_json::json!([times[0]])),
+                Some(serde_json::json!([times[frames - 1]])),
+                "speech times",
+            )
+        })
+    };
+    if animate.is_some() && k > 0 {
+        let input = times_accessor(&mut doc);
         let w = morph.weights.as_standard_layout();
         let v = doc.view(f32_bytes(w.as_slice().expect("standard layout")), None);
         let output =
@@ -480,6 +510,38 @@ fn build_glb(
             }],
             name: Some(ANIMATION_NAME.into()),
             samplers: vec![sampler],
+        });
+    }
+    // the prosody animation: the neck's rotation, its rest rotation then the nod of each frame
+    if let Some(nods) = animate.and_then(|a| a.nods).filter(|n| n.len() == frames) {
+        let input = times_accessor(&mut doc);
+        let rest = pose.rotations[NECK].normalize();
+        let rotations: Vec<f32> = nods.iter().flat_map(|q| (rest * *q).normalize().to_array()).collect();
+        let v = doc.view(f32_bytes(&rotations), None);
+        let output =
+            doc.accessor(v, frames, json::accessor::ComponentType::F32, json::accessor::Type::Vec4, None, None, "prosody rotations");
+        doc.root.push(json::Animation {
+            extensions: None,
+            extras: None,
+            channels: vec![json::animation::Channel {
+                sampler: json::Index::new(0),
+                target: json::animation::Target {
+                    extensions: None,
+                    extras: None,
+                    node: joint_nodes[NECK],
+                    path: Valid(json::animation::Property::Rotation),
+                },
+                extensions: None,
+                extras: None,
+            }],
+            name: Some(PROSODY_ANIMATION_NAME.into()),
+            samplers: vec![json::animation::Sampler {
+                extensions: None,
+                extras: None,
+                input,
+                interpolation: Valid(json::animation::Interpolation::Linear),
+                output,
+            }],
         });
     }
 
