@@ -58,6 +58,11 @@ fn main() {
         live(budget, quick, synthetic::generate(70, 72).vertex_count());
         return;
     }
+    // `… -- whisper`: the Whisper encoder only, beside onnxruntime when it is installed
+    if std::env::args().skip(1).any(|a| a == "whisper") {
+        whisper(budget, quick, &synthetic::generate(70, 72));
+        return;
+    }
     let head = synthetic::generate(70, 72); // 5124 vertices, about FLAME's 5023
     let n = head.vertex_count();
     let model = bench_model(LogMel::NAME, 80, n);
@@ -187,8 +192,17 @@ fn whisper(budget: Duration, quick: bool, head: &voca::head::HeadModel) {
         ChunkPolicy::default().chunk_frames,
         ChunkPolicy::default().overlap_frames
     );
+    let enc = WhisperEncoder::load(&path).expect("shipped encoder loads");
     for secs in [1.0f32, 5.0, 30.0] {
         let clip = speechlike(secs);
+        // the encoder alone on one log-mel input (at most Whisper's 30 s), as
+        // tools/bench_onnxruntime.py times onnxruntime on the same file
+        let frames = ((secs * 100.0).round() as usize).min(2998);
+        let mel = ndarray::Array2::from_shape_fn((80, frames), |(b, t)| ((b * 7 + t * 13) % 17) as f32 * 0.05 - 0.4);
+        let d = time(budget, || {
+            black_box(enc.encode_mel(&mel).unwrap());
+        });
+        row(&format!("encoder alone (tract), [1, 80, {frames}]"), secs, d);
         let d = time(budget, || {
             black_box(pipeline.encoder.encode(&clip).unwrap());
         });
@@ -209,6 +223,21 @@ fn whisper(budget: Duration, quick: bool, head: &voca::head::HeadModel) {
         if quick {
             break;
         }
+    }
+    onnxruntime_beside(&path, quick);
+}
+
+/// The same encoder file in onnxruntime, one thread (`tools/bench_onnxruntime.py`, with the
+/// Python of `$VOCA_PYTHON` or `python3`), when onnxruntime is installed.
+fn onnxruntime_beside(path: &std::path::Path, quick: bool) {
+    let python = std::env::var("VOCA_PYTHON").unwrap_or_else(|_| "python3".into());
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools/bench_onnxruntime.py");
+    let budget = if quick { "0.2" } else { "3" };
+    let seconds = if quick { "1" } else { "1,5,30" };
+    match std::process::Command::new(&python).arg(&script).arg(path).args(["--seconds", seconds, "--budget", budget]).output() {
+        Ok(o) if o.status.success() => print!("{}", String::from_utf8_lossy(&o.stdout)),
+        Ok(o) => println!("onnxruntime: not run ({python}: {})", String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("failed")),
+        Err(e) => println!("onnxruntime: not run ({python}: {e})"),
     }
 }
 
