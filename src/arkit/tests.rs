@@ -271,26 +271,34 @@ fn arkit_brows(baked: bool) {
     let mut mesh = Mesh::new(bevy::mesh::PrimitiveTopology::TriangleList, bevy::asset::RenderAssetUsages::default());
     mesh.set_morph_target_names(vec!["jawOpen".into(), "browInnerUp".into()]);
     let mesh = app.world_mut().resource_mut::<Assets<Mesh>>().add(mesh);
-    // one character with the default ProsodyLife, one with its brow raise off
+    // one character with the default ProsodyLife, one with its brow raise off; both with a neck
+    // joint of their own (CharacterJoints) and idle life without its own head motion, so that
+    // the neck moves with the voice's nods alone
     let mut spawn = |life: ProsodyLife| {
-        let c = app.world_mut().spawn((ArkitFace::new(model.clone()), VoiceLine::new(audio.clone()), life)).id();
+        let joints = CharacterJoints { neck: Some("Neck".into()), ..default() };
+        let idle = IdleLife { head_motion_radians: 0.0, ..default() };
+        let pose = HeadPose { neck: Some(Quat::IDENTITY), ..default() };
+        let c = app.world_mut().spawn((ArkitFace::new(model.clone()), VoiceLine::new(audio.clone()), life, joints, idle, pose)).id();
         if baked {
             app.world_mut().entity_mut(c).insert(BakedLine(file.clone()));
         }
         let node = app.world_mut().spawn((MorphWeights::new(vec![0.0; 2], Some(mesh.clone())).unwrap(), ChildOf(c))).id();
-        (c, node)
+        let neck = app.world_mut().spawn((Name::new("Neck"), Transform::from_rotation(Quat::from_rotation_x(0.1)), ChildOf(c))).id();
+        (c, node, neck)
     };
-    let (on, on_node) = spawn(ProsodyLife::default());
-    let (off, off_node) = spawn(ProsodyLife { brow: 0.0, ..default() });
+    let (on, on_node, on_neck) = spawn(ProsodyLife::default());
+    let (off, off_node, _) = spawn(ProsodyLife { brow: 0.0, ..default() });
     assert!(update_until(&mut app, |a| [on, off].iter().all(|&c| is_ready(a, c) && a.world().get::<ArkitBinding>(c).is_some())));
     // a baked line plays its ARKit weights, not the model's inference
     assert_eq!(app.world().get::<LineState>(on).unwrap().codes().is_none(), baked);
     for c in [on, off] {
         app.world_mut().get_mut::<SpeechClock>(c).unwrap().running = true;
     }
-    let (mut most, mut raised) = (0.0f32, 0usize);
+    let (mut most, mut raised, mut nod) = (0.0f32, 0usize, 0.0f32);
     for _ in 0..110 {
         app.update();
+        let neck = app.world().get::<Transform>(on_neck).unwrap().rotation;
+        nod = nod.max(neck.angle_between(Quat::from_rotation_x(0.1)));
         let w = |n: Entity| app.world().get::<MorphWeights>(n).unwrap().weights().to_vec();
         let (a, b) = (w(on_node), w(off_node));
         assert_eq!(a[0], b[0], "the mouth is the model's alone");
@@ -301,4 +309,5 @@ fn arkit_brows(baked: bool) {
     let brow = app.world().get::<FaceCode>(on).unwrap().brow;
     assert!(most > 0.1, "baked {baked}: the brows go up on the stressed syllables: at most {most} (raw {brow})");
     assert!(raised < 100, "baked {baked}: and only around them: {raised} of 110 frames");
+    assert!(nod > 0.02 && nod < 0.07, "baked {baked}: the character's own neck nods on them: at most {nod} rad");
 }

@@ -99,6 +99,13 @@ impl IdleState {
     }
 }
 
+impl IdleState {
+    /// The head's motion as a rotation (yaw, then pitch, then roll), to go after the neck's.
+    pub(crate) fn head_rotation(&self) -> Quat {
+        Quat::from_euler(EulerRot::YXZ, self.head.x, self.head.y, self.head.z)
+    }
+}
+
 /// Length of a blink, seconds (closing and opening).
 const BLINK_SECONDS: f32 = 0.2;
 

@@ -58,7 +58,7 @@ pub(crate) fn apply_pose(
 ) {
     use voca::head::{JAW, NUM_JOINTS};
     for (pose, fj, head_global, idle) in &heads {
-        let idle_head = idle.map_or(Quat::IDENTITY, |i| Quat::from_euler(EulerRot::YXZ, i.head.x, i.head.y, i.head.z));
+        let idle_head = idle.map_or(Quat::IDENTITY, IdleState::head_rotation);
         let neck = pose.neck.map(|n| n * idle_head);
         for (k, rot) in [(0, pose.global), (1, neck), (JAW, pose.jaw)] {
             if let (Some(r), Ok(mut t)) = (rot, joints.get_mut(fj.entities[k])) {

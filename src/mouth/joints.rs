@@ -2,14 +2,16 @@
 
 use bevy::prelude::*;
 
-use crate::face::{HeadPose, MAX_GAZE_RADIANS};
+use crate::face::{HeadPose, IdleState, MAX_GAZE_RADIANS};
 
 /// The joints of a character that is not in the model's topology (an [`crate::ArkitFace`], a
 /// [`crate::VisemeFace`], a [`crate::SpriteMouth`] rig), by their `Name`: [`HeadPose`] on the
 /// same entity turns them as it turns a [`crate::TalkingHead`]'s joints. `global`, `neck` and
 /// `jaw` take the pose's rotations on top of their rest rotations; the eyes turn toward
 /// [`HeadPose::gaze`] (their looking axis is `eye_forward`, in each eye's own frame),
-/// clamped to [`MAX_GAZE_RADIANS`]. A joint left `None`, or not found, is not written.
+/// clamped to [`MAX_GAZE_RADIANS`]. A joint left `None`, or not found, is not written. With
+/// [`crate::IdleLife`] on the entity (and [`HeadPose::neck`] set), the neck also takes idle
+/// life's head motion and the voice's nods.
 #[derive(Component, Reflect, Clone, Debug)]
 #[reflect(Component)]
 #[require(HeadPose)]
@@ -103,15 +105,17 @@ pub(crate) fn bind_joints(
     }
 }
 
-/// Writes [`HeadPose`] onto the bound joints.
+/// Writes [`HeadPose`] onto the bound joints; with [`crate::IdleLife`] on the entity, its head
+/// motion and the voice's nods ([`crate::ProsodyLife`]) go on the neck, as on a talking head's.
 pub(crate) fn pose_joints(
-    rigs: Query<(&HeadPose, &CharacterJoints, &BoundJoints)>,
+    rigs: Query<(&HeadPose, &CharacterJoints, &BoundJoints, Option<&IdleState>)>,
     mut transforms: Query<&mut Transform>,
     globals: Query<&GlobalTransform>,
     parents: Query<&ChildOf>,
 ) {
-    for (pose, rig, bound) in &rigs {
-        for (k, rot) in [(0, pose.global), (1, pose.neck), (2, pose.jaw)] {
+    for (pose, rig, bound, idle) in &rigs {
+        let neck = pose.neck.map(|n| n * idle.map_or(Quat::IDENTITY, IdleState::head_rotation));
+        for (k, rot) in [(0, pose.global), (1, neck), (2, pose.jaw)] {
             if let (Some(r), Some((e, rest))) = (rot, bound.joints[k])
                 && let Ok(mut t) = transforms.get_mut(e)
             {
