@@ -16,7 +16,9 @@
 //!
 //! The stream finds the voice's stressed syllables as it goes (`voca::prosody::ProsodyStream`),
 //! so a [`crate::ProsodyLife`] head nods on them too: with the Whisper model's 0.3 s look-ahead
-//! where a whole line would, with a live model's 73 ms about 0.2 s after each syllable.
+//! where a whole line would, with a live model's 73 ms about 0.2 s after each syllable. The
+//! head's first stream sets the speaker's level in its first 0.75 s of speech; its later streams
+//! carry the level over, so they nod from their first syllables.
 //!
 //! Bad samples (NaN or infinite) or a failing model end the line with
 //! [`crate::SpeechFailed`] and a neutral face.
@@ -204,11 +206,25 @@ impl StreamRun {
     }
 }
 
-/// A new or replaced stream starts from the beginning.
-pub(crate) fn reset_streams(mut commands: Commands, mut heads: Query<(Entity, &VoiceStream, &mut SpeechClock), Changed<VoiceStream>>) {
-    for (entity, voice, mut clock) in &mut heads {
+/// What the head's streams have learnt of its voice (for the prosody of its next stream: its first
+/// syllables are scored against the speaker's level instead of setting it).
+#[derive(Component, Clone, Debug, Default)]
+pub(crate) struct StreamSpeaker(voca::prosody::SpeakerLevel);
+
+/// A new or replaced stream starts from the beginning, with what the head's earlier streams
+/// learnt of its voice.
+pub(crate) fn reset_streams(
+    mut commands: Commands,
+    mut heads: Query<(Entity, &VoiceStream, &mut SpeechClock, Option<&StreamRun>, Option<&StreamSpeaker>), Changed<VoiceStream>>,
+) {
+    for (entity, voice, mut clock, old, speaker) in &mut heads {
         clock.time = 0.0;
-        let run = match SpeechStream::new(voice.options) {
+        // a stream replaced mid-line has learnt something too
+        let level = old.and_then(|r| r.stream.as_ref()).and_then(SpeechStream::speaker_level).or_else(|| speaker.map(|s| s.0.clone()));
+        let run = match SpeechStream::new(voice.options).map(|s| match level {
+            Some(level) => s.with_speaker(level),
+            None => s,
+        }) {
             Ok(stream) => {
                 commands.entity(entity).insert(LineState::default());
                 StreamRun::new(Some(stream))
@@ -249,6 +265,9 @@ pub(crate) fn run_streams(
             match result {
                 Ok((stream, new, poses, finished)) => {
                     voice.input().delay = Some(stream.delay_s());
+                    if finished && let Some(level) = stream.speaker_level() {
+                        commands.entity(entity).insert(StreamSpeaker(level));
+                    }
                     run.stream = Some(stream);
                     run.done = finished;
                     if new.len_of(Axis(0)) > 0 || finished {

@@ -651,3 +651,38 @@ fn a_baked_glbs_prosody_animation_nods_the_neck_through_bevys_gltf_loader() {
     }
     assert!(most > 0.03 && most < 0.07, "the neck nods by {most} rad");
 }
+
+#[test]
+fn a_heads_next_stream_carries_its_voice_and_nods_from_its_first_syllables() {
+    let Setup { mut app, model, head } = setup(true, None);
+    let demo = voca::audio::AudioClip::load(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/voice/demo.wav"), &Default::default()).unwrap();
+    let e = app.world_mut().spawn(TalkingHead::new(model.clone(), head.clone())).id();
+    let finished = |a: &mut App| clip_of(a, e).is_some_and(|c| c.duration.is_finite());
+    let mut accents = Vec::new();
+    for _ in 0..2 {
+        let voice = VoiceStream::default();
+        voice.push(&demo.samples);
+        voice.finish();
+        app.world_mut().entity_mut(e).insert(voice);
+        app.update();
+        assert!(update_until(&mut app, finished));
+        // the nods of the clip: the frames where its nod tops
+        let clip = clip_of(&app, e).unwrap();
+        let nods: Vec<f32> = clip.prosody.as_ref().unwrap().poses.iter().map(|p| p.nod).collect();
+        let tops: Vec<f32> = (1..nods.len() - 1)
+            .filter(|&i| nods[i] > 0.0 && nods[i] >= nods[i - 1] && nods[i] > nods[i + 1])
+            .map(|i| i as f32 / 60.0)
+            .collect();
+        accents.push(tops);
+    }
+    let whole = voca::prosody::analyse(&demo, &Default::default());
+    let first = whole.accents[0].time;
+    println!(
+        "whole line {:?}; first stream {:?}; second {:?}",
+        whole.accents.iter().map(|a| a.time).collect::<Vec<_>>(),
+        accents[0],
+        accents[1]
+    );
+    assert!(!accents[0].iter().any(|t| (t - first).abs() < 0.05), "the head's first stream sets the level: no nod at {first} s");
+    assert!(accents[1].iter().any(|t| (t - first).abs() < 0.05), "its next stream nods at {first} s too");
+}

@@ -27,7 +27,7 @@
 mod pitch;
 mod stream;
 
-pub use stream::ProsodyStream;
+pub use stream::{ProsodyStream, SpeakerLevel};
 
 use serde::{Deserialize, Serialize};
 

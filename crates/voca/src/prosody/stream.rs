@@ -7,7 +7,8 @@
 //! - the speech gate's loud level is the 95th percentile of the voiced frames so far;
 //! - the speaker's running medians (pitch, loudness) are over the 3 s up to the frame being
 //!   decided, and score no peak before they hold 0.75 s of speech (the first syllables of a
-//!   stream set the speaker's level);
+//!   stream set the speaker's level, unless an earlier stream of the same speaker carries it
+//!   over: [`ProsodyStream::with_speaker`]);
 //! - a peak is decided as soon as its energy has fallen by `min_prominence_db` after it (at least
 //!   `PEAK_RADIUS` frames later, at most `DIP_RADIUS`), and of two peaks closer than `min_gap`
 //!   the later replaces the earlier only while the earlier's bump has not begun to be handed out.
@@ -64,6 +65,28 @@ pub struct ProsodyStream {
     syllables: Vec<f32>,
     /// Poses handed out.
     handed: usize,
+    /// What earlier streams of the same speaker left ([`ProsodyStream::with_speaker`]).
+    speaker: SpeakerLevel,
+}
+
+/// What a stream has learnt of its speaker, to carry into the speaker's next stream
+/// ([`ProsodyStream::speaker`], [`ProsodyStream::with_speaker`]): the energy of the voiced frames
+/// (for the speech gate's loud level) and the pitch and energy of the last 3 s of speech frames
+/// (for the running medians), so that the next line's first syllables are scored against the
+/// speaker's level instead of setting it.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SpeakerLevel {
+    /// Histogram of the voiced frames' energy ([`BINS_PER_DB`] bins per dB from silence).
+    voiced_energy: Vec<u32>,
+    /// Pitch (Hz) and smoothed energy (dB) of the last speech frames, oldest first.
+    recent: Vec<(f32, f32)>,
+}
+
+impl SpeakerLevel {
+    /// Whether it knows nothing yet.
+    pub fn is_empty(&self) -> bool {
+        self.recent.is_empty() && self.voiced_energy.iter().all(|n| *n == 0)
+    }
 }
 
 impl std::fmt::Debug for ProsodyStream {
@@ -108,7 +131,30 @@ impl ProsodyStream {
             accents: Vec::new(),
             syllables: Vec::new(),
             handed: 0,
+            speaker: SpeakerLevel::default(),
         }
+    }
+
+    /// The same stream, starting from what an earlier stream learnt of the speaker
+    /// ([`ProsodyStream::speaker`]): its loud level and the last 3 s of its speech frames count as
+    /// heard before this stream's first sample. Call it before the first push.
+    pub fn with_speaker(mut self, speaker: SpeakerLevel) -> Self {
+        if speaker.voiced_energy.len() == self.voiced_energy.len() {
+            self.voiced_count = speaker.voiced_energy.iter().map(|n| *n as usize).sum();
+            self.voiced_energy.clone_from(&speaker.voiced_energy);
+        }
+        self.speaker = speaker;
+        self
+    }
+
+    /// What this stream (and those it carried on from) has learnt of its speaker so far.
+    pub fn speaker(&self) -> SpeakerLevel {
+        let keep = 2 * MEDIAN_RADIUS;
+        let mut own: Vec<(f32, f32)> =
+            (0..self.smooth.len()).rev().filter(|&j| self.f0[j] > 0.0).take(keep).map(|j| (self.f0[j], self.smooth[j])).collect();
+        own.reverse();
+        let carried = &self.speaker.recent[self.speaker.recent.len().saturating_sub(keep - own.len())..];
+        SpeakerLevel { voiced_energy: self.voiced_energy.clone(), recent: carried.iter().copied().chain(own).collect() }
     }
 
     /// The sample rate, Hz.
@@ -310,15 +356,23 @@ impl ProsodyStream {
         let pick = |track: &[f32], from: usize, to: usize| -> Vec<f32> {
             (from..to.min(track.len())).filter(|&j| speech(j)).map(|j| track[j]).collect()
         };
-        if (back..known).filter(|&j| speech(j)).count() < MIN_HISTORY {
+        // the speaker's frames before this stream (what an earlier line left), as far as the
+        // 3 s reach back past its start
+        let before = (2 * MEDIAN_RADIUS).saturating_sub(i).min(self.speaker.recent.len());
+        let earlier = &self.speaker.recent[self.speaker.recent.len() - before..];
+        let with_earlier = |mut v: Vec<f32>, pitch: bool| {
+            v.extend(earlier.iter().map(|&(f0, e)| if pitch { f0 } else { e }));
+            v
+        };
+        if (back..known).filter(|&j| speech(j)).count() + earlier.len() < MIN_HISTORY {
             return;
         }
         let near = (i.saturating_sub(PITCH_RADIUS), i + PITCH_RADIUS + 1);
-        let excursion = match (median(pick(&self.f0, near.0, near.1)), median(pick(&self.f0, back, known))) {
+        let excursion = match (median(pick(&self.f0, near.0, near.1)), median(with_earlier(pick(&self.f0, back, known), true))) {
             (Some(h), Some(m)) => 12.0 * (h / m).log2(),
             _ => 0.0,
         };
-        let loudness = match (median(pick(&self.smooth, near.0, near.1)), median(pick(&self.smooth, back, known))) {
+        let loudness = match (median(pick(&self.smooth, near.0, near.1)), median(with_earlier(pick(&self.smooth, back, known), false))) {
             (Some(h), Some(m)) => h - m,
             _ => 0.0,
         };

@@ -283,3 +283,32 @@ fn a_bakes_accents_give_back_the_whole_lines_motion() {
     assert_eq!(Prosody::from_accents(shuffled, p.duration, &ProsodyConfig::default()).poses, p.poses);
     assert_eq!(Prosody::from_accents(Vec::new(), f32::INFINITY, &ProsodyConfig::default()).frames(), 0);
 }
+
+#[test]
+fn a_stream_that_carries_its_speakers_level_nods_from_its_first_syllables() {
+    let x = syllables(16, &[1, 5, 9, 13]);
+    let c = ProsodyConfig::default();
+    // the speaker's first line sets the level: its first stressed syllable gets no nod
+    let (first, _) = streamed(&x, RATE, 0.3, 1_600);
+    let level = first.speaker();
+    assert!(!level.is_empty());
+    assert!(first.prosody().accents.iter().all(|a| a.time > 1.0), "{:?}", first.prosody().accents);
+    // the next line of the same speaker, carried on: its first stressed syllable nods too, where
+    // the whole line puts it
+    let mut next = ProsodyStream::new(RATE, 0.3, c.clone()).with_speaker(level);
+    for piece in x.chunks(1_600) {
+        next.push(piece);
+    }
+    next.finish();
+    let whole = analyse(&AudioClip::new(x.clone(), RATE), &c);
+    let times = |a: &[Accent]| a.iter().map(|a| a.time).collect::<Vec<_>>();
+    assert_eq!(times(&next.prosody().accents), times(&whole.accents), "the carried stream nods where the whole line does");
+    // an empty level changes nothing
+    let (again, _) = streamed(&x, RATE, 0.3, 1_600);
+    let mut empty = ProsodyStream::new(RATE, 0.3, c).with_speaker(SpeakerLevel::default());
+    for piece in x.chunks(1_600) {
+        empty.push(piece);
+    }
+    empty.finish();
+    assert_eq!(empty.prosody(), again.prosody());
+}

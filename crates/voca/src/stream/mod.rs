@@ -48,7 +48,7 @@ use crate::audio::{AudioClip, resample};
 use crate::features::{FeatureError, SpeechEncoder};
 use crate::net::{FrameWindows, ModelError, VocaModel, frame_count};
 use crate::pipeline::{Pipeline, PipelineError};
-use crate::prosody::{Prosody, ProsodyConfig, ProsodyPose, ProsodyStream};
+use crate::prosody::{Prosody, ProsodyConfig, ProsodyPose, ProsodyStream, SpeakerLevel};
 use crate::{CODE_DIM, FPS, NUM_STYLES, SAMPLE_RATE, WINDOW};
 
 /// How much earlier than the codes a frame's prosodic pose is taken as final, seconds.
@@ -145,6 +145,8 @@ pub struct SpeechStream {
     with_prosody: bool,
     /// The prosody, from the first push on.
     prosody: Option<Box<ProsodyStream>>,
+    /// What an earlier stream learnt of the speaker, for the prosody ([`SpeechStream::with_speaker`]).
+    speaker: Option<SpeakerLevel>,
 }
 
 impl SpeechStream {
@@ -191,6 +193,7 @@ impl SpeechStream {
             live_lookahead: 0.0,
             with_prosody: opts.prosody,
             prosody: None,
+            speaker: None,
         })
     }
 
@@ -245,6 +248,23 @@ impl SpeechStream {
         self.prosody.as_mut().map(|p| p.take_poses(upto)).unwrap_or_default()
     }
 
+    /// The stream's prosody starts from what an earlier stream of the same speaker learnt
+    /// ([`SpeechStream::speaker_level`] of that stream): its first syllables are scored against the
+    /// speaker's level instead of setting it (`voca::prosody::ProsodyStream::with_speaker`).
+    pub fn with_speaker(mut self, level: SpeakerLevel) -> Self {
+        self.speaker = Some(level);
+        self
+    }
+
+    /// What the stream's prosody has learnt of its speaker so far, to carry into the speaker's
+    /// next stream; `None` without [`StreamOptions::prosody`].
+    pub fn speaker_level(&self) -> Option<SpeakerLevel> {
+        match &self.prosody {
+            Some(p) => Some(p.speaker()),
+            None => self.with_prosody.then(|| self.speaker.clone().unwrap_or_default()),
+        }
+    }
+
     /// What the stream knows of the voice's prosody so far (after [`SpeechStream::finish`], the
     /// whole line's as streamed); `None` without [`StreamOptions::prosody`] or before the first
     /// push.
@@ -291,8 +311,16 @@ impl SpeechStream {
             // a frame's pose is final once the frame's codes can be: at the stream's look-ahead
             // (less a little, so the poses are never behind the codes)
             let lookahead = (self.lookahead_s() - POSE_MARGIN_S).max(0.0);
-            let rate = self.rate;
-            self.prosody.get_or_insert_with(|| Box::new(ProsodyStream::new(rate, lookahead, ProsodyConfig::default()))).push(samples);
+            let (rate, speaker) = (self.rate, &mut self.speaker);
+            self.prosody
+                .get_or_insert_with(|| {
+                    let p = ProsodyStream::new(rate, lookahead, ProsodyConfig::default());
+                    Box::new(match speaker.take() {
+                        Some(level) => p.with_speaker(level),
+                        None => p,
+                    })
+                })
+                .push(samples);
         }
         if let Some(live) = &mut self.live {
             self.received += samples.len();
