@@ -484,33 +484,12 @@ fn build_glb(
         let v = doc.view(f32_bytes(w.as_slice().expect("standard layout")), None);
         let output =
             doc.accessor(v, frames * k, json::accessor::ComponentType::F32, json::accessor::Type::Scalar, None, None, "speech weights");
-        let sampler = json::animation::Sampler {
-            extensions: None,
-            extras: None,
-            input,
-            interpolation: Valid(match interpolation {
-                Interpolation::Linear => json::animation::Interpolation::Linear,
-                Interpolation::Step => json::animation::Interpolation::Step,
-            }),
-            output,
+        let how = match interpolation {
+            Interpolation::Linear => json::animation::Interpolation::Linear,
+            Interpolation::Step => json::animation::Interpolation::Step,
         };
-        doc.root.push(json::Animation {
-            extensions: None,
-            extras: None,
-            channels: vec![json::animation::Channel {
-                sampler: json::Index::new(0),
-                target: json::animation::Target {
-                    extensions: None,
-                    extras: None,
-                    node: head_node,
-                    path: Valid(json::animation::Property::MorphTargetWeights),
-                },
-                extensions: None,
-                extras: None,
-            }],
-            name: Some(ANIMATION_NAME.into()),
-            samplers: vec![sampler],
-        });
+        let channel = (head_node, json::animation::Property::MorphTargetWeights);
+        push_animation(&mut doc, ANIMATION_NAME, channel, input, output, how);
     }
     // the prosody animation: the neck's rotation, its rest rotation then the nod of each frame
     if let Some(nods) = animate.and_then(|a| a.nods).filter(|n| n.len() == frames) {
@@ -520,29 +499,8 @@ fn build_glb(
         let v = doc.view(f32_bytes(&rotations), None);
         let output =
             doc.accessor(v, frames, json::accessor::ComponentType::F32, json::accessor::Type::Vec4, None, None, "prosody rotations");
-        doc.root.push(json::Animation {
-            extensions: None,
-            extras: None,
-            channels: vec![json::animation::Channel {
-                sampler: json::Index::new(0),
-                target: json::animation::Target {
-                    extensions: None,
-                    extras: None,
-                    node: joint_nodes[NECK],
-                    path: Valid(json::animation::Property::Rotation),
-                },
-                extensions: None,
-                extras: None,
-            }],
-            name: Some(PROSODY_ANIMATION_NAME.into()),
-            samplers: vec![json::animation::Sampler {
-                extensions: None,
-                extras: None,
-                input,
-                interpolation: Valid(json::animation::Interpolation::Linear),
-                output,
-            }],
-        });
+        let channel = (joint_nodes[NECK], json::animation::Property::Rotation);
+        push_animation(&mut doc, PROSODY_ANIMATION_NAME, channel, input, output, json::animation::Interpolation::Linear);
     }
 
     let scene =
@@ -554,6 +512,29 @@ fn build_glb(
         ..Default::default()
     };
     doc.finish()
+}
+
+/// Adds an animation `name` of one channel: `property` of `node`, keyed at `input` to `output`.
+fn push_animation(
+    doc: &mut Doc,
+    name: &str,
+    (node, property): (json::Index<json::Node>, json::animation::Property),
+    input: json::Index<json::Accessor>,
+    output: json::Index<json::Accessor>,
+    interpolation: json::animation::Interpolation,
+) {
+    doc.root.push(json::Animation {
+        extensions: None,
+        extras: None,
+        channels: vec![json::animation::Channel {
+            sampler: json::Index::new(0),
+            target: json::animation::Target { extensions: None, extras: None, node, path: Valid(property) },
+            extensions: None,
+            extras: None,
+        }],
+        name: Some(name.into()),
+        samplers: vec![json::animation::Sampler { extensions: None, extras: None, input, interpolation: Valid(interpolation), output }],
+    });
 }
 
 fn raw(text: String) -> Result<Box<json::extras::RawValue>, ExportError> {
