@@ -215,6 +215,14 @@ impl LineClip {
             LineClip::Arkit(..) => None,
         }
     }
+
+    /// The line's prosody (head nods and brow raises), when it has one.
+    pub(crate) fn prosody(&self) -> Option<&voca::prosody::Prosody> {
+        match self {
+            LineClip::Codes(c) => c.prosody.as_deref(),
+            LineClip::Arkit(_, p) => p.as_deref(),
+        }
+    }
 }
 
 /// What the line systems need to know of a face, whatever its kind: the model that runs its

@@ -83,19 +83,16 @@ pub(crate) fn sample_faces(
                             layer.apply(&mood, &mut face.code);
                         }
                         face.arkit.clear();
-                        let p = clip.prosody.as_ref().map(|p| p.at(t.max(0.0))).unwrap_or_default();
-                        face.head_motion = Vec3::new(p.yaw, p.nod, p.roll);
-                        face.brow = p.brow;
                     }
-                    LineClip::Arkit(bake, prosody) => {
-                        let p = prosody.as_ref().map(|p| p.at(t.max(0.0))).unwrap_or_default();
-                        face.head_motion = Vec3::new(p.yaw, p.nod, p.roll);
-                        face.brow = p.brow;
+                    LineClip::Arkit(bake, _) => {
                         face.code.clear();
                         face.arkit.resize(bake.names.len(), 0.0);
                         bake.sample_into(t.max(0.0), &mut face.arkit);
                     }
                 }
+                let p = clip.prosody().map(|p| p.at(t.max(0.0))).unwrap_or_default();
+                face.head_motion = Vec3::new(p.yaw, p.nod, p.roll);
+                face.brow = p.brow;
             }
         }
         if unseen {

@@ -221,10 +221,7 @@ pub(crate) fn reset_streams(
         clock.time = 0.0;
         // a stream replaced mid-line has learnt something too
         let level = old.and_then(|r| r.stream.as_ref()).and_then(SpeechStream::speaker_level).or_else(|| speaker.map(|s| s.0.clone()));
-        let run = match SpeechStream::new(voice.options).map(|s| match level {
-            Some(level) => s.with_speaker(level),
-            None => s,
-        }) {
+        let run = match SpeechStream::new(voice.options).map(|s| s.with_speaker(level.unwrap_or_default())) {
             Ok(stream) => {
                 commands.entity(entity).insert(LineState::default());
                 StreamRun::new(Some(stream))

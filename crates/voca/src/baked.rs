@@ -431,10 +431,9 @@ pub(crate) mod tests {
 
     #[test]
     fn a_bake_carries_its_lines_accents_and_makes_their_motion() {
-        let (bytes, _, _) = toy_bake(MorphTargets::Code);
+        let (bytes, _, clip) = toy_bake(MorphTargets::Code);
         let b = BakedClip::from_glb(&bytes, "toy.glb").unwrap();
         assert!(b.accents.is_empty() && b.prosody().is_none(), "a clip without prosody has none");
-        let (_, _, clip) = toy_bake(MorphTargets::Code);
         let duration = clip.duration;
         let clip = clip.with_prosody(Prosody::from_accents(toy_accents(), duration, &ProsodyConfig::default()));
         let head = crate::head::synthetic::toy_head();

@@ -231,14 +231,7 @@ pub fn clip_glb(
             })
             .collect()
     });
-    build_glb(head, &morph, settings, options.interpolation, Some(extras), Some(Animated { nods: nods.as_deref() }))
-}
-
-/// What a bake animates: the morph weights always, the neck's nods when given.
-#[derive(Clone, Copy)]
-struct Animated<'a> {
-    /// The head motion per frame, applied to the neck after its rest rotation.
-    nods: Option<&'a [Quat]>,
+    build_glb(head, &morph, settings, options.interpolation, Some(extras), true, nods.as_deref())
 }
 
 /// Writes a [`MorphClip`] of `head` as `.glb` bytes, the joints placed by `settings.pose` on
@@ -250,7 +243,7 @@ pub fn write_glb(
     interpolation: Interpolation,
     extras: Option<serde_json::Value>,
 ) -> Result<Vec<u8>, ExportError> {
-    build_glb(head, morph, settings, interpolation, extras, Some(Animated { nods: None }))
+    build_glb(head, morph, settings, interpolation, extras, true, None)
 }
 
 /// The head itself as `.glb` bytes, for engines and tools: the template in zero pose, the skin
@@ -276,16 +269,19 @@ pub fn head_glb(head: &HeadModel) -> Result<Vec<u8>, ExportError> {
             "head_license": head.license,
         }
     });
-    build_glb(head, &morph, &BakeSettings::default(), Interpolation::Linear, Some(extras), None)
+    build_glb(head, &morph, &BakeSettings::default(), Interpolation::Linear, Some(extras), false, None)
 }
 
+/// The `.glb` of `morph` on `head`; with `animate`, its `speech` animation, and with `nods` (the
+/// head motion of each frame, after the neck's rest rotation) its `prosody` animation too.
 fn build_glb(
     head: &HeadModel,
     morph: &MorphClip,
     settings: &BakeSettings,
     interpolation: Interpolation,
     extras: Option<serde_json::Value>,
-    animate: Option<Animated<'_>>,
+    animate: bool,
+    nods: Option<&[Quat]>,
 ) -> Result<Vec<u8>, ExportError> {
     let n = head.vertex_count();
     let (frames, k) = morph.weights.dim();
@@ -478,7 +474,7 @@ fn build_glb(
             )
         })
     };
-    if animate.is_some() && k > 0 {
+    if animate && k > 0 {
         let input = times_accessor(&mut doc);
         let w = morph.weights.as_standard_layout();
         let v = doc.view(f32_bytes(w.as_slice().expect("standard layout")), None);
@@ -492,7 +488,7 @@ fn build_glb(
         push_animation(&mut doc, ANIMATION_NAME, channel, input, output, how);
     }
     // the prosody animation: the neck's rotation, its rest rotation then the nod of each frame
-    if let Some(nods) = animate.and_then(|a| a.nods).filter(|n| n.len() == frames) {
+    if let Some(nods) = nods.filter(|n| animate && n.len() == frames) {
         let input = times_accessor(&mut doc);
         let rest = pose.rotations[NECK].normalize();
         let rotations: Vec<f32> = nods.iter().flat_map(|q| (rest * *q).normalize().to_array()).collect();

@@ -202,10 +202,7 @@ impl Prosody {
 /// The prosody of frames already measured.
 pub(crate) fn from_measures(measures: &[FrameMeasure], duration: f32, config: &ProsodyConfig) -> Prosody {
     let energy_db: Vec<f32> = measures.iter().map(|m| m.energy_db).collect();
-    let voiced: Vec<bool> = measures
-        .iter()
-        .map(|m| m.aperiodicity < config.voicing_threshold && m.f0 >= config.min_f0 * 0.97 && m.f0 <= config.max_f0 * 1.03)
-        .collect();
+    let voiced: Vec<bool> = measures.iter().map(|m| config.voiced(m)).collect();
     // the speech gate: under the clip's loud level by range_db at most, and over the floor
     let mut loud: Vec<f32> = energy_db.iter().zip(&voiced).filter(|(_, v)| **v).map(|(e, _)| *e).collect();
     loud.sort_by(f32::total_cmp);
@@ -231,29 +228,14 @@ const MEDIAN_RADIUS: usize = 90;
 /// The accents of a line: peaks of energy in speech, scored and spaced.
 fn find_accents(energy_db: &[f32], f0: &[f32], config: &ProsodyConfig) -> Vec<Accent> {
     let n = energy_db.len();
-    // energy smoothed over 5 frames (83 ms): a syllable's peak, not a glottal pulse's
-    let smooth: Vec<f32> = (0..n)
-        .map(|i| {
-            let w = &energy_db[i.saturating_sub(2)..(i + 3).min(n)];
-            w.iter().sum::<f32>() / w.len() as f32
-        })
-        .collect();
-    let at = |i: isize| if i < 0 || i as usize >= n { SILENT_DB } else { smooth[i as usize] };
+    let smooth: Vec<f32> = (0..n).map(|i| smoothed(energy_db, i)).collect();
+    let at = |i: isize| energy_at(&smooth, i);
     let mut found = Vec::new();
     for i in 0..n {
-        if f0[i] <= 0.0 {
+        if f0[i] <= 0.0 || !is_peak(at, i) {
             continue;
         }
-        let (ii, e) = (i as isize, smooth[i]);
-        // a peak: above the frames before it, not below those after, within PEAK_RADIUS
-        let r = PEAK_RADIUS as isize;
-        if (1..=r).any(|k| at(ii - k) >= e || at(ii + k) > e) {
-            continue;
-        }
-        let d = DIP_RADIUS as isize;
-        let left = (1..=d).map(|k| at(ii - k)).fold(e, f32::min);
-        let right = (1..=d).map(|k| at(ii + k)).fold(e, f32::min);
-        let prominence = e - left.max(right);
+        let prominence = prominence(at, i, DIP_RADIUS);
         if prominence < config.min_prominence_db {
             continue;
         }
@@ -274,6 +256,45 @@ fn find_accents(energy_db: &[f32], f0: &[f32], config: &ProsodyConfig) -> Vec<Ac
     }
     kept.sort_by(|a, b| a.time.total_cmp(&b.time));
     kept
+}
+
+/// Frames of energy either side of a frame that its smoothed energy averages (5 frames, 83 ms:
+/// a syllable's peak, not a glottal pulse's).
+const SMOOTH_RADIUS: usize = 2;
+
+impl ProsodyConfig {
+    /// Whether a frame is voiced: periodic enough, at a pitch in range.
+    fn voiced(&self, m: &FrameMeasure) -> bool {
+        m.aperiodicity < self.voicing_threshold && m.f0 >= self.min_f0 * 0.97 && m.f0 <= self.max_f0 * 1.03
+    }
+}
+
+/// The energy of frame `i` averaged over the frames within [`SMOOTH_RADIUS`] of it (those of
+/// `energy_db` there are).
+fn smoothed(energy_db: &[f32], i: usize) -> f32 {
+    let w = &energy_db[i.saturating_sub(SMOOTH_RADIUS)..(i + SMOOTH_RADIUS + 1).min(energy_db.len())];
+    w.iter().sum::<f32>() / w.len() as f32
+}
+
+/// Smoothed energy of frame `i`; silence before the start and after the end of `smooth`.
+fn energy_at(smooth: &[f32], i: isize) -> f32 {
+    if i < 0 { SILENT_DB } else { smooth.get(i as usize).copied().unwrap_or(SILENT_DB) }
+}
+
+/// Whether frame `i` of the smoothed energy `at` is a peak: above the frames before it and not
+/// below those after, within [`PEAK_RADIUS`].
+fn is_peak(at: impl Fn(isize) -> f32, i: usize) -> bool {
+    let (ii, e, r) = (i as isize, at(i as isize), PEAK_RADIUS as isize);
+    !(1..=r).any(|k| at(ii - k) >= e || at(ii + k) > e)
+}
+
+/// The rise of peak `i` over the lower of the deepest dips on either side, within
+/// [`DIP_RADIUS`] before it and `right` frames after it.
+fn prominence(at: impl Fn(isize) -> f32, i: usize, right: usize) -> f32 {
+    let (ii, e) = (i as isize, at(i as isize));
+    let left = (1..=DIP_RADIUS as isize).map(|k| at(ii - k)).fold(e, f32::min);
+    let right = (1..=right as isize).map(|k| at(ii + k)).fold(e, f32::min);
+    e - left.max(right)
 }
 
 /// A track around frame `i` (the median of its speech frames within [`PITCH_RADIUS`]) against

@@ -23,12 +23,11 @@
 
 use super::pitch::{FrameAnalyser, SILENT_DB};
 use super::{
-    Accent, DIP_RADIUS, MEDIAN_RADIUS, PEAK_RADIUS, PITCH_RADIUS, Prosody, ProsodyConfig, ProsodyPose, accent_strength, median, pose_at,
+    Accent, DIP_RADIUS, MEDIAN_RADIUS, PEAK_RADIUS, PITCH_RADIUS, Prosody, ProsodyConfig, ProsodyPose, SMOOTH_RADIUS, accent_strength,
+    energy_at, is_peak, median, pose_at, prominence, smoothed,
 };
 use crate::FPS;
 
-/// Frames of energy either side of a frame that its smoothed energy averages (5 frames).
-const SMOOTH_RADIUS: usize = 2;
 /// Speech frames the running medians need before a peak is scored against them (0.75 s): the
 /// first syllables of a stream set the speaker's level instead of standing out from it.
 const MIN_HISTORY: usize = 45;
@@ -259,7 +258,7 @@ impl ProsodyStream {
         let centre = self.centre(m);
         let mm = self.analyser.measure(&self.buf, self.buf_start, centre);
         let c = &self.config;
-        let voiced = mm.aperiodicity < c.voicing_threshold && mm.f0 >= c.min_f0 * 0.97 && mm.f0 <= c.max_f0 * 1.03;
+        let voiced = c.voiced(&mm);
         if voiced {
             let bin = ((mm.energy_db - SILENT_DB) * BINS_PER_DB).round().clamp(0.0, (self.voiced_energy.len() - 1) as f32) as usize;
             self.voiced_energy[bin] += 1;
@@ -297,8 +296,7 @@ impl ProsodyStream {
         let smooth_upto = if end { n } else { n.saturating_sub(SMOOTH_RADIUS) };
         while self.smooth.len() < smooth_upto {
             let i = self.smooth.len();
-            let w = &self.energy_db[i.saturating_sub(SMOOTH_RADIUS)..(i + SMOOTH_RADIUS + 1).min(n)];
-            self.smooth.push(w.iter().sum::<f32>() / w.len() as f32);
+            self.smooth.push(smoothed(&self.energy_db, i));
         }
         let s = self.smooth.len();
         // a peak needs PEAK_RADIUS smoothed frames after it (or the end)
@@ -306,45 +304,21 @@ impl ProsodyStream {
         while self.next_peak < test_upto {
             let i = self.next_peak;
             self.next_peak += 1;
-            if self.is_peak(i, end) {
+            if self.f0[i] > 0.0 && is_peak(|k| energy_at(&self.smooth, k), i) {
                 self.pending.push(i);
             }
         }
         let pending = std::mem::take(&mut self.pending);
         for i in pending {
-            let p = self.prominence(i, end);
+            // the dips after it as far as they are known (silence after the end)
+            let right = if end { DIP_RADIUS } else { (s - 1 - i).min(DIP_RADIUS) };
+            let p = prominence(|k| energy_at(&self.smooth, k), i, right);
             if p >= self.config.min_prominence_db {
                 self.accept(i, p, now);
             } else if !end && s <= i + DIP_RADIUS {
                 self.pending.push(i); // its energy may still fall
             }
         }
-    }
-
-    /// Smoothed energy of frame `i`; silence before the start and after the end.
-    fn at(&self, i: isize) -> f32 {
-        if i < 0 { SILENT_DB } else { self.smooth.get(i as usize).copied().unwrap_or(SILENT_DB) }
-    }
-
-    /// Whether frame `i` is speech and tops the frames within [`PEAK_RADIUS`] (as a whole line
-    /// tests it).
-    fn is_peak(&self, i: usize, end: bool) -> bool {
-        if self.f0[i] <= 0.0 {
-            return false;
-        }
-        let (ii, e, r) = (i as isize, self.smooth[i], PEAK_RADIUS as isize);
-        let after = |k: isize| if end || ((ii + k) as usize) < self.smooth.len() { self.at(ii + k) } else { SILENT_DB };
-        !(1..=r).any(|k| self.at(ii - k) >= e || after(k) > e)
-    }
-
-    /// The rise of peak `i` over the lower of the deepest dips on either side within
-    /// [`DIP_RADIUS`], the right side as far as it is known (silence after the end).
-    fn prominence(&self, i: usize, end: bool) -> f32 {
-        let (ii, e, d) = (i as isize, self.smooth[i], DIP_RADIUS as isize);
-        let left = (1..=d).map(|k| self.at(ii - k)).fold(e, f32::min);
-        let known = if end { d } else { (self.smooth.len() as isize - 1 - ii).min(d) };
-        let right = (1..=known).map(|k| self.at(ii + k)).fold(e, f32::min);
-        e - left.max(right)
     }
 
     /// Peak `i` is prominent: scores it against the speaker's medians so far and keeps it (the

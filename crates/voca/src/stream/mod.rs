@@ -314,11 +314,7 @@ impl SpeechStream {
             let (rate, speaker) = (self.rate, &mut self.speaker);
             self.prosody
                 .get_or_insert_with(|| {
-                    let p = ProsodyStream::new(rate, lookahead, ProsodyConfig::default());
-                    Box::new(match speaker.take() {
-                        Some(level) => p.with_speaker(level),
-                        None => p,
-                    })
+                    Box::new(ProsodyStream::new(rate, lookahead, ProsodyConfig::default()).with_speaker(speaker.take().unwrap_or_default()))
                 })
                 .push(samples);
         }
@@ -474,12 +470,7 @@ pub fn stream_clip(
     parts.push(stream.finish(pipeline)?);
     total += t.elapsed().as_secs_f64();
     stats.cpu_per_audio_s = total / f64::from(clip.duration()).max(1e-9);
-    let out = crate::anim::CodeClip::new(join(&parts), clip.duration());
-    Ok((
-        match stream.prosody() {
-            Some(p) => out.with_prosody(p),
-            None => out,
-        },
-        stats,
-    ))
+    let mut out = crate::anim::CodeClip::new(join(&parts), clip.duration());
+    out.prosody = stream.prosody().map(std::sync::Arc::new);
+    Ok((out, stats))
 }
