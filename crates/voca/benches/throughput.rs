@@ -49,6 +49,26 @@ fn time<F: FnMut()>(budget: Duration, mut f: F) -> Duration {
     times[times.len() / 2]
 }
 
+/// Medians of `a` and `b` run in turn, so that both see the same machine (shared machines
+/// drift between one measurement and the next).
+fn time_pair<A: FnMut(), B: FnMut()>(budget: Duration, mut a: A, mut b: B) -> (Duration, Duration) {
+    a();
+    b();
+    let (mut ta, mut tb) = (Vec::new(), Vec::new());
+    let start = Instant::now();
+    while ta.len() < 5 || (start.elapsed() < 2 * budget && ta.len() < 200) {
+        let t = Instant::now();
+        a();
+        ta.push(t.elapsed());
+        let t = Instant::now();
+        b();
+        tb.push(t.elapsed());
+    }
+    ta.sort();
+    tb.sort();
+    (ta[ta.len() / 2], tb[tb.len() / 2])
+}
+
 fn main() {
     // `cargo bench` passes --bench; `cargo test --benches` passes nothing: run a short version
     let quick = !std::env::args().any(|a| a == "--bench");
@@ -121,10 +141,19 @@ fn live(budget: Duration, quick: bool, n: usize) {
     println!("live model (logmel80-live, window 4 rows ahead, the shipped live model's widths): look-ahead {:.0} ms", look * 1000.0);
     let secs = if quick { 2.0 } else { 10.0 };
     let clip = speechlike(secs);
-    let d = time(budget, || {
-        black_box(pipeline.run(&clip).unwrap());
-    });
+    let tract = Pipeline::new(Box::new(LogMel::new(LogMelConfig::live())), bench_model_in(LogMel::LIVE, 80, n, voca::Runtime::Tract))
+        .expect("encoder matches");
+    let (d, dt) = time_pair(
+        budget,
+        || {
+            black_box(pipeline.run(&clip).unwrap());
+        },
+        || {
+            black_box(tract.run(&clip).unwrap());
+        },
+    );
     row("live: features + network → codes, whole line", secs, d);
+    row("  the same, network in tract", secs, dt);
     // what finding the prosody adds, on the same line: whole (a bake) and as a stream
     let d = time(budget, || {
         black_box(voca::prosody::analyse(&clip, &voca::prosody::ProsodyConfig::default()));
@@ -193,24 +222,44 @@ fn whisper(budget: Duration, quick: bool, head: &voca::head::HeadModel) {
         ChunkPolicy::default().overlap_frames
     );
     let enc = WhisperEncoder::load(&path).expect("shipped encoder loads");
+    let bytes = std::fs::read(&path).expect("encoder file reads");
+    let tract = || WhisperEncoder::from_bytes_with(&bytes, "shipped", Some(voca::Runtime::Tract)).expect("tract runs the encoder");
+    let enc_tract = tract();
+    let pipeline_tract = Pipeline::new(Box::new(tract()), bench_model_in(WHISPER_TINY_EN, 384, head.vertex_count(), voca::Runtime::Tract))
+        .expect("encoder matches");
     for secs in [1.0f32, 5.0, 30.0] {
         let clip = speechlike(secs);
         // the encoder alone on one log-mel input (at most Whisper's 30 s), as
         // tools/bench_onnxruntime.py times onnxruntime on the same file
         let frames = ((secs * 100.0).round() as usize).min(2998);
         let mel = ndarray::Array2::from_shape_fn((80, frames), |(b, t)| ((b * 7 + t * 13) % 17) as f32 * 0.05 - 0.4);
-        let d = time(budget, || {
-            black_box(enc.encode_mel(&mel).unwrap());
-        });
-        row(&format!("encoder alone (tract), [1, 80, {frames}]"), secs, d);
+        let (d, dt) = time_pair(
+            budget,
+            || {
+                black_box(enc.encode_mel(&mel).unwrap());
+            },
+            || {
+                black_box(enc_tract.encode_mel(&mel).unwrap());
+            },
+        );
+        row(&format!("encoder alone (native), [1, 80, {frames}]"), secs, d);
+        row(&format!("encoder alone (tract), [1, 80, {frames}]"), secs, dt);
+        println!("  tract ÷ native: {:.2}", dt.as_secs_f64() / d.as_secs_f64());
         let d = time(budget, || {
             black_box(pipeline.encoder.encode(&clip).unwrap());
         });
         row("features (whisper-tiny.en: log-mel + encoder)", secs, d);
-        let d = time(budget, || {
-            black_box(pipeline.run(&clip).unwrap());
-        });
+        let (d, dt) = time_pair(
+            budget,
+            || {
+                black_box(pipeline.run(&clip).unwrap());
+            },
+            || {
+                black_box(pipeline_tract.run(&clip).unwrap());
+            },
+        );
         row("whisper features + network → codes", secs, d);
+        row("  the same, encoder and network in tract", secs, dt);
         // the same clip as a stream (0.1 s pieces, default options: 0.2 s steps over 3 s)
         let d = time(budget, || {
             let mut stream = SpeechStream::new(StreamOptions::default()).expect("default options");
@@ -243,6 +292,11 @@ fn onnxruntime_beside(path: &std::path::Path, quick: bool) {
 
 /// An untrained network of the paper's shape (speed does not depend on the weights).
 fn bench_model(encoder: &str, feature_dim: usize, vertex_count: usize) -> VocaModel {
+    bench_model_in(encoder, feature_dim, vertex_count, voca::Runtime::Native)
+}
+
+/// The same, computed by `runtime`.
+fn bench_model_in(encoder: &str, feature_dim: usize, vertex_count: usize, runtime: voca::Runtime) -> VocaModel {
     let meta = ModelMeta {
         encoder: encoder.into(),
         feature_dim,
@@ -259,7 +313,7 @@ fn bench_model(encoder: &str, feature_dim: usize, vertex_count: usize) -> VocaMo
         widths: if encoder == LogMel::LIVE { voca::net::Widths { conv: [64, 64, 128, 128], fc1: 256 } } else { voca::net::VOCA_WIDTHS },
     };
     let bytes = VocaWeights::random(meta, 1).to_onnx(Precision::F16).expect("valid network");
-    VocaModel::from_bytes(&bytes, "bench.onnx").expect("model loads")
+    VocaModel::from_bytes_with(&bytes, "bench.onnx", runtime).expect("model loads")
 }
 
 fn row(name: &str, secs: f32, d: Duration) {

@@ -42,6 +42,20 @@ pub mod prelude {
     pub use crate::pipeline::Pipeline;
 }
 
+/// What computes a network: the speech encoder or the VOCA network.
+///
+/// The shipped graphs (Whisper's encoder as `voca whisper-convert` writes it, and every VOCA
+/// model file) are computed directly, layer by layer ([`Runtime::Native`]); tract, a general
+/// ONNX runtime, runs any other encoder graph and is kept as the reference the tests hold the
+/// native path to ([`Runtime::Tract`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Runtime {
+    /// The network written out for its one graph: the default.
+    Native,
+    /// tract.
+    Tract,
+}
+
 /// Sample rate every [`audio::AudioClip`] is converted to.
 pub const SAMPLE_RATE: u32 = 16_000;
 /// Output frame rate of the network, as in VOCA.

@@ -192,6 +192,34 @@ fn a_wider_network_reading_four_rows_ahead_round_trips_and_matches_the_reference
 }
 
 #[test]
+fn the_network_computed_directly_equals_tract_on_every_window() {
+    // the default network on 384-d features, and a live model's shape on 80-d ones reading
+    // 3 rows ahead; clips shorter than a window, at a window, and longer than a batch
+    let head = toy_head();
+    let mut live = meta(80, head.vertex_count());
+    live.widths = voca::net::Widths { conv: [64, 64, 128, 128], fc1: 256 };
+    live.window_ahead = 3;
+    for (m, seed) in [(meta(384, head.vertex_count()), 1u64), (live, 2)] {
+        let bytes = VocaWeights::random(m.clone(), seed).to_onnx(Precision::F32).unwrap();
+        let native = VocaModel::from_bytes(&bytes, "n.onnx").unwrap();
+        let tract = VocaModel::from_bytes_with(&bytes, "t.onnx", voca::Runtime::Tract).unwrap();
+        for frames in [1usize, 9, 16, 300] {
+            let windows = random_windows(frames, m.feature_dim, seed + frames as u64);
+            let (a, b) =
+                (native.network_codes_range(&windows, 0..frames).unwrap(), tract.network_codes_range(&windows, 0..frames).unwrap());
+            let e = max_rel_err(a.as_slice().unwrap(), b.as_slice().unwrap());
+            assert!(e <= 1e-5, "{} features, {frames} frames: native and tract differ by {e}", m.feature_dim);
+            // a range inside the clip gives those frames' codes of the whole clip
+            if frames > 4 {
+                let part = native.network_codes_range(&windows, 2..frames - 1).unwrap();
+                let e = max_rel_err(part.as_slice().unwrap(), a.slice(s![2..frames - 1, .., ..]).to_owned().as_slice().unwrap());
+                assert!(e <= 1e-6, "{frames} frames: a range differs from the whole by {e}");
+            }
+        }
+    }
+}
+
+#[test]
 fn f16_weights_halve_the_file_and_stay_close() {
     let head = toy_head();
     let w = VocaWeights::random(meta(16, head.vertex_count()), 13);

@@ -6,6 +6,7 @@ use std::path::Path;
 
 use half::f16;
 use ndarray::{Array1, Array2, Axis, s};
+use prost::Message;
 use voca::audio::{AudioClip, AudioOptions};
 use voca::features::whisper_convert::{ConvertError, Ct2Model, whisper_dims, whisper_encoder_onnx};
 use voca::features::{ChunkPolicy, SpeechEncoder, WHISPER_TINY_EN, WhisperEncoder, default_whisper_path, encoder_by_name};
@@ -198,19 +199,49 @@ fn converted_graph_matches_a_plain_forward_pass() {
     assert_eq!((dims.n_mels, dims.width, dims.heads, dims.layers, dims.positions), (80, 32, 4, 2, 64));
     for precision in [Precision::F32, Precision::F16] {
         let onnx = whisper_encoder_onnx(&ct2, precision, "tiny").unwrap();
+        // the converter's graph is computed directly by default; tract runs the same file
         let enc = WhisperEncoder::from_bytes(&onnx, "tiny.onnx").unwrap();
+        assert_eq!(enc.runtime(), voca::Runtime::Native);
+        let tract = WhisperEncoder::from_bytes_with(&onnx, "tiny.onnx", Some(voca::Runtime::Tract)).unwrap();
+        assert_eq!(tract.runtime(), voca::Runtime::Tract);
         assert_eq!(enc.dim(), 32);
         let mut r = Rng(7);
         // odd and even mel lengths: the stride-2 convolution rounds up
-        for m in [1usize, 20, 21, 100] {
+        for m in [1usize, 2, 20, 21, 100, 127, 128] {
             let mel = Array2::from_shape_vec((80, m), r.vec(80 * m, 1.0)).unwrap();
-            let ours = enc.encode_mel(&mel).unwrap();
             let reference = tiny.forward(&mel);
-            assert_eq!(ours.dim(), (m.div_ceil(2), 32));
-            let e = rel_error(&ours, &reference);
-            assert!(e < 1e-4, "{precision:?}, {m} mel frames: relative error {e}");
+            for e in [&enc, &tract] {
+                let ours = e.encode_mel(&mel).unwrap();
+                assert_eq!(ours.dim(), (m.div_ceil(2), 32));
+                let err = rel_error(&ours, &reference);
+                assert!(err < 1e-4, "{precision:?}, {:?}, {m} mel frames: relative error {err}", e.runtime());
+            }
+        }
+        // past the position encodings: an error, not a panic
+        let mel = Array2::from_shape_vec((80, 130), r.vec(80 * 130, 1.0)).unwrap();
+        let e = enc.encode_mel(&mel).unwrap_err();
+        assert!(e.to_string().contains("positions"), "{e}");
+    }
+    // a graph the native path does not know is run by tract, or refused by name when forced
+    let onnx = whisper_encoder_onnx(&ct2, Precision::F32, "tiny").unwrap();
+    let mut proto = tract_onnx::pb::ModelProto::decode(&onnx[..]).unwrap();
+    for t in &mut proto.graph.as_mut().unwrap().initializer {
+        if t.name == "l1.fc2.b" {
+            t.name = "renamed".into();
         }
     }
+    for n in &mut proto.graph.as_mut().unwrap().node {
+        for i in &mut n.input {
+            if i == "l1.fc2.b" {
+                *i = "renamed".into();
+            }
+        }
+    }
+    let renamed = proto.encode_to_vec();
+    let enc = WhisperEncoder::from_bytes(&renamed, "renamed.onnx").unwrap();
+    assert_eq!(enc.runtime(), voca::Runtime::Tract);
+    let e = WhisperEncoder::from_bytes_with(&renamed, "renamed.onnx", Some(voca::Runtime::Native)).unwrap_err();
+    assert!(e.to_string().contains("renamed.onnx") && e.to_string().contains("l1.fc2.b"), "{e}");
 }
 
 #[test]
@@ -259,6 +290,41 @@ fn shipped_encoder_matches_reference_features_on_real_speech() {
     ours.row_mut(4).assign(&f.data.mean_axis(Axis(0)).unwrap());
     let e = rel_error(&ours, &reference);
     assert!(e < 1e-3, "relative error {e} against the reference");
+}
+
+#[test]
+fn shipped_encoder_computed_directly_equals_tract() {
+    let path = default_whisper_path().expect("assets/encoders/whisper-tiny.en.onnx is shipped");
+    let bytes = std::fs::read(path).unwrap();
+    let native = WhisperEncoder::from_bytes(&bytes, "shipped").unwrap();
+    let tract = WhisperEncoder::from_bytes_with(&bytes, "shipped", Some(voca::Runtime::Tract)).unwrap();
+    assert_eq!((native.runtime(), tract.runtime()), (voca::Runtime::Native, voca::Runtime::Tract));
+    // speech-like audio of 0.3, 2 and 10 s (the longest chunk), and real speech where it is installed
+    let mut clips: Vec<Vec<f32>> = [0.3f32, 2.0, 10.0]
+        .iter()
+        .map(|&secs| {
+            (0..(secs * 16000.0) as usize)
+                .map(|i| {
+                    let t = i as f32 / 16000.0;
+                    let env = (0.5 + 0.5 * (std::f32::consts::TAU * 4.0 * t).sin()).powi(2);
+                    env * 0.2 * ((std::f32::consts::TAU * 140.0 * t).sin() + 0.4 * (std::f32::consts::TAU * (600.0 + 300.0 * t) * t).sin())
+                })
+                .collect()
+        })
+        .collect();
+    if Path::new(REAL_SPEECH).exists() {
+        clips.push(AudioClip::load(REAL_SPEECH, &AudioOptions::default()).unwrap().samples);
+    } else {
+        voca::testing::missing(format!("{REAL_SPEECH} not found (Debian package pocketsphinx-testdata)"));
+    }
+    for samples in &clips {
+        let mel = native.log_mel(samples);
+        let (a, b) = (native.encode_mel(&mel).unwrap(), tract.encode_mel(&mel).unwrap());
+        assert_eq!(a.dim(), b.dim());
+        let e = rel_error(&a, &b);
+        let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+        assert!(e < 1e-5 && worst < 1e-3, "{} samples: relative error {e}, largest difference {worst}", samples.len());
+    }
 }
 
 #[test]

@@ -8,6 +8,7 @@ mod logmel;
 mod onnx;
 mod whisper;
 pub mod whisper_convert;
+pub(crate) mod whisper_native;
 
 use std::fmt;
 

@@ -1,8 +1,11 @@
 //! The Whisper speech encoder: features from a model pretrained on real speech (the role
 //! DeepSpeech plays in VOCA), 50 frames per second, 384 dimensions for `tiny.en`.
 //!
-//! The encoder graph is converted from Whisper's weights by [`super::whisper_convert`] and run
-//! by tract. Its front end is Whisper's own 80-band log-mel ([`whisper_log_mel`]).
+//! The encoder graph is converted from Whisper's weights by [`super::whisper_convert`]. That
+//! one graph is computed directly, layer by layer ([`Runtime::Native`]); any other
+//! encoder file with the same inputs and outputs runs in tract ([`Runtime::Tract`]), and
+//! the tests hold the two to the same features. Its front end is Whisper's own 80-band log-mel
+//! ([`whisper_log_mel`]).
 //!
 //! # One chunk-and-overlap policy
 //! Whisper attends over its whole input, so what a frame looks like depends on the audio around
@@ -23,7 +26,9 @@ use prost::Message;
 use tract_onnx::prelude::*;
 
 use super::logmel::{LogMel, LogMelConfig};
+use super::whisper_native::NativeWhisper;
 use super::{FeatureError, Features, SpeechEncoder, check_clip};
+use crate::Runtime;
 use crate::audio::AudioClip;
 use crate::net::onnx::metadata;
 
@@ -131,7 +136,12 @@ pub fn whisper_log_mel(mel: &LogMel, samples: &[f32]) -> Array2<f32> {
     l.reversed_axes().as_standard_layout().to_owned()
 }
 
-/// The Whisper encoder, run by tract.
+enum Backend {
+    Native(Arc<NativeWhisper>),
+    Tract(Arc<TypedRunnableModel>),
+}
+
+/// The Whisper encoder: computed directly for the converter's graph, by tract otherwise.
 pub struct WhisperEncoder {
     name: String,
     dim: usize,
@@ -139,12 +149,17 @@ pub struct WhisperEncoder {
     max_frames: usize,
     policy: ChunkPolicy,
     mel: LogMel,
-    plan: Arc<TypedRunnableModel>,
+    backend: Backend,
 }
 
 impl std::fmt::Debug for WhisperEncoder {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("WhisperEncoder").field("name", &self.name).field("dim", &self.dim).field("policy", &self.policy).finish()
+        f.debug_struct("WhisperEncoder")
+            .field("name", &self.name)
+            .field("dim", &self.dim)
+            .field("policy", &self.policy)
+            .field("runtime", &self.runtime())
+            .finish()
     }
 }
 
@@ -182,8 +197,16 @@ impl WhisperEncoder {
         Self::load(path)
     }
 
-    /// Loads an encoder from the bytes of its ONNX file; `source` names it in errors.
+    /// Loads an encoder from the bytes of its ONNX file; `source` names it in errors. A graph
+    /// written by `voca whisper-convert` is computed directly ([`Runtime::Native`]),
+    /// any other by tract.
     pub fn from_bytes(bytes: &[u8], source: &str) -> Result<Self, FeatureError> {
+        Self::from_bytes_with(bytes, source, None)
+    }
+
+    /// As [`from_bytes`](Self::from_bytes) with the runtime chosen: `Some(Native)` fails, with
+    /// the reason, on a graph it cannot compute; `None` picks as `from_bytes` does.
+    pub fn from_bytes_with(bytes: &[u8], source: &str, runtime: Option<Runtime>) -> Result<Self, FeatureError> {
         let err = |e: TractError| FeatureError::Onnx { encoder: source.into(), reason: format!("{e:#}") };
         let proto = tract_onnx::pb::ModelProto::decode(bytes)
             .map_err(|e| FeatureError::Onnx { encoder: source.into(), reason: format!("not an ONNX model: {e}") })?;
@@ -193,14 +216,36 @@ impl WhisperEncoder {
             encoder: source.into(),
             reason: "not a converted Whisper encoder (no voca.encoder.dim metadata)".into(),
         })?;
-        let model = tract_onnx::onnx().model_for_proto_model(&proto).map_err(err)?;
         let n_mels = 80;
-        let m = model.symbols.sym("M");
-        let plan = model
-            .with_input_fact(0, f32::fact(ShapeFact::from(&[TDim::from(1), TDim::from(n_mels), TDim::from(m)])).into())
-            .and_then(|m| m.into_optimized())
-            .and_then(|m| m.into_runnable())
-            .map_err(err)?;
+        let native = match runtime {
+            Some(Runtime::Tract) => None,
+            _ => match NativeWhisper::from_proto(&proto, &meta) {
+                Ok(n) if n.n_mels() == n_mels => Some(n),
+                Ok(n) if runtime.is_some() => {
+                    return Err(FeatureError::Onnx {
+                        encoder: source.into(),
+                        reason: format!("reads {} mel bands, not {n_mels}", n.n_mels()),
+                    });
+                }
+                Err(reason) if runtime.is_some() => {
+                    return Err(FeatureError::Onnx { encoder: source.into(), reason: format!("not the converter's graph: {reason}") });
+                }
+                _ => None,
+            },
+        };
+        let backend = match native {
+            Some(n) => Backend::Native(Arc::new(n)),
+            None => {
+                let model = tract_onnx::onnx().model_for_proto_model(&proto).map_err(err)?;
+                let m = model.symbols.sym("M");
+                let plan = model
+                    .with_input_fact(0, f32::fact(ShapeFact::from(&[TDim::from(1), TDim::from(n_mels), TDim::from(m)])).into())
+                    .and_then(|m| m.into_optimized())
+                    .and_then(|m| m.into_runnable())
+                    .map_err(err)?;
+                Backend::Tract(plan)
+            }
+        };
         Ok(WhisperEncoder {
             name,
             dim,
@@ -208,8 +253,16 @@ impl WhisperEncoder {
             max_frames: 1499,
             policy: ChunkPolicy::default(),
             mel: LogMel::new(LogMelConfig::whisper()),
-            plan,
+            backend,
         })
+    }
+
+    /// What computes this encoder.
+    pub fn runtime(&self) -> Runtime {
+        match self.backend {
+            Backend::Native(_) => Runtime::Native,
+            Backend::Tract(_) => Runtime::Tract,
+        }
     }
 
     /// The chunk policy in use.
@@ -235,9 +288,26 @@ impl WhisperEncoder {
         if mel.nrows() != self.n_mels || mel.ncols() == 0 || mel.ncols() > 2 * (self.max_frames + 1) {
             return Err(onnx_err(format!("log-mel of shape {:?} does not fit the encoder", mel.dim())));
         }
+        let plan = match &self.backend {
+            Backend::Native(n) => {
+                if mel.ncols().div_ceil(2) > n.positions() {
+                    return Err(onnx_err(format!("{} log-mel frames are more than its {} positions", mel.ncols(), n.positions())));
+                }
+                let out = n.encode(mel);
+                if out.ncols() != self.dim {
+                    return Err(FeatureError::Shape {
+                        encoder: self.name.clone(),
+                        expected: format!("[1, T, {}]", self.dim),
+                        got: format!("[1, {}, {}]", out.nrows(), out.ncols()),
+                    });
+                }
+                return Ok(out);
+            }
+            Backend::Tract(plan) => plan,
+        };
         let input = Tensor::from_shape(&[1, self.n_mels, mel.ncols()], mel.as_standard_layout().as_slice().expect("standard layout"))
             .map_err(|e| onnx_err(format!("{e:#}")))?;
-        let out = self.plan.run(tvec![input.into_tvalue()]).map_err(|e| onnx_err(format!("{e:#}")))?;
+        let out = plan.run(tvec![input.into_tvalue()]).map_err(|e| onnx_err(format!("{e:#}")))?;
         let view = out[0].to_plain_array_view::<f32>().map_err(|e| onnx_err(format!("{e:#}")))?;
         let shape = view.shape().to_vec();
         let [1, t, d] = shape[..] else {

@@ -1,9 +1,10 @@
 //! The VOCA network: window building, the ONNX graph of the paper's Table 1, inference
-//! with tract, and style mixing.
+//! (computed directly from the weights, or in tract), and style mixing.
 
 mod gate;
 mod graph;
 mod model;
+mod native;
 pub mod onnx;
 mod seal;
 mod style;

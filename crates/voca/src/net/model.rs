@@ -1,7 +1,9 @@
-//! Running a VOCA model file with tract.
+//! Running a VOCA model file.
 //!
-//! The encoder part (features → code) runs in tract, all 8 one-hot styles at once on shared
-//! features (see [`VocaWeights::to_styles_onnx`]), so a clip keeps its codes `[T, 8, 50]`. The decoders (offsets, ARKit weights, jaw) are linear
+//! The encoder part (features → code) is computed for all 8 one-hot styles at once on shared
+//! features, so a clip keeps its codes `[T, 8, 50]`: directly from the weights by default
+//! (`native`), or in tract on the runtime graph [`VocaWeights::to_styles_onnx`] writes
+//! ([`Runtime::Tract`], the reference the tests hold the native path to). The decoders (offsets, ARKit weights, jaw) are linear
 //! heads on the code; they are read from the same file and applied to the *mixed* code only,
 //! which is exact because mixing commutes with a linear map.
 
@@ -15,10 +17,12 @@ use tract_onnx::pb;
 use tract_onnx::prelude::*;
 
 use super::graph::{LinearLayer, ModelMeta, VocaWeights};
+use super::native::NativeNetwork;
 use super::windows::FrameWindows;
+use crate::Runtime;
 use crate::{CODE_DIM, NUM_STYLES, WINDOW};
 
-/// Frames per tract call; each frame is run for all 8 styles.
+/// Frames per network call; each frame is run for all 8 styles.
 pub const BATCH_FRAMES: usize = 256;
 
 /// Errors loading or running a model.
@@ -62,11 +66,16 @@ pub enum ModelError {
     },
 }
 
+enum Network {
+    Native(Arc<NativeNetwork>),
+    Tract(Arc<TypedRunnableModel>),
+}
+
 /// A loaded VOCA model.
 pub struct VocaModel {
     meta: ModelMeta,
     name: String,
-    plan: Arc<TypedRunnableModel>,
+    network: Network,
     decoder: LinearLayer,
     decoder_fingerprint: u64,
     arkit: LinearLayer,
@@ -94,32 +103,47 @@ impl VocaModel {
 
     /// Loads a model from the bytes of an `.onnx` file; `name` appears in errors.
     pub fn from_bytes(bytes: &[u8], name: &str) -> Result<VocaModel, ModelError> {
+        Self::from_bytes_with(bytes, name, Runtime::Native)
+    }
+
+    /// As [`from_bytes`](Self::from_bytes), with the network computed by `runtime`.
+    pub fn from_bytes_with(bytes: &[u8], name: &str, runtime: Runtime) -> Result<VocaModel, ModelError> {
         let fmt = |r: String| ModelError::Format { path: name.into(), reason: r };
         if bytes.is_empty() {
             return Err(fmt("file is empty".into()));
         }
         let proto = pb::ModelProto::decode(bytes).map_err(|e| fmt(format!("not an ONNX model: {e}")))?;
         let w = VocaWeights::from_onnx(&proto).map_err(fmt)?;
-        let runtime = w.to_styles_onnx().map_err(fmt)?;
-        let tract_err = |e: TractError| fmt(format!("{e:#}"));
-        let plan = tract_onnx::onnx()
-            .model_for_read(&mut runtime.as_slice())
-            .and_then(|m| {
-                let frames = m.symbols.sym("F");
-                let d = w.meta.feature_dim as i64;
-                m.with_input_fact(
-                    0,
-                    f32::fact(ShapeFact::from(&[TDim::from(frames), TDim::from(WINDOW as i64), TDim::from(1), TDim::from(d)])).into(),
-                )
-            })
-            .and_then(|m| m.into_optimized())
-            .and_then(|m| m.into_runnable())
-            .map_err(tract_err)?;
+        let network = match runtime {
+            Runtime::Native => {
+                w.validate().map_err(fmt)?;
+                Network::Native(Arc::new(NativeNetwork::new(&w)))
+            }
+            Runtime::Tract => {
+                let graph = w.to_styles_onnx().map_err(fmt)?;
+                let tract_err = |e: TractError| fmt(format!("{e:#}"));
+                let plan = tract_onnx::onnx()
+                    .model_for_read(&mut graph.as_slice())
+                    .and_then(|m| {
+                        let frames = m.symbols.sym("F");
+                        let d = w.meta.feature_dim as i64;
+                        m.with_input_fact(
+                            0,
+                            f32::fact(ShapeFact::from(&[TDim::from(frames), TDim::from(WINDOW as i64), TDim::from(1), TDim::from(d)]))
+                                .into(),
+                        )
+                    })
+                    .and_then(|m| m.into_optimized())
+                    .and_then(|m| m.into_runnable())
+                    .map_err(tract_err)?;
+                Network::Tract(plan)
+            }
+        };
         let VocaWeights { meta, decoder, arkit, jaw, gate, emotions, seal, tuck, .. } = w;
         let emotions = emotions.map(Arc::new);
         let jaw = if meta.has_jaw { jaw } else { LinearLayer::zeros(0, CODE_DIM) };
         let decoder_fingerprint = fingerprint(&decoder);
-        Ok(VocaModel { meta, name: name.into(), plan, decoder, decoder_fingerprint, arkit, jaw, gate, seal, tuck, emotions })
+        Ok(VocaModel { meta, name: name.into(), network, decoder, decoder_fingerprint, arkit, jaw, gate, seal, tuck, emotions })
     }
 
     /// What the model says about itself.
@@ -205,6 +229,18 @@ impl VocaModel {
                 got: windows.dim(),
             });
         }
+        let plan = match &self.network {
+            Network::Native(n) => {
+                // in pieces, so that a long clip's intermediate buffers stay small
+                let mut codes = Array3::zeros((frames.len(), NUM_STYLES, CODE_DIM));
+                for start in (frames.start..frames.end).step_by(BATCH_FRAMES) {
+                    let end = (start + BATCH_FRAMES).min(frames.end);
+                    codes.slice_mut(s![start - frames.start..end - frames.start, .., ..]).assign(&n.codes(windows, start..end));
+                }
+                return Ok(codes);
+            }
+            Network::Tract(plan) => plan,
+        };
         let (first, t) = (frames.start, frames.len());
         let mut codes = Array3::zeros((t, NUM_STYLES, CODE_DIM));
         for start in (0..t).step_by(BATCH_FRAMES) {
@@ -213,8 +249,7 @@ impl VocaModel {
             for f in 0..count {
                 windows.window_into_ahead(first + start + f, self.meta.window_ahead, feats.slice_mut(s![f, .., 0, ..]));
             }
-            let out = self
-                .plan
+            let out = plan
                 .run(tvec![Tensor::from(feats).into_tvalue()])
                 .map_err(|e| ModelError::Inference { path: self.name.clone(), reason: format!("{e:#}") })?;
             let view = out[0]

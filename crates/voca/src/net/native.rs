@@ -1,0 +1,242 @@
+//! The VOCA network computed directly from its weights, for all 8 styles of many windows at
+//! once: what the runtime graph of [`VocaWeights::to_styles_onnx`] computes, with the first
+//! convolution's feature part shared between overlapping windows.
+//!
+//! Every window is 16 rows of the 60 fps features, and window `j + 1` is window `j` moved by one
+//! row, so the first convolution's products with a row's features are the same in every window
+//! that holds the row. They are computed once per row (`[rows, D] · [D, 3 · filters]`, the three
+//! taps side by side) and summed per window and position; rows outside the clip are the zero
+//! padding after batch norm (its shift), and a window's own padding row is zero, as in the graph.
+//! The style's part of the first convolution and of FC 1 are per-style tables, as in the graph;
+//! the later convolutions are matrix products over each position's three input rows.
+
+use ndarray::linalg::general_mat_mul;
+use ndarray::{Array3, ArrayView2, ArrayViewMut2};
+
+use super::graph::{BN_EPSILON, ConvLayer, VocaWeights};
+use super::windows::{FrameWindows, window_start};
+use crate::{CODE_DIM, NUM_STYLES, WINDOW};
+
+/// A convolution (kernel 3, stride 2, a zero row after the window) as `[3 · in, out]`, row
+/// `tap · in + i`.
+struct Conv {
+    out: usize,
+    inp: usize,
+    w: Vec<f32>,
+    bias: Vec<f32>,
+}
+
+impl Conv {
+    fn new(c: &ConvLayer, inputs: std::ops::Range<usize>) -> Self {
+        let (o, ci) = (c.out_channels, c.in_channels);
+        let n = inputs.len();
+        let mut w = vec![0.0; 3 * n * o];
+        for tap in 0..3 {
+            for (i, src) in inputs.clone().enumerate() {
+                for oo in 0..o {
+                    w[(tap * n + i) * o + oo] = c.weight[(oo * ci + src) * 3 + tap];
+                }
+            }
+        }
+        Conv { out: o, inp: n, w, bias: c.bias.clone() }
+    }
+
+    /// `x [batch, len, in]` → `[batch, ceil(len / 2), out]`, ReLU applied.
+    fn forward(&self, x: &[f32], batch: usize, len: usize) -> Vec<f32> {
+        let (ci, co) = (self.inp, self.out);
+        let half = len.div_ceil(2);
+        let mut cols = vec![0.0f32; batch * half * 3 * ci];
+        for b in 0..batch {
+            for p in 0..half {
+                let dst = &mut cols[(b * half + p) * 3 * ci..(b * half + p + 1) * 3 * ci];
+                for tap in 0..3 {
+                    let r = 2 * p + tap;
+                    if r < len {
+                        dst[tap * ci..(tap + 1) * ci].copy_from_slice(&x[(b * len + r) * ci..(b * len + r + 1) * ci]);
+                    }
+                }
+            }
+        }
+        let rows = batch * half;
+        let mut y = vec![0.0f32; rows * co];
+        for row in y.chunks_exact_mut(co) {
+            row.copy_from_slice(&self.bias);
+        }
+        gemm(rows, 3 * ci, co, &cols, &self.w, &mut y, 1.0);
+        y.iter_mut().for_each(|v| *v = v.max(0.0));
+        y
+    }
+}
+
+/// The network's weights laid out for [`NativeNetwork::codes`].
+pub(crate) struct NativeNetwork {
+    dim: usize,
+    ahead: usize,
+    /// Batch norm as `x · scale + shift`.
+    scale: Vec<f32>,
+    shift: Vec<f32>,
+    /// The first convolution's feature part, `[D, 3 · filters]`, column `tap · filters + o`.
+    conv1x: Vec<f32>,
+    filters1: usize,
+    /// `[style, position, filters]`: bias plus the style channel's taps inside the window.
+    conv1_table: Vec<f32>,
+    convs: Vec<Conv>,
+    /// FC 1 on the last convolution, `[c4, units]`, and its per-style bias `[style, units]`.
+    fc1: Vec<f32>,
+    fc1_table: Vec<f32>,
+    units: usize,
+    c4: usize,
+    /// FC 2 `[units, 50]` and its bias.
+    fc2: Vec<f32>,
+    fc2_b: Vec<f32>,
+}
+
+impl NativeNetwork {
+    pub(crate) fn new(w: &VocaWeights) -> Self {
+        let d = w.meta.feature_dim;
+        let c1 = &w.conv[0];
+        let (o1, cin) = (c1.out_channels, c1.in_channels);
+        let scale: Vec<f32> = (0..d).map(|i| w.bn_gamma[i] / (w.bn_var[i] + BN_EPSILON).sqrt()).collect();
+        let shift: Vec<f32> = (0..d).map(|i| w.bn_beta[i] - w.bn_mean[i] * scale[i]).collect();
+        let mut conv1x = vec![0.0; d * 3 * o1];
+        for i in 0..d {
+            for tap in 0..3 {
+                for o in 0..o1 {
+                    conv1x[i * 3 * o1 + tap * o1 + o] = c1.weight[(o * cin + i) * 3 + tap];
+                }
+            }
+        }
+        let l1 = WINDOW / 2;
+        let mut conv1_table = vec![0.0f32; NUM_STYLES * l1 * o1];
+        for k in 0..NUM_STYLES {
+            for p in 0..l1 {
+                for o in 0..o1 {
+                    let mut v = c1.bias[o];
+                    for tap in 0..3 {
+                        if 2 * p + tap < WINDOW {
+                            v += c1.weight[(o * cin + d + k) * 3 + tap];
+                        }
+                    }
+                    conv1_table[(k * l1 + p) * o1 + o] = v;
+                }
+            }
+        }
+        let convs = w.conv[1..].iter().map(|c| Conv::new(c, 0..c.in_channels)).collect();
+        let (c4, units) = (w.meta.widths.conv[3], w.meta.widths.fc1);
+        let fin = w.fc1.in_features;
+        let fc1 = (0..c4).flat_map(|i| (0..units).map(move |o| (o, i))).map(|(o, i)| w.fc1.weight[o * fin + i]).collect();
+        let fc1_table = (0..NUM_STYLES)
+            .flat_map(|k| (0..units).map(move |o| (k, o)))
+            .map(|(k, o)| w.fc1.bias[o] + w.fc1.weight[o * fin + c4 + k])
+            .collect();
+        let fc2 = (0..units).flat_map(|i| (0..CODE_DIM).map(move |o| (o, i))).map(|(o, i)| w.fc2.weight[o * units + i]).collect();
+        NativeNetwork {
+            dim: d,
+            ahead: w.meta.window_ahead,
+            scale,
+            shift,
+            conv1x,
+            filters1: o1,
+            conv1_table,
+            convs,
+            fc1,
+            fc1_table,
+            units,
+            c4,
+            fc2,
+            fc2_b: w.fc2.bias.clone(),
+        }
+    }
+
+    /// The codes `[frames.len(), 8, 50]` of the windows of `frames`.
+    pub(crate) fn codes(&self, windows: &FrameWindows, frames: std::ops::Range<usize>) -> Array3<f32> {
+        let (d, o1, l1) = (self.dim, self.filters1, WINDOW / 2);
+        let n = windows.len() as isize;
+        let f = frames.len();
+        let mut out = Array3::zeros((f, NUM_STYLES, CODE_DIM));
+        if f == 0 {
+            return out;
+        }
+        // the clip rows any of these windows reads, batch-normed, times the first convolution
+        let first = window_start(frames.start, self.ahead);
+        let last = window_start(frames.end - 1, self.ahead) + WINDOW as isize; // exclusive
+        let (r0, r1) = (first.clamp(0, n) as usize, last.clamp(0, n) as usize);
+        let rows = r1 - r0;
+        let mut taps = vec![0.0f32; rows.max(1) * 3 * o1];
+        if rows > 0 {
+            let mut bn = vec![0.0f32; rows * d];
+            for (r, dst) in bn.chunks_exact_mut(d).enumerate() {
+                let src = windows.frames.row(r0 + r);
+                for (((x, &s), &sc), &sh) in dst.iter_mut().zip(src.iter()).zip(&self.scale).zip(&self.shift) {
+                    *x = s * sc + sh;
+                }
+            }
+            gemm(rows, d, 3 * o1, &bn, &self.conv1x, &mut taps, 0.0);
+        }
+        // a row outside the clip: the zero padding, batch-normed
+        let mut outside = vec![0.0f32; 3 * o1];
+        gemm(1, d, 3 * o1, &self.shift, &self.conv1x, &mut outside, 0.0);
+        let tap_row = |row: isize, tap: usize| -> &[f32] {
+            let v = if row >= r0 as isize && row < r1 as isize { &taps[(row as usize - r0) * 3 * o1..] } else { &outside[..] };
+            &v[tap * o1..(tap + 1) * o1]
+        };
+        // conv 1, every style: [f · 8, l1, o1]
+        let batch = f * NUM_STYLES;
+        let mut x = vec![0.0f32; batch * l1 * o1];
+        let mut shared = vec![0.0f32; l1 * o1];
+        for (fi, j) in frames.clone().enumerate() {
+            let start = window_start(j, self.ahead);
+            shared.fill(0.0);
+            for p in 0..l1 {
+                let dst = &mut shared[p * o1..(p + 1) * o1];
+                for tap in 0..3 {
+                    if 2 * p + tap < WINDOW {
+                        for (a, b) in dst.iter_mut().zip(tap_row(start + (2 * p + tap) as isize, tap)) {
+                            *a += b;
+                        }
+                    }
+                }
+            }
+            for k in 0..NUM_STYLES {
+                let dst = &mut x[(fi * NUM_STYLES + k) * l1 * o1..(fi * NUM_STYLES + k + 1) * l1 * o1];
+                for ((a, &s), &t) in dst.iter_mut().zip(&shared).zip(&self.conv1_table[k * l1 * o1..(k + 1) * l1 * o1]) {
+                    *a = (s + t).max(0.0);
+                }
+            }
+        }
+        let mut len = l1;
+        for c in &self.convs {
+            x = c.forward(&x, batch, len);
+            len = len.div_ceil(2);
+        }
+        debug_assert_eq!(len * self.convs.last().map_or(o1, |c| c.out), self.c4);
+        // FC 1 (tanh) with the style's bias, FC 2
+        let mut h = vec![0.0f32; batch * self.units];
+        for (s, row) in h.chunks_exact_mut(self.units).enumerate() {
+            let k = s % NUM_STYLES;
+            row.copy_from_slice(&self.fc1_table[k * self.units..(k + 1) * self.units]);
+        }
+        gemm(batch, self.c4, self.units, &x, &self.fc1, &mut h, 1.0);
+        h.iter_mut().for_each(|v| *v = tanh(*v));
+        let codes = out.as_slice_mut().expect("standard layout");
+        for row in codes.chunks_exact_mut(CODE_DIM) {
+            row.copy_from_slice(&self.fc2_b);
+        }
+        gemm(batch, self.units, CODE_DIM, &h, &self.fc2, codes, 1.0);
+        out
+    }
+}
+
+/// `c = a · b + beta · c`, all row-major and contiguous.
+fn gemm(m: usize, k: usize, n: usize, a: &[f32], b: &[f32], c: &mut [f32], beta: f32) {
+    let a = ArrayView2::from_shape((m, k), &a[..m * k]).expect("a fits");
+    let b = ArrayView2::from_shape((k, n), &b[..k * n]).expect("b fits");
+    let mut c = ArrayViewMut2::from_shape((m, n), &mut c[..m * n]).expect("c fits");
+    general_mat_mul(1.0, &a, &b, beta, &mut c);
+}
+
+/// tanh through `e^{-2|x|}` (absolute error about 1e-7).
+fn tanh(x: f32) -> f32 {
+    let e = crate::features::whisper_native::exp_neg(-2.0 * x.abs());
+    ((1.0 - e) / (1.0 + e)).copysign(x)
+}
