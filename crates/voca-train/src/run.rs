@@ -254,7 +254,7 @@ impl Default for TrainConfig {
 /// Reads weights from a model file written by [`VocaWeights::to_onnx`].
 pub fn read_weights(path: &Path) -> anyhow::Result<VocaWeights> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    let proto = tract_onnx::pb::ModelProto::decode(bytes.as_slice()).with_context(|| format!("{} is not ONNX", path.display()))?;
+    let proto = voca::net::pb::ModelProto::decode(bytes.as_slice()).with_context(|| format!("{} is not ONNX", path.display()))?;
     VocaWeights::from_onnx(&proto).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 

@@ -390,7 +390,7 @@ impl ExportCheck {
 /// styles), compares codes on every frame and offsets and ARKit weights on every `every`-th.
 pub fn check_export(model: &Path, ds: &Dataset, every: usize) -> anyhow::Result<ExportCheck> {
     let bytes = std::fs::read(model).with_context(|| format!("reading {}", model.display()))?;
-    let tract = voca::net::VocaModel::from_bytes(&bytes, &model.display().to_string())
+    let tract = voca::net::VocaModel::from_bytes_with(&bytes, &model.display().to_string(), voca::Runtime::Tract)
         .with_context(|| format!("loading {} in tract", model.display()))?;
     let w = VocaWeights::from_onnx_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
     let device = Device::flex();

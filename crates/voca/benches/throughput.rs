@@ -141,19 +141,20 @@ fn live(budget: Duration, quick: bool, n: usize) {
     println!("live model (logmel80-live, window 4 rows ahead, the shipped live model's widths): look-ahead {:.0} ms", look * 1000.0);
     let secs = if quick { 2.0 } else { 10.0 };
     let clip = speechlike(secs);
-    let tract = Pipeline::new(Box::new(LogMel::new(LogMelConfig::live())), bench_model_in(LogMel::LIVE, 80, n, voca::Runtime::Tract))
-        .expect("encoder matches");
-    let (d, dt) = time_pair(
-        budget,
-        || {
-            black_box(pipeline.run(&clip).unwrap());
-        },
-        || {
-            black_box(tract.run(&clip).unwrap());
-        },
-    );
-    row("live: features + network → codes, whole line", secs, d);
-    row("  the same, network in tract", secs, dt);
+    let native = || {
+        black_box(pipeline.run(&clip).unwrap());
+    };
+    match bench_model_in(LogMel::LIVE, 80, n, voca::Runtime::Tract) {
+        Some(model) => {
+            let tract = Pipeline::new(Box::new(LogMel::new(LogMelConfig::live())), model).expect("encoder matches");
+            let (d, dt) = time_pair(budget, native, || {
+                black_box(tract.run(&clip).unwrap());
+            });
+            row("live: features + network → codes, whole line", secs, d);
+            row("  the same, network in tract", secs, dt);
+        }
+        None => row("live: features + network → codes, whole line", secs, time(budget, native)),
+    }
     // what finding the prosody adds, on the same line: whole (a bake) and as a stream
     let d = time(budget, || {
         black_box(voca::prosody::analyse(&clip, &voca::prosody::ProsodyConfig::default()));
@@ -223,43 +224,50 @@ fn whisper(budget: Duration, quick: bool, head: &voca::head::HeadModel) {
     );
     let enc = WhisperEncoder::load(&path).expect("shipped encoder loads");
     let bytes = std::fs::read(&path).expect("encoder file reads");
-    let tract = || WhisperEncoder::from_bytes_with(&bytes, "shipped", Some(voca::Runtime::Tract)).expect("tract runs the encoder");
+    // tract beside the native path, where the build has it (cargo feature `tract`)
+    let tract = || WhisperEncoder::from_bytes_with(&bytes, "shipped", Some(voca::Runtime::Tract)).ok();
     let enc_tract = tract();
-    let pipeline_tract = Pipeline::new(Box::new(tract()), bench_model_in(WHISPER_TINY_EN, 384, head.vertex_count(), voca::Runtime::Tract))
-        .expect("encoder matches");
+    let pipeline_tract = tract().and_then(|enc| {
+        Pipeline::new(Box::new(enc), bench_model_in(WHISPER_TINY_EN, 384, head.vertex_count(), voca::Runtime::Tract)?).ok()
+    });
+    if enc_tract.is_none() {
+        println!("tract: not built (cargo feature `tract`); the native rows only");
+    }
     for secs in [1.0f32, 5.0, 30.0] {
         let clip = speechlike(secs);
         // the encoder alone on one log-mel input (at most Whisper's 30 s), as
         // tools/bench_onnxruntime.py times onnxruntime on the same file
         let frames = ((secs * 100.0).round() as usize).min(2998);
         let mel = ndarray::Array2::from_shape_fn((80, frames), |(b, t)| ((b * 7 + t * 13) % 17) as f32 * 0.05 - 0.4);
-        let (d, dt) = time_pair(
-            budget,
-            || {
-                black_box(enc.encode_mel(&mel).unwrap());
-            },
-            || {
-                black_box(enc_tract.encode_mel(&mel).unwrap());
-            },
-        );
-        row(&format!("encoder alone (native), [1, 80, {frames}]"), secs, d);
-        row(&format!("encoder alone (tract), [1, 80, {frames}]"), secs, dt);
-        println!("  tract ÷ native: {:.2}", dt.as_secs_f64() / d.as_secs_f64());
+        let native = || {
+            black_box(enc.encode_mel(&mel).unwrap());
+        };
+        if let Some(t) = &enc_tract {
+            let (d, dt) = time_pair(budget, native, || {
+                black_box(t.encode_mel(&mel).unwrap());
+            });
+            row(&format!("encoder alone (native), [1, 80, {frames}]"), secs, d);
+            row(&format!("encoder alone (tract), [1, 80, {frames}]"), secs, dt);
+            println!("  tract ÷ native: {:.2}", dt.as_secs_f64() / d.as_secs_f64());
+        } else {
+            row(&format!("encoder alone (native), [1, 80, {frames}]"), secs, time(budget, native));
+        }
         let d = time(budget, || {
             black_box(pipeline.encoder.encode(&clip).unwrap());
         });
         row("features (whisper-tiny.en: log-mel + encoder)", secs, d);
-        let (d, dt) = time_pair(
-            budget,
-            || {
-                black_box(pipeline.run(&clip).unwrap());
-            },
-            || {
-                black_box(pipeline_tract.run(&clip).unwrap());
-            },
-        );
-        row("whisper features + network → codes", secs, d);
-        row("  the same, encoder and network in tract", secs, dt);
+        let native = || {
+            black_box(pipeline.run(&clip).unwrap());
+        };
+        if let Some(t) = &pipeline_tract {
+            let (d, dt) = time_pair(budget, native, || {
+                black_box(t.run(&clip).unwrap());
+            });
+            row("whisper features + network → codes", secs, d);
+            row("  the same, encoder and network in tract", secs, dt);
+        } else {
+            row("whisper features + network → codes", secs, time(budget, native));
+        }
         // the same clip as a stream (0.1 s pieces, default options: 0.2 s steps over 3 s)
         let d = time(budget, || {
             let mut stream = SpeechStream::new(StreamOptions::default()).expect("default options");
@@ -292,11 +300,11 @@ fn onnxruntime_beside(path: &std::path::Path, quick: bool) {
 
 /// An untrained network of the paper's shape (speed does not depend on the weights).
 fn bench_model(encoder: &str, feature_dim: usize, vertex_count: usize) -> VocaModel {
-    bench_model_in(encoder, feature_dim, vertex_count, voca::Runtime::Native)
+    bench_model_in(encoder, feature_dim, vertex_count, voca::Runtime::Native).expect("the native path runs every model")
 }
 
-/// The same, computed by `runtime`.
-fn bench_model_in(encoder: &str, feature_dim: usize, vertex_count: usize, runtime: voca::Runtime) -> VocaModel {
+/// The same, computed by `runtime` (`None`: tract is not built).
+fn bench_model_in(encoder: &str, feature_dim: usize, vertex_count: usize, runtime: voca::Runtime) -> Option<VocaModel> {
     let meta = ModelMeta {
         encoder: encoder.into(),
         feature_dim,
@@ -313,7 +321,7 @@ fn bench_model_in(encoder: &str, feature_dim: usize, vertex_count: usize, runtim
         widths: if encoder == LogMel::LIVE { voca::net::Widths { conv: [64, 64, 128, 128], fc1: 256 } } else { voca::net::VOCA_WIDTHS },
     };
     let bytes = VocaWeights::random(meta, 1).to_onnx(Precision::F16).expect("valid network");
-    VocaModel::from_bytes_with(&bytes, "bench.onnx", runtime).expect("model loads")
+    VocaModel::from_bytes_with(&bytes, "bench.onnx", runtime).ok()
 }
 
 fn row(name: &str, secs: f32, d: Duration) {

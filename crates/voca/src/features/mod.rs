@@ -5,6 +5,7 @@
 //! expects, and [`encoder_by_name`] builds it.
 
 mod logmel;
+#[cfg(feature = "tract")]
 mod onnx;
 mod whisper;
 pub mod whisper_convert;
@@ -17,6 +18,7 @@ use thiserror::Error;
 
 use crate::audio::AudioClip;
 pub use logmel::{LogMel, LogMelConfig, MelFilterbank, MelScratch, Normalization, mel_filterbank, reflect, reflect_index};
+#[cfg(feature = "tract")]
 pub use onnx::{OnnxEncoder, OnnxEncoderConfig};
 pub use whisper::{
     Chunk, ChunkPolicy, SAMPLES_PER_FRAME, WHISPER_FPS, WHISPER_TINY_EN, WHISPER_TINY_EN_FILE, WhisperEncoder, default_whisper_path,
@@ -100,7 +102,7 @@ pub trait SpeechEncoder: Send + Sync + fmt::Debug {
 /// Builds an encoder from its name: `logmel80` (the built-in filterbank), `whisper-tiny.en`
 /// (the shipped Whisper encoder, found by [`default_whisper_path`]), `whisper:PATH` (a
 /// converted Whisper encoder file), or `onnx:PATH@FPSxDIM` for a user-supplied ONNX encoder
-/// taking a `[1, samples]` waveform.
+/// taking a `[1, samples]` waveform (run by tract: cargo feature `tract`).
 pub fn encoder_by_name(name: &str) -> Result<Box<dyn SpeechEncoder>, FeatureError> {
     if name == LogMel::NAME {
         return Ok(Box::new(LogMel::new(LogMelConfig::default())));
@@ -119,7 +121,13 @@ pub fn encoder_by_name(name: &str) -> Result<Box<dyn SpeechEncoder>, FeatureErro
         let (fps, dim) = decl.split_once('x').ok_or_else(|| FeatureError::Unknown(name.into()))?;
         let fps: f32 = fps.parse().map_err(|_| FeatureError::Unknown(name.into()))?;
         let dim: usize = dim.parse().map_err(|_| FeatureError::Unknown(name.into()))?;
+        #[cfg(feature = "tract")]
         return Ok(Box::new(OnnxEncoder::load(OnnxEncoderConfig { path: path.into(), fps, dim, name: None })?));
+        #[cfg(not(feature = "tract"))]
+        return Err(FeatureError::Onnx {
+            encoder: path.into(),
+            reason: format!("a user ONNX encoder ({fps} fps × {dim}) runs in tract, which this build leaves out (cargo feature `tract`)"),
+        });
     }
     Err(FeatureError::Unknown(name.into()))
 }

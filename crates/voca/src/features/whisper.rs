@@ -23,6 +23,7 @@ use std::sync::Arc;
 
 use ndarray::{Array2, s};
 use prost::Message;
+#[cfg(feature = "tract")]
 use tract_onnx::prelude::*;
 
 use super::logmel::{LogMel, LogMelConfig};
@@ -138,6 +139,7 @@ pub fn whisper_log_mel(mel: &LogMel, samples: &[f32]) -> Array2<f32> {
 
 enum Backend {
     Native(Arc<NativeWhisper>),
+    #[cfg(feature = "tract")]
     Tract(Arc<TypedRunnableModel>),
 }
 
@@ -207,8 +209,7 @@ impl WhisperEncoder {
     /// As [`from_bytes`](Self::from_bytes) with the runtime chosen: `Some(Native)` fails, with
     /// the reason, on a graph it cannot compute; `None` picks as `from_bytes` does.
     pub fn from_bytes_with(bytes: &[u8], source: &str, runtime: Option<Runtime>) -> Result<Self, FeatureError> {
-        let err = |e: TractError| FeatureError::Onnx { encoder: source.into(), reason: format!("{e:#}") };
-        let proto = tract_onnx::pb::ModelProto::decode(bytes)
+        let proto = crate::net::pb::ModelProto::decode(bytes)
             .map_err(|e| FeatureError::Onnx { encoder: source.into(), reason: format!("not an ONNX model: {e}") })?;
         let meta: std::collections::BTreeMap<String, String> = metadata(&proto).map(|(k, v)| (k.to_string(), v.to_string())).collect();
         let name = meta.get("voca.encoder").cloned().unwrap_or_else(|| WHISPER_TINY_EN.to_string());
@@ -218,33 +219,17 @@ impl WhisperEncoder {
         })?;
         let n_mels = 80;
         let native = match runtime {
-            Some(Runtime::Tract) => None,
+            Some(Runtime::Tract) => Err("tract was asked for".to_string()),
             _ => match NativeWhisper::from_proto(&proto, &meta) {
-                Ok(n) if n.n_mels() == n_mels => Some(n),
-                Ok(n) if runtime.is_some() => {
-                    return Err(FeatureError::Onnx {
-                        encoder: source.into(),
-                        reason: format!("reads {} mel bands, not {n_mels}", n.n_mels()),
-                    });
-                }
-                Err(reason) if runtime.is_some() => {
-                    return Err(FeatureError::Onnx { encoder: source.into(), reason: format!("not the converter's graph: {reason}") });
-                }
-                _ => None,
+                Ok(n) if n.n_mels() == n_mels => Ok(n),
+                Ok(n) => Err(format!("reads {} mel bands, not {n_mels}", n.n_mels())),
+                Err(reason) => Err(format!("not the converter's graph: {reason}")),
             },
         };
         let backend = match native {
-            Some(n) => Backend::Native(Arc::new(n)),
-            None => {
-                let model = tract_onnx::onnx().model_for_proto_model(&proto).map_err(err)?;
-                let m = model.symbols.sym("M");
-                let plan = model
-                    .with_input_fact(0, f32::fact(ShapeFact::from(&[TDim::from(1), TDim::from(n_mels), TDim::from(m)])).into())
-                    .and_then(|m| m.into_optimized())
-                    .and_then(|m| m.into_runnable())
-                    .map_err(err)?;
-                Backend::Tract(plan)
-            }
+            Ok(n) => Backend::Native(Arc::new(n)),
+            Err(reason) if runtime == Some(Runtime::Native) => return Err(FeatureError::Onnx { encoder: source.into(), reason }),
+            Err(reason) => tract_backend(bytes, source, n_mels, &reason)?,
         };
         Ok(WhisperEncoder {
             name,
@@ -261,6 +246,7 @@ impl WhisperEncoder {
     pub fn runtime(&self) -> Runtime {
         match self.backend {
             Backend::Native(_) => Runtime::Native,
+            #[cfg(feature = "tract")]
             Backend::Tract(_) => Runtime::Tract,
         }
     }
@@ -288,43 +274,25 @@ impl WhisperEncoder {
         if mel.nrows() != self.n_mels || mel.ncols() == 0 || mel.ncols() > 2 * (self.max_frames + 1) {
             return Err(onnx_err(format!("log-mel of shape {:?} does not fit the encoder", mel.dim())));
         }
-        let plan = match &self.backend {
+        let out = match &self.backend {
             Backend::Native(n) => {
                 if mel.ncols().div_ceil(2) > n.positions() {
                     return Err(onnx_err(format!("{} log-mel frames are more than its {} positions", mel.ncols(), n.positions())));
                 }
-                let out = n.encode(mel);
-                if out.ncols() != self.dim {
-                    return Err(FeatureError::Shape {
-                        encoder: self.name.clone(),
-                        expected: format!("[1, T, {}]", self.dim),
-                        got: format!("[1, {}, {}]", out.nrows(), out.ncols()),
-                    });
-                }
-                return Ok(out);
+                n.encode(mel)
             }
-            Backend::Tract(plan) => plan,
+            #[cfg(feature = "tract")]
+            Backend::Tract(plan) => tract_encode(plan, mel, self.n_mels).map_err(onnx_err)?,
         };
-        let input = Tensor::from_shape(&[1, self.n_mels, mel.ncols()], mel.as_standard_layout().as_slice().expect("standard layout"))
-            .map_err(|e| onnx_err(format!("{e:#}")))?;
-        let out = plan.run(tvec![input.into_tvalue()]).map_err(|e| onnx_err(format!("{e:#}")))?;
-        let view = out[0].to_plain_array_view::<f32>().map_err(|e| onnx_err(format!("{e:#}")))?;
-        let shape = view.shape().to_vec();
-        let [1, t, d] = shape[..] else {
-            return Err(FeatureError::Shape {
-                encoder: self.name.clone(),
-                expected: format!("[1, T, {}]", self.dim),
-                got: format!("{shape:?}"),
-            });
-        };
+        let (t, d) = out.dim();
         if d != self.dim || t != mel.ncols().div_ceil(2) {
             return Err(FeatureError::Shape {
                 encoder: self.name.clone(),
                 expected: format!("[1, {}, {}]", mel.ncols().div_ceil(2), self.dim),
-                got: format!("{shape:?}"),
+                got: format!("[1, {t}, {d}]"),
             });
         }
-        Ok(Array2::from_shape_vec((t, d), view.iter().copied().collect()).expect("size from the view"))
+        Ok(out)
     }
 
     /// Features of one chunk of samples: `[frames, dim]` with `frames` output frames kept.
@@ -339,6 +307,42 @@ impl WhisperEncoder {
         }
         Ok(f.slice(s![..frames, ..]).to_owned())
     }
+}
+
+/// tract's plan for an encoder graph the native path does not compute (`why` says why not).
+#[cfg(feature = "tract")]
+fn tract_backend(bytes: &[u8], source: &str, n_mels: usize, why: &str) -> Result<Backend, FeatureError> {
+    let err = |e: TractError| FeatureError::Onnx { encoder: source.into(), reason: format!("{e:#} (run by tract: {why})") };
+    let model = tract_onnx::onnx().model_for_read(&mut &bytes[..]).map_err(err)?;
+    let m = model.symbols.sym("M");
+    let plan = model
+        .with_input_fact(0, f32::fact(ShapeFact::from(&[TDim::from(1), TDim::from(n_mels), TDim::from(m)])).into())
+        .and_then(|m| m.into_optimized())
+        .and_then(|m| m.into_runnable())
+        .map_err(err)?;
+    Ok(Backend::Tract(plan))
+}
+
+#[cfg(not(feature = "tract"))]
+fn tract_backend(_: &[u8], source: &str, _: usize, why: &str) -> Result<Backend, FeatureError> {
+    Err(FeatureError::Onnx {
+        encoder: source.into(),
+        reason: format!("{why}; other encoder graphs run in tract, which this build leaves out (cargo feature `tract`)"),
+    })
+}
+
+/// Runs tract's plan on a log-mel `[80, M]`: `[T, dim]`.
+#[cfg(feature = "tract")]
+fn tract_encode(plan: &Arc<TypedRunnableModel>, mel: &Array2<f32>, n_mels: usize) -> Result<Array2<f32>, String> {
+    let input = Tensor::from_shape(&[1, n_mels, mel.ncols()], mel.as_standard_layout().as_slice().expect("standard layout"))
+        .map_err(|e| format!("{e:#}"))?;
+    let out = plan.run(tvec![input.into_tvalue()]).map_err(|e| format!("{e:#}"))?;
+    let view = out[0].to_plain_array_view::<f32>().map_err(|e| format!("{e:#}"))?;
+    let shape = view.shape().to_vec();
+    let [1, t, d] = shape[..] else {
+        return Err(format!("output of shape {shape:?}, not [1, T, dim]"));
+    };
+    Ok(Array2::from_shape_vec((t, d), view.iter().copied().collect()).expect("size from the view"))
 }
 
 impl SpeechEncoder for WhisperEncoder {

@@ -12,9 +12,9 @@
 
 use std::collections::HashMap;
 
+use crate::net::pb;
 use ndarray::linalg::general_mat_mul;
 use ndarray::{Array2, ArrayView2, ArrayViewMut2, ShapeBuilder};
-use tract_onnx::pb;
 
 /// Why a file is not an encoder this module computes (the caller falls back to tract).
 pub(crate) type NotNative = String;

@@ -312,12 +312,12 @@ impl VocaWeights {
     /// Reads the weights from the bytes of a model file written by [`VocaWeights::to_onnx`].
     pub fn from_onnx_bytes(bytes: &[u8]) -> Result<Self, String> {
         use prost::Message;
-        let proto = tract_onnx::pb::ModelProto::decode(bytes).map_err(|e| format!("not an ONNX model: {e}"))?;
+        let proto = super::pb::ModelProto::decode(bytes).map_err(|e| format!("not an ONNX model: {e}"))?;
         Self::from_onnx(&proto)
     }
 
     /// Reads the weights back from a model file written by [`VocaWeights::to_onnx`].
-    pub fn from_onnx(proto: &tract_onnx::pb::ModelProto) -> Result<Self, String> {
+    pub fn from_onnx(proto: &super::pb::ModelProto) -> Result<Self, String> {
         let meta_json = metadata(proto)
             .find(|(k, _)| *k == "voca")
             .map(|(_, v)| v.to_string())

@@ -6,6 +6,7 @@ mod graph;
 mod model;
 mod native;
 pub mod onnx;
+pub mod pb;
 mod seal;
 mod style;
 mod windows;

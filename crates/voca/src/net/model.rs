@@ -13,14 +13,43 @@ use std::sync::Arc;
 use ndarray::{Array1, Array2, Array3, ArrayView1, s};
 use prost::Message;
 use thiserror::Error;
-use tract_onnx::pb;
+#[cfg(feature = "tract")]
 use tract_onnx::prelude::*;
+
+use super::pb;
 
 use super::graph::{LinearLayer, ModelMeta, VocaWeights};
 use super::native::NativeNetwork;
 use super::windows::FrameWindows;
 use crate::Runtime;
-use crate::{CODE_DIM, NUM_STYLES, WINDOW};
+#[cfg(feature = "tract")]
+use crate::WINDOW;
+use crate::{CODE_DIM, NUM_STYLES};
+
+/// tract's plan for the runtime graph ([`VocaWeights::to_styles_onnx`]).
+#[cfg(feature = "tract")]
+fn tract_network(w: &VocaWeights) -> Result<Network, String> {
+    let graph = w.to_styles_onnx()?;
+    let plan = tract_onnx::onnx()
+        .model_for_read(&mut graph.as_slice())
+        .and_then(|m| {
+            let frames = m.symbols.sym("F");
+            let d = w.meta.feature_dim as i64;
+            m.with_input_fact(
+                0,
+                f32::fact(ShapeFact::from(&[TDim::from(frames), TDim::from(WINDOW as i64), TDim::from(1), TDim::from(d)])).into(),
+            )
+        })
+        .and_then(|m| m.into_optimized())
+        .and_then(|m| m.into_runnable())
+        .map_err(|e| format!("{e:#}"))?;
+    Ok(Network::Tract(plan))
+}
+
+#[cfg(not(feature = "tract"))]
+fn tract_network(_: &VocaWeights) -> Result<Network, String> {
+    Err("the tract runtime was asked for, and this build leaves it out (cargo feature `tract`)".into())
+}
 
 /// Frames per network call; each frame is run for all 8 styles.
 pub const BATCH_FRAMES: usize = 256;
@@ -68,6 +97,7 @@ pub enum ModelError {
 
 enum Network {
     Native(Arc<NativeNetwork>),
+    #[cfg(feature = "tract")]
     Tract(Arc<TypedRunnableModel>),
 }
 
@@ -119,25 +149,7 @@ impl VocaModel {
                 w.validate().map_err(fmt)?;
                 Network::Native(Arc::new(NativeNetwork::new(&w)))
             }
-            Runtime::Tract => {
-                let graph = w.to_styles_onnx().map_err(fmt)?;
-                let tract_err = |e: TractError| fmt(format!("{e:#}"));
-                let plan = tract_onnx::onnx()
-                    .model_for_read(&mut graph.as_slice())
-                    .and_then(|m| {
-                        let frames = m.symbols.sym("F");
-                        let d = w.meta.feature_dim as i64;
-                        m.with_input_fact(
-                            0,
-                            f32::fact(ShapeFact::from(&[TDim::from(frames), TDim::from(WINDOW as i64), TDim::from(1), TDim::from(d)]))
-                                .into(),
-                        )
-                    })
-                    .and_then(|m| m.into_optimized())
-                    .and_then(|m| m.into_runnable())
-                    .map_err(tract_err)?;
-                Network::Tract(plan)
-            }
+            Runtime::Tract => tract_network(&w).map_err(fmt)?,
         };
         let VocaWeights { meta, decoder, arkit, jaw, gate, emotions, seal, tuck, .. } = w;
         let emotions = emotions.map(Arc::new);
@@ -229,7 +241,7 @@ impl VocaModel {
                 got: windows.dim(),
             });
         }
-        let plan = match &self.network {
+        match &self.network {
             Network::Native(n) => {
                 // in pieces, so that a long clip's intermediate buffers stay small
                 let mut codes = Array3::zeros((frames.len(), NUM_STYLES, CODE_DIM));
@@ -237,10 +249,21 @@ impl VocaModel {
                     let end = (start + BATCH_FRAMES).min(frames.end);
                     codes.slice_mut(s![start - frames.start..end - frames.start, .., ..]).assign(&n.codes(windows, start..end));
                 }
-                return Ok(codes);
+                Ok(codes)
             }
-            Network::Tract(plan) => plan,
-        };
+            #[cfg(feature = "tract")]
+            Network::Tract(plan) => self.tract_codes(plan, windows, frames),
+        }
+    }
+
+    #[cfg(feature = "tract")]
+    fn tract_codes(
+        &self,
+        plan: &Arc<TypedRunnableModel>,
+        windows: &FrameWindows,
+        frames: std::ops::Range<usize>,
+    ) -> Result<Array3<f32>, ModelError> {
+        let d = self.meta.feature_dim;
         let (first, t) = (frames.start, frames.len());
         let mut codes = Array3::zeros((t, NUM_STYLES, CODE_DIM));
         for start in (0..t).step_by(BATCH_FRAMES) {

@@ -1,4 +1,4 @@
-//! A small ONNX graph writer on the protobuf types that tract-onnx re-exports.
+//! A small ONNX graph writer on the project's ONNX protobuf types ([`super::pb`]).
 //!
 //! ```
 //! use voca::net::onnx::{Dim, GraphBuilder};
@@ -11,9 +11,9 @@
 //! assert!(!bytes.is_empty());
 //! ```
 
+use super::pb;
 use half::f16;
 use prost::Message;
-use tract_onnx::pb;
 
 /// ONNX opset the project writes.
 pub const OPSET: i64 = 17;
