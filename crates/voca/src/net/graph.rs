@@ -402,8 +402,7 @@ impl VocaWeights {
         let shape3 = g.constant_i64("features.shape3", &[-1, WINDOW as i64, d as i64]);
         g.node("Reshape", &["features", &shape3], &["x"], vec![]);
         // batch norm as a per-feature affine map
-        let scale: Vec<f32> = (0..d).map(|i| self.bn_gamma[i] / (self.bn_var[i] + BN_EPSILON).sqrt()).collect();
-        let shift: Vec<f32> = (0..d).map(|i| self.bn_beta[i] - self.bn_mean[i] * scale[i]).collect();
+        let (scale, shift) = self.bn_affine();
         let sc = g.constant_f32("bn.scale", &[d], &scale);
         let sh = g.constant_f32("bn.shift", &[d], &shift);
         g.node("Mul", &["x", &sc], &["x_scaled"], vec![]);
@@ -416,21 +415,7 @@ impl VocaWeights {
             bias: vec![0.0; o1],
         };
         time_conv(&mut g, "conv1x", &conv_x, "x_bn", WINDOW, "c1x");
-        // per style and position: bias plus the style channel's taps that fall inside the window
-        let mut table = vec![0.0f32; NUM_STYLES * l1 * o1];
-        for k in 0..NUM_STYLES {
-            for p in 0..l1 {
-                for o in 0..o1 {
-                    let mut v = c1.bias[o];
-                    for tap in 0..3 {
-                        if 2 * p + tap < WINDOW {
-                            v += c1.weight[(o * cin + d + k) * 3 + tap];
-                        }
-                    }
-                    table[(k * l1 + p) * o1 + o] = v;
-                }
-            }
-        }
+        let table = self.conv1_style_table();
         let table = g.constant_f32("conv1.style_table", &[1, NUM_STYLES, l1, o1], &table);
         let shape4 = g.constant_i64("c1x.shape4", &[-1, 1, l1 as i64, o1 as i64]);
         g.node("Reshape", &["c1x", &shape4], &["c1x4"], vec![]);
@@ -471,6 +456,37 @@ impl VocaWeights {
         g.node("Add", &["fc2", &b2], &["code"], vec![]);
         g.output("code", &[f, Dim::Fixed(NUM_STYLES), Dim::Fixed(CODE_DIM)]);
         Ok(g.to_bytes(&[]))
+    }
+
+    /// Batch norm as a per-feature affine map `x · scale + shift`.
+    pub(crate) fn bn_affine(&self) -> (Vec<f32>, Vec<f32>) {
+        let d = self.meta.feature_dim;
+        let scale: Vec<f32> = (0..d).map(|i| self.bn_gamma[i] / (self.bn_var[i] + BN_EPSILON).sqrt()).collect();
+        let shift: Vec<f32> = (0..d).map(|i| self.bn_beta[i] - self.bn_mean[i] * scale[i]).collect();
+        (scale, shift)
+    }
+
+    /// The first convolution's style part `[style, position, filters]`: per style and position
+    /// (of the 8 after the convolution), its bias plus the style channel's taps that fall inside
+    /// the window.
+    pub(crate) fn conv1_style_table(&self) -> Vec<f32> {
+        let (d, c1, l1) = (self.meta.feature_dim, &self.conv[0], WINDOW / 2);
+        let (o1, cin) = (c1.out_channels, c1.in_channels);
+        let mut table = vec![0.0f32; NUM_STYLES * l1 * o1];
+        for k in 0..NUM_STYLES {
+            for p in 0..l1 {
+                for o in 0..o1 {
+                    let mut v = c1.bias[o];
+                    for tap in 0..3 {
+                        if 2 * p + tap < WINDOW {
+                            v += c1.weight[(o * cin + d + k) * 3 + tap];
+                        }
+                    }
+                    table[(k * l1 + p) * o1 + o] = v;
+                }
+            }
+        }
+        table
     }
 
     /// The network as an ONNX graph (`features [B,16,1,D]`, `style [B,8]` →

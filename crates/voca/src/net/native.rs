@@ -13,7 +13,7 @@
 use ndarray::linalg::general_mat_mul;
 use ndarray::{Array3, ArrayView2, ArrayViewMut2};
 
-use super::graph::{BN_EPSILON, ConvLayer, VocaWeights};
+use super::graph::{ConvLayer, VocaWeights};
 use super::windows::{FrameWindows, window_start};
 use crate::{CODE_DIM, NUM_STYLES, WINDOW};
 
@@ -96,8 +96,7 @@ impl NativeNetwork {
         let d = w.meta.feature_dim;
         let c1 = &w.conv[0];
         let (o1, cin) = (c1.out_channels, c1.in_channels);
-        let scale: Vec<f32> = (0..d).map(|i| w.bn_gamma[i] / (w.bn_var[i] + BN_EPSILON).sqrt()).collect();
-        let shift: Vec<f32> = (0..d).map(|i| w.bn_beta[i] - w.bn_mean[i] * scale[i]).collect();
+        let (scale, shift) = w.bn_affine();
         let mut conv1x = vec![0.0; d * 3 * o1];
         for i in 0..d {
             for tap in 0..3 {
@@ -106,21 +105,7 @@ impl NativeNetwork {
                 }
             }
         }
-        let l1 = WINDOW / 2;
-        let mut conv1_table = vec![0.0f32; NUM_STYLES * l1 * o1];
-        for k in 0..NUM_STYLES {
-            for p in 0..l1 {
-                for o in 0..o1 {
-                    let mut v = c1.bias[o];
-                    for tap in 0..3 {
-                        if 2 * p + tap < WINDOW {
-                            v += c1.weight[(o * cin + d + k) * 3 + tap];
-                        }
-                    }
-                    conv1_table[(k * l1 + p) * o1 + o] = v;
-                }
-            }
-        }
+        let conv1_table = w.conv1_style_table();
         let convs = w.conv[1..].iter().map(|c| Conv::new(c, 0..c.in_channels)).collect();
         let (c4, units) = (w.meta.widths.conv[3], w.meta.widths.fc1);
         let fin = w.fc1.in_features;
