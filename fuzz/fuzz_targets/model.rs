@@ -1,5 +1,5 @@
 //! Models (`.onnx`): the protobuf, the metadata and the shape checks; only a model that passes
-//! them is rebuilt by the project's own writer and handed to tract.
+//! them is laid out for the directly computed network, as a game loads it.
 //! The body is `voca::testing::fuzz_input`, which the tests also replay the corpus through.
 #![no_main]
 

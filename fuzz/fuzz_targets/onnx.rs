@@ -1,6 +1,6 @@
 //! Models (`.onnx`), the project's own part of reading one: the protobuf, the metadata and the
-//! shape checks, then the rewrite for the runtime; tract never sees the input (the `model` target
-//! runs the whole load, tract's optimisation included, at a hundredth of this target's rate).
+//! shape checks, then the rewrite as tract's runtime graph; tract never sees the input (the
+//! `model` target runs the whole load, as a game loads a model).
 //! The body is `voca::testing::fuzz_input`, which the tests also replay the corpus through.
 #![no_main]
 

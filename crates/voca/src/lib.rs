@@ -21,6 +21,7 @@ pub mod emotion;
 pub mod export;
 pub mod features;
 pub mod head;
+mod kernels;
 pub mod net;
 pub mod npy;
 pub mod pipeline;

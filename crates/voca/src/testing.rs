@@ -22,9 +22,8 @@ pub fn missing(what: impl std::fmt::Display) {
 }
 
 /// The readers a fuzz target runs, by target name (`fuzz/fuzz_targets/NAME.rs`).
-/// `model` is the whole load (the checks, then tract's optimisation of a model that passed them);
-/// `onnx` is the project's own part of it alone (the protobuf, the metadata and shape checks and
-/// the rewrite for the runtime), which runs a hundred times as many inputs a second.
+/// `model` is the whole load (the checks, then the directly computed network laid out, as a
+/// game loads a model); `onnx` is the checks and the rewrite as tract's runtime graph.
 pub const FUZZ_TARGETS: [&str; 9] = ["audio", "vhead", "model", "onnx", "vcurve", "glb", "style", "arkit", "vrm"];
 
 /// One input through the reader of fuzz target `target`, with the invariants a reader that

@@ -238,7 +238,7 @@ fn the_committed_seed_corpus_is_the_one_the_code_writes() {
     };
     let weights = VocaWeights::random(meta, 7);
     for (name, precision) in [("f32.onnx", Precision::F32), ("f16.onnx", Precision::F16)] {
-        // the same seeds for the whole load (`model`) and for the checks before tract (`onnx`)
+        // the same seeds for the whole load (`model`) and for the checks and the runtime graph's rewrite (`onnx`)
         for target in ["model", "onnx"] {
             write_with_broken(&root, target, name, &weights.to_onnx(precision).unwrap());
         }

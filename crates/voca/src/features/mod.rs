@@ -9,7 +9,7 @@ mod logmel;
 mod onnx;
 mod whisper;
 pub mod whisper_convert;
-pub(crate) mod whisper_native;
+mod whisper_native;
 
 use std::fmt;
 

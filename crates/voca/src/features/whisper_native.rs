@@ -10,11 +10,12 @@
 //! as the tract plan it replaces. [`super::WhisperEncoder`] uses it whenever the file is such a
 //! graph and falls back to tract otherwise; the tests hold both to the same output.
 
-use std::collections::HashMap;
-
-use crate::net::pb;
 use ndarray::linalg::general_mat_mul;
 use ndarray::{Array2, ArrayView2, ArrayViewMut2, ShapeBuilder};
+
+use crate::kernels::{exp_neg, gemm};
+use crate::net::onnx::initializer_f32;
+use crate::net::pb;
 
 /// Why a file is not an encoder this module computes (the caller falls back to tract).
 pub(crate) type NotNative = String;
@@ -50,35 +51,6 @@ pub(crate) struct NativeWhisper {
     ln_f: (Vec<f32>, Vec<f32>),
 }
 
-/// The f32 values and shape of every float initialiser, by name (f16 ones under their name
-/// without the `.f16` suffix the converter gives them).
-fn initialisers(proto: &pb::ModelProto) -> HashMap<String, (Vec<usize>, Vec<f32>)> {
-    use pb::tensor_proto::DataType;
-    let mut out = HashMap::new();
-    let Some(graph) = &proto.graph else { return out };
-    for t in &graph.initializer {
-        let dims: Vec<usize> = t.dims.iter().map(|&d| d.max(0) as usize).collect();
-        let values: Vec<f32> = if t.data_type == DataType::Float as i32 {
-            if t.raw_data.is_empty() {
-                t.float_data.clone()
-            } else {
-                t.raw_data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
-            }
-        } else if t.data_type == DataType::Float16 as i32 {
-            if t.raw_data.is_empty() {
-                t.int32_data.iter().map(|&b| half::f16::from_bits(b as u16).to_f32()).collect()
-            } else {
-                t.raw_data.chunks_exact(2).map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32()).collect()
-            }
-        } else {
-            continue;
-        };
-        let name = t.name.strip_suffix(".f16").unwrap_or(&t.name).to_string();
-        out.insert(name, (dims, values));
-    }
-    out
-}
-
 impl NativeWhisper {
     /// Reads the weights of a graph written by `whisper_encoder_onnx`; `Err` says why the file
     /// is not one.
@@ -90,27 +62,27 @@ impl NativeWhisper {
         if heads == 0 || width % heads != 0 {
             return Err(format!("{heads} heads do not divide width {width}"));
         }
-        let mut init = initialisers(proto);
-        let conv1 = {
-            let (dims, _) = init.get("conv1.w").ok_or("no initialiser conv1.w")?;
-            dims.clone()
-        };
-        let [w1, n_mels, 3] = conv1[..] else { return Err(format!("conv1.w has shape {conv1:?}")) };
-        if w1 != width {
-            return Err(format!("conv1.w has {w1} filters, the metadata says width {width}"));
-        }
-        let positions = init.get("positions").map(|(d, _)| d.first().copied().unwrap_or(0)).ok_or("no initialiser positions")?;
-        if init.contains_key(&format!("l{layers}.ln1.gamma")) {
-            return Err(format!("more blocks than the {layers} the metadata says"));
-        }
-        let mut take = |name: &str, shape: &[usize]| -> Result<Vec<f32>, NotNative> {
-            let (dims, values) = init.remove(name).ok_or_else(|| format!("no initialiser {name}"))?;
-            if dims != shape || values.len() != shape.iter().product::<usize>() {
+        let get = |name: &str| initializer_f32(proto, name).ok_or_else(|| format!("no initialiser {name}"));
+        let take = |name: &str, shape: &[usize]| -> Result<Vec<f32>, NotNative> {
+            let (dims, values) = get(name)?;
+            if dims != shape {
                 return Err(format!("{name} has shape {dims:?}, not {shape:?}"));
             }
             Ok(values)
         };
-        let c1 = take("conv1.w", &[width, n_mels, 3])?;
+        let (conv1, c1) = get("conv1.w")?;
+        let [w1, n_mels, 3] = conv1[..] else { return Err(format!("conv1.w has shape {conv1:?}")) };
+        if w1 != width {
+            return Err(format!("conv1.w has {w1} filters, the metadata says width {width}"));
+        }
+        let (pos_dims, pos) = get("positions")?;
+        let [positions, pw] = pos_dims[..] else { return Err(format!("positions has shape {pos_dims:?}")) };
+        if pw != width {
+            return Err(format!("positions has shape {pos_dims:?}, not [P, {width}]"));
+        }
+        if initializer_f32(proto, &format!("l{layers}.ln1.gamma")).is_some() {
+            return Err(format!("more blocks than the {layers} the metadata says"));
+        }
         let mut conv1_w = vec![0.0; n_mels * 3 * width];
         for o in 0..width {
             for c in 0..n_mels {
@@ -130,11 +102,10 @@ impl NativeWhisper {
         }
         let conv1_b = take("conv1.b", &[width])?;
         let conv2_b = take("conv2.b", &[width])?;
-        let pos = take("positions", &[positions, width])?;
         let mut blocks = Vec::with_capacity(layers);
         for l in 0..layers {
             let n = format!("l{l}");
-            let mut ln = |name: &str| -> Result<(Vec<f32>, Vec<f32>), NotNative> {
+            let ln = |name: &str| -> Result<(Vec<f32>, Vec<f32>), NotNative> {
                 Ok((take(&format!("{n}.{name}.gamma"), &[width])?, take(&format!("{n}.{name}.beta"), &[width])?))
             };
             let (ln1, ln2) = (ln("ln1")?, ln("ln2")?);
@@ -291,15 +262,6 @@ macro_rules! simd {
     }};
 }
 
-/// `c = a · b + beta · c` for row-major `a [m, k]`, `b [k, n]`, `c [m, n]` with the given row
-/// strides (ndarray hands it to matrixmultiply's packed kernels).
-fn gemm(m: usize, k: usize, n: usize, a: &[f32], lda: usize, b: &[f32], ldb: usize, c: &mut [f32], ldc: usize, beta: f32) {
-    let a = ArrayView2::from_shape((m, k).strides((lda, 1)), a).expect("a fits");
-    let b = ArrayView2::from_shape((k, n).strides((ldb, 1)), b).expect("b fits");
-    let mut c = ArrayViewMut2::from_shape((m, n).strides((ldc, 1)), c).expect("c fits");
-    general_mat_mul(1.0, &a, &b, beta, &mut c);
-}
-
 fn bias_rows(bias: &[f32], rows: usize) -> Vec<f32> {
     let mut v = vec![0.0; rows * bias.len()];
     fill_rows(&mut v, bias);
@@ -333,24 +295,6 @@ fn layer_norm(x: &[f32], out: &mut [f32], w: usize, (gamma, beta): &(Vec<f32>, V
             *o = (v - mean) * inv * g + b;
         }
     }
-}
-
-/// `e^x` for `x ≤ 0` (softmax after its maximum is taken off), relative error about 2e-7, in a
-/// form the compiler vectorises: `2^n · p(r)` with `n` rounded by the float-add trick.
-#[inline(always)]
-pub(crate) fn exp_neg(x: f32) -> f32 {
-    const LOG2E: f32 = std::f32::consts::LOG2_E;
-    const ROUND: f32 = 12_582_912.0; // 1.5 · 2^23
-    let x = if x > -87.0 { x } else { -87.0 };
-    let t = x * LOG2E + ROUND;
-    // the low bits of `t` hold n = round(x · log2 e) as an integer
-    let n_int = t.to_bits() as i32 - ROUND.to_bits() as i32;
-    let n = t - ROUND;
-    // r = x - n·ln 2, in two parts (Cody–Waite)
-    let r = x - n * 0.693_359_4 + n * 2.121_944_4e-4;
-    let p = 1.0 + r * (1.0 + r * (0.5 + r * (0.166_666_67 + r * (0.041_666_5 + r * (0.008_333_44 + r * 0.001_391_9)))));
-    let scale = f32::from_bits(((n_int + 127) << 23) as u32);
-    p * scale
 }
 
 /// A sum in eight lanes, so that it vectorises.

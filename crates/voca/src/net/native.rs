@@ -10,12 +10,11 @@
 //! The style's part of the first convolution and of FC 1 are per-style tables, as in the graph;
 //! the later convolutions are matrix products over each position's three input rows.
 
-use ndarray::linalg::general_mat_mul;
-use ndarray::{Array3, ArrayView2, ArrayViewMut2};
+use ndarray::Array3;
 
 use super::graph::{ConvLayer, VocaWeights};
 use super::windows::{FrameWindows, window_start};
-use crate::{CODE_DIM, NUM_STYLES, WINDOW};
+use crate::{CODE_DIM, NUM_STYLES, WINDOW, kernels};
 
 /// A convolution (kernel 3, stride 2, a zero row after the window) as `[3 · in, out]`, row
 /// `tap · in + i`.
@@ -77,6 +76,8 @@ pub(crate) struct NativeNetwork {
     shift: Vec<f32>,
     /// The first convolution's feature part, `[D, 3 · filters]`, column `tap · filters + o`.
     conv1x: Vec<f32>,
+    /// Its taps on a row outside the clip (the zero padding, batch-normed): `shift · conv1x`.
+    outside: Vec<f32>,
     filters1: usize,
     /// `[style, position, filters]`: bias plus the style channel's taps inside the window.
     conv1_table: Vec<f32>,
@@ -105,6 +106,8 @@ impl NativeNetwork {
                 }
             }
         }
+        let mut outside = vec![0.0f32; 3 * o1];
+        gemm(1, d, 3 * o1, &shift, &conv1x, &mut outside, 0.0);
         let conv1_table = w.conv1_style_table();
         let convs = w.conv[1..].iter().map(|c| Conv::new(c, 0..c.in_channels)).collect();
         let (c4, units) = (w.meta.widths.conv[3], w.meta.widths.fc1);
@@ -121,6 +124,7 @@ impl NativeNetwork {
             scale,
             shift,
             conv1x,
+            outside,
             filters1: o1,
             conv1_table,
             convs,
@@ -158,11 +162,8 @@ impl NativeNetwork {
             }
             gemm(rows, d, 3 * o1, &bn, &self.conv1x, &mut taps, 0.0);
         }
-        // a row outside the clip: the zero padding, batch-normed
-        let mut outside = vec![0.0f32; 3 * o1];
-        gemm(1, d, 3 * o1, &self.shift, &self.conv1x, &mut outside, 0.0);
         let tap_row = |row: isize, tap: usize| -> &[f32] {
-            let v = if row >= r0 as isize && row < r1 as isize { &taps[(row as usize - r0) * 3 * o1..] } else { &outside[..] };
+            let v = if row >= r0 as isize && row < r1 as isize { &taps[(row as usize - r0) * 3 * o1..] } else { &self.outside[..] };
             &v[tap * o1..(tap + 1) * o1]
         };
         // conv 1, every style: [f · 8, l1, o1]
@@ -214,14 +215,11 @@ impl NativeNetwork {
 
 /// `c = a · b + beta · c`, all row-major and contiguous.
 fn gemm(m: usize, k: usize, n: usize, a: &[f32], b: &[f32], c: &mut [f32], beta: f32) {
-    let a = ArrayView2::from_shape((m, k), &a[..m * k]).expect("a fits");
-    let b = ArrayView2::from_shape((k, n), &b[..k * n]).expect("b fits");
-    let mut c = ArrayViewMut2::from_shape((m, n), &mut c[..m * n]).expect("c fits");
-    general_mat_mul(1.0, &a, &b, beta, &mut c);
+    kernels::gemm(m, k, n, a, k, b, n, c, n, beta);
 }
 
 /// tanh through `e^{-2|x|}` (absolute error about 1e-7).
 fn tanh(x: f32) -> f32 {
-    let e = crate::features::whisper_native::exp_neg(-2.0 * x.abs());
+    let e = kernels::exp_neg(-2.0 * x.abs());
     ((1.0 - e) / (1.0 + e)).copysign(x)
 }
