@@ -347,12 +347,14 @@ fn long_clips_are_chunked_and_joined_smoothly() {
     assert!(f.data.iter().all(|x| x.is_finite()));
     // away from the overlaps the result is the chunk's own encoding
     let first = enc.encode_chunk(&samples[chunks[0].samples.clone()], chunks[0].frames.len()).unwrap();
-    let a = f.data.slice(s![100..400, ..]).to_owned();
-    let b = first.slice(s![100..400, ..]).to_owned();
+    let own = chunks[1].frames.start;
+    assert!(own > 300, "{chunks:?}");
+    let a = f.data.slice(s![100..own, ..]).to_owned();
+    let b = first.slice(s![100..own, ..]).to_owned();
     assert!(rel_error(&a, &b) < 1e-5);
     // the joins do not jump more than the signal moves from frame to frame
     let step = |i: usize| (&f.data.row(i + 1) - &f.data.row(i)).mapv(|x| x * x).sum().sqrt();
-    let typical: f32 = (10..400).map(step).sum::<f32>() / 390.0;
+    let typical: f32 = (10..own).map(step).sum::<f32>() / (own - 10) as f32;
     for c in &chunks[1..] {
         for i in c.frames.start.saturating_sub(2)..c.frames.start + 52 {
             assert!(step(i) < 4.0 * typical, "frame {i}: step {} vs typical {typical}", step(i));

@@ -11,8 +11,9 @@
 //! Whisper attends over its whole input, so what a frame looks like depends on the audio around
 //! it. Baking, training features, streaming and the conversion check therefore all cut audio
 //! the same way, with [`ChunkPolicy::default`]: clips of up to 10 s are encoded whole (no
-//! padding to 30 s); longer clips are cut into 10 s chunks that overlap by 1 s, and the frames
-//! of the overlap are cross-faded linearly from one chunk to the next. Chunks start on frame
+//! padding to 30 s); longer clips are cut into the fewest chunks of at most 10 s, of one length,
+//! that overlap by at least 1 s, and the frames of the overlap are cross-faded linearly from one
+//! chunk to the next. Chunks start on frame
 //! boundaries (320 samples), so frame `i` of the result always describes the audio around
 //! `i / 50` seconds, and a clip of `n` samples gives `n / 320 + 1` frames, like the log-mel
 //! encoder.
@@ -74,7 +75,10 @@ impl ChunkPolicy {
 
     /// The chunks covering a clip of `n` samples, in order. Every frame is covered, the first
     /// chunk starts at frame 0, the last ends at the last frame, and consecutive chunks
-    /// overlap by at least `overlap_frames`.
+    /// overlap by at least `overlap_frames`. A clip longer than one chunk gets the fewest
+    /// chunks that cover it, all of one length (at most `chunk_frames`) and spread evenly, so
+    /// no audio is encoded more than the overlaps need (a 30 s clip: four chunks of 8.3 s, not
+    /// four of 10 s of which the last repeats 8 s).
     pub fn plan(&self, n: usize) -> Vec<Chunk> {
         assert!(self.chunk_frames > self.overlap_frames, "chunk must be longer than its overlap");
         let total = Self::frame_count(n);
@@ -82,15 +86,13 @@ impl ChunkPolicy {
         if total <= self.chunk_frames {
             return vec![chunk(0, total)];
         }
-        let step = self.chunk_frames - self.overlap_frames;
-        let mut out = Vec::new();
-        let mut a = 0;
-        while a + self.chunk_frames < total {
-            out.push(chunk(a, a + self.chunk_frames));
-            a += step;
-        }
-        out.push(chunk(total - self.chunk_frames, total));
-        out
+        let (overlap, step) = (self.overlap_frames, self.chunk_frames - self.overlap_frames);
+        // the fewest chunks: `count · chunk_frames − (count − 1) · overlap ≥ total`
+        let count = (total - overlap).div_ceil(step);
+        // one length for all (≤ chunk_frames by the count's choice), starts spread evenly: the
+        // spacing is at most `len − overlap`, so each overlap is at least `overlap`
+        let len = (total + (count - 1) * overlap).div_ceil(count);
+        (0..count).map(|i| i * (total - len) / (count - 1)).map(|a| chunk(a, a + len)).collect()
     }
 
     /// Joins per-chunk features (`[chunk frames, dim]` each, in `plan` order) into one
@@ -386,8 +388,13 @@ mod tests {
             assert_eq!(chunks[0].frames.start, 0);
             assert_eq!(chunks.last().unwrap().frames.end, total);
             assert_eq!(chunks.last().unwrap().samples.end, n);
+            // the fewest chunks, of one length
+            assert_eq!(chunks.len(), (total - p.overlap_frames).div_ceil(p.chunk_frames - p.overlap_frames));
+            let len = chunks[0].frames.len();
+            // no frame is encoded more often than the overlaps need
+            assert!(len <= p.chunk_frames && chunks.len() * len < total + chunks.len() * (p.overlap_frames + 1), "{chunks:?}");
             for c in &chunks {
-                assert_eq!(c.frames.len(), p.chunk_frames);
+                assert_eq!(c.frames.len(), len);
                 assert_eq!(c.samples.start, c.frames.start * SAMPLES_PER_FRAME);
                 // a chunk's own frame count is what it provides (the last) or one more
                 let own = ChunkPolicy::frame_count(c.samples.len());
@@ -398,6 +405,14 @@ mod tests {
                 assert!(w[0].frames.end >= w[1].frames.start + p.overlap_frames, "{w:?}");
             }
         }
+    }
+
+    #[test]
+    fn a_30_s_clip_is_four_even_chunks() {
+        let chunks = ChunkPolicy::default().plan(480_000);
+        let starts: Vec<usize> = chunks.iter().map(|c| c.frames.start).collect();
+        assert_eq!(starts, [0, 362, 725, 1088]);
+        assert!(chunks.iter().all(|c| c.frames.len() == 413));
     }
 
     #[test]

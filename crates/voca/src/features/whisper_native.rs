@@ -17,6 +17,10 @@ use crate::kernels::{exp_neg, gemm};
 use crate::net::onnx::initializer_f32;
 use crate::net::pb;
 
+/// Attention scores computed at once, floats (512 kB: a block of queries' scores against every
+/// key stays within a core's L2 cache, where a whole 30 s chunk's `t × t` would not).
+const SCORE_BLOCK: usize = 128 * 1024;
+
 /// Why a file is not an encoder this module computes (the caller falls back to tract).
 pub(crate) type NotNative = String;
 
@@ -193,7 +197,10 @@ impl NativeWhisper {
         let dh = w / self.heads;
         let mut h = vec![0.0f32; t * w];
         let mut qkv = vec![0.0f32; t * 3 * w];
-        let mut scores = vec![0.0f32; t * t];
+        // the scores of one block of queries at a time, so that they stay in the core's cache
+        // (a whole 30 s chunk's `t × t` would not)
+        let block = (SCORE_BLOCK / t / 16 * 16).clamp(16, 512).min(t);
+        let mut scores = vec![0.0f32; block * t];
         let mut ctx = vec![0.0f32; t * w];
         let mut ff = vec![0.0f32; t * 4 * w];
         for b in &self.blocks {
@@ -201,21 +208,26 @@ impl NativeWhisper {
             fill_rows(&mut qkv, &b.qkv_b);
             gemm(t, w, 3 * w, &h, w, &b.qkv_w, 3 * w, &mut qkv, 3 * w, 1.0);
             for hd in 0..self.heads {
-                let q = &qkv[hd * dh..];
                 let k = &qkv[w + hd * dh..];
                 let v = &qkv[2 * w + hd * dh..];
-                // scores = Q Kᵀ (the query carries 1/√dh), over strided views of qkv
-                let qv = ArrayView2::from_shape((t, dh).strides((3 * w, 1)), q).expect("query view");
                 let kv = ArrayView2::from_shape((dh, t).strides((1, 3 * w)), k).expect("key view");
-                let mut sv = ArrayViewMut2::from_shape((t, t), &mut scores[..]).expect("scores");
-                general_mat_mul(1.0, &qv, &kv, 0.0, &mut sv);
-                for row in scores.chunks_exact_mut(t) {
-                    softmax(row);
-                }
-                let pv = ArrayView2::from_shape((t, t), &scores[..]).expect("scores");
                 let vv = ArrayView2::from_shape((t, dh).strides((3 * w, 1)), v).expect("value view");
-                let mut cv = ArrayViewMut2::from_shape((t, dh).strides((w, 1)), &mut ctx[hd * dh..]).expect("context view");
-                general_mat_mul(1.0, &pv, &vv, 0.0, &mut cv);
+                for r0 in (0..t).step_by(block) {
+                    let rows = block.min(t - r0);
+                    let scores = &mut scores[..rows * t];
+                    // scores = Q Kᵀ (the query carries 1/√dh), over strided views of qkv
+                    let q = &qkv[r0 * 3 * w + hd * dh..];
+                    let qv = ArrayView2::from_shape((rows, dh).strides((3 * w, 1)), q).expect("query view");
+                    let mut sv = ArrayViewMut2::from_shape((rows, t), &mut scores[..]).expect("scores");
+                    general_mat_mul(1.0, &qv, &kv, 0.0, &mut sv);
+                    for row in scores.chunks_exact_mut(t) {
+                        softmax(row);
+                    }
+                    let pv = ArrayView2::from_shape((rows, t), &scores[..]).expect("scores");
+                    let c = &mut ctx[r0 * w + hd * dh..];
+                    let mut cv = ArrayViewMut2::from_shape((rows, dh).strides((w, 1)), c).expect("context view");
+                    general_mat_mul(1.0, &pv, &vv, 0.0, &mut cv);
+                }
             }
             // x += ctx · Wo + bo
             add_rows(&mut x, &b.out_b);
