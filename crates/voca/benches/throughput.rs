@@ -218,7 +218,7 @@ fn whisper(budget: Duration, quick: bool, head: &voca::head::HeadModel) {
     let model = bench_model(WHISPER_TINY_EN, 384, head.vertex_count());
     let pipeline = Pipeline::new(Box::new(enc), model).expect("encoder matches");
     println!(
-        "whisper-tiny.en encoder (chunks of {} frames, overlap {})",
+        "whisper-tiny.en encoder (clips over {} frames in even chunks overlapping by at least {})",
         ChunkPolicy::default().chunk_frames,
         ChunkPolicy::default().overlap_frames
     );

@@ -1,17 +1,10 @@
-//! Small numeric kernels the directly computed networks share: a strided matrix product on
-//! ndarray's (matrixmultiply's packed kernels) and an `e^x` that vectorises.
+//! Small numeric kernels the directly computed networks share: a matrix product with a fixed
+//! right-hand matrix packed once at load ([`Packed`], AVX-512 where the processor has it), and an
+//! `e^x` that vectorises. Products of two computed matrices (the attention's) use ndarray's
+//! (matrixmultiply's packed kernels).
 
 use ndarray::linalg::general_mat_mul;
 use ndarray::{ArrayView2, ArrayViewMut2, ShapeBuilder};
-
-/// `c = a · b + beta · c` for row-major `a [m, k]`, `b [k, n]`, `c [m, n]` with the given row
-/// strides (ndarray hands it to matrixmultiply's packed kernels).
-pub(crate) fn gemm(m: usize, k: usize, n: usize, a: &[f32], lda: usize, b: &[f32], ldb: usize, c: &mut [f32], ldc: usize, beta: f32) {
-    let a = ArrayView2::from_shape((m, k).strides((lda, 1)), a).expect("a fits");
-    let b = ArrayView2::from_shape((k, n).strides((ldb, 1)), b).expect("b fits");
-    let mut c = ArrayViewMut2::from_shape((m, n).strides((ldc, 1)), c).expect("c fits");
-    general_mat_mul(1.0, &a, &b, beta, &mut c);
-}
 
 /// `e^x` for `x ≤ 0` (softmax after its maximum is taken off), relative error about 2e-7, in a
 /// form the compiler vectorises: `2^n · p(r)` with `n` rounded by the float-add trick.
@@ -29,4 +22,231 @@ pub(crate) fn exp_neg(x: f32) -> f32 {
     let p = 1.0 + r * (1.0 + r * (0.5 + r * (0.166_666_67 + r * (0.041_666_5 + r * (0.008_333_44 + r * 0.001_391_9)))));
     let scale = f32::from_bits(((n_int + 127) << 23) as u32);
     p * scale
+}
+
+/// Columns per panel of a [`Packed`] matrix (two AVX-512 registers).
+const PANEL: usize = 32;
+/// Rows of `a` one kernel call computes.
+const ROWS: usize = 8;
+
+/// A fixed right-hand matrix `b [k, n]` laid out once (at load) for [`Packed::gemm`]. Where the
+/// processor has AVX-512: column panels of [`PANEL`] columns, each `k × PANEL` contiguous, the
+/// last padded with zeros, so that a product reads `b` straight from its panels with no packing
+/// on every call, as a general matrix product must do (most of the cost for the few rows of a
+/// short clip). Elsewhere `b` stays row-major and the product is ndarray's (matrixmultiply's
+/// AVX2/FMA or SSE kernels, chosen at run time).
+pub(crate) struct Packed {
+    k: usize,
+    n: usize,
+    layout: Layout,
+}
+
+enum Layout {
+    /// `ceil(n / PANEL)` panels of `k × PANEL`.
+    Panels(Vec<f32>),
+    /// `b` as given, `[k, n]`.
+    RowMajor(Vec<f32>),
+}
+
+impl Packed {
+    /// Lays out row-major `b [k, n]` for this processor.
+    pub(crate) fn new(b: &[f32], k: usize, n: usize) -> Packed {
+        Self::with_panels(b, k, n, has_avx512())
+    }
+
+    fn with_panels(b: &[f32], k: usize, n: usize, panels: bool) -> Packed {
+        assert_eq!(b.len(), k * n, "b is k × n");
+        if !panels {
+            return Packed { k, n, layout: Layout::RowMajor(b.to_vec()) };
+        }
+        let count = n.div_ceil(PANEL);
+        let mut data = vec![0.0f32; count * k * PANEL];
+        for p in 0..count {
+            let (j0, j1) = (p * PANEL, ((p + 1) * PANEL).min(n));
+            for r in 0..k {
+                data[(p * k + r) * PANEL..(p * k + r) * PANEL + (j1 - j0)].copy_from_slice(&b[r * n + j0..r * n + j1]);
+            }
+        }
+        Packed { k, n, layout: Layout::Panels(data) }
+    }
+
+    /// `c = a · b + beta · c` for row-major `a [m, k]` and `c [m, n]` with the given row strides;
+    /// `beta` is 0 (c is overwritten) or 1 (added to).
+    pub(crate) fn gemm(&self, m: usize, a: &[f32], lda: usize, c: &mut [f32], ldc: usize, beta: f32) {
+        assert!(beta == 0.0 || beta == 1.0, "beta is 0 or 1");
+        if m == 0 {
+            return;
+        }
+        assert!(a.len() >= (m - 1) * lda + self.k && c.len() >= (m - 1) * ldc + self.n, "a and c fit");
+        match &self.layout {
+            Layout::RowMajor(b) => {
+                let a = ArrayView2::from_shape((m, self.k).strides((lda, 1)), a).expect("a fits");
+                let b = ArrayView2::from_shape((self.k, self.n), &b[..]).expect("b fits");
+                let mut c = ArrayViewMut2::from_shape((m, self.n).strides((ldc, 1)), c).expect("c fits");
+                general_mat_mul(1.0, &a, &b, beta, &mut c);
+            }
+            Layout::Panels(panels) => {
+                #[cfg(target_arch = "x86_64")]
+                {
+                    assert!(has_avx512(), "panels are laid out for AVX-512 only");
+                    // SAFETY: the processor has AVX-512F (checked above); the slices' bounds are
+                    // checked above and the kernel reads and writes only within them.
+                    #[allow(unsafe_code)]
+                    unsafe {
+                        avx512::gemm(self.k, self.n, panels, m, a, lda, c, ldc, beta == 1.0)
+                    };
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                unreachable!("panels are laid out for AVX-512 only: {}", panels.len());
+            }
+        }
+    }
+}
+
+/// Whether the processor has AVX-512F (detected once, at run time).
+fn has_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    use super::{PANEL, ROWS};
+
+    /// [`super::Packed::gemm`] on panels, with AVX-512: per panel, `ROWS` rows of `a` at a time in 2 × `ROWS`
+    /// accumulators, one broadcast of `a` and two loads of the panel per step of `k`.
+    ///
+    /// # Safety
+    /// The processor has AVX-512F; `panels` are `b [k, n]`'s, `a` holds `m` rows of `k` at
+    /// stride `lda`, `c` `m` rows of `n` at stride `ldc`.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn gemm(k: usize, n: usize, panels: &[f32], m: usize, a: &[f32], lda: usize, c: &mut [f32], ldc: usize, add: bool) {
+        for (p, panel) in panels.chunks_exact(k * PANEL).enumerate() {
+            let (j0, cols) = (p * PANEL, PANEL.min(n - p * PANEL));
+            let mut i = 0;
+            while i + ROWS <= m {
+                // SAFETY: rows i..i + ROWS are within a and c (the caller's bounds)
+                unsafe { rows::<ROWS>(panel, k, &a[i * lda..], lda, &mut c[i * ldc + j0..], ldc, cols, add) };
+                i += ROWS;
+            }
+            let rest = m - i;
+            if rest > 0 {
+                let (a, c) = (&a[i * lda..], &mut c[i * ldc + j0..]);
+                // SAFETY: as above, for the last `rest` rows
+                unsafe {
+                    match rest {
+                        1 => rows::<1>(panel, k, a, lda, c, ldc, cols, add),
+                        2 => rows::<2>(panel, k, a, lda, c, ldc, cols, add),
+                        3 => rows::<3>(panel, k, a, lda, c, ldc, cols, add),
+                        4 => rows::<4>(panel, k, a, lda, c, ldc, cols, add),
+                        5 => rows::<5>(panel, k, a, lda, c, ldc, cols, add),
+                        6 => rows::<6>(panel, k, a, lda, c, ldc, cols, add),
+                        _ => rows::<7>(panel, k, a, lda, c, ldc, cols, add),
+                    }
+                }
+            }
+        }
+    }
+
+    /// `R` rows of `c`'s panel columns (the first `cols` of them are real).
+    ///
+    /// # Safety
+    /// AVX-512F; `a` holds `R` rows of `k` at stride `lda`, `c` `R` rows of `cols` at stride
+    /// `ldc`, `panel` is `k × PANEL`.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn rows<const R: usize>(panel: &[f32], k: usize, a: &[f32], lda: usize, c: &mut [f32], ldc: usize, cols: usize, add: bool) {
+        debug_assert!(panel.len() == k * PANEL && a.len() >= (R - 1) * lda + k && c.len() >= (R - 1) * ldc + cols);
+        let mut lo = [_mm512_setzero_ps(); R];
+        let mut hi = [_mm512_setzero_ps(); R];
+        let (pp, ap) = (panel.as_ptr(), a.as_ptr());
+        for r in 0..k {
+            // SAFETY: r < k, so the panel row and a's column r of each of the R rows are in bounds
+            unsafe {
+                let b0 = _mm512_loadu_ps(pp.add(r * PANEL));
+                let b1 = _mm512_loadu_ps(pp.add(r * PANEL + 16));
+                for q in 0..R {
+                    let x = _mm512_set1_ps(*ap.add(q * lda + r));
+                    lo[q] = _mm512_fmadd_ps(x, b0, lo[q]);
+                    hi[q] = _mm512_fmadd_ps(x, b1, hi[q]);
+                }
+            }
+        }
+        // the panel's real columns: all 32, or a masked tail
+        let mask = |from: usize| -> __mmask16 {
+            let w = cols.saturating_sub(from).min(16);
+            if w == 16 { 0xffff } else { ((1u32 << w) - 1) as __mmask16 }
+        };
+        let (m0, m1) = (mask(0), mask(16));
+        let cp = c.as_mut_ptr();
+        for q in 0..R {
+            // SAFETY: the masks keep the stores (and loads) within the row's `cols` values
+            unsafe {
+                let (c0, c1) = (cp.add(q * ldc), cp.add(q * ldc + 16));
+                let (mut v0, mut v1) = (lo[q], hi[q]);
+                if add {
+                    v0 = _mm512_add_ps(v0, _mm512_maskz_loadu_ps(m0, c0));
+                    v1 = _mm512_add_ps(v1, _mm512_maskz_loadu_ps(m1, c1));
+                }
+                _mm512_mask_storeu_ps(c0, m0, v0);
+                _mm512_mask_storeu_ps(c1, m1, v1);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reference(m: usize, k: usize, n: usize, a: &[f32], b: &[f32]) -> Vec<f32> {
+        let mut c = vec![0.0f32; m * n];
+        for i in 0..m {
+            for r in 0..k {
+                for j in 0..n {
+                    c[i * n + j] += a[i * k + r] * b[r * n + j];
+                }
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn packed_products_equal_plain_ones_at_every_edge() {
+        let val = |i: usize| ((i * 7919 % 1000) as f32 / 500.0) - 1.0;
+        for (m, k, n) in [(1, 1, 1), (3, 5, 7), (8, 16, 32), (9, 33, 65), (17, 40, 100), (50, 384, 96)] {
+            let a: Vec<f32> = (0..m * k).map(val).collect();
+            let b: Vec<f32> = (0..k * n).map(|i| val(i + 13)).collect();
+            let want = reference(m, k, n, &a, &b);
+            let tol = 1e-4 * k as f32;
+            for panels in [false, has_avx512()] {
+                let packed = Packed::with_panels(&b, k, n, panels);
+                // overwritten, into a wider c (row stride n + 3), added to
+                let ldc = n + 3;
+                let mut c = vec![7.0f32; m * ldc];
+                packed.gemm(m, &a, k, &mut c, ldc, 0.0);
+                for i in 0..m {
+                    for j in 0..n {
+                        assert!((c[i * ldc + j] - want[i * n + j]).abs() < tol, "{m}×{k}×{n} at {i},{j}");
+                    }
+                    assert!(c[i * ldc + n..(i + 1) * ldc].iter().all(|&x| x == 7.0), "wrote past the row");
+                }
+                packed.gemm(m, &a, k, &mut c, ldc, 1.0);
+                for i in 0..m {
+                    for j in 0..n {
+                        assert!((c[i * ldc + j] - 2.0 * want[i * n + j]).abs() < 2.0 * tol);
+                    }
+                }
+            }
+        }
+    }
 }

@@ -1,6 +1,7 @@
 //! Whisper's encoder computed directly: the graph [`super::whisper_convert`] writes, evaluated
-//! layer by layer with packed matrix products (ndarray's, on `matrixmultiply`, which picks
-//! AVX2/FMA kernels at run time) instead of a general ONNX runtime.
+//! layer by layer with matrix products on weights packed once at load ([`Packed`], AVX-512 where
+//! the processor has it; the attention's products of two computed matrices on ndarray's, on
+//! `matrixmultiply`, which picks its kernels at run time) instead of a general ONNX runtime.
 //!
 //! The encoder is one fixed graph, so its weights are read from the converted ONNX file by name
 //! (the initialisers `conv1.w`, `l0.q.w`, …, `features.gamma`, stored as f32 or f16) and the
@@ -13,7 +14,7 @@
 use ndarray::linalg::general_mat_mul;
 use ndarray::{Array2, ArrayView2, ArrayViewMut2, ShapeBuilder};
 
-use crate::kernels::{exp_neg, gemm};
+use crate::kernels::{Packed, exp_neg};
 use crate::net::onnx::initializer_f32;
 use crate::net::pb;
 
@@ -26,15 +27,16 @@ pub(crate) type NotNative = String;
 
 struct Block {
     ln1: (Vec<f32>, Vec<f32>),
-    /// `[width, 3 · width]`: query (scale folded in), key and value projections side by side.
-    qkv_w: Vec<f32>,
+    /// `[width, 3 · width]`: query (scale folded in), key and value projections side by side
+    /// (the products' right-hand matrices are packed once, at load).
+    qkv_w: Packed,
     qkv_b: Vec<f32>,
-    out_w: Vec<f32>,
+    out_w: Packed,
     out_b: Vec<f32>,
     ln2: (Vec<f32>, Vec<f32>),
-    fc1_w: Vec<f32>,
+    fc1_w: Packed,
     fc1_b: Vec<f32>,
-    fc2_w: Vec<f32>,
+    fc2_w: Packed,
     fc2_b: Vec<f32>,
 }
 
@@ -45,10 +47,10 @@ pub(crate) struct NativeWhisper {
     heads: usize,
     positions: usize,
     /// `[n_mels · 3, width]`, row `c · 3 + k`.
-    conv1_w: Vec<f32>,
+    conv1_w: Packed,
     conv1_b: Vec<f32>,
     /// `[3 · width, width]`, row `k · width + c`.
-    conv2_w: Vec<f32>,
+    conv2_w: Packed,
     conv2_b: Vec<f32>,
     pos: Vec<f32>,
     blocks: Vec<Block>,
@@ -124,18 +126,19 @@ impl NativeWhisper {
             }
             blocks.push(Block {
                 ln1,
-                qkv_w,
+                qkv_w: Packed::new(&qkv_w, width, 3 * width),
                 qkv_b,
-                out_w: take(&format!("{n}.attn_out.w"), &[width, width])?,
+                out_w: Packed::new(&take(&format!("{n}.attn_out.w"), &[width, width])?, width, width),
                 out_b: take(&format!("{n}.attn_out.b"), &[width])?,
                 ln2,
-                fc1_w: take(&format!("{n}.fc1.w"), &[width, 4 * width])?,
+                fc1_w: Packed::new(&take(&format!("{n}.fc1.w"), &[width, 4 * width])?, width, 4 * width),
                 fc1_b: take(&format!("{n}.fc1.b"), &[4 * width])?,
-                fc2_w: take(&format!("{n}.fc2.w"), &[4 * width, width])?,
+                fc2_w: Packed::new(&take(&format!("{n}.fc2.w"), &[4 * width, width])?, 4 * width, width),
                 fc2_b: take(&format!("{n}.fc2.b"), &[width])?,
             });
         }
         let ln_f = (take("features.gamma", &[width])?, take("features.beta", &[width])?);
+        let (conv1_w, conv2_w) = (Packed::new(&conv1_w, n_mels * 3, width), Packed::new(&conv2_w, 3 * width, width));
         Ok(NativeWhisper { n_mels, width, heads, positions, conv1_w, conv1_b, conv2_w, conv2_b, pos, blocks, ln_f })
     }
 
@@ -172,7 +175,7 @@ impl NativeWhisper {
             }
         }
         let mut h1 = bias_rows(&self.conv1_b, m);
-        gemm(m, k1, w, &cols, k1, &self.conv1_w, w, &mut h1, w, 1.0);
+        self.conv1_w.gemm(m, &cols, k1, &mut h1, w, 1.0);
         gelu(&mut h1);
 
         // conv2 (kernel 3, stride 2, padding 1): row t reads h1 rows 2t-1, 2t, 2t+1
@@ -188,7 +191,7 @@ impl NativeWhisper {
             }
         }
         let mut x = bias_rows(&self.conv2_b, t);
-        gemm(t, k2, w, &cols, k2, &self.conv2_w, w, &mut x, w, 1.0);
+        self.conv2_w.gemm(t, &cols, k2, &mut x, w, 1.0);
         gelu(&mut x);
         for (xi, pi) in x.iter_mut().zip(&self.pos[..t * w]) {
             *xi += pi;
@@ -206,7 +209,7 @@ impl NativeWhisper {
         for b in &self.blocks {
             layer_norm(&x, &mut h, w, &b.ln1);
             fill_rows(&mut qkv, &b.qkv_b);
-            gemm(t, w, 3 * w, &h, w, &b.qkv_w, 3 * w, &mut qkv, 3 * w, 1.0);
+            b.qkv_w.gemm(t, &h, w, &mut qkv, 3 * w, 1.0);
             for hd in 0..self.heads {
                 let k = &qkv[w + hd * dh..];
                 let v = &qkv[2 * w + hd * dh..];
@@ -231,13 +234,13 @@ impl NativeWhisper {
             }
             // x += ctx · Wo + bo
             add_rows(&mut x, &b.out_b);
-            gemm(t, w, w, &ctx, w, &b.out_w, w, &mut x, w, 1.0);
+            b.out_w.gemm(t, &ctx, w, &mut x, w, 1.0);
             layer_norm(&x, &mut h, w, &b.ln2);
             fill_rows(&mut ff, &b.fc1_b);
-            gemm(t, w, 4 * w, &h, w, &b.fc1_w, 4 * w, &mut ff, 4 * w, 1.0);
+            b.fc1_w.gemm(t, &h, w, &mut ff, 4 * w, 1.0);
             gelu(&mut ff);
             add_rows(&mut x, &b.fc2_b);
-            gemm(t, 4 * w, w, &ff, 4 * w, &b.fc2_w, w, &mut x, w, 1.0);
+            b.fc2_w.gemm(t, &ff, 4 * w, &mut x, w, 1.0);
         }
         layer_norm(&x, &mut h, w, &self.ln_f);
         Array2::from_shape_vec((t, w), h).expect("t × width")

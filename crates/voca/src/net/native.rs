@@ -14,14 +14,15 @@ use ndarray::Array3;
 
 use super::graph::{ConvLayer, VocaWeights};
 use super::windows::{FrameWindows, window_start};
-use crate::{CODE_DIM, NUM_STYLES, WINDOW, kernels};
+use crate::kernels::{self, Packed};
+use crate::{CODE_DIM, NUM_STYLES, WINDOW};
 
 /// A convolution (kernel 3, stride 2, a zero row after the window) as `[3 · in, out]`, row
 /// `tap · in + i`.
 struct Conv {
     out: usize,
     inp: usize,
-    w: Vec<f32>,
+    w: Packed,
     bias: Vec<f32>,
 }
 
@@ -37,7 +38,7 @@ impl Conv {
                 }
             }
         }
-        Conv { out: o, inp: n, w, bias: c.bias.clone() }
+        Conv { out: o, inp: n, w: Packed::new(&w, 3 * n, o), bias: c.bias.clone() }
     }
 
     /// `x [batch, len, in]` → `[batch, ceil(len / 2), out]`, ReLU applied.
@@ -61,7 +62,7 @@ impl Conv {
         for row in y.chunks_exact_mut(co) {
             row.copy_from_slice(&self.bias);
         }
-        gemm(rows, 3 * ci, co, &cols, &self.w, &mut y, 1.0);
+        self.w.gemm(rows, &cols, 3 * ci, &mut y, co, 1.0);
         y.iter_mut().for_each(|v| *v = v.max(0.0));
         y
     }
@@ -75,7 +76,7 @@ pub(crate) struct NativeNetwork {
     scale: Vec<f32>,
     shift: Vec<f32>,
     /// The first convolution's feature part, `[D, 3 · filters]`, column `tap · filters + o`.
-    conv1x: Vec<f32>,
+    conv1x: Packed,
     /// Its taps on a row outside the clip (the zero padding, batch-normed): `shift · conv1x`.
     outside: Vec<f32>,
     filters1: usize,
@@ -83,12 +84,12 @@ pub(crate) struct NativeNetwork {
     conv1_table: Vec<f32>,
     convs: Vec<Conv>,
     /// FC 1 on the last convolution, `[c4, units]`, and its per-style bias `[style, units]`.
-    fc1: Vec<f32>,
+    fc1: Packed,
     fc1_table: Vec<f32>,
     units: usize,
     c4: usize,
     /// FC 2 `[units, 50]` and its bias.
-    fc2: Vec<f32>,
+    fc2: Packed,
     fc2_b: Vec<f32>,
 }
 
@@ -106,18 +107,19 @@ impl NativeNetwork {
                 }
             }
         }
+        let conv1x = Packed::new(&conv1x, d, 3 * o1);
         let mut outside = vec![0.0f32; 3 * o1];
-        gemm(1, d, 3 * o1, &shift, &conv1x, &mut outside, 0.0);
+        conv1x.gemm(1, &shift, d, &mut outside, 3 * o1, 0.0);
         let conv1_table = w.conv1_style_table();
         let convs = w.conv[1..].iter().map(|c| Conv::new(c, 0..c.in_channels)).collect();
         let (c4, units) = (w.meta.widths.conv[3], w.meta.widths.fc1);
         let fin = w.fc1.in_features;
-        let fc1 = (0..c4).flat_map(|i| (0..units).map(move |o| (o, i))).map(|(o, i)| w.fc1.weight[o * fin + i]).collect();
+        let fc1: Vec<f32> = (0..c4).flat_map(|i| (0..units).map(move |o| (o, i))).map(|(o, i)| w.fc1.weight[o * fin + i]).collect();
         let fc1_table = (0..NUM_STYLES)
             .flat_map(|k| (0..units).map(move |o| (k, o)))
             .map(|(k, o)| w.fc1.bias[o] + w.fc1.weight[o * fin + c4 + k])
             .collect();
-        let fc2 = (0..units).flat_map(|i| (0..CODE_DIM).map(move |o| (o, i))).map(|(o, i)| w.fc2.weight[o * units + i]).collect();
+        let fc2: Vec<f32> = (0..units).flat_map(|i| (0..CODE_DIM).map(move |o| (o, i))).map(|(o, i)| w.fc2.weight[o * units + i]).collect();
         NativeNetwork {
             dim: d,
             ahead: w.meta.window_ahead,
@@ -128,11 +130,11 @@ impl NativeNetwork {
             filters1: o1,
             conv1_table,
             convs,
-            fc1,
+            fc1: Packed::new(&fc1, c4, units),
             fc1_table,
             units,
             c4,
-            fc2,
+            fc2: Packed::new(&fc2, units, CODE_DIM),
             fc2_b: w.fc2.bias.clone(),
         }
     }
@@ -160,7 +162,7 @@ impl NativeNetwork {
                     *x = s * sc + sh;
                 }
             }
-            gemm(rows, d, 3 * o1, &bn, &self.conv1x, &mut taps, 0.0);
+            self.conv1x.gemm(rows, &bn, d, &mut taps, 3 * o1, 0.0);
         }
         let tap_row = |row: isize, tap: usize| -> &[f32] {
             let v = if row >= r0 as isize && row < r1 as isize { &taps[(row as usize - r0) * 3 * o1..] } else { &self.outside[..] };
@@ -202,20 +204,15 @@ impl NativeNetwork {
             let k = s % NUM_STYLES;
             row.copy_from_slice(&self.fc1_table[k * self.units..(k + 1) * self.units]);
         }
-        gemm(batch, self.c4, self.units, &x, &self.fc1, &mut h, 1.0);
+        self.fc1.gemm(batch, &x, self.c4, &mut h, self.units, 1.0);
         h.iter_mut().for_each(|v| *v = tanh(*v));
         let codes = out.as_slice_mut().expect("standard layout");
         for row in codes.chunks_exact_mut(CODE_DIM) {
             row.copy_from_slice(&self.fc2_b);
         }
-        gemm(batch, self.units, CODE_DIM, &h, &self.fc2, codes, 1.0);
+        self.fc2.gemm(batch, &h, self.units, codes, CODE_DIM, 1.0);
         out
     }
-}
-
-/// `c = a · b + beta · c`, all row-major and contiguous.
-fn gemm(m: usize, k: usize, n: usize, a: &[f32], b: &[f32], c: &mut [f32], beta: f32) {
-    kernels::gemm(m, k, n, a, k, b, n, c, n, beta);
 }
 
 /// tanh through `e^{-2|x|}` (absolute error about 1e-7).
