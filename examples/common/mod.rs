@@ -82,38 +82,67 @@ pub struct SceneReady(pub bool);
 #[derive(Resource, Default)]
 pub struct SceneFailed(pub Option<String>);
 
-/// Takes one screenshot to `path` once [`SceneReady`] has held for `frames` frames (the software
-/// renderer needs a few hundred to compile its pipelines), waits for it to be written, and
-/// exits; exits with an error if the scene is not ready after 6000 frames or [`SceneFailed`]
-/// is set. Without a path it only inserts the resources.
+/// Takes one screenshot to `path` once [`SceneReady`] has held and the renderer has every
+/// pipeline it asked for (the software renderer compiles them for a while, in the background),
+/// waits for it to be written, and exits; exits with an error if the scene is not ready after
+/// 6000 frames or [`SceneFailed`] is set. Without a path it only inserts the resources.
 pub struct ScreenshotPlugin {
     path: Option<String>,
     frames: u32,
 }
 
 impl ScreenshotPlugin {
-    /// A screenshot to `path` (if any) `frames` frames after the scene is ready.
+    /// A screenshot to `path` (if any) once the scene has been ready for [`SETTLE_FRAMES`] frames
+    /// with no pipeline still compiling, and at the latest `frames` frames after it is ready.
     pub fn new(path: Option<String>, frames: u32) -> Self {
         ScreenshotPlugin { path, frames }
     }
 }
+
+/// Frames a ready scene is drawn, every pipeline compiled, before its screenshot is taken (the
+/// face's blends settle, and a pipeline a newly drawn mesh asks for is seen as waiting).
+pub const SETTLE_FRAMES: u32 = 12;
 
 #[derive(Resource)]
 struct Shot {
     path: String,
     frames: u32,
     ready_for: u32,
+    /// Frames in a row the renderer had no pipeline waiting.
+    compiled_for: u32,
     waited: u32,
+    taken: bool,
 }
+
+/// Pipelines the render world is still compiling, as its last frame saw them.
+#[derive(Resource, Clone, Default)]
+struct WaitingPipelines(std::sync::Arc<std::sync::atomic::AtomicUsize>);
+
+/// Set once the screenshot is written.
+#[derive(Resource, Default)]
+struct Captured(bool);
 
 impl Plugin for ScreenshotPlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<SceneReady>().init_resource::<SceneFailed>();
         if let Some(path) = &self.path {
-            app.insert_resource(Shot { path: path.clone(), frames: self.frames, ready_for: 0, waited: 0 })
+            let waiting = WaitingPipelines::default();
+            waiting.0.store(usize::MAX, std::sync::atomic::Ordering::Relaxed);
+            if let Some(render) = app.get_sub_app_mut(bevy::render::RenderApp) {
+                render
+                    .insert_resource(waiting.clone())
+                    .add_systems(bevy::render::Render, count_waiting_pipelines.in_set(bevy::render::RenderSystems::Cleanup));
+            }
+            app.insert_resource(waiting)
+                .init_resource::<Captured>()
+                .insert_resource(Shot { path: path.clone(), frames: self.frames, ready_for: 0, compiled_for: 0, waited: 0, taken: false })
                 .add_systems(Last, take_screenshot);
         }
     }
+}
+
+fn count_waiting_pipelines(cache: Res<bevy::render::render_resource::PipelineCache>, waiting: Res<WaitingPipelines>) {
+    waiting.0.store(cache.waiting_pipelines().count(), std::sync::atomic::Ordering::Relaxed);
 }
 
 fn take_screenshot(
@@ -121,11 +150,17 @@ fn take_screenshot(
     mut shot: ResMut<Shot>,
     ready: Res<SceneReady>,
     failed: Res<SceneFailed>,
+    waiting: Res<WaitingPipelines>,
+    captured: Res<Captured>,
     mut exit: MessageWriter<AppExit>,
 ) {
     if let Some(why) = &failed.0 {
         error!("no screenshot: {why}");
         exit.write(AppExit::error());
+        return;
+    }
+    if captured.0 {
+        exit.write(AppExit::Success);
         return;
     }
     shot.waited += 1;
@@ -137,12 +172,24 @@ fn take_screenshot(
         return;
     }
     shot.ready_for += 1;
-    if shot.ready_for == shot.frames {
-        commands.spawn(Screenshot::primary_window()).observe(save_to_disk(shot.path.clone()));
+    let none_waiting = waiting.0.load(std::sync::atomic::Ordering::Relaxed) == 0;
+    shot.compiled_for = if none_waiting { shot.compiled_for + 1 } else { 0 };
+    let settled = shot.ready_for >= SETTLE_FRAMES && shot.compiled_for >= SETTLE_FRAMES;
+    if !shot.taken && (settled || shot.ready_for >= shot.frames) {
+        shot.taken = true;
+        info!("screenshot {} frames after the scene was ready ({} frames in all)", shot.ready_for, shot.waited);
+        let mut save = save_to_disk(shot.path.clone());
+        commands.spawn(Screenshot::primary_window()).observe(
+            move |c: On<bevy::render::view::screenshot::ScreenshotCaptured>, mut done: ResMut<Captured>| {
+                save(c);
+                done.0 = true;
+            },
+        );
     }
-    // the capture is read back and written a few frames later (frames are slow in software)
-    if shot.ready_for == shot.frames + 30 {
-        exit.write(AppExit::Success);
+    // the capture is read back a few frames later (frames are slow in software)
+    if shot.taken && shot.ready_for >= shot.frames.max(SETTLE_FRAMES) + 600 {
+        error!("the screenshot was not written");
+        exit.write(AppExit::error());
     }
 }
 
