@@ -42,5 +42,6 @@ fi
 timings=()
 if [ -n "${VOCA_CARGO_TIMINGS:-}" ]; then timings=(--timings); fi
 start=$(date +%s)
-cargo clippy --workspace --all-features --all-targets --locked "${timings[@]}" -- -D warnings
+# in the test profile: its build scripts and proc macros are the tests' (already built by tools/test.sh)
+cargo clippy --workspace --all-features --all-targets --profile test --locked "${timings[@]}" -- -D warnings
 echo "lint.sh: clippy finished in $(( $(date +%s) - start )) s"

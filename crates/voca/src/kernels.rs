@@ -1,7 +1,7 @@
-//! Small numeric kernels the directly computed networks share: a matrix product with a fixed
-//! right-hand matrix packed once at load ([`Packed`], AVX-512 where the processor has it), and an
-//! `e^x` that vectorises. Products of two computed matrices (the attention's) use ndarray's
-//! (matrixmultiply's packed kernels).
+//! Small numeric kernels the directly computed networks share: a matrix product with a right-hand
+//! matrix laid out once ([`Packed`], AVX-512 where the processor has it: the fixed weights at load,
+//! the attention's keys and values once per head for all its query blocks), and an `e^x` that
+//! vectorises.
 
 use ndarray::linalg::general_mat_mul;
 use ndarray::{ArrayView2, ArrayViewMut2, ShapeBuilder};
@@ -56,15 +56,45 @@ impl Packed {
 
     fn with_panels(b: &[f32], k: usize, n: usize, panels: bool) -> Packed {
         assert_eq!(b.len(), k * n, "b is k × n");
+        Self::strided_with_panels(b, k, n, n, 1, panels)
+    }
+
+    /// Lays out `b [k, n]` read from `src` with `b[r][c] = src[r · row_stride + c · col_stride]`
+    /// (a computed matrix, such as the attention's keys seen transposed or its values, laid out
+    /// once for the many products that read it).
+    pub(crate) fn strided(src: &[f32], k: usize, n: usize, row_stride: usize, col_stride: usize) -> Packed {
+        Self::strided_with_panels(src, k, n, row_stride, col_stride, has_avx512())
+    }
+
+    fn strided_with_panels(src: &[f32], k: usize, n: usize, rs: usize, cs: usize, panels: bool) -> Packed {
+        assert!(k > 0 && n > 0 && src.len() > (k - 1) * rs + (n - 1) * cs, "b fits in src");
         if !panels {
-            return Packed { k, n, layout: Layout::RowMajor(b.to_vec()) };
+            let mut data = Vec::with_capacity(k * n);
+            for r in 0..k {
+                if cs == 1 {
+                    data.extend_from_slice(&src[r * rs..r * rs + n]);
+                } else {
+                    data.extend((0..n).map(|c| src[r * rs + c * cs]));
+                }
+            }
+            return Packed { k, n, layout: Layout::RowMajor(data) };
         }
         let count = n.div_ceil(PANEL);
         let mut data = vec![0.0f32; count * k * PANEL];
         for p in 0..count {
             let (j0, j1) = (p * PANEL, ((p + 1) * PANEL).min(n));
-            for r in 0..k {
-                data[(p * k + r) * PANEL..(p * k + r) * PANEL + (j1 - j0)].copy_from_slice(&b[r * n + j0..r * n + j1]);
+            let panel = &mut data[p * k * PANEL..(p + 1) * k * PANEL];
+            if cs == 1 {
+                for r in 0..k {
+                    panel[r * PANEL..r * PANEL + (j1 - j0)].copy_from_slice(&src[r * rs + j0..r * rs + j1]);
+                }
+            } else {
+                // column by column: each of b's columns is a run of src when rows are adjacent
+                for j in j0..j1 {
+                    for r in 0..k {
+                        panel[r * PANEL + (j - j0)] = src[r * rs + j * cs];
+                    }
+                }
             }
         }
         Packed { k, n, layout: Layout::Panels(data) }
@@ -218,6 +248,31 @@ mod tests {
             }
         }
         c
+    }
+
+    #[test]
+    fn strided_layouts_equal_the_matrix_they_read() {
+        let val = |i: usize| ((i * 7919 % 1000) as f32 / 500.0) - 1.0;
+        for (m, k, n) in [(1, 1, 1), (5, 3, 40), (9, 64, 77), (8, 70, 64)] {
+            // src holds b transposed, 5 floats apart, and b itself, at a row stride of n + 2
+            let (rs, cs) = (n + 2, 1);
+            let src: Vec<f32> = (0..k * rs).map(|i| val(i + 3)).collect();
+            let b: Vec<f32> = (0..k * n).map(|i| src[(i / n) * rs + (i % n) * cs]).collect();
+            let tsrc: Vec<f32> = (0..n * k * 5).map(|i| if i % 5 == 0 { b[(i / 5 % k) * n + i / 5 / k] } else { f32::NAN }).collect();
+            let a: Vec<f32> = (0..m * k).map(val).collect();
+            let want = reference(m, k, n, &a, &b);
+            for panels in [false, has_avx512()] {
+                for packed in
+                    [Packed::strided_with_panels(&src, k, n, rs, cs, panels), Packed::strided_with_panels(&tsrc, k, n, 5, 5 * k, panels)]
+                {
+                    let mut c = vec![0.0f32; m * n];
+                    packed.gemm(m, &a, k, &mut c, n, 0.0);
+                    for (x, y) in c.iter().zip(&want) {
+                        assert!((x - y).abs() < 1e-4 * k as f32, "{m}×{k}×{n}: {x} against {y}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -11,8 +11,7 @@
 //! as the tract plan it replaces. [`super::WhisperEncoder`] uses it whenever the file is such a
 //! graph and falls back to tract otherwise; the tests hold both to the same output.
 
-use ndarray::linalg::general_mat_mul;
-use ndarray::{Array2, ArrayView2, ArrayViewMut2, ShapeBuilder};
+use ndarray::Array2;
 
 use crate::kernels::{Packed, exp_neg};
 use crate::net::onnx::initializer_f32;
@@ -211,25 +210,19 @@ impl NativeWhisper {
             fill_rows(&mut qkv, &b.qkv_b);
             b.qkv_w.gemm(t, &h, w, &mut qkv, 3 * w, 1.0);
             for hd in 0..self.heads {
-                let k = &qkv[w + hd * dh..];
-                let v = &qkv[2 * w + hd * dh..];
-                let kv = ArrayView2::from_shape((dh, t).strides((1, 3 * w)), k).expect("key view");
-                let vv = ArrayView2::from_shape((t, dh).strides((3 * w, 1)), v).expect("value view");
+                // the head's keys (seen as Kᵀ, [dh, t]) and values ([t, dh]) laid out once for
+                // all its query blocks
+                let kt = Packed::strided(&qkv[w + hd * dh..], dh, t, 1, 3 * w);
+                let vp = Packed::strided(&qkv[2 * w + hd * dh..], t, dh, 3 * w, 1);
                 for r0 in (0..t).step_by(block) {
                     let rows = block.min(t - r0);
                     let scores = &mut scores[..rows * t];
-                    // scores = Q Kᵀ (the query carries 1/√dh), over strided views of qkv
-                    let q = &qkv[r0 * 3 * w + hd * dh..];
-                    let qv = ArrayView2::from_shape((rows, dh).strides((3 * w, 1)), q).expect("query view");
-                    let mut sv = ArrayViewMut2::from_shape((rows, t), &mut scores[..]).expect("scores");
-                    general_mat_mul(1.0, &qv, &kv, 0.0, &mut sv);
+                    // scores = Q Kᵀ (the query carries 1/√dh)
+                    kt.gemm(rows, &qkv[r0 * 3 * w + hd * dh..], 3 * w, scores, t, 0.0);
                     for row in scores.chunks_exact_mut(t) {
                         softmax(row);
                     }
-                    let pv = ArrayView2::from_shape((rows, t), &scores[..]).expect("scores");
-                    let c = &mut ctx[r0 * w + hd * dh..];
-                    let mut cv = ArrayViewMut2::from_shape((rows, dh).strides((w, 1)), c).expect("context view");
-                    general_mat_mul(1.0, &pv, &vv, 0.0, &mut cv);
+                    vp.gemm(rows, scores, t, &mut ctx[r0 * w + hd * dh..], w, 0.0);
                 }
             }
             // x += ctx · Wo + bo
