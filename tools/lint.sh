@@ -10,13 +10,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/bevy_voca/target}"
-export CARGO_TERM_COLOR=never
-export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
-if command -v clang >/dev/null && command -v mold >/dev/null; then
-  export CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_LINKER="${CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_LINKER:-clang}"
-  export CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUSTFLAGS="${CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUSTFLAGS:--C link-arg=-fuse-ld=mold}"
-fi
+source tools/build-env.sh
 
 python3 tools/check_modules.py
 cargo fmt --all --check

@@ -32,18 +32,8 @@ as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-re
 # tests: node and npm for the Khronos glTF-Validator
 command -v npm >/dev/null || as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends nodejs npm
 
-# A target directory outside the clone serves as a cache between runs on the same machine;
-# a fresh machine builds everything from scratch here.
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/bevy_voca/target}"
-export CARGO_TERM_COLOR=never
-# a one-off build of everything: incremental compilation's bookkeeping only costs time here
-export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
-# a faster linker for the many large test binaries, where present (installed above; without
-# them a plain `cc` links)
-if command -v clang >/dev/null && command -v mold >/dev/null; then
-  export CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_LINKER="${CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_LINKER:-clang}"
-  export CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUSTFLAGS="${CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUSTFLAGS:--C link-arg=-fuse-ld=mold}"
-fi
+# the target folder, the linker, incremental compilation off
+source tools/build-env.sh
 
 # Nothing may be skipped in CI: a download or install that fails stops the run (and the tests,
 # run with CI=true, fail when their data or tool is missing). VOCA_CI_FAIL_DOWNLOAD=NAME makes

@@ -1,0 +1,13 @@
+# The build's environment, shared by tools/test.sh and tools/lint.sh (sourced, not run).
+# A target directory outside the clone serves as a cache between runs on the same machine;
+# a fresh machine builds everything from scratch here.
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/bevy_voca/target}"
+export CARGO_TERM_COLOR=never
+# a one-off build of everything: incremental compilation's bookkeeping only costs time here
+export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
+# a faster linker for the many large test binaries, where present (tools/test.sh installs
+# them; without them a plain `cc` links)
+if command -v clang >/dev/null && command -v mold >/dev/null; then
+  export CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_LINKER="${CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_LINKER:-clang}"
+  export CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUSTFLAGS="${CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUSTFLAGS:--C link-arg=-fuse-ld=mold}"
+fi
