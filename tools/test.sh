@@ -32,20 +32,13 @@ as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-re
 # tests: node and npm for the Khronos glTF-Validator
 command -v npm >/dev/null || as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends nodejs npm
 
-# the target folder, the linker, incremental compilation off
+# the target folder, the linker, incremental compilation off; download()
 source tools/build-env.sh
 
 # Nothing may be skipped in CI: a download or install that fails stops the run (and the tests,
 # run with CI=true, fail when their data or tool is missing). VOCA_CI_FAIL_DOWNLOAD=NAME makes
-# the named download fail on purpose (anny, gltf-validator, numpy), to check that it does.
-download() {
-  local name="$1"; shift
-  if [ "${VOCA_CI_FAIL_DOWNLOAD:-}" = "$name" ]; then
-    echo "test.sh: the $name download fails on purpose (VOCA_CI_FAIL_DOWNLOAD=$name)" >&2
-    return 1
-  fi
-  "$@" || { echo "test.sh: the $name download failed" >&2; return 1; }
-}
+# the named download fail on purpose (anny, gltf-validator, numpy; cargo-deny in tools/lint.sh),
+# to check that it does.
 
 # The default head is rebuilt from the CC0 MakeHuman data in the `anny` wheel and compared with
 # the committed asset.
