@@ -644,8 +644,11 @@ fn bake(args: BakeArgs) -> Result<bool> {
                 streamed.lock().expect("no panics hold the lock").push(stats);
                 codes
             }
-            None if with_prosody => pipeline.run(&clip)?.with_prosody(analyse(&clip, &ProsodyConfig::default())),
-            None => pipeline.run(&clip)?,
+            None => {
+                // one style's bake runs the network for that style alone
+                let codes = if args.all_styles { pipeline.run(&clip)? } else { pipeline.run_style(&clip, &settings.style)? };
+                if with_prosody { codes.with_prosody(analyse(&clip, &ProsodyConfig::default())) } else { codes }
+            }
         };
         let bytes = match single_format {
             Format::Npy if glb.targets == MorphTargets::Arkit => {
@@ -744,7 +747,7 @@ fn rhubarb(args: RhubarbArgs) -> ExitCode {
         if !args.quiet && !args.machine_readable {
             eprintln!("Generating lip sync data for {}.", args.audio.display());
         }
-        let codes = pipeline.run(&audio)?;
+        let codes = pipeline.run_style(&audio, &BakeSettings::default().style)?;
         report("progress", serde_json::json!({"value": 0.9}));
         let format = match args.export_format {
             RhubarbFormat::Tsv => Format::RhubarbTsv,

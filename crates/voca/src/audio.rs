@@ -21,7 +21,7 @@ use std::io::{self, BufReader, Cursor, Read};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::Path;
 
-use rubato::{Resampler, SincFixedIn, SincInterpolationParameters, SincInterpolationType, WindowFunction, calculate_cutoff};
+use rubato::{FftFixedInOut, Resampler, SincFixedIn, SincInterpolationParameters, SincInterpolationType, WindowFunction, calculate_cutoff};
 use symphonia::core::codecs::audio::AudioDecoderOptions;
 use symphonia::core::codecs::audio::well_known::{CODEC_ID_MP1, CODEC_ID_MP2, CODEC_ID_MP3, CODEC_ID_VORBIS};
 use symphonia::core::errors::Error as SymphoniaError;
@@ -346,7 +346,70 @@ pub fn resample(samples: &[f32], from: u32, to: u32) -> Vec<f32> {
     if expected == 0 {
         return Vec::new();
     }
-    sinc_resample(samples, from, to, expected).unwrap_or_else(|| linear_resample(samples, from, to, expected))
+    fft_resample(samples, from, to, expected)
+        .or_else(|| sinc_resample(samples, from, to, expected))
+        .unwrap_or_else(|| linear_resample(samples, from, to, expected))
+}
+
+/// Largest reduced rate term for which [`fft_resample`] is used (its blocks are a multiple of it).
+const FFT_RATE_TERM_MAX: u64 = 2048;
+/// Largest sample magnitude [`fft_resample`] takes (a block's spectrum sums up to 8192 of them).
+const FFT_SAMPLE_MAX: f32 = 1e30;
+/// Shortest block of the FFT resampler, in input and in output samples (its filter is as long as
+/// the input block).
+const FFT_BLOCK_MIN: usize = 512;
+
+/// Rubato's `FftFixedInOut`, time-aligned and with the tail flushed: blocks of `k · f` input
+/// samples become `k · t` output samples (`f : t` the rates in lowest terms), through a
+/// Blackman–Harris² windowed-sinc low-pass as long as a block, applied by overlap-add in the
+/// frequency domain. For 22.05 kHz to 16 kHz that is an 882-tap filter (40 ms) at a few dozen
+/// operations per sample, against the sinc resampler's two 360-tap products per output sample:
+/// the same passband to within 0.1 % of the output's Nyquist frequency, a tenth of the time.
+/// `None` for rate pairs whose lowest terms are larger than [`FFT_RATE_TERM_MAX`].
+fn fft_resample(samples: &[f32], from: u32, to: u32, expected: usize) -> Option<Vec<f32>> {
+    let g = gcd(u64::from(from), u64::from(to));
+    let (f, t) = (u64::from(from) / g, u64::from(to) / g);
+    // samples so large that a block's spectrum could overflow (corrupt float data) take the
+    // sinc resampler, which sums fewer of them
+    if f > FFT_RATE_TERM_MAX || t > FFT_RATE_TERM_MAX || samples.iter().any(|x| x.abs() > FFT_SAMPLE_MAX) {
+        return None;
+    }
+    let (f, t) = (f as usize, t as usize);
+    // an even number of units, so that both block lengths are even and the filter's delay (half
+    // a block) is a whole number of samples on both sides
+    // a block of at least FFT_BLOCK_MIN samples on either side: the filter's transition band
+    // narrows with the shorter block
+    let units = FFT_BLOCK_MIN.div_ceil(f).max(FFT_BLOCK_MIN.div_ceil(t)).next_multiple_of(2);
+    let (block_in, block_out) = (units * f, units * t);
+    let mut resampler = match cached_fft_resampler(from, to) {
+        Some(r) => r,
+        None => Box::new(FftFixedInOut::<f32>::new(from as usize, to as usize, block_in, 1).ok()?),
+    };
+    if resampler.input_frames_next() != block_in || resampler.output_frames_next() != block_out {
+        return None;
+    }
+    // output sample n of the blocks lies at input position n·f/t − block_in/2: dropping the
+    // first block_out/2 puts output m at m·f/t
+    let skip = block_out / 2;
+    let needed = skip + expected;
+    let mut out: Vec<f32> = Vec::with_capacity(needed + block_out);
+    let mut input = vec![0f32; block_in];
+    let mut output = vec![vec![0f32; block_out]];
+    let mut pos = 0usize;
+    while out.len() < needed {
+        input.fill(0.0);
+        if pos < samples.len() {
+            let hi = (pos + block_in).min(samples.len());
+            input[..hi - pos].copy_from_slice(&samples[pos..hi]);
+        }
+        pos += block_in;
+        let (_, n) = resampler.process_into_buffer(&[&input[..]], &mut output, None).ok()?;
+        out.extend_from_slice(&output[0][..n]);
+    }
+    keep_fft_resampler(from, to, resampler);
+    out.drain(..skip);
+    out.truncate(expected);
+    Some(out)
 }
 
 /// Rubato's `SincFixedIn`, with the time offset removed and the tail flushed.
@@ -437,6 +500,30 @@ fn cached_resampler(from: u32, to: u32) -> Option<Box<SincFixedIn<f32>>> {
         r.reset();
         Some(r)
     })
+}
+
+type CachedFftResampler = (u32, u32, Box<FftFixedInOut<f32>>);
+
+thread_local! {
+    static FFT_RESAMPLERS: std::cell::RefCell<Vec<CachedFftResampler>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// A kept FFT resampler for `from` → `to` (as [`cached_resampler`]).
+fn cached_fft_resampler(from: u32, to: u32) -> Option<Box<FftFixedInOut<f32>>> {
+    FFT_RESAMPLERS.with_borrow_mut(|cache| {
+        let i = cache.iter().position(|(f, t, _)| (*f, *t) == (from, to))?;
+        let (_, _, mut r) = cache.remove(i);
+        r.reset();
+        Some(r)
+    })
+}
+
+/// Puts an FFT resampler back in front of its cache.
+fn keep_fft_resampler(from: u32, to: u32, resampler: Box<FftFixedInOut<f32>>) {
+    FFT_RESAMPLERS.with_borrow_mut(|cache| {
+        cache.insert(0, (from, to, resampler));
+        cache.truncate(CACHED_RESAMPLERS);
+    });
 }
 
 /// Puts a resampler back in front of the cache (dropping the least recently used).
@@ -727,8 +814,19 @@ enum WavAttempt {
 
 /// Reads a WAV file with hound (integer PCM of 8/16/24/32 bits, 32-bit float).
 fn decode_wav_hound(input: &Input<'_>, source: &str, opts: &AudioOptions) -> Result<WavAttempt, AudioError> {
+    // hound reads sample by sample: through a reader of a known type those reads inline (through
+    // a `Box<dyn Read>` each sample was a call, most of a voice line's load time)
+    match input {
+        Input::File { path, .. } => {
+            let file = File::open(path).map_err(|error| AudioError::Io { source: source.to_string(), error })?;
+            decode_wav_hound_from(BufReader::with_capacity(1 << 16, file), input, source, opts)
+        }
+        Input::Memory(bytes) => decode_wav_hound_from(Cursor::new(*bytes), input, source, opts),
+    }
+}
+
+fn decode_wav_hound_from<R: Read>(reader: R, input: &Input<'_>, source: &str, opts: &AudioOptions) -> Result<WavAttempt, AudioError> {
     let io_err = |error| AudioError::Io { source: source.to_string(), error };
-    let reader = input.reader().map_err(io_err)?;
     let mut wav = match hound::WavReader::new(reader) {
         Ok(wav) => wav,
         Err(hound::Error::IoError(e)) if is_eof(&e, input) => {
@@ -747,7 +845,12 @@ fn decode_wav_hound(input: &Input<'_>, source: &str, opts: &AudioOptions) -> Res
     let mut mono = Vec::with_capacity(capacity as usize);
 
     let read = match (spec.sample_format, spec.bits_per_sample) {
-        (hound::SampleFormat::Int, bits @ (8 | 16 | 24 | 32)) => {
+        // the common case in bulk: hound has read the header and stands at the samples
+        (hound::SampleFormat::Int, 16) => {
+            let samples = u64::from(wav.len());
+            read_pcm16(wav.into_inner(), samples, channels, limit, &mut mono)
+        }
+        (hound::SampleFormat::Int, bits @ (8 | 24 | 32)) => {
             let scale = 1.0 / f64::from(1u32 << (bits - 1));
             let convert = |s: i32| (f64::from(s) * scale) as f32;
             read_hound(wav.samples::<i32>(), channels, limit, &mut mono, convert)
@@ -828,6 +931,39 @@ fn read_hound<S>(
         }
     }
     push_downmixed(mono, &interleaved, channels);
+    Ok(())
+}
+
+/// [`read_hound`] for `samples` 16-bit little-endian samples read in blocks straight from the
+/// data chunk, converted exactly as hound's samples are (`s / 32768`), with its errors: an
+/// `UnexpectedEof` I/O error where the data ends early (after the whole frames read before it),
+/// and the same stop at the length limit.
+fn read_pcm16<R: Read>(mut reader: R, samples: u64, channels: usize, limit: u64, mono: &mut Vec<f32>) -> hound::Result<()> {
+    let mut buf = vec![0u8; 2 * channels.max(1) * 4096];
+    let mut interleaved = Vec::with_capacity(buf.len() / 2);
+    let mut left = samples.saturating_mul(2);
+    while left > 0 {
+        let want = buf.len().min(usize::try_from(left).unwrap_or(usize::MAX));
+        let mut got = 0;
+        while got < want {
+            match reader.read(&mut buf[got..want]) {
+                Ok(0) => break,
+                Ok(n) => got += n,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(hound::Error::IoError(e)),
+            }
+        }
+        interleaved.clear();
+        interleaved.extend(buf[..got].chunks_exact(2).map(|b| f32::from(i16::from_le_bytes([b[0], b[1]])) / 32768.0));
+        push_downmixed(mono, &interleaved, channels);
+        left -= got as u64;
+        if got < want {
+            return Err(hound::Error::IoError(io::Error::new(io::ErrorKind::UnexpectedEof, "the data ends early")));
+        }
+        if mono.len() as u64 > limit {
+            return Err(hound::Error::FormatError("longer than the length limit"));
+        }
+    }
     Ok(())
 }
 
@@ -1153,6 +1289,49 @@ mod tests {
         }
     }
 
+    /// RMS of `x`.
+    fn rms(x: &[f32]) -> f32 {
+        (x.iter().map(|v| v * v).sum::<f32>() / x.len().max(1) as f32).sqrt()
+    }
+
+    #[test]
+    fn the_fft_resampler_passes_the_speech_band_at_least_as_exactly_as_the_sinc_resampler_and_stops_aliases() {
+        let tone = |rate: u32, hz: f32, n: usize| -> Vec<f32> {
+            (0..n).map(|i| (std::f32::consts::TAU * hz * i as f32 / rate as f32).sin() * 0.25).collect()
+        };
+        for (from, to) in [(22_050u32, 16_000u32), (44_100, 16_000), (48_000, 16_000), (8_000, 16_000), (32_000, 16_000), (16_000, 22_050)]
+        {
+            let n = from as usize; // one second
+            let expected = resampled_len(n, from, to);
+            // away from the clip's edges (where both filters see the zeros outside it)
+            let mid = expected / 10..expected - expected / 10;
+            let err = |y: &[f32], ideal: &[f32]| {
+                let d: Vec<f32> = y[mid.clone()].iter().zip(&ideal[mid.clone()]).map(|(a, b)| a - b).collect();
+                rms(&d) / rms(&ideal[mid.clone()])
+            };
+            // up to 0.44 of the lower rate: 7 kHz for 16 kHz output
+            for share in [0.01f32, 0.08, 0.25, 0.44] {
+                let hz = share * from.min(to) as f32;
+                let (x, ideal) = (tone(from, hz, n), tone(to, hz, expected));
+                let fft = fft_resample(&x, from, to, expected).expect("small rate terms");
+                let sinc = sinc_resample(&x, from, to, expected).unwrap();
+                assert_eq!(fft.len(), expected);
+                let (ef, es) = (err(&fft, &ideal), err(&sinc, &ideal));
+                assert!(ef < 2e-3 && ef <= es + 1e-4, "{from} -> {to}, {hz} Hz: FFT resampler off by {ef}, sinc by {es}");
+            }
+            // what lies above the output's Nyquist frequency does not fold back into it
+            if from > to {
+                let alias = tone(from, 0.56 * to as f32, n);
+                let folded = fft_resample(&alias, from, to, expected).unwrap();
+                let level = rms(&folded[mid.clone()]) / rms(&alias);
+                assert!(level < 1e-3, "{from} -> {to}: a tone at 0.56 of the output rate comes through at {level}");
+            }
+        }
+        // rate pairs whose lowest terms are large go to the sinc resampler
+        assert!(fft_resample(&[0.0; 100], 44_101, 16_000, 36).is_none());
+        assert_eq!(resample(&[0.5; 100], 44_101, 16_000).len(), resampled_len(100, 44_101, 16_000));
+    }
+
     #[test]
     fn a_kept_resampler_gives_what_a_new_one_gives() {
         // A thread of its own: the cache starts empty, so the first call builds each resampler.
@@ -1171,6 +1350,11 @@ mod tests {
             }
             assert_eq!(resample(&a, 44_100, 16_000), first);
             RESAMPLERS.with_borrow(|cache| assert!(cache.len() <= CACHED_RESAMPLERS));
+            FFT_RESAMPLERS.with_borrow(|cache| assert!(cache.len() <= CACHED_RESAMPLERS));
+            // an odd rate pair, through the sinc resampler and its cache
+            let odd = resample(&a, 44_101, 16_000);
+            assert_eq!(resample(&b, 44_101, 16_000).len(), resampled_len(b.len(), 44_101, 16_000));
+            assert_eq!(resample(&a, 44_101, 16_000), odd);
         })
         .join()
         .unwrap();

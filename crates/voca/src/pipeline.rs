@@ -5,7 +5,7 @@ use thiserror::Error;
 use crate::anim::CodeClip;
 use crate::audio::AudioClip;
 use crate::features::{FeatureError, SpeechEncoder, encoder_by_name};
-use crate::net::{FrameWindows, ModelError, VocaModel};
+use crate::net::{FrameWindows, ModelError, StyleMix, VocaModel};
 
 /// Errors of inference on a clip.
 #[derive(Debug, Error)]
@@ -65,6 +65,17 @@ impl Pipeline {
         let features = self.encoder.encode(clip)?;
         let windows = FrameWindows::from_features(&features);
         let codes = self.model.codes(&windows)?;
+        Ok(CodeClip::new(codes, clip.duration()))
+    }
+
+    /// [`Pipeline::run`] for one style mix: the network runs for the styles the mix weighs only,
+    /// and the clip's other styles are the neutral face ([`VocaModel::codes_for_style`]). What a
+    /// bake of one style needs, at a fraction of the cost; a clip whose style changes as it plays
+    /// needs [`Pipeline::run`].
+    pub fn run_style(&self, clip: &AudioClip, style: &StyleMix) -> Result<CodeClip, PipelineError> {
+        let features = self.encoder.encode(clip)?;
+        let windows = FrameWindows::from_features(&features);
+        let codes = self.model.codes_for_style(&windows, style)?;
         Ok(CodeClip::new(codes, clip.duration()))
     }
 }

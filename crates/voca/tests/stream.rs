@@ -366,3 +366,32 @@ fn a_stream_hands_out_each_frames_nod_with_its_code_and_nods_as_the_whole_line_d
         assert!(stray * 4 <= prosody.accents.len(), "{name}: {stray} of {} accents not the whole line's", prosody.accents.len());
     }
 }
+
+#[test]
+fn a_one_style_run_gives_that_style_bit_for_bit_and_the_neutral_face_elsewhere() {
+    // both shipped models (gate, seal and labiodental layers included) on the demo line
+    let live = Pipeline::for_model(VocaModel::load(root().join("assets/models/voca-live.onnx")).unwrap()).unwrap();
+    let clip = demo();
+    for (name, p) in [("live", live), ("whisper", pipeline())] {
+        let all = p.run(&clip).unwrap();
+        let mut mixes: Vec<StyleMix> = (0..8).map(|k| StyleMix::one_hot(k).unwrap()).collect();
+        mixes.push(StyleMix::new(&[0.0, 0.3, 0.0, 0.0, 0.7, 0.0, 0.0, 0.0]).unwrap());
+        for mix in &mixes {
+            let one = p.run_style(&clip, mix).unwrap();
+            assert_eq!(one.frames(), all.frames());
+            assert_eq!(one.mixed(mix), all.mixed(mix), "{name}: {:?}", mix.weights());
+            // each style the mix weighs is the full run's, the others are the neutral face
+            for k in 0..8 {
+                let style = one.codes.slice(ndarray::s![.., k, ..]);
+                if mix.weights()[k] > 0.0 {
+                    assert_eq!(style, all.codes.slice(ndarray::s![.., k, ..]), "{name}: style {k}");
+                } else {
+                    assert!(style.iter().all(|c| *c == 0.0), "{name}: style {k}");
+                }
+            }
+        }
+        // a mix of every style is the full run
+        let even = StyleMix::new(&[1.0; 8]).unwrap();
+        assert_eq!(p.run_style(&clip, &even).unwrap(), all, "{name}");
+    }
+}

@@ -140,9 +140,10 @@ pub struct LogMel {
     config: LogMelConfig,
     name: String,
     window: Vec<f32>,
-    filters: MelFilterbank,
     /// Non-zero bin range of each band (the filters are triangles).
     ranges: Vec<(usize, usize)>,
+    /// Each band's weights over its range, contiguous.
+    weights: Vec<Vec<f32>>,
     fft: Arc<dyn RealToComplex<f32>>,
 }
 
@@ -184,8 +185,9 @@ impl LogMel {
                 (first, last)
             })
             .collect();
+        let weights = filters.rows().into_iter().zip(&ranges).map(|(r, &(a, b))| r.slice(ndarray::s![a..b]).to_vec()).collect();
         let fft = RealFftPlanner::<f32>::new().plan_fft_forward(config.n_fft);
-        LogMel { config, name, window, filters, ranges, fft }
+        LogMel { config, name, window, ranges, weights, fft }
     }
 
     /// The configuration.
@@ -222,14 +224,33 @@ impl LogMel {
         for (k, x) in buf.input.iter_mut().enumerate() {
             *x = sample(start + k as isize) * self.window[k];
         }
+        self.finish_frame(buf, out);
+    }
+
+    /// [`LogMel::frame_energies`] of a clip's samples (reflected at both ends), read straight
+    /// from the slice where the frame lies inside it.
+    pub fn frame_energies_of(&self, t: usize, samples: &[f32], buf: &mut MelScratch, out: &mut [f32]) {
+        let c = &self.config;
+        let start = (t * c.hop).checked_sub(c.n_fft / 2);
+        match start.and_then(|s| samples.get(s..s + c.n_fft)) {
+            Some(frame) => {
+                for ((x, &v), &w) in buf.input.iter_mut().zip(frame).zip(&self.window) {
+                    *x = v * w;
+                }
+                self.finish_frame(buf, out);
+            }
+            None => self.frame_energies(t, |i| reflect(samples, i), buf, out),
+        }
+    }
+
+    /// The band energies of the windowed frame in `buf.input`.
+    fn finish_frame(&self, buf: &mut MelScratch, out: &mut [f32]) {
         self.fft.process_with_scratch(&mut buf.input, &mut buf.spectrum, &mut buf.scratch).expect("fft buffer sizes are fixed");
         for (p, z) in buf.power.iter_mut().zip(&buf.spectrum) {
             *p = z.norm_sqr();
         }
-        for (m, r) in out.iter_mut().enumerate() {
-            let (a, b) = self.ranges[m];
-            let band = self.filters.row(m);
-            *r = (a..b).map(|k| band[k] * buf.power[k]).sum();
+        for ((r, &(a, b)), w) in out.iter_mut().zip(&self.ranges).zip(&self.weights) {
+            *r = w.iter().zip(&buf.power[a..b]).map(|(w, p)| w * p).sum();
         }
     }
 
@@ -248,7 +269,7 @@ impl LogMel {
         let mut out = Array2::zeros((frames, c.n_mels));
         for t in 0..frames {
             let row = out.row_mut(t).into_slice().expect("rows of a standard array are contiguous");
-            self.frame_energies(t, |i| reflect(samples, i), &mut buf, row);
+            self.frame_energies_of(t, samples, &mut buf, row);
         }
         out
     }

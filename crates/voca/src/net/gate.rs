@@ -84,6 +84,18 @@ impl SpeechGate {
     /// Blends the codes `[frames.len(), styles, 50]` of output frames `frames` toward the rest
     /// code by their gain.
     pub fn apply(&self, windows: &FrameWindows, frames: std::ops::Range<usize>, ahead: usize, codes: &mut Array3<f32>) {
+        self.apply_styles(windows, frames, ahead, codes, None);
+    }
+
+    /// [`SpeechGate::apply`] to the codes of the styles in `styles` only (`None`: every style).
+    pub(crate) fn apply_styles(
+        &self,
+        windows: &FrameWindows,
+        frames: std::ops::Range<usize>,
+        ahead: usize,
+        codes: &mut Array3<f32>,
+        styles: Option<&[usize]>,
+    ) {
         if frames.is_empty() {
             return;
         }
@@ -93,7 +105,10 @@ impl SpeechGate {
             if g >= 1.0 {
                 continue;
             }
-            for mut code in frame.outer_iter_mut() {
+            for (k, mut code) in frame.outer_iter_mut().enumerate() {
+                if styles.is_some_and(|s| !s.contains(&k)) {
+                    continue;
+                }
                 for (c, r) in code.iter_mut().zip(&self.rest) {
                     *c = r + g * (*c - r);
                 }

@@ -54,6 +54,22 @@ fn tract_network(_: &VocaWeights) -> Result<Network, String> {
 /// Frames per network call; each frame is run for all 8 styles.
 pub const BATCH_FRAMES: usize = 256;
 
+/// `None` when `styles` is every style in order (the layers' fast case), else `Some(styles)`.
+fn some_styles(styles: &[usize]) -> Option<&[usize]> {
+    (!styles.iter().copied().eq(0..NUM_STYLES)).then_some(styles)
+}
+
+/// Every style's index.
+const ALL_STYLES: [usize; NUM_STYLES] = {
+    let mut all = [0; NUM_STYLES];
+    let mut k = 0;
+    while k < NUM_STYLES {
+        all[k] = k;
+        k += 1;
+    }
+    all
+};
+
 /// Errors loading or running a model.
 #[derive(Debug, Error)]
 pub enum ModelError {
@@ -178,9 +194,29 @@ impl VocaModel {
     /// # Panics
     /// If `frames` reaches past the windows.
     pub fn codes_range(&self, windows: &FrameWindows, frames: std::ops::Range<usize>) -> Result<Array3<f32>, ModelError> {
-        let (mut codes, sealed) = self.sealed_codes_range(windows, frames.clone())?;
+        self.codes_range_styles(windows, frames, &ALL_STYLES)
+    }
+
+    /// The codes `[T, 8, 50]` of [`VocaModel::codes`] for the styles `style` weighs only, the
+    /// network run for those alone (a one-style bake costs an eighth of the later layers); the
+    /// other styles' codes are zero, the neutral face, and never written (a long line's unused
+    /// styles cost no memory traffic). `style.mix` of the result, or a mix of the styles it
+    /// weighs, is exactly what it is of [`VocaModel::codes`]; a mix of the other styles is not.
+    pub fn codes_for_style(&self, windows: &FrameWindows, style: &super::StyleMix) -> Result<Array3<f32>, ModelError> {
+        let used: Vec<usize> = (0..NUM_STYLES).filter(|&k| style.weights()[k] > 0.0).collect();
+        self.codes_range_styles(windows, 0..windows.len(), &used)
+    }
+
+    /// [`VocaModel::codes_range`] for the styles in `styles` only (the others' codes zero).
+    fn codes_range_styles(
+        &self,
+        windows: &FrameWindows,
+        frames: std::ops::Range<usize>,
+        styles: &[usize],
+    ) -> Result<Array3<f32>, ModelError> {
+        let (mut codes, sealed) = self.sealed_codes_styles(windows, frames.clone(), styles)?;
         if let Some(tuck) = &self.tuck {
-            tuck.apply(&mut codes, windows, frames, sealed.as_ref());
+            tuck.apply_styles(&mut codes, windows, frames, sealed.as_ref(), some_styles(styles));
         }
         Ok(codes)
     }
@@ -196,11 +232,20 @@ impl VocaModel {
         windows: &FrameWindows,
         frames: std::ops::Range<usize>,
     ) -> Result<(Array3<f32>, Option<ndarray::Array2<f32>>), ModelError> {
-        let mut codes = self.network_codes_range(windows, frames.clone())?;
+        self.sealed_codes_styles(windows, frames, &ALL_STYLES)
+    }
+
+    fn sealed_codes_styles(
+        &self,
+        windows: &FrameWindows,
+        frames: std::ops::Range<usize>,
+        styles: &[usize],
+    ) -> Result<(Array3<f32>, Option<ndarray::Array2<f32>>), ModelError> {
+        let mut codes = self.network_codes_styles(windows, frames.clone(), styles)?;
         if let Some(gate) = &self.gate {
-            gate.apply(windows, frames.clone(), self.meta.window_ahead, &mut codes);
+            gate.apply_styles(windows, frames.clone(), self.meta.window_ahead, &mut codes, some_styles(styles));
         }
-        let sealed = self.seal.as_ref().map(|seal| seal.apply(&mut codes, windows, frames, None));
+        let sealed = self.seal.as_ref().map(|seal| seal.apply_styles(&mut codes, windows, frames, None, some_styles(styles)));
         Ok((codes, sealed))
     }
 
@@ -231,6 +276,17 @@ impl VocaModel {
     /// # Panics
     /// If `frames` reaches past the windows.
     pub fn network_codes_range(&self, windows: &FrameWindows, frames: std::ops::Range<usize>) -> Result<Array3<f32>, ModelError> {
+        self.network_codes_styles(windows, frames, &ALL_STYLES)
+    }
+
+    /// [`VocaModel::network_codes_range`] for the styles in `styles` (ascending indices below 8)
+    /// only; the other styles' codes are zero (the ONNX runtime computes them all the same).
+    fn network_codes_styles(
+        &self,
+        windows: &FrameWindows,
+        frames: std::ops::Range<usize>,
+        styles: &[usize],
+    ) -> Result<Array3<f32>, ModelError> {
         assert!(frames.end <= windows.len(), "frames {frames:?} past the {} windows", windows.len());
         let d = self.meta.feature_dim;
         if windows.dim() != d {
@@ -247,7 +303,16 @@ impl VocaModel {
                 let mut codes = Array3::zeros((frames.len(), NUM_STYLES, CODE_DIM));
                 for start in (frames.start..frames.end).step_by(BATCH_FRAMES) {
                     let end = (start + BATCH_FRAMES).min(frames.end);
-                    codes.slice_mut(s![start - frames.start..end - frames.start, .., ..]).assign(&n.codes(windows, start..end));
+                    let part = n.codes(windows, start..end, styles);
+                    let rows = start - frames.start..end - frames.start;
+                    if some_styles(styles).is_none() {
+                        codes.slice_mut(s![rows, .., ..]).assign(&part);
+                    } else {
+                        // the styles computed only: the others' zero pages stay untouched
+                        for &k in styles {
+                            codes.slice_mut(s![rows.clone(), k, ..]).assign(&part.slice(s![.., k, ..]));
+                        }
+                    }
                 }
                 Ok(codes)
             }

@@ -139,15 +139,19 @@ impl NativeNetwork {
         }
     }
 
-    /// The codes `[frames.len(), 8, 50]` of the windows of `frames`.
-    pub(crate) fn codes(&self, windows: &FrameWindows, frames: std::ops::Range<usize>) -> Array3<f32> {
+    /// The codes `[frames.len(), 8, 50]` of the windows of `frames`, for the styles in `styles`
+    /// (indices below 8); the other styles' codes are left zero. The first convolution's feature
+    /// part is shared by every style, the later layers run once per window and style asked for.
+    pub(crate) fn codes(&self, windows: &FrameWindows, frames: std::ops::Range<usize>, styles: &[usize]) -> Array3<f32> {
         let (d, o1, l1) = (self.dim, self.filters1, WINDOW / 2);
         let n = windows.len() as isize;
         let f = frames.len();
         let mut out = Array3::zeros((f, NUM_STYLES, CODE_DIM));
-        if f == 0 {
+        let ns = styles.len();
+        if f == 0 || ns == 0 {
             return out;
         }
+        debug_assert!(styles.iter().all(|&k| k < NUM_STYLES), "style index past {NUM_STYLES}: {styles:?}");
         // the clip rows any of these windows reads, batch-normed, times the first convolution
         let first = window_start(frames.start, self.ahead);
         let last = window_start(frames.end - 1, self.ahead) + WINDOW as isize; // exclusive
@@ -168,8 +172,8 @@ impl NativeNetwork {
             let v = if row >= r0 as isize && row < r1 as isize { &taps[(row as usize - r0) * 3 * o1..] } else { &self.outside[..] };
             &v[tap * o1..(tap + 1) * o1]
         };
-        // conv 1, every style: [f · 8, l1, o1]
-        let batch = f * NUM_STYLES;
+        // conv 1, each style asked for: [f · ns, l1, o1]
+        let batch = f * ns;
         let mut x = vec![0.0f32; batch * l1 * o1];
         let mut shared = vec![0.0f32; l1 * o1];
         for (fi, j) in frames.clone().enumerate() {
@@ -185,8 +189,8 @@ impl NativeNetwork {
                     }
                 }
             }
-            for k in 0..NUM_STYLES {
-                let dst = &mut x[(fi * NUM_STYLES + k) * l1 * o1..(fi * NUM_STYLES + k + 1) * l1 * o1];
+            for (si, &k) in styles.iter().enumerate() {
+                let dst = &mut x[(fi * ns + si) * l1 * o1..(fi * ns + si + 1) * l1 * o1];
                 for ((a, &s), &t) in dst.iter_mut().zip(&shared).zip(&self.conv1_table[k * l1 * o1..(k + 1) * l1 * o1]) {
                     *a = (s + t).max(0.0);
                 }
@@ -201,16 +205,28 @@ impl NativeNetwork {
         // FC 1 (tanh) with the style's bias, FC 2
         let mut h = vec![0.0f32; batch * self.units];
         for (s, row) in h.chunks_exact_mut(self.units).enumerate() {
-            let k = s % NUM_STYLES;
+            let k = styles[s % ns];
             row.copy_from_slice(&self.fc1_table[k * self.units..(k + 1) * self.units]);
         }
         self.fc1.gemm(batch, &x, self.c4, &mut h, self.units, 1.0);
         h.iter_mut().for_each(|v| *v = tanh(*v));
-        let codes = out.as_slice_mut().expect("standard layout");
+        if styles.iter().copied().eq(0..NUM_STYLES) {
+            let codes = out.as_slice_mut().expect("standard layout");
+            for row in codes.chunks_exact_mut(CODE_DIM) {
+                row.copy_from_slice(&self.fc2_b);
+            }
+            self.fc2.gemm(batch, &h, self.units, codes, CODE_DIM, 1.0);
+            return out;
+        }
+        let mut codes = vec![0.0f32; batch * CODE_DIM];
         for row in codes.chunks_exact_mut(CODE_DIM) {
             row.copy_from_slice(&self.fc2_b);
         }
-        self.fc2.gemm(batch, &h, self.units, codes, CODE_DIM, 1.0);
+        self.fc2.gemm(batch, &h, self.units, &mut codes, CODE_DIM, 1.0);
+        for (b, code) in codes.chunks_exact(CODE_DIM).enumerate() {
+            let (fi, k) = (b / ns, styles[b % ns]);
+            out.slice_mut(ndarray::s![fi, k, ..]).assign(&ndarray::ArrayView1::from(code));
+        }
         out
     }
 }

@@ -197,6 +197,19 @@ impl SealLayer {
         frames: std::ops::Range<usize>,
         yield_to: Option<&Array2<f32>>,
     ) -> Array2<f32> {
+        self.apply_styles(codes, windows, frames, yield_to, None)
+    }
+
+    /// [`SealLayer::apply`] to the codes of the styles in `styles` only (`None`: every style);
+    /// the others keep their codes, at strength 0.
+    pub(crate) fn apply_styles(
+        &self,
+        codes: &mut Array3<f32>,
+        windows: &FrameWindows,
+        frames: std::ops::Range<usize>,
+        yield_to: Option<&Array2<f32>>,
+        styles: Option<&[usize]>,
+    ) -> Array2<f32> {
         let (t, k, _) = codes.dim();
         assert_eq!(frames.len(), t, "a code per frame");
         if let Some(y) = yield_to {
@@ -206,6 +219,9 @@ impl SealLayer {
         for (i, (mut frame, j)) in codes.axis_iter_mut(Axis(0)).zip(frames).enumerate() {
             let row = if self.feature_weight.is_empty() { Vec::new() } else { windows.frames.row(j).to_vec() };
             for (s, mut code) in frame.outer_iter_mut().enumerate() {
+                if styles.is_some_and(|styles| !styles.contains(&s)) {
+                    continue;
+                }
                 let scale = yield_to.map_or(1.0, |y| 1.0 - y[[i, s]]);
                 strengths[[i, s]] = if let Some(c) = code.as_slice_mut() {
                     self.apply_code_scaled(c, &row, scale)

@@ -45,6 +45,10 @@ pub(crate) struct FrameAnalyser {
     corr: Vec<f32>,
     seg: Vec<f32>,
     cmnd: Vec<f32>,
+    /// Running sums of the segment's squares (`span + 1`).
+    prefix: Vec<f64>,
+    /// The FFTs' scratch space.
+    scratch: Vec<Complex<f32>>,
 }
 
 impl FrameAnalyser {
@@ -63,6 +67,7 @@ impl FrameAnalyser {
         let ifft = planner.plan_fft_inverse(n);
         let spec_a = fft.make_output_vec();
         let spec_b = fft.make_output_vec();
+        let scratch = vec![Complex::default(); fft.get_scratch_len().max(ifft.get_scratch_len())];
         FrameAnalyser {
             rate,
             energy_len: ((ENERGY_SECONDS * rate).round() as usize).max(1),
@@ -79,6 +84,8 @@ impl FrameAnalyser {
             ifft,
             seg: vec![0.0; span],
             cmnd: vec![1.0; tau_max + 2],
+            prefix: vec![0.0; span + 1],
+            scratch,
         }
     }
 
@@ -95,12 +102,27 @@ impl FrameAnalyser {
             if k < 0 { 0.0 } else { samples.get(k as usize).copied().filter(|x| x.is_finite()).unwrap_or(0.0) }
         };
         let c = centre as isize;
+        // the samples in [start, start + len) of the signal, from the slice where it holds them all
+        let inside = |start: isize, len: usize| -> Option<&[f32]> {
+            let k = usize::try_from(start - offset as isize).ok()?;
+            samples.get(k..k.checked_add(len)?)
+        };
+        let finite = |x: f32| if x.is_finite() { x } else { 0.0 };
         let e0 = c - (self.energy_len / 2) as isize;
-        let power = (0..self.energy_len as isize).map(|j| f64::from(at(e0 + j)).powi(2)).sum::<f64>() / self.energy_len as f64;
+        let sum = match inside(e0, self.energy_len) {
+            Some(s) => s.iter().map(|&x| f64::from(finite(x)).powi(2)).sum::<f64>(),
+            None => (0..self.energy_len as isize).map(|j| f64::from(at(e0 + j)).powi(2)).sum::<f64>(),
+        };
+        let power = sum / self.energy_len as f64;
         let energy_db = ((10.0 * (power + 1e-10).log10()) as f32).max(SILENT_DB);
         let s0 = c - (self.span / 2) as isize;
-        for (j, x) in self.seg.iter_mut().enumerate() {
-            *x = at(s0 + j as isize);
+        match inside(s0, self.span) {
+            Some(s) => self.seg.iter_mut().zip(s).for_each(|(x, &v)| *x = finite(v)),
+            None => {
+                for (j, x) in self.seg.iter_mut().enumerate() {
+                    *x = at(s0 + j as isize);
+                }
+            }
         }
         let (f0, aperiodicity) = self.yin();
         FrameMeasure { energy_db, f0, aperiodicity }
@@ -115,21 +137,24 @@ impl FrameAnalyser {
         self.a[..win].copy_from_slice(&self.seg[..win]);
         self.b[..self.span].copy_from_slice(&self.seg);
         // the plans fit the buffers they were made with: these calls cannot fail
-        if self.fft.process(&mut self.a, &mut self.spec_a).is_err() || self.fft.process(&mut self.b, &mut self.spec_b).is_err() {
+        if self.fft.process_with_scratch(&mut self.a, &mut self.spec_a, &mut self.scratch).is_err()
+            || self.fft.process_with_scratch(&mut self.b, &mut self.spec_b, &mut self.scratch).is_err()
+        {
             return (0.0, 1.0);
         }
         for (x, y) in self.spec_a.iter_mut().zip(&self.spec_b) {
             *x = x.conj() * y;
         }
-        if self.ifft.process(&mut self.spec_a, &mut self.corr).is_err() {
+        if self.ifft.process_with_scratch(&mut self.spec_a, &mut self.corr, &mut self.scratch).is_err() {
             return (0.0, 1.0);
         }
         // d(τ) = Σ_{j<W} (x_j − x_{j+τ})² from the correlation and running sums of squares
-        let mut prefix = Vec::with_capacity(self.span + 1);
-        prefix.push(0.0f64);
-        for &x in &self.seg {
-            let last = prefix[prefix.len() - 1];
-            prefix.push(last + f64::from(x) * f64::from(x));
+        let prefix = &mut self.prefix;
+        let mut last = 0.0f64;
+        prefix[0] = last;
+        for (p, &x) in prefix[1..].iter_mut().zip(&self.seg) {
+            last += f64::from(x) * f64::from(x);
+            *p = last;
         }
         let e0 = prefix[win];
         let mut running = 0.0f64;
