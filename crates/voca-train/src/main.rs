@@ -440,6 +440,10 @@ enum Command {
         /// The detector reads the frame's features as well as its code.
         #[arg(long)]
         features: bool,
+        /// The feature rows the detector reads, as offsets from the frame's own (`-2,0,3`; at
+        /// most the model's look-ahead rows after it); implies --features [default: 0].
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        feature_rows: Vec<i32>,
     },
     /// Fits a model's labiodental layer on a corpus: at /f v/ the lower lip comes to the upper
     /// incisors (a detector of the teacher's tuck on the codes, and the most likely code change
@@ -1003,7 +1007,8 @@ fn main() -> anyhow::Result<()> {
             std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
             println!("wrote {} with {} emotions", out.display(), voca::emotion::NUM_EMOTIONS);
         }
-        Command::FitSeal { layer: args, arkit_stiffness, features } => {
+        Command::FitSeal { layer: args, arkit_stiffness, features, feature_rows } => {
+            let features = features || !feature_rows.is_empty();
             let (mut w, head) = args.read()?;
             w.seal = None;
             if w.tuck.take().is_some() {
@@ -1011,7 +1016,8 @@ fn main() -> anyhow::Result<()> {
             }
             let t0 = std::time::Instant::now();
             let (utterances, low, high) = (args.utterances, args.low, args.high);
-            let opts = voca_train::seal::SealOptions { utterances, low, high, arkit_stiffness, features, ..Default::default() };
+            let opts =
+                voca_train::seal::SealOptions { utterances, low, high, arkit_stiffness, features, feature_rows, ..Default::default() };
             let net = args.network(&w)?;
             let fit = voca_train::seal::fit(&w, &net, &head, &args.corpus, &opts)?;
             println!("fitted in {:.0} s", t0.elapsed().as_secs_f64());

@@ -61,6 +61,9 @@ pub struct SealOptions {
     /// Whether the detector also reads the frame's feature row (the encoder's features at the
     /// frame), not the code alone.
     pub features: bool,
+    /// With `features`, the feature rows it reads as offsets from the frame's (empty: its own
+    /// row; [`SealLayer::feature_rows`]).
+    pub feature_rows: Vec<i32>,
 }
 
 impl Default for SealOptions {
@@ -76,6 +79,7 @@ impl Default for SealOptions {
             arkit_stiffness: 10.0,
             hold: true,
             features: false,
+            feature_rows: Vec::new(),
         }
     }
 }
@@ -265,7 +269,16 @@ struct Frames {
     teacher: Array2<f64>,
 }
 
-fn frames(corpus: &Path, model: &VocaModel, head: &HeadModel, pairs: &[[u32; 2]], split: Split, count: usize) -> anyhow::Result<Frames> {
+fn frames(
+    corpus: &Path,
+    model: &VocaModel,
+    head: &HeadModel,
+    pairs: &[[u32; 2]],
+    split: Split,
+    count: usize,
+    rows: &[i32],
+) -> anyhow::Result<Frames> {
+    let rows: &[i32] = if rows.is_empty() { &[0] } else { rows };
     let data = Dataset::load_named(corpus, &model.meta().encoder, &[split], Some(count.max(1)))?;
     anyhow::ensure!(!data.clips.is_empty(), "{}: no {split:?} utterances", corpus.display());
     let names = &data.manifest.arkit_names;
@@ -287,7 +300,7 @@ fn frames(corpus: &Path, model: &VocaModel, head: &HeadModel, pairs: &[[u32; 2]]
         let t = z.dim().0.min(r.weights.nrows());
         for i in 0..t {
             codes.extend(z.slice(ndarray::s![i, r.style.min(voca::NUM_STYLES - 1), ..]).iter().map(|&v| f64::from(v)));
-            features.extend(clip.windows.frames.row(i).iter().copied());
+            features.extend(clip.windows.rows_around(i, rows));
             let mut g = rest_rows.clone();
             for (k, &w) in r.weights.row(i).iter().enumerate() {
                 for (x, d) in g.iter_mut().zip(&dshape[k]) {
@@ -298,7 +311,7 @@ fn frames(corpus: &Path, model: &VocaModel, head: &HeadModel, pairs: &[[u32; 2]]
         }
     }
     let n = codes.len() / CODE_DIM;
-    let d = model.meta().feature_dim;
+    let d = model.meta().feature_dim * rows.len();
     Ok(Frames {
         codes: Array2::from_shape_vec((n, CODE_DIM), codes)?,
         features: Array2::from_shape_vec((n, d), features)?,
@@ -386,6 +399,7 @@ pub(crate) fn layer_of(
     SealLayer {
         weight: det.code,
         feature_weight: det.features,
+        feature_rows: Vec::new(),
         bias: det.bias,
         low,
         high,
@@ -532,7 +546,8 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
         g.row_mut(row).fill(0.0);
         g0[row] = 0.0;
     }
-    let train = frames(corpus, model, head, &pairs, Split::Train, opts.utterances)?;
+    let feature_rows = if opts.features { opts.feature_rows.clone() } else { Vec::new() };
+    let train = frames(corpus, model, head, &pairs, Split::Train, opts.utterances, &feature_rows)?;
     // the detector
     let sealed: Vec<bool> = train.teacher.outer_iter().map(|t| norm(t) < f64::from(SEALED_MM)).collect();
     let positives = sealed.iter().filter(|&&s| s).count();
@@ -555,9 +570,10 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
     let hold = if opts.hold { held_rows(weights, head)? } else { Array2::zeros((0, CODE_DIM)) };
     let k = correction(&sigma, &g, &hold, opts.softness)?;
     let target: Vec<f64> = t.iter().chain(t.iter()).copied().collect();
-    let layer = SealLayer { pairs, ..layer_of(det, [opts.low, opts.high], &g, &g0, &target, &k) };
+    let layer = SealLayer { pairs, feature_rows: feature_rows.clone(), ..layer_of(det, [opts.low, opts.high], &g, &g0, &target, &k) };
     layer.validate().map_err(|e| anyhow::anyhow!(e))?;
-    let held = frames(corpus, model, head, &layer.pairs, Split::Val, opts.held_out)?;
+    layer.validate_features(model.meta().feature_dim, model.meta().window_ahead).map_err(|e| anyhow::anyhow!(e))?;
+    let held = frames(corpus, model, head, &layer.pairs, Split::Val, opts.held_out, &feature_rows)?;
     let arkit = ClampedArkit::new(weights, head)?;
     Ok(SealFit { train: report(&layer, &train, &arkit), held_out: report(&layer, &held, &arkit), layer })
 }

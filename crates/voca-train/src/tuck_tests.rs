@@ -24,7 +24,7 @@ fn a_fitted_labiodental_layer_brings_the_lower_lip_to_the_incisors_where_the_tea
     let opts = TuckOptions { utterances: 8, held_out: 2, ..Default::default() };
     let f = fit(&w, &net, &head, dir.path(), &opts).unwrap();
     f.layer.validate().unwrap();
-    f.layer.validate_features(80).unwrap();
+    f.layer.validate_features(80, 3).unwrap();
     println!("train {:?}\nheld out {:?}", f.train, f.held_out);
     assert_eq!(f.layer.paths, ["vertices", "arkit"]);
     assert_eq!(f.layer.feature_weight.len(), 80, "the detector reads the frame's log-mel row");

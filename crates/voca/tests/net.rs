@@ -420,6 +420,7 @@ fn a_seal_layer_travels_in_the_model_file_and_seals_the_codes_it_detects() {
     w.seal = Some(voca::net::SealLayer {
         weight,
         feature_weight: Vec::new(),
+        feature_rows: Vec::new(),
         bias: -1e4 * median,
         low: 0.5,
         high: 0.9,
@@ -478,6 +479,7 @@ fn a_labiodental_layer_reads_the_frames_features_acts_after_the_seal_and_yields_
         voca::net::SealLayer {
             weight,
             feature_weight,
+            feature_rows: Vec::new(),
             bias,
             low: 0.5,
             high: 0.9,

@@ -301,10 +301,10 @@ impl VocaWeights {
         }
         if let Some(s) = &self.seal {
             s.validate()?;
-            s.validate_features(d).map_err(|e| format!("seal layer: {e}"))?;
+            s.validate_features(d, self.meta.window_ahead).map_err(|e| format!("seal layer: {e}"))?;
         }
         if let Some(s) = &self.tuck {
-            s.validate().and_then(|()| s.validate_features(d)).map_err(|e| format!("labiodental layer: {e}"))?;
+            s.validate().and_then(|()| s.validate_features(d, self.meta.window_ahead)).map_err(|e| format!("labiodental layer: {e}"))?;
         }
         Ok(())
     }

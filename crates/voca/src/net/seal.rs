@@ -33,6 +33,12 @@ pub struct SealLayer {
     /// · feature. Empty: the detector reads the code alone.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub feature_weight: Vec<f32>,
+    /// The feature rows the detector reads, as offsets from the frame's own row (rows outside
+    /// the clip are its first or last), their weights side by side in `feature_weight`. Empty:
+    /// the frame's own row alone. A row after the frame must lie within the model's window,
+    /// so that a stream has it when it computes the frame.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub feature_rows: Vec<i32>,
     /// Detector bias.
     pub bias: f32,
     /// Probability (0…1) at and below which the code passes unchanged.
@@ -119,12 +125,35 @@ impl SealLayer {
         Ok(())
     }
 
-    /// Checks the detector's feature weights against the model's feature dimension.
-    pub fn validate_features(&self, feature_dim: usize) -> Result<(), String> {
-        if !self.feature_weight.is_empty() && self.feature_weight.len() != feature_dim {
-            return Err(format!("detector has {} feature weights, the features are {feature_dim}-d", self.feature_weight.len()));
+    /// Checks the detector's feature weights against the model's feature dimension, and its
+    /// rows against the rows the model's window reads after its frame (`ahead`).
+    pub fn validate_features(&self, feature_dim: usize, ahead: usize) -> Result<(), String> {
+        let rows = self.feature_offsets();
+        if !self.feature_weight.is_empty() && self.feature_weight.len() != feature_dim * rows.len() {
+            return Err(format!(
+                "detector has {} feature weights, {} rows of {feature_dim}-d features need {}",
+                self.feature_weight.len(),
+                rows.len(),
+                feature_dim * rows.len()
+            ));
+        }
+        if let Some(&o) = rows.iter().find(|&&o| o > ahead as i32 || o < -(crate::WINDOW as i32)) {
+            return Err(format!("detector reads feature row {o:+}, outside the model's window (up to {ahead} rows ahead)"));
         }
         Ok(())
+    }
+
+    /// The detector's feature rows ([`SealLayer::feature_rows`]; `[0]` when it names none).
+    pub fn feature_offsets(&self) -> &[i32] {
+        if self.feature_rows.is_empty() { &[0] } else { &self.feature_rows }
+    }
+
+    /// The detector's feature vector of frame `j` of `windows` (empty when it reads none).
+    pub fn feature_vector(&self, windows: &FrameWindows, j: usize) -> Vec<f32> {
+        if self.feature_weight.is_empty() {
+            return Vec::new();
+        }
+        windows.rows_around(j, self.feature_offsets())
     }
 
     /// The detector's probability that a frame's lips should be sealed, from its code and its
@@ -217,7 +246,7 @@ impl SealLayer {
         }
         let mut strengths = Array2::<f32>::zeros((t, k));
         for (i, (mut frame, j)) in codes.axis_iter_mut(Axis(0)).zip(frames).enumerate() {
-            let row = if self.feature_weight.is_empty() { Vec::new() } else { windows.frames.row(j).to_vec() };
+            let row = self.feature_vector(windows, j);
             for (s, mut code) in frame.outer_iter_mut().enumerate() {
                 if styles.is_some_and(|styles| !styles.contains(&s)) {
                     continue;
@@ -253,6 +282,7 @@ mod tests {
         SealLayer {
             weight,
             feature_weight: Vec::new(),
+            feature_rows: Vec::new(),
             bias: 0.0,
             low: 0.2,
             high: 0.8,
@@ -300,6 +330,30 @@ mod tests {
         assert_eq!(strengths[[1, 0]], 0.0);
         assert!((codes[[0, 1, 0]] - -0.4).abs() < 1e-6);
         assert_eq!(codes[[1, 0, 0]], 2.0);
+    }
+
+    #[test]
+    fn a_detector_reads_the_feature_rows_it_names_around_its_frame() {
+        // 5 rows of 2-d features: row r is [r, 10 r]
+        let windows = FrameWindows { frames: ndarray::Array2::from_shape_fn((5, 2), |(r, c)| (r * if c == 0 { 1 } else { 10 }) as f32) };
+        assert_eq!(windows.rows_around(2, &[-1, 0, 2]), vec![1.0, 10.0, 2.0, 20.0, 4.0, 40.0]);
+        // rows before and after the clip are its first and last
+        assert_eq!(windows.rows_around(0, &[-4, 7]), vec![0.0, 0.0, 4.0, 40.0]);
+        // the detector fires on feature 0 two rows ahead
+        let mut l = layer();
+        l.weight.fill(0.0);
+        l.feature_rows = vec![0, 2];
+        l.feature_weight = vec![0.0, 0.0, 10.0, 0.0];
+        l.bias = -25.0;
+        l.validate().unwrap();
+        l.validate_features(2, 3).unwrap();
+        let mut codes = Array3::<f32>::zeros((5, 1, CODE_DIM));
+        let strengths = l.apply(&mut codes, &windows, 0..5, None);
+        // frames 1…4 read rows 3, 4, 4, 4
+        assert_eq!(strengths.column(0).to_vec(), vec![0.0, 1.0, 1.0, 1.0, 1.0]);
+        // a row past the model's look-ahead, or weights for another number of rows, are refused
+        assert!(l.validate_features(2, 1).unwrap_err().contains("row +2"));
+        assert!(l.validate_features(4, 3).unwrap_err().contains("2 rows of 4-d features need 8"));
     }
 
     #[test]
