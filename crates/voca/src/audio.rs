@@ -486,55 +486,49 @@ const CACHED_RESAMPLERS: usize = 3;
 /// Filters longer than this (in input samples) are not kept: their tables are megabytes.
 const CACHED_SINC_LEN_MAX: usize = 1024;
 
-type CachedResampler = (u32, u32, Box<SincFixedIn<f32>>);
+/// Resamplers of one kind kept per thread, with their rates.
+type ResamplerCache<R> = std::cell::RefCell<Vec<(u32, u32, Box<R>)>>;
 
 thread_local! {
-    static RESAMPLERS: std::cell::RefCell<Vec<CachedResampler>> = const { std::cell::RefCell::new(Vec::new()) };
+    static RESAMPLERS: ResamplerCache<SincFixedIn<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+    static FFT_RESAMPLERS: ResamplerCache<FftFixedInOut<f32>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
-/// A kept resampler for `from` → `to`, taken out of the cache and reset to its state when new.
+/// A kept resampler for `from` → `to`, taken out of `cache` and reset to its state when new.
+fn take_kept<R: Resampler<f32>>(cache: &'static std::thread::LocalKey<ResamplerCache<R>>, from: u32, to: u32) -> Option<Box<R>> {
+    cache.with_borrow_mut(|cache| {
+        let i = cache.iter().position(|(f, t, _)| (*f, *t) == (from, to))?;
+        let (_, _, mut r) = cache.remove(i);
+        r.reset();
+        Some(r)
+    })
+}
+
+/// Puts a resampler back in front of `cache` (dropping the least recently used).
+fn keep<R>(cache: &'static std::thread::LocalKey<ResamplerCache<R>>, from: u32, to: u32, resampler: Box<R>) {
+    cache.with_borrow_mut(|cache| {
+        cache.insert(0, (from, to, resampler));
+        cache.truncate(CACHED_RESAMPLERS);
+    });
+}
+
 fn cached_resampler(from: u32, to: u32) -> Option<Box<SincFixedIn<f32>>> {
-    RESAMPLERS.with_borrow_mut(|cache| {
-        let i = cache.iter().position(|(f, t, _)| (*f, *t) == (from, to))?;
-        let (_, _, mut r) = cache.remove(i);
-        r.reset();
-        Some(r)
-    })
+    take_kept(&RESAMPLERS, from, to)
 }
 
-type CachedFftResampler = (u32, u32, Box<FftFixedInOut<f32>>);
-
-thread_local! {
-    static FFT_RESAMPLERS: std::cell::RefCell<Vec<CachedFftResampler>> = const { std::cell::RefCell::new(Vec::new()) };
-}
-
-/// A kept FFT resampler for `from` → `to` (as [`cached_resampler`]).
 fn cached_fft_resampler(from: u32, to: u32) -> Option<Box<FftFixedInOut<f32>>> {
-    FFT_RESAMPLERS.with_borrow_mut(|cache| {
-        let i = cache.iter().position(|(f, t, _)| (*f, *t) == (from, to))?;
-        let (_, _, mut r) = cache.remove(i);
-        r.reset();
-        Some(r)
-    })
+    take_kept(&FFT_RESAMPLERS, from, to)
 }
 
-/// Puts an FFT resampler back in front of its cache.
 fn keep_fft_resampler(from: u32, to: u32, resampler: Box<FftFixedInOut<f32>>) {
-    FFT_RESAMPLERS.with_borrow_mut(|cache| {
-        cache.insert(0, (from, to, resampler));
-        cache.truncate(CACHED_RESAMPLERS);
-    });
+    keep(&FFT_RESAMPLERS, from, to, resampler);
 }
 
-/// Puts a resampler back in front of the cache (dropping the least recently used).
+/// Keeps a sinc resampler unless its table is too large to.
 fn keep_resampler(from: u32, to: u32, resampler: Box<SincFixedIn<f32>>, sinc_len: usize) {
-    if sinc_len > CACHED_SINC_LEN_MAX {
-        return;
+    if sinc_len <= CACHED_SINC_LEN_MAX {
+        keep(&RESAMPLERS, from, to, resampler);
     }
-    RESAMPLERS.with_borrow_mut(|cache| {
-        cache.insert(0, (from, to, resampler));
-        cache.truncate(CACHED_RESAMPLERS);
-    });
 }
 
 /// Plain linear interpolation, used only if the sinc resampler cannot be built.
