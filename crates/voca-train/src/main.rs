@@ -444,6 +444,10 @@ enum Command {
         /// most the model's look-ahead rows after it); implies --features [default: 0].
         #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
         feature_rows: Vec<i32>,
+        /// Units of a hidden layer in the detector (0: linear), trained beside it on the same
+        /// inputs; needs the feature rows.
+        #[arg(long, default_value_t = 0)]
+        hidden: usize,
     },
     /// Fits a model's labiodental layer on a corpus: at /f v/ the lower lip comes to the upper
     /// incisors (a detector of the teacher's tuck on the codes, and the most likely code change
@@ -1007,7 +1011,7 @@ fn main() -> anyhow::Result<()> {
             std::fs::write(&out, onnx).with_context(|| format!("writing {}", out.display()))?;
             println!("wrote {} with {} emotions", out.display(), voca::emotion::NUM_EMOTIONS);
         }
-        Command::FitSeal { layer: args, arkit_stiffness, features, feature_rows } => {
+        Command::FitSeal { layer: args, arkit_stiffness, features, feature_rows, hidden } => {
             let features = features || !feature_rows.is_empty();
             let (mut w, head) = args.read()?;
             w.seal = None;
@@ -1016,8 +1020,16 @@ fn main() -> anyhow::Result<()> {
             }
             let t0 = std::time::Instant::now();
             let (utterances, low, high) = (args.utterances, args.low, args.high);
-            let opts =
-                voca_train::seal::SealOptions { utterances, low, high, arkit_stiffness, features, feature_rows, ..Default::default() };
+            let opts = voca_train::seal::SealOptions {
+                utterances,
+                low,
+                high,
+                arkit_stiffness,
+                features,
+                feature_rows,
+                hidden_units: hidden,
+                ..Default::default()
+            };
             let net = args.network(&w)?;
             let fit = voca_train::seal::fit(&w, &net, &head, &args.corpus, &opts)?;
             println!("fitted in {:.0} s", t0.elapsed().as_secs_f64());

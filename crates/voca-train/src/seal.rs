@@ -64,6 +64,10 @@ pub struct SealOptions {
     /// With `features`, the feature rows it reads as offsets from the frame's (empty: its own
     /// row; [`SealLayer::feature_rows`]).
     pub feature_rows: Vec<i32>,
+    /// Units of the detector's hidden layer (0: a linear detector).
+    pub hidden_units: usize,
+    /// Training epochs of the hidden layer.
+    pub hidden_epochs: usize,
 }
 
 impl Default for SealOptions {
@@ -80,6 +84,8 @@ impl Default for SealOptions {
             hold: true,
             features: false,
             feature_rows: Vec::new(),
+            hidden_units: 0,
+            hidden_epochs: 12,
         }
     }
 }
@@ -400,6 +406,7 @@ pub(crate) fn layer_of(
         weight: det.code,
         feature_weight: det.features,
         feature_rows: Vec::new(),
+        hidden: det.hidden,
         bias: det.bias,
         low,
         high,
@@ -421,6 +428,115 @@ pub(crate) struct Detector {
     pub(crate) code: Vec<f32>,
     pub(crate) features: Vec<f32>,
     pub(crate) bias: f32,
+    /// A hidden layer on top ([`hidden_detector`]).
+    pub(crate) hidden: Option<voca::net::HiddenLayer>,
+}
+
+/// A detector with a hidden layer of `units` ReLU units beside `linear` (its skip connection,
+/// from which training starts, the hidden layer's output starting at zero), trained on the same
+/// inputs and class-balanced labels by Adam on the logistic loss, the inputs standardized while
+/// training and folded back into raw weights.
+pub(crate) fn hidden_detector(
+    codes: &Array2<f64>,
+    features: &Array2<f32>,
+    labels: &[bool],
+    linear: &Detector,
+    units: usize,
+    epochs: usize,
+    seed: u64,
+) -> anyhow::Result<Detector> {
+    use rand::{Rng, SeedableRng, seq::SliceRandom};
+    let n = codes.nrows();
+    let d = CODE_DIM + features.ncols();
+    anyhow::ensure!(linear.features.len() == features.ncols(), "the linear detector reads other features");
+    let positives = labels.iter().filter(|&&s| s).count();
+    anyhow::ensure!(positives > 0 && positives < n, "the detector needs frames of both kinds");
+    let wpos = (n - positives) as f32 / positives as f32;
+    // standardized inputs
+    let mut x = Array2::<f32>::zeros((n, d));
+    x.slice_mut(ndarray::s![.., ..CODE_DIM]).assign(&codes.mapv(|v| v as f32));
+    x.slice_mut(ndarray::s![.., CODE_DIM..]).assign(features);
+    let mean = x.mean_axis(Axis(0)).context("no frames")?;
+    let scale = x.map_axis(Axis(0), |c| {
+        let m = c.mean().unwrap_or(0.0);
+        (c.iter().map(|v| (v - m) * (v - m)).sum::<f32>() / n as f32).sqrt().max(1e-6)
+    });
+    x -= &mean;
+    x /= &scale;
+    // parameters in standardized space: the skip weights from the linear detector
+    let raw: Vec<f32> = linear.code.iter().chain(&linear.features).copied().collect();
+    let mut a = Array1::from_iter(raw.iter().zip(&scale).map(|(w, s)| w * s));
+    let mut b = linear.bias + raw.iter().zip(&mean).map(|(w, m)| w * m).sum::<f32>();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let lim = (1.0 / d as f32).sqrt();
+    let mut w1 = Array2::from_shape_fn((units, d), |_| rng.random_range(-lim..lim));
+    let mut b1 = Array1::<f32>::zeros(units);
+    let mut w2 = Array1::<f32>::zeros(units);
+    let mut b2 = 0.0f32;
+    // Adam
+    let (lr, beta1, beta2, eps, l2) = (1e-3f32, 0.9f32, 0.999f32, 1e-8f32, 1e-4f32);
+    let mut m =
+        (Array2::<f32>::zeros((units, d)), Array1::<f32>::zeros(units), Array1::<f32>::zeros(units), Array1::<f32>::zeros(d), [0.0f32; 2]);
+    let mut v = m.clone();
+    let mut order: Vec<usize> = (0..n).collect();
+    let batch = 1024;
+    let mut step = 0i32;
+    for _ in 0..epochs {
+        order.shuffle(&mut rng);
+        for idx in order.chunks(batch) {
+            step += 1;
+            let xb = x.select(Axis(0), idx);
+            let z = xb.dot(&w1.t()) + &b1;
+            let h = z.mapv(|v| v.max(0.0));
+            let logit = xb.dot(&a) + h.dot(&w2) + b + b2;
+            let g: Array1<f32> = logit
+                .iter()
+                .zip(idx)
+                .map(|(&l, &i)| {
+                    let p = 1.0 / (1.0 + (-l).exp());
+                    let (y, w) = if labels[i] { (1.0, wpos) } else { (0.0, 1.0) };
+                    w * (p - y) / idx.len() as f32
+                })
+                .collect();
+            let gw2 = h.t().dot(&g) + &(&w2 * l2);
+            let mut dz = Array2::from_shape_fn(z.dim(), |(r, u)| if z[[r, u]] > 0.0 { g[r] * w2[u] } else { 0.0 });
+            let gw1 = dz.t().dot(&xb) + &(&w1 * l2);
+            let gb1 = dz.sum_axis(Axis(0));
+            dz.fill(0.0);
+            let ga = xb.t().dot(&g);
+            let gb = g.sum();
+            let t = step;
+            let (c1, c2) = (1.0 - beta1.powi(t), 1.0 - beta2.powi(t));
+            macro_rules! adam {
+                ($p:expr, $g:expr, $m:expr, $v:expr) => {{
+                    $m.zip_mut_with(&$g, |m, &g| *m = beta1 * *m + (1.0 - beta1) * g);
+                    $v.zip_mut_with(&$g, |v, &g| *v = beta2 * *v + (1.0 - beta2) * g * g);
+                    ndarray::Zip::from(&mut $p).and(&$m).and(&$v).for_each(|p, &m, &v| *p -= lr * (m / c1) / ((v / c2).sqrt() + eps));
+                }};
+            }
+            adam!(w1, gw1, m.0, v.0);
+            adam!(b1, gb1, m.1, v.1);
+            adam!(w2, gw2, m.2, v.2);
+            adam!(a, ga, m.3, v.3);
+            for (k, gk) in [gb, gb].into_iter().enumerate() {
+                m.4[k] = beta1 * m.4[k] + (1.0 - beta1) * gk;
+                v.4[k] = beta2 * v.4[k] + (1.0 - beta2) * gk * gk;
+            }
+            b -= lr * (m.4[0] / c1) / ((v.4[0] / c2).sqrt() + eps);
+            b2 -= lr * (m.4[1] / c1) / ((v.4[1] / c2).sqrt() + eps);
+        }
+    }
+    // back to raw inputs: x_std = (x − mean) / scale
+    let a_raw: Vec<f32> = a.iter().zip(&scale).map(|(w, s)| w / s).collect();
+    let bias = b + b2 - a_raw.iter().zip(&mean).map(|(w, m)| w * m).sum::<f32>();
+    let w1_raw = &w1 / &scale;
+    let b1_raw = &b1 - &w1_raw.dot(&mean);
+    Ok(Detector {
+        code: a_raw[..CODE_DIM].to_vec(),
+        features: a_raw[CODE_DIM..].to_vec(),
+        bias,
+        hidden: Some(voca::net::HiddenLayer { weight: w1_raw.iter().copied().collect(), bias: b1_raw.to_vec(), out: w2.to_vec() }),
+    })
 }
 
 /// Fits a detector of `labels` on the codes and, when given, the feature rows, the positives
@@ -455,6 +571,7 @@ pub(crate) fn detector(codes: &Array2<f64>, features: Option<&Array2<f32>>, labe
         code: beta.iter().take(CODE_DIM).map(|&v| v as f32).collect(),
         features: fw.iter().map(|&v| v as f32).collect(),
         bias: bias as f32,
+        hidden: None,
     })
 }
 
@@ -537,6 +654,10 @@ fn report(layer: &SealLayer, f: &Frames, arkit: &ClampedArkit) -> SealReport {
 /// `model` built from them; the decoder is for `head`) on `corpus`.
 pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &Path, opts: &SealOptions) -> anyhow::Result<SealFit> {
     anyhow::ensure!(model.seal().is_none(), "fit the seal layer on a model without one (its codes are the network's own)");
+    let ahead = model.meta().window_ahead;
+    if let Some(o) = opts.feature_rows.iter().find(|&&o| o > ahead as i32 || o < -(voca::WINDOW as i32)) {
+        anyhow::bail!("feature row {o:+} lies outside the model's window (it reads {ahead} rows ahead)");
+    }
     let pairs = seam_pairs(head, opts.pairs_per_side)?;
     let (mut g, mut g0) = gap_rows(weights, head, &pairs)?;
     let rows = g.nrows();
@@ -552,7 +673,11 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
     let sealed: Vec<bool> = train.teacher.outer_iter().map(|t| norm(t) < f64::from(SEALED_MM)).collect();
     let positives = sealed.iter().filter(|&&s| s).count();
     anyhow::ensure!(positives > 0, "{}: the teacher seals no frame of the utterances used", corpus.display());
-    let det = detector(&train.codes, opts.features.then_some(&train.features), &sealed, opts.ridge)?;
+    let mut det = detector(&train.codes, opts.features.then_some(&train.features), &sealed, opts.ridge)?;
+    if opts.hidden_units > 0 {
+        anyhow::ensure!(opts.features, "a hidden layer reads the feature rows: fit it with features");
+        det = hidden_detector(&train.codes, &train.features, &sealed, &det, opts.hidden_units, opts.hidden_epochs, 7)?;
+    }
     // the target: the teacher's mean sealed gap rows, on both paths
     let mut t = Array1::<f64>::zeros(rows / 2);
     for (row, &s) in train.teacher.outer_iter().zip(&sealed) {

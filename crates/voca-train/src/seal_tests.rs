@@ -68,3 +68,42 @@ fn a_fitted_seal_layer_reads_the_decoders_gaps_and_seals_what_it_detects() {
     let sealed = VocaModel::from_bytes(&with.to_onnx(Precision::F32).unwrap(), "sealed.onnx").unwrap();
     assert!(fit(&with, &sealed, &head, dir.path(), &SealOptions::default()).is_err(), "a fit needs the network's own codes");
 }
+
+#[test]
+fn a_detector_with_feature_rows_and_a_hidden_layer_travels_in_the_model_file_and_seals() {
+    let dir = tempfile::tempdir().unwrap();
+    let phones: [&[&str]; 4] = [
+        &["sil", "m", "aa", "p", "aa", "b", "iy", "sil"],
+        &["sil", "b", "ow", "m", "ae", "p", "sil"],
+        &["sil", "p", "aa", "m", "uw", "b", "sil"],
+        &["sil", "m", "ae", "b", "iy", "sil"],
+    ];
+    let (head, w, net) = crate::fixture::layer_fixture(dir.path(), phones, 7);
+    let ahead = w.meta.window_ahead as i32;
+    let opts = SealOptions {
+        utterances: 8,
+        held_out: 2,
+        features: true,
+        feature_rows: vec![-2, ahead],
+        hidden_units: 4,
+        hidden_epochs: 8,
+        ..Default::default()
+    };
+    let f = fit(&w, &net, &head, dir.path(), &opts).unwrap();
+    let d = w.meta.feature_dim;
+    assert_eq!(f.layer.feature_rows, [-2, ahead]);
+    assert_eq!(f.layer.feature_weight.len(), 2 * d, "two rows of features");
+    let h = f.layer.hidden.as_ref().expect("a hidden layer");
+    assert_eq!((h.bias.len(), h.weight.len()), (4, 4 * (voca::CODE_DIM + 2 * d)));
+    f.layer.validate_features(d, w.meta.window_ahead).unwrap();
+    assert!(f.train.sealed_gap_mm[1] < f.train.sealed_gap_mm[0] - 0.1, "vertex gap {:?}", f.train.sealed_gap_mm);
+    // a row past the model's window is refused at the fit
+    let past = SealOptions { feature_rows: vec![ahead + 1], ..opts.clone() };
+    assert!(fit(&w, &net, &head, dir.path(), &past).is_err());
+    // the model file keeps it, and its codes are the layer's
+    let mut with = w.clone();
+    with.seal = Some(f.layer.clone());
+    let bytes = with.to_onnx(Precision::F32).unwrap();
+    assert_eq!(VocaWeights::from_onnx_bytes(&bytes).unwrap().seal.as_ref(), Some(&f.layer));
+    VocaModel::from_bytes(&bytes, "hidden.onnx").unwrap();
+}

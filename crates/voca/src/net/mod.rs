@@ -14,6 +14,6 @@ mod windows;
 pub use gate::SpeechGate;
 pub use graph::{BN_EPSILON, CONV_FILTERS, ConvLayer, FC1_UNITS, LinearLayer, ModelMeta, SplitMix, VOCA_WIDTHS, VocaWeights, Widths};
 pub use model::{ModelError, VocaModel};
-pub use seal::SealLayer;
+pub use seal::{HiddenLayer, SealLayer};
 pub use style::{StyleError, StyleMix};
 pub use windows::{CENTRED_AHEAD, FrameWindows, frame_count, resample_features, resample_position, window_start};

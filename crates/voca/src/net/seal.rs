@@ -39,6 +39,10 @@ pub struct SealLayer {
     /// so that a stream has it when it computes the frame.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub feature_rows: Vec<i32>,
+    /// A hidden layer whose output adds to the detector's logit (`None`: the detector is
+    /// linear): it reads the same code and feature rows.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hidden: Option<HiddenLayer>,
     /// Detector bias.
     pub bias: f32,
     /// Probability (0…1) at and below which the code passes unchanged.
@@ -74,6 +78,42 @@ pub struct SealLayer {
     /// How it was made (data, accuracy), free text.
     #[serde(default)]
     pub description: String,
+}
+
+/// The detector's hidden layer: `Σ_u out[u] · relu(bias[u] + weight[u] · [code, features])`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HiddenLayer {
+    /// `[units, 50 + features]`, row-major: each unit's weights on the code, then on the
+    /// detector's feature vector.
+    pub weight: Vec<f32>,
+    /// `[units]`.
+    pub bias: Vec<f32>,
+    /// Each unit's weight in the logit, `[units]`.
+    pub out: Vec<f32>,
+}
+
+impl HiddenLayer {
+    /// Each unit's pre-activation from the features alone (its bias included): the part every
+    /// style of a frame shares.
+    pub fn feature_part(&self, features: &[f32]) -> Vec<f32> {
+        let inputs = self.weight.len() / self.bias.len().max(1);
+        self.weight
+            .chunks_exact(inputs)
+            .zip(&self.bias)
+            .map(|(w, b)| b + w[CODE_DIM..].iter().zip(features).map(|(w, x)| w * x).sum::<f32>())
+            .collect()
+    }
+
+    /// The layer's addition to the logit of `code`, given [`HiddenLayer::feature_part`].
+    pub fn logit(&self, code: &[f32], feature_part: &[f32]) -> f32 {
+        let inputs = self.weight.len() / self.bias.len().max(1);
+        self.weight
+            .chunks_exact(inputs)
+            .zip(feature_part)
+            .zip(&self.out)
+            .map(|((w, f), o)| o * (f + w[..CODE_DIM].iter().zip(code).map(|(w, z)| w * z).sum::<f32>()).max(0.0))
+            .sum()
+    }
 }
 
 impl SealLayer {
@@ -137,6 +177,21 @@ impl SealLayer {
                 feature_dim * rows.len()
             ));
         }
+        if let Some(h) = &self.hidden {
+            let inputs = CODE_DIM + self.feature_weight.len();
+            let units = h.bias.len();
+            if units == 0 || h.out.len() != units || h.weight.len() != units * inputs {
+                return Err(format!(
+                    "detector's hidden layer has {} weights, {} biases and {} outputs; {inputs} inputs need {units} × {inputs} weights",
+                    h.weight.len(),
+                    units,
+                    h.out.len()
+                ));
+            }
+            if h.weight.iter().chain(&h.bias).chain(&h.out).any(|x| !x.is_finite()) {
+                return Err("detector's hidden layer has a value that is not finite".into());
+            }
+        }
         if let Some(&o) = rows.iter().find(|&&o| o > ahead as i32 || o < -(crate::WINDOW as i32)) {
             return Err(format!("detector reads feature row {o:+}, outside the model's window (up to {ahead} rows ahead)"));
         }
@@ -162,10 +217,19 @@ impl SealLayer {
     /// # Panics
     /// If the detector reads features and `features` is not a row of them.
     pub fn probability(&self, code: &[f32], features: &[f32]) -> f32 {
+        let part = self.hidden.as_ref().map(|h| h.feature_part(features));
+        self.probability_with(code, features, part.as_deref())
+    }
+
+    /// [`SealLayer::probability`] with the hidden layer's feature part already computed.
+    fn probability_with(&self, code: &[f32], features: &[f32], hidden_part: Option<&[f32]>) -> f32 {
         let mut logit: f32 = code.iter().zip(&self.weight).map(|(z, w)| z * w).sum::<f32>() + self.bias;
         if !self.feature_weight.is_empty() {
             assert_eq!(features.len(), self.feature_weight.len(), "a feature row of the detector's dimension");
             logit += features.iter().zip(&self.feature_weight).map(|(x, w)| x * w).sum::<f32>();
+        }
+        if let (Some(h), Some(part)) = (&self.hidden, hidden_part) {
+            logit += h.logit(code, part);
         }
         1.0 / (1.0 + (-logit).exp())
     }
@@ -193,7 +257,12 @@ impl SealLayer {
     /// [`SealLayer::apply_code`] with the strength scaled by `scale` (0…1): the labiodental layer
     /// yields to the bilabial seal so.
     pub fn apply_code_scaled(&self, code: &mut [f32], features: &[f32], scale: f32) -> f32 {
-        let mut s = self.strength(self.probability(code, features)) * scale.clamp(0.0, 1.0);
+        let part = self.hidden.as_ref().map(|h| h.feature_part(features));
+        self.apply_code_with(code, features, part.as_deref(), scale)
+    }
+
+    fn apply_code_with(&self, code: &mut [f32], features: &[f32], hidden_part: Option<&[f32]>, scale: f32) -> f32 {
+        let mut s = self.strength(self.probability_with(code, features, hidden_part)) * scale.clamp(0.0, 1.0);
         if s > 0.0
             && let Some([a, b]) = self.reach_mm
         {
@@ -247,16 +316,17 @@ impl SealLayer {
         let mut strengths = Array2::<f32>::zeros((t, k));
         for (i, (mut frame, j)) in codes.axis_iter_mut(Axis(0)).zip(frames).enumerate() {
             let row = self.feature_vector(windows, j);
+            let part = self.hidden.as_ref().map(|h| h.feature_part(&row));
             for (s, mut code) in frame.outer_iter_mut().enumerate() {
                 if styles.is_some_and(|styles| !styles.contains(&s)) {
                     continue;
                 }
                 let scale = yield_to.map_or(1.0, |y| 1.0 - y[[i, s]]);
                 strengths[[i, s]] = if let Some(c) = code.as_slice_mut() {
-                    self.apply_code_scaled(c, &row, scale)
+                    self.apply_code_with(c, &row, part.as_deref(), scale)
                 } else {
                     let mut owned = code.to_vec();
-                    let v = self.apply_code_scaled(&mut owned, &row, scale);
+                    let v = self.apply_code_with(&mut owned, &row, part.as_deref(), scale);
                     code.assign(&ndarray::Array1::from(owned));
                     v
                 };
@@ -283,6 +353,7 @@ mod tests {
             weight,
             feature_weight: Vec::new(),
             feature_rows: Vec::new(),
+            hidden: None,
             bias: 0.0,
             low: 0.2,
             high: 0.8,
@@ -354,6 +425,36 @@ mod tests {
         // a row past the model's look-ahead, or weights for another number of rows, are refused
         assert!(l.validate_features(2, 1).unwrap_err().contains("row +2"));
         assert!(l.validate_features(4, 3).unwrap_err().contains("2 rows of 4-d features need 8"));
+    }
+
+    #[test]
+    fn a_hidden_layer_adds_its_units_to_the_logit_and_is_checked() {
+        // one feature; unit 0 reads code 1, unit 1 the feature; the linear part reads nothing
+        let mut l = layer();
+        l.weight.fill(0.0);
+        l.feature_weight = vec![0.0];
+        let mut w = vec![0.0; 2 * (CODE_DIM + 1)];
+        w[1] = 1.0;
+        w[CODE_DIM + 1 + CODE_DIM] = 2.0;
+        l.hidden = Some(HiddenLayer { weight: w, bias: vec![0.0, -1.0], out: vec![3.0, 1.0] });
+        l.validate_features(1, 0).unwrap();
+        let mut code = vec![0.0; CODE_DIM];
+        code[1] = 0.5;
+        // logit = 3 · relu(0.5) + 1 · relu(2 · 2 − 1) = 4.5
+        let p = l.probability(&code, &[2.0]);
+        assert!((p - 1.0 / (1.0 + (-4.5f32).exp())).abs() < 1e-6, "{p}");
+        // the units' ReLU: negative pre-activations add nothing
+        code[1] = -0.5;
+        assert!((l.probability(&code, &[0.0]) - 0.5).abs() < 1e-6);
+        // the feature part is shared: apply gives what probability says
+        let windows = FrameWindows { frames: ndarray::Array2::from_elem((1, 1), 2.0) };
+        let mut codes = Array3::<f32>::zeros((1, 1, CODE_DIM));
+        codes[[0, 0, 1]] = 0.5;
+        let strength = l.apply(&mut codes, &windows, 0..1, None)[[0, 0]];
+        assert_eq!(strength, l.strength(1.0 / (1.0 + (-4.5f32).exp())));
+        let mut bad = l.clone();
+        bad.hidden.as_mut().unwrap().out.pop();
+        assert!(bad.validate_features(1, 0).unwrap_err().contains("hidden layer"));
     }
 
     #[test]
