@@ -10,16 +10,21 @@ use voca::net::{VocaModel, VocaWeights};
 
 use crate::seal::{SealOptions, fit, gap_rows, seam_pairs};
 
-#[test]
-fn a_fitted_seal_layer_reads_the_decoders_gaps_and_seals_what_it_detects() {
-    let dir = tempfile::tempdir().unwrap();
+/// Four utterances full of bilabials, rendered by the teacher, with an untrained network.
+fn bilabial_fixture(dir: &std::path::Path) -> (voca::head::HeadModel, VocaWeights, VocaModel) {
     let phones: [&[&str]; 4] = [
         &["sil", "m", "aa", "p", "aa", "b", "iy", "sil"],
         &["sil", "b", "ow", "m", "ae", "p", "sil"],
         &["sil", "p", "aa", "m", "uw", "b", "sil"],
         &["sil", "m", "ae", "b", "iy", "sil"],
     ];
-    let (head, w, net) = crate::fixture::layer_fixture(dir.path(), phones, 7);
+    crate::fixture::layer_fixture(dir, phones, 7)
+}
+
+#[test]
+fn a_fitted_seal_layer_reads_the_decoders_gaps_and_seals_what_it_detects() {
+    let dir = tempfile::tempdir().unwrap();
+    let (head, w, net) = bilabial_fixture(dir.path());
     let f = fit(&w, &net, &head, dir.path(), &SealOptions { utterances: 8, held_out: 2, ..Default::default() }).unwrap();
     f.layer.validate().unwrap();
     assert_eq!(f.layer.paths, ["vertices", "arkit"]);
@@ -72,13 +77,7 @@ fn a_fitted_seal_layer_reads_the_decoders_gaps_and_seals_what_it_detects() {
 #[test]
 fn a_detector_with_feature_rows_and_a_hidden_layer_travels_in_the_model_file_and_seals() {
     let dir = tempfile::tempdir().unwrap();
-    let phones: [&[&str]; 4] = [
-        &["sil", "m", "aa", "p", "aa", "b", "iy", "sil"],
-        &["sil", "b", "ow", "m", "ae", "p", "sil"],
-        &["sil", "p", "aa", "m", "uw", "b", "sil"],
-        &["sil", "m", "ae", "b", "iy", "sil"],
-    ];
-    let (head, w, net) = crate::fixture::layer_fixture(dir.path(), phones, 7);
+    let (head, w, net) = bilabial_fixture(dir.path());
     let ahead = w.meta.window_ahead as i32;
     let opts = SealOptions {
         utterances: 8,
