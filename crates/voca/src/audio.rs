@@ -964,22 +964,28 @@ fn read_pcm16<R: Read>(mut reader: R, samples: u64, channels: usize, limit: u64,
 /// How far into a stream symphonia's probe looks for a container's marker (its default).
 const PROBE_DEPTH: usize = 1 << 20;
 
-/// The `fmt ` chunk of the RIFF/WAVE header that starts at `pos` in `buf`, if it has one
-/// within the 4 kB after it.
-fn fmt_chunk_at(buf: &[u8], pos: usize) -> Option<&[u8]> {
+/// The `fmt ` chunks of the RIFF/WAVE header that starts at `pos` in `buf`, in order, before
+/// its `data` chunk and within the 4 kB after it (a reader may parse each of them).
+fn fmt_chunks_at(buf: &[u8], pos: usize) -> Vec<&[u8]> {
     let buf = &buf[pos..buf.len().min(pos + 4096)];
+    let mut found = Vec::new();
     let mut at = 12usize;
     while at + 8 <= buf.len() {
         let len = u32::from_le_bytes([buf[at + 4], buf[at + 5], buf[at + 6], buf[at + 7]]);
         let end = buf.len().min((at + 8).saturating_add(len as usize));
         match &buf[at..at + 4] {
-            b"fmt " => return Some(&buf[at + 8..end]),
-            b"data" => return None,
+            b"fmt " => found.push(&buf[at + 8..end]),
+            b"data" => break,
             _ => {}
         }
         at = at.saturating_add(8).saturating_add(len as usize).saturating_add(len as usize & 1);
     }
-    None
+    found
+}
+
+/// The first `fmt ` chunk of the RIFF/WAVE header at `pos` ([`fmt_chunks_at`]).
+fn fmt_chunk_at(buf: &[u8], pos: usize) -> Option<&[u8]> {
+    fmt_chunks_at(buf, pos).into_iter().next()
 }
 
 /// The first `fmt ` chunk of the input's WAV header (at its start), for error messages.
@@ -1000,7 +1006,8 @@ fn wav_fmt_fits(input: &Input<'_>, source: &str) -> Result<(), AudioError> {
     let refuse = |reason: String| Err(AudioError::Unsupported { source: source.to_string(), reason });
     let headers =
         (0..buf.len().saturating_sub(11).min(PROBE_DEPTH + 1)).filter(|&p| &buf[p..p + 4] == b"RIFF" && &buf[p + 8..p + 12] == b"WAVE");
-    for fmt in headers.filter_map(|p| fmt_chunk_at(&buf, p)).filter(|f| f.len() >= 16) {
+    // every `fmt ` chunk of each header: symphonia parses a second one too (found by fuzzing)
+    for fmt in headers.flat_map(|p| fmt_chunks_at(&buf, p)).filter(|f| f.len() >= 16) {
         let tag = u16::from_le_bytes([fmt[0], fmt[1]]);
         let channels = u32::from(u16::from_le_bytes([fmt[2], fmt[3]]));
         let bits = u32::from(u16::from_le_bytes([fmt[14], fmt[15]]));
