@@ -29,6 +29,22 @@ const PANEL: usize = 32;
 /// Rows of `a` one kernel call computes.
 const ROWS: usize = 8;
 
+/// `Σ a[i] · b[i]` over the shorter of the two, in eight running sums (so that the compiler
+/// keeps them in one vector register) added at the end.
+pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f32 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    acc.iter().sum::<f32>() + tail
+}
+
 /// A fixed right-hand matrix `b [k, n]` laid out once (at load) for [`Packed::gemm`]. Where the
 /// processor has AVX-512: column panels of [`PANEL`] columns, each `k × PANEL` contiguous, the
 /// last padded with zeros, so that a product reads `b` straight from its panels with no packing
@@ -237,6 +253,16 @@ mod avx512 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn dot_is_the_sum_of_products_of_the_shorter_length() {
+        for n in [0usize, 1, 7, 8, 9, 16, 23, 560] {
+            let a: Vec<f32> = (0..n).map(|i| ((i * 37 % 11) as f32 - 5.0) * 0.25).collect();
+            let b: Vec<f32> = (0..n + 3).map(|i| ((i * 13 % 7) as f32 - 3.0) * 0.5).collect();
+            let want: f64 = a.iter().zip(&b).map(|(x, y)| f64::from(*x) * f64::from(*y)).sum();
+            assert!((f64::from(dot(&a, &b)) - want).abs() < 1e-4, "{n}: {} against {want}", dot(&a, &b));
+        }
+    }
 
     fn reference(m: usize, k: usize, n: usize, a: &[f32], b: &[f32]) -> Vec<f32> {
         let mut c = vec![0.0f32; m * n];

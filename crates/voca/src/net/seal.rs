@@ -97,11 +97,7 @@ impl HiddenLayer {
     /// style of a frame shares.
     pub fn feature_part(&self, features: &[f32]) -> Vec<f32> {
         let inputs = self.weight.len() / self.bias.len().max(1);
-        self.weight
-            .chunks_exact(inputs)
-            .zip(&self.bias)
-            .map(|(w, b)| b + w[CODE_DIM..].iter().zip(features).map(|(w, x)| w * x).sum::<f32>())
-            .collect()
+        self.weight.chunks_exact(inputs).zip(&self.bias).map(|(w, b)| b + crate::kernels::dot(&w[CODE_DIM..], features)).collect()
     }
 
     /// The layer's addition to the logit of `code`, given [`HiddenLayer::feature_part`].
@@ -111,7 +107,7 @@ impl HiddenLayer {
             .chunks_exact(inputs)
             .zip(feature_part)
             .zip(&self.out)
-            .map(|((w, f), o)| o * (f + w[..CODE_DIM].iter().zip(code).map(|(w, z)| w * z).sum::<f32>()).max(0.0))
+            .map(|((w, f), o)| o * (f + crate::kernels::dot(&w[..CODE_DIM], code)).max(0.0))
             .sum()
     }
 }
