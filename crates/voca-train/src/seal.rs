@@ -499,14 +499,12 @@ pub(crate) fn hidden_detector(
                 })
                 .collect();
             let gw2 = h.t().dot(&g) + &(&w2 * l2);
-            let mut dz = Array2::from_shape_fn(z.dim(), |(r, u)| if z[[r, u]] > 0.0 { g[r] * w2[u] } else { 0.0 });
+            let dz = Array2::from_shape_fn(z.dim(), |(r, u)| if z[[r, u]] > 0.0 { g[r] * w2[u] } else { 0.0 });
             let gw1 = dz.t().dot(&xb) + &(&w1 * l2);
             let gb1 = dz.sum_axis(Axis(0));
-            dz.fill(0.0);
             let ga = xb.t().dot(&g);
             let gb = g.sum();
-            let t = step;
-            let (c1, c2) = (1.0 - beta1.powi(t), 1.0 - beta2.powi(t));
+            let (c1, c2) = (1.0 - beta1.powi(step), 1.0 - beta2.powi(step));
             macro_rules! adam {
                 ($p:expr, $g:expr, $m:expr, $v:expr) => {{
                     $m.zip_mut_with(&$g, |m, &g| *m = beta1 * *m + (1.0 - beta1) * g);
@@ -654,10 +652,8 @@ fn report(layer: &SealLayer, f: &Frames, arkit: &ClampedArkit) -> SealReport {
 /// `model` built from them; the decoder is for `head`) on `corpus`.
 pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &Path, opts: &SealOptions) -> anyhow::Result<SealFit> {
     anyhow::ensure!(model.seal().is_none(), "fit the seal layer on a model without one (its codes are the network's own)");
-    let ahead = model.meta().window_ahead;
-    if let Some(o) = opts.feature_rows.iter().find(|&&o| o > ahead as i32 || o < -(voca::WINDOW as i32)) {
-        anyhow::bail!("feature row {o:+} lies outside the model's window (it reads {ahead} rows ahead)");
-    }
+    // the rows first: a corpus is long to read
+    SealLayer::check_feature_rows(&opts.feature_rows, model.meta().window_ahead).map_err(|e| anyhow::anyhow!(e))?;
     let pairs = seam_pairs(head, opts.pairs_per_side)?;
     let (mut g, mut g0) = gap_rows(weights, head, &pairs)?;
     let rows = g.nrows();

@@ -99,10 +99,10 @@ fn a_detector_with_feature_rows_and_a_hidden_layer_travels_in_the_model_file_and
     // a row past the model's window is refused at the fit
     let past = SealOptions { feature_rows: vec![ahead + 1], ..opts.clone() };
     assert!(fit(&w, &net, &head, dir.path(), &past).is_err());
-    // the model file keeps it, and its codes are the layer's
+    // the model file keeps it, and a model loaded from the file runs it
     let mut with = w.clone();
     with.seal = Some(f.layer.clone());
     let bytes = with.to_onnx(Precision::F32).unwrap();
     assert_eq!(VocaWeights::from_onnx_bytes(&bytes).unwrap().seal.as_ref(), Some(&f.layer));
-    VocaModel::from_bytes(&bytes, "hidden.onnx").unwrap();
+    assert_eq!(VocaModel::from_bytes(&bytes, "hidden.onnx").unwrap().seal(), Some(&f.layer));
 }

@@ -364,7 +364,8 @@ const FFT_BLOCK_MIN: usize = 512;
 /// Blackman–Harris² windowed-sinc low-pass as long as a block, applied by overlap-add in the
 /// frequency domain. For 22.05 kHz to 16 kHz that is an 882-tap filter (40 ms) at a few dozen
 /// operations per sample, against the sinc resampler's two 360-tap products per output sample:
-/// the same passband to within 0.1 % of the output's Nyquist frequency, a tenth of the time.
+/// it passes 7.6 kHz whole where the sinc resampler passes 0.43 of it, and took an eighth of the
+/// time on 510 s of 22.05 kHz audio (0.08–0.12 s against 0.55–0.90 s).
 /// `None` for rate pairs whose lowest terms are larger than [`FFT_RATE_TERM_MAX`].
 fn fft_resample(samples: &[f32], from: u32, to: u32, expected: usize) -> Option<Vec<f32>> {
     let g = gcd(u64::from(from), u64::from(to));
@@ -381,7 +382,7 @@ fn fft_resample(samples: &[f32], from: u32, to: u32, expected: usize) -> Option<
     // narrows with the shorter block
     let units = FFT_BLOCK_MIN.div_ceil(f).max(FFT_BLOCK_MIN.div_ceil(t)).next_multiple_of(2);
     let (block_in, block_out) = (units * f, units * t);
-    let mut resampler = match cached_fft_resampler(from, to) {
+    let mut resampler = match take_kept(&FFT_RESAMPLERS, from, to) {
         Some(r) => r,
         None => Box::new(FftFixedInOut::<f32>::new(from as usize, to as usize, block_in, 1).ok()?),
     };
@@ -392,21 +393,10 @@ fn fft_resample(samples: &[f32], from: u32, to: u32, expected: usize) -> Option<
     // first block_out/2 puts output m at m·f/t
     let skip = block_out / 2;
     let needed = skip + expected;
-    let mut out: Vec<f32> = Vec::with_capacity(needed + block_out);
-    let mut input = vec![0f32; block_in];
-    let mut output = vec![vec![0f32; block_out]];
-    let mut pos = 0usize;
-    while out.len() < needed {
-        input.fill(0.0);
-        if pos < samples.len() {
-            let hi = (pos + block_in).min(samples.len());
-            input[..hi - pos].copy_from_slice(&samples[pos..hi]);
-        }
-        pos += block_in;
-        let (_, n) = resampler.process_into_buffer(&[&input[..]], &mut output, None).ok()?;
-        out.extend_from_slice(&output[0][..n]);
-    }
-    keep_fft_resampler(from, to, resampler);
+    // each block gives block_out samples
+    let out = run_blocks(resampler.as_mut(), samples, 0, block_in, needed, needed.div_ceil(block_out));
+    keep(&FFT_RESAMPLERS, from, to, resampler);
+    let mut out = out?;
     out.drain(..skip);
     out.truncate(expected);
     Some(out)
@@ -431,7 +421,7 @@ fn sinc_resample(samples: &[f32], from: u32, to: u32, expected: usize) -> Option
     };
     let step_in = down.ceil() as usize;
     let chunk = (4 * sinc_len + 4 * step_in).max(1024);
-    let mut resampler = match cached_resampler(from, to) {
+    let mut resampler = match take_kept(&RESAMPLERS, from, to) {
         Some(r) => r,
         None => Box::new(SincFixedIn::<f32>::new(ratio, 1.0, params, chunk, 1).ok()?),
     };
@@ -450,30 +440,13 @@ fn sinc_resample(samples: &[f32], from: u32, to: u32, expected: usize) -> Option
 
     let needed = skip + expected;
     let total_in = pad + samples.len();
-    let mut out: Vec<f32> = Vec::with_capacity(needed + resampler.output_frames_max());
-    let mut input = vec![0f32; chunk];
-    let mut output = vec![vec![0f32; resampler.output_frames_max()]];
-    let mut pos = 0usize; // position in the padded input
     // Each call yields about chunk·ratio ≥ 1 samples; the bound only guards against a stall.
     let max_calls = total_in / chunk + needed / ((chunk as f64 * ratio) as usize).max(1) + 16;
-    for _ in 0..max_calls {
-        if out.len() >= needed {
-            break;
-        }
-        // Fill the chunk from the virtual signal [pad zeros, samples, zeros...].
-        input.fill(0.0);
-        let (lo, hi) = (pos.max(pad), (pos + chunk).min(total_in));
-        if lo < hi {
-            input[lo - pos..hi - pos].copy_from_slice(&samples[lo - pad..hi - pad]);
-        }
-        pos += chunk;
-        let (_, n) = resampler.process_into_buffer(&[&input[..]], &mut output, None).ok()?;
-        out.extend_from_slice(&output[0][..n]);
+    let out = run_blocks(resampler.as_mut(), samples, pad, chunk, needed, max_calls);
+    if sinc_len <= CACHED_SINC_LEN_MAX {
+        keep(&RESAMPLERS, from, to, resampler);
     }
-    keep_resampler(from, to, resampler, sinc_len);
-    if out.len() < needed {
-        return None;
-    }
+    let mut out = out?;
     out.drain(..skip);
     out.truncate(expected);
     Some(out)
@@ -512,23 +485,36 @@ fn keep<R>(cache: &'static std::thread::LocalKey<ResamplerCache<R>>, from: u32, 
     });
 }
 
-fn cached_resampler(from: u32, to: u32) -> Option<Box<SincFixedIn<f32>>> {
-    take_kept(&RESAMPLERS, from, to)
-}
-
-fn cached_fft_resampler(from: u32, to: u32) -> Option<Box<FftFixedInOut<f32>>> {
-    take_kept(&FFT_RESAMPLERS, from, to)
-}
-
-fn keep_fft_resampler(from: u32, to: u32, resampler: Box<FftFixedInOut<f32>>) {
-    keep(&FFT_RESAMPLERS, from, to, resampler);
-}
-
-/// Keeps a sinc resampler unless its table is too large to.
-fn keep_resampler(from: u32, to: u32, resampler: Box<SincFixedIn<f32>>, sinc_len: usize) {
-    if sinc_len <= CACHED_SINC_LEN_MAX {
-        keep(&RESAMPLERS, from, to, resampler);
+/// Feeds `resampler` chunks of `chunk` samples of the virtual signal [`pad` zeros, `samples`,
+/// zeros …] until it has given `needed` samples, in at most `max_calls` calls (`None` if it
+/// has not, or fails).
+fn run_blocks<R: Resampler<f32> + ?Sized>(
+    resampler: &mut R,
+    samples: &[f32],
+    pad: usize,
+    chunk: usize,
+    needed: usize,
+    max_calls: usize,
+) -> Option<Vec<f32>> {
+    let total_in = pad + samples.len();
+    let mut out: Vec<f32> = Vec::with_capacity(needed + resampler.output_frames_max());
+    let mut input = vec![0f32; chunk];
+    let mut output = vec![vec![0f32; resampler.output_frames_max()]];
+    let mut pos = 0usize; // position in the padded input
+    for _ in 0..max_calls {
+        if out.len() >= needed {
+            break;
+        }
+        input.fill(0.0);
+        let (lo, hi) = (pos.max(pad), (pos + chunk).min(total_in));
+        if lo < hi {
+            input[lo - pos..hi - pos].copy_from_slice(&samples[lo - pad..hi - pad]);
+        }
+        pos += chunk;
+        let (_, n) = resampler.process_into_buffer(&[&input[..]], &mut output, None).ok()?;
+        out.extend_from_slice(&output[0][..n]);
     }
+    (out.len() >= needed).then_some(out)
 }
 
 /// Plain linear interpolation, used only if the sinc resampler cannot be built.

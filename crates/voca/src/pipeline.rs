@@ -62,9 +62,7 @@ impl Pipeline {
 
     /// Features, windows and the network for all 8 styles.
     pub fn run(&self, clip: &AudioClip) -> Result<CodeClip, PipelineError> {
-        let features = self.encoder.encode(clip)?;
-        let windows = FrameWindows::from_features(&features);
-        let codes = self.model.codes(&windows)?;
+        let codes = self.model.codes(&self.windows(clip)?)?;
         Ok(CodeClip::new(codes, clip.duration()))
     }
 
@@ -73,9 +71,12 @@ impl Pipeline {
     /// bake of one style needs, at a fraction of the cost; a clip whose style changes as it plays
     /// needs [`Pipeline::run`].
     pub fn run_style(&self, clip: &AudioClip, style: &StyleMix) -> Result<CodeClip, PipelineError> {
-        let features = self.encoder.encode(clip)?;
-        let windows = FrameWindows::from_features(&features);
-        let codes = self.model.codes_for_style(&windows, style)?;
+        let codes = self.model.codes_for_style(&self.windows(clip)?, style)?;
         Ok(CodeClip::new(codes, clip.duration()))
+    }
+
+    /// The clip's features as the network's windows.
+    fn windows(&self, clip: &AudioClip) -> Result<FrameWindows, PipelineError> {
+        Ok(FrameWindows::from_features(&self.encoder.encode(clip)?))
     }
 }

@@ -19,7 +19,7 @@ use tract_onnx::prelude::*;
 use super::pb;
 
 use super::graph::{LinearLayer, ModelMeta, VocaWeights};
-use super::native::NativeNetwork;
+use super::native::{NativeNetwork, is_every_style};
 use super::windows::FrameWindows;
 use crate::Runtime;
 #[cfg(feature = "tract")]
@@ -56,7 +56,7 @@ pub const BATCH_FRAMES: usize = 256;
 
 /// `None` when `styles` is every style in order (the layers' fast case), else `Some(styles)`.
 fn some_styles(styles: &[usize]) -> Option<&[usize]> {
-    (!styles.iter().copied().eq(0..NUM_STYLES)).then_some(styles)
+    (!is_every_style(styles)).then_some(styles)
 }
 
 /// Every style's index.

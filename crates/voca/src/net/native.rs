@@ -210,25 +210,29 @@ impl NativeNetwork {
         }
         self.fc1.gemm(batch, &x, self.c4, &mut h, self.units, 1.0);
         h.iter_mut().for_each(|v| *v = tanh(*v));
-        if styles.iter().copied().eq(0..NUM_STYLES) {
-            let codes = out.as_slice_mut().expect("standard layout");
+        let fc2 = |codes: &mut [f32]| {
             for row in codes.chunks_exact_mut(CODE_DIM) {
                 row.copy_from_slice(&self.fc2_b);
             }
             self.fc2.gemm(batch, &h, self.units, codes, CODE_DIM, 1.0);
+        };
+        if is_every_style(styles) {
+            fc2(out.as_slice_mut().expect("standard layout"));
             return out;
         }
         let mut codes = vec![0.0f32; batch * CODE_DIM];
-        for row in codes.chunks_exact_mut(CODE_DIM) {
-            row.copy_from_slice(&self.fc2_b);
-        }
-        self.fc2.gemm(batch, &h, self.units, &mut codes, CODE_DIM, 1.0);
+        fc2(&mut codes);
         for (b, code) in codes.chunks_exact(CODE_DIM).enumerate() {
             let (fi, k) = (b / ns, styles[b % ns]);
             out.slice_mut(ndarray::s![fi, k, ..]).assign(&ndarray::ArrayView1::from(code));
         }
         out
     }
+}
+
+/// Whether `styles` is every style, in order (what a clip of all 8 styles is computed for).
+pub(crate) fn is_every_style(styles: &[usize]) -> bool {
+    styles.iter().copied().eq(0..NUM_STYLES)
 }
 
 /// tanh through `e^{-2|x|}` (absolute error about 1e-7).

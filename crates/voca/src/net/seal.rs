@@ -188,10 +188,16 @@ impl SealLayer {
                 return Err("detector's hidden layer has a value that is not finite".into());
             }
         }
-        if let Some(&o) = rows.iter().find(|&&o| o > ahead as i32 || o < -(crate::WINDOW as i32)) {
-            return Err(format!("detector reads feature row {o:+}, outside the model's window (up to {ahead} rows ahead)"));
+        Self::check_feature_rows(rows, ahead)
+    }
+
+    /// Checks feature rows (offsets from a frame's row) against the rows a model's window reads:
+    /// at most `ahead` after the frame, at most a window before it.
+    pub fn check_feature_rows(rows: &[i32], ahead: usize) -> Result<(), String> {
+        match rows.iter().find(|&&o| o > ahead as i32 || o < -(crate::WINDOW as i32)) {
+            Some(o) => Err(format!("detector reads feature row {o:+}, outside the model's window (up to {ahead} rows ahead)")),
+            None => Ok(()),
         }
-        Ok(())
     }
 
     /// The detector's feature rows ([`SealLayer::feature_rows`]; `[0]` when it names none).
