@@ -426,6 +426,12 @@ enum WhisperCheckStep {
     },
 }
 
+/// mimalloc instead of the system's allocator: a bake allocates and frees arrays of megabytes
+/// per file, which glibc's allocator maps and unmaps each time, so that every page of each is a
+/// fresh page fault (about a sixth of a one-style batch bake with the live model).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {

@@ -533,7 +533,7 @@ pub(crate) fn hidden_detector(
         code: a_raw[..CODE_DIM].to_vec(),
         features: a_raw[CODE_DIM..].to_vec(),
         bias,
-        hidden: Some(voca::net::HiddenLayer { weight: w1_raw.iter().copied().collect(), bias: b1_raw.to_vec(), out: w2.to_vec() }),
+        hidden: Some(voca::net::HiddenLayer::new(w1_raw.iter().copied().collect(), b1_raw.to_vec(), w2.to_vec())),
     })
 }
 

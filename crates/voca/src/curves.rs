@@ -136,7 +136,7 @@ pub fn clip_curves(
     };
     let json = serde_json::to_vec_pretty(&m).map_err(|e| ExportError::Json(e.to_string()))?;
     let io = |e: crate::npy::NpyError| ExportError::Gltf(format!("writing the curve file: {e}"));
-    let mut w = NpzWriter::new(std::io::Cursor::new(Vec::new()));
+    let mut w = NpzWriter::fast(std::io::Cursor::new(Vec::new()));
     w.add_file("meta.json", &json).map_err(io)?;
     let data: Vec<f16> = weights.iter().map(|&x| f16::from_f32(x)).collect();
     w.add("weights", &[weights.dim().0, weights.dim().1, weights.dim().2], &data).map_err(io)?;

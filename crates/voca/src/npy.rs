@@ -338,17 +338,26 @@ impl Npz {
 /// the same content gives byte-identical files.
 pub struct NpzWriter<W: Write + Seek> {
     zip: zip::ZipWriter<W>,
+    level: Option<i64>,
 }
 
 impl<W: Write + Seek> NpzWriter<W> {
-    /// Starts an archive.
+    /// Starts an archive (deflate's default level, 6).
     pub fn new(w: W) -> Self {
-        NpzWriter { zip: zip::ZipWriter::new(w) }
+        NpzWriter { zip: zip::ZipWriter::new(w), level: None }
     }
 
-    fn options() -> zip::write::SimpleFileOptions {
+    /// Starts an archive compressed at deflate's fastest level (1): for arrays of little
+    /// redundancy, such as float16 curves, where level 6 spends several times as long for a
+    /// file a fraction of a percent smaller.
+    pub fn fast(w: W) -> Self {
+        NpzWriter { zip: zip::ZipWriter::new(w), level: Some(1) }
+    }
+
+    fn options(&self) -> zip::write::SimpleFileOptions {
         zip::write::SimpleFileOptions::default()
             .compression_method(zip::CompressionMethod::Deflated)
+            .compression_level(self.level)
             .last_modified_time(zip::DateTime::default())
             .unix_permissions(0o644)
     }
@@ -360,7 +369,7 @@ impl<W: Write + Seek> NpzWriter<W> {
 
     /// Adds any other member, such as `meta.json`.
     pub fn add_file(&mut self, name: &str, bytes: &[u8]) -> Result<(), NpyError> {
-        self.zip.start_file(name, Self::options()).map_err(|e| NpyError::Zip(e.to_string()))?;
+        self.zip.start_file(name, self.options()).map_err(|e| NpyError::Zip(e.to_string()))?;
         self.zip.write_all(bytes)?;
         Ok(())
     }

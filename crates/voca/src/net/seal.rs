@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use super::windows::FrameWindows;
 use crate::CODE_DIM;
+use crate::kernels::{Packed, dot};
 
 /// The seal layer a model file may carry (JSON in its `voca.seal` metadata).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -81,6 +82,11 @@ pub struct SealLayer {
 }
 
 /// The detector's hidden layer: `Σ_u out[u] · relu(bias[u] + weight[u] · [code, features])`.
+///
+/// Its products go through weights laid out once, on first use ([`HiddenLayer::new`]; a layer
+/// whose weights are changed afterwards must be made anew), for one frame and for many alike, so
+/// a frame's value does not depend on how many frames were computed with it (a stream's equal a
+/// whole line's).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct HiddenLayer {
     /// `[units, 50 + features]`, row-major: each unit's weights on the code, then on the
@@ -90,25 +96,90 @@ pub struct HiddenLayer {
     pub bias: Vec<f32>,
     /// Each unit's weight in the logit, `[units]`.
     pub out: Vec<f32>,
+    #[serde(skip)]
+    packed: PackedOnce,
+}
+
+/// [`HiddenLayer`]'s weights on the code and on the features, each `[inputs, units]`, laid out
+/// for [`crate::kernels::Packed::gemm`] when first needed (not compared, not serialised).
+#[derive(Default)]
+struct PackedOnce(std::sync::OnceLock<(Packed, Option<Packed>)>);
+
+impl Clone for PackedOnce {
+    fn clone(&self) -> Self {
+        PackedOnce::default()
+    }
+}
+
+impl PartialEq for PackedOnce {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl std::fmt::Debug for PackedOnce {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("PackedOnce")
+    }
 }
 
 impl HiddenLayer {
+    /// A hidden layer of `bias.len()` units on a code and `weight.len() / units − 50` features.
+    pub fn new(weight: Vec<f32>, bias: Vec<f32>, out: Vec<f32>) -> Self {
+        HiddenLayer { weight, bias, out, packed: PackedOnce::default() }
+    }
+
+    fn inputs(&self) -> usize {
+        self.weight.len() / self.bias.len().max(1)
+    }
+
+    /// The weights on the code and (when it reads any) on the features, laid out.
+    fn packed(&self) -> &(Packed, Option<Packed>) {
+        self.packed.0.get_or_init(|| {
+            let (units, inputs) = (self.bias.len(), self.inputs());
+            let code = Packed::strided(&self.weight, CODE_DIM, units, 1, inputs);
+            let features = (inputs > CODE_DIM).then(|| Packed::strided(&self.weight[CODE_DIM..], inputs - CODE_DIM, units, 1, inputs));
+            (code, features)
+        })
+    }
+
     /// Each unit's pre-activation from the features alone (its bias included): the part every
     /// style of a frame shares.
     pub fn feature_part(&self, features: &[f32]) -> Vec<f32> {
-        let inputs = self.weight.len() / self.bias.len().max(1);
-        self.weight.chunks_exact(inputs).zip(&self.bias).map(|(w, b)| b + crate::kernels::dot(&w[CODE_DIM..], features)).collect()
+        self.feature_parts(features, 1)
+    }
+
+    /// [`HiddenLayer::feature_part`] of `frames` feature vectors side by side: `[frames, units]`.
+    pub(crate) fn feature_parts(&self, features: &[f32], frames: usize) -> Vec<f32> {
+        let units = self.bias.len();
+        let mut out: Vec<f32> = std::iter::repeat_n(&self.bias, frames).flatten().copied().collect();
+        if let (Some(w), true) = (&self.packed().1, units > 0) {
+            let f = self.inputs() - CODE_DIM;
+            assert_eq!(features.len(), frames * f, "{frames} feature vectors of {f}");
+            w.gemm(frames, features, f, &mut out, units, 1.0);
+        }
+        out
+    }
+
+    /// Adds each unit's code part to `pre` (`[frames, units]`, from
+    /// [`HiddenLayer::feature_parts`]), for codes `frames` rows of 50 at stride `stride`.
+    fn add_code_parts(&self, codes: &[f32], stride: usize, frames: usize, pre: &mut [f32]) {
+        if self.bias.is_empty() || frames == 0 {
+            return;
+        }
+        self.packed().0.gemm(frames, codes, stride, pre, self.bias.len(), 1.0);
+    }
+
+    /// Each unit's output summed, from their pre-activations.
+    fn logit_of(&self, pre: &[f32]) -> f32 {
+        pre.iter().zip(&self.out).map(|(p, o)| o * p.max(0.0)).sum()
     }
 
     /// The layer's addition to the logit of `code`, given [`HiddenLayer::feature_part`].
     pub fn logit(&self, code: &[f32], feature_part: &[f32]) -> f32 {
-        let inputs = self.weight.len() / self.bias.len().max(1);
-        self.weight
-            .chunks_exact(inputs)
-            .zip(feature_part)
-            .zip(&self.out)
-            .map(|((w, f), o)| o * (f + crate::kernels::dot(&w[..CODE_DIM], code)).max(0.0))
-            .sum()
+        let mut pre = feature_part.to_vec();
+        self.add_code_parts(code, CODE_DIM, 1, &mut pre);
+        self.logit_of(&pre)
     }
 }
 
@@ -219,19 +290,36 @@ impl SealLayer {
     /// # Panics
     /// If the detector reads features and `features` is not a row of them.
     pub fn probability(&self, code: &[f32], features: &[f32]) -> f32 {
-        let part = self.hidden.as_ref().map(|h| h.feature_part(features));
-        self.probability_with(code, features, part.as_deref())
+        let pre = self.hidden_pre(code, features);
+        self.probability_with(code, self.feature_logit(features), pre.as_deref())
     }
 
-    /// [`SealLayer::probability`] with the hidden layer's feature part already computed.
-    fn probability_with(&self, code: &[f32], features: &[f32], hidden_part: Option<&[f32]>) -> f32 {
-        let mut logit: f32 = code.iter().zip(&self.weight).map(|(z, w)| z * w).sum::<f32>() + self.bias;
-        if !self.feature_weight.is_empty() {
-            assert_eq!(features.len(), self.feature_weight.len(), "a feature row of the detector's dimension");
-            logit += features.iter().zip(&self.feature_weight).map(|(x, w)| x * w).sum::<f32>();
+    /// The linear detector's part of the logit from a frame's feature vector (0 when it reads
+    /// none).
+    fn feature_logit(&self, features: &[f32]) -> f32 {
+        if self.feature_weight.is_empty() {
+            return 0.0;
         }
-        if let (Some(h), Some(part)) = (&self.hidden, hidden_part) {
-            logit += h.logit(code, part);
+        assert_eq!(features.len(), self.feature_weight.len(), "a feature row of the detector's dimension");
+        dot(features, &self.feature_weight)
+    }
+
+    /// The hidden units' pre-activations for one code and its frame's feature vector.
+    fn hidden_pre(&self, code: &[f32], features: &[f32]) -> Option<Vec<f32>> {
+        self.hidden.as_ref().map(|h| {
+            let mut pre = h.feature_part(features);
+            h.add_code_parts(code, CODE_DIM, 1, &mut pre);
+            pre
+        })
+    }
+
+    /// [`SealLayer::probability`] from the feature part of the linear detector's logit and the
+    /// hidden units' pre-activations, already computed.
+    fn probability_with(&self, code: &[f32], feature_logit: f32, hidden_pre: Option<&[f32]>) -> f32 {
+        let mut logit: f32 = code.iter().zip(&self.weight).map(|(z, w)| z * w).sum::<f32>() + self.bias;
+        logit += feature_logit;
+        if let (Some(h), Some(pre)) = (&self.hidden, hidden_pre) {
+            logit += h.logit_of(pre);
         }
         1.0 / (1.0 + (-logit).exp())
     }
@@ -259,12 +347,12 @@ impl SealLayer {
     /// [`SealLayer::apply_code`] with the strength scaled by `scale` (0…1): the labiodental layer
     /// yields to the bilabial seal so.
     pub fn apply_code_scaled(&self, code: &mut [f32], features: &[f32], scale: f32) -> f32 {
-        let part = self.hidden.as_ref().map(|h| h.feature_part(features));
-        self.apply_code_with(code, features, part.as_deref(), scale)
+        let pre = self.hidden_pre(code, features);
+        self.apply_code_with(code, self.feature_logit(features), pre.as_deref(), scale)
     }
 
-    fn apply_code_with(&self, code: &mut [f32], features: &[f32], hidden_part: Option<&[f32]>, scale: f32) -> f32 {
-        let mut s = self.strength(self.probability_with(code, features, hidden_part)) * scale.clamp(0.0, 1.0);
+    fn apply_code_with(&self, code: &mut [f32], feature_logit: f32, hidden_pre: Option<&[f32]>, scale: f32) -> f32 {
+        let mut s = self.strength(self.probability_with(code, feature_logit, hidden_pre)) * scale.clamp(0.0, 1.0);
         if s > 0.0
             && let Some([a, b]) = self.reach_mm
         {
@@ -315,20 +403,51 @@ impl SealLayer {
         if let Some(y) = yield_to {
             assert_eq!(y.dim(), (t, k), "a strength per code");
         }
+        let is_used = |s: usize| styles.is_none_or(|styles| styles.contains(&s));
+        // every frame's feature vector, side by side, and what of the detector they give: the
+        // linear part of the logit, and the hidden units' feature part, shared by the styles
+        let width = self.feature_weight.len();
+        let mut rows = Vec::with_capacity(t * width);
+        if width > 0 {
+            for j in frames {
+                windows.rows_around_into(j, self.feature_offsets(), &mut rows);
+            }
+        }
+        let feature_logits: Vec<f32> =
+            if width == 0 { vec![0.0; t] } else { rows.chunks_exact(width).map(|x| self.feature_logit(x)).collect() };
+        // the hidden units' pre-activations of each style's codes, `[t, units]`, in one product
+        // per style (before any code of the clip is sealed: each reads its own code)
+        let units = self.hidden.as_ref().map_or(0, |h| h.bias.len());
+        let pre: Vec<Option<Vec<f32>>> = match &self.hidden {
+            None => vec![None; k],
+            Some(h) => {
+                let parts = h.feature_parts(&rows, t);
+                let flat = codes.as_standard_layout();
+                let flat = flat.as_slice().expect("standard layout");
+                (0..k)
+                    .map(|s| {
+                        is_used(s).then(|| {
+                            let mut pre = parts.clone();
+                            h.add_code_parts(&flat[s * CODE_DIM..], k * CODE_DIM, t, &mut pre);
+                            pre
+                        })
+                    })
+                    .collect()
+            }
+        };
         let mut strengths = Array2::<f32>::zeros((t, k));
-        for (i, (mut frame, j)) in codes.axis_iter_mut(Axis(0)).zip(frames).enumerate() {
-            let row = self.feature_vector(windows, j);
-            let part = self.hidden.as_ref().map(|h| h.feature_part(&row));
+        for (i, mut frame) in codes.axis_iter_mut(Axis(0)).enumerate() {
             for (s, mut code) in frame.outer_iter_mut().enumerate() {
-                if styles.is_some_and(|styles| !styles.contains(&s)) {
+                if !is_used(s) {
                     continue;
                 }
                 let scale = yield_to.map_or(1.0, |y| 1.0 - y[[i, s]]);
+                let pre = pre[s].as_ref().map(|p| &p[i * units..(i + 1) * units]);
                 strengths[[i, s]] = if let Some(c) = code.as_slice_mut() {
-                    self.apply_code_with(c, &row, part.as_deref(), scale)
+                    self.apply_code_with(c, feature_logits[i], pre, scale)
                 } else {
                     let mut owned = code.to_vec();
-                    let v = self.apply_code_with(&mut owned, &row, part.as_deref(), scale);
+                    let v = self.apply_code_with(&mut owned, feature_logits[i], pre, scale);
                     code.assign(&ndarray::Array1::from(owned));
                     v
                 };
@@ -438,7 +557,7 @@ mod tests {
         let mut w = vec![0.0; 2 * (CODE_DIM + 1)];
         w[1] = 1.0;
         w[CODE_DIM + 1 + CODE_DIM] = 2.0;
-        l.hidden = Some(HiddenLayer { weight: w, bias: vec![0.0, -1.0], out: vec![3.0, 1.0] });
+        l.hidden = Some(HiddenLayer::new(w, vec![0.0, -1.0], vec![3.0, 1.0]));
         l.validate_features(1, 0).unwrap();
         let mut code = vec![0.0; CODE_DIM];
         code[1] = 0.5;

@@ -62,13 +62,21 @@ impl FrameWindows {
     /// The feature rows `j + o` for each offset `o`, side by side (a row before the clip is its
     /// first, one after it its last; empty for a clip without rows).
     pub fn rows_around(&self, j: usize, offsets: &[i32]) -> Vec<f32> {
-        let Some(last) = self.frames.nrows().checked_sub(1) else { return Vec::new() };
         let mut v = Vec::with_capacity(offsets.len() * self.frames.ncols());
+        self.rows_around_into(j, offsets, &mut v);
+        v
+    }
+
+    /// [`FrameWindows::rows_around`] appended to `out`.
+    pub fn rows_around_into(&self, j: usize, offsets: &[i32], out: &mut Vec<f32>) {
+        let Some(last) = self.frames.nrows().checked_sub(1) else { return };
         for &o in offsets {
             let row = (j as i64 + i64::from(o)).clamp(0, last as i64) as usize;
-            v.extend(self.frames.row(row).iter().copied());
+            match self.frames.row(row).as_slice() {
+                Some(r) => out.extend_from_slice(r),
+                None => out.extend(self.frames.row(row).iter().copied()),
+            }
         }
-        v
     }
 
     /// Resamples encoder features to 60 fps over the clip's duration.

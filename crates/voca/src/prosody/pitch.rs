@@ -61,7 +61,7 @@ impl FrameAnalyser {
         let tau_max = ((rate / min_f0).ceil() as usize).max(tau_min + 1);
         let win = ((YIN_SECONDS * rate).round() as usize).max(tau_max / 2).max(4);
         let span = win + tau_max + 2;
-        let n = span.next_power_of_two();
+        let n = fft_len(span);
         let mut planner = RealFftPlanner::<f32>::new();
         let fft = planner.plan_fft_forward(n);
         let ifft = planner.plan_fft_inverse(n);
@@ -183,6 +183,21 @@ impl FrameAnalyser {
     }
 }
 
+/// The FFT length for a segment of `span` samples: the smallest even length of at least
+/// `span` whose prime factors are 2, 3 and 5 (the correlation's lags up to the largest are then
+/// free of wrap-around, as at any length of at least `span`; 720 for 16 kHz instead of 1024).
+fn fft_len(span: usize) -> usize {
+    let smooth = |mut n: usize| {
+        for p in [2, 3, 5] {
+            while n.is_multiple_of(p) {
+                n /= p;
+            }
+        }
+        n == 1
+    };
+    (span.max(2)..).find(|&n| n.is_multiple_of(2) && smooth(n)).expect("a 5-smooth number above any span")
+}
+
 /// YIN's absolute threshold: the first lag whose aperiodicity is under it is the period.
 const YIN_THRESHOLD: f32 = 0.15;
 
@@ -207,6 +222,16 @@ mod tests {
             let m = a.measure(&x, 0, 2400);
             assert!((m.f0 / f0 - 1.0).abs() < 0.01, "{f0} Hz measured as {} Hz", m.f0);
             assert!(m.aperiodicity < 0.05, "{f0} Hz: aperiodicity {}", m.aperiodicity);
+        }
+    }
+
+    #[test]
+    fn the_fft_length_is_even_five_smooth_and_covers_the_segment() {
+        assert_eq!(fft_len(669), 720);
+        assert_eq!(fft_len(1), 2);
+        for span in 1..5000 {
+            let n = fft_len(span);
+            assert!(n >= span && n.is_multiple_of(2) && n < span * 2 + 2, "{span} → {n}");
         }
     }
 
