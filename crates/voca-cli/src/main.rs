@@ -1,5 +1,5 @@
 //! `voca`: bake voice lines into face motion, and inspect models and heads.
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -426,13 +426,27 @@ enum WhisperCheckStep {
     },
 }
 
-/// mimalloc instead of the system's allocator: a bake allocates and frees arrays of megabytes
-/// per file, which glibc's allocator maps and unmaps each time, so that every page of each is a
-/// fresh page fault (about a sixth of a one-style batch bake with the live model).
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+/// Keeps freed memory for reuse instead of returning it to the system at once. A bake allocates
+/// and frees arrays of megabytes per file; glibc's allocator maps the largest afresh and trims its
+/// heap after them, so that each page of each is a new page fault (in a ten-file batch bake with
+/// the live model, system time 0.13 s of 0.6 s; with these settings 0.04 s). Arrays up to 32 MB
+/// (the largest threshold glibc takes) come from the heap, which keeps up to 512 MB free.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn keep_freed_memory() {
+    // SAFETY: mallopt sets two of the allocator's parameters, which glibc documents as safe to
+    // change at any time; it is called once, before any other thread is started.
+    #[allow(unsafe_code)]
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 512 << 20);
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn keep_freed_memory() {}
 
 fn main() -> ExitCode {
+    keep_freed_memory();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Bake {

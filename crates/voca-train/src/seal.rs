@@ -68,6 +68,11 @@ pub struct SealOptions {
     pub hidden_units: usize,
     /// Training epochs of the hidden layer.
     pub hidden_epochs: usize,
+    /// The most feature inputs whose linear detector is fitted by Newton's method, whose
+    /// Hessian's inverse is cubic in its inputs (a row of Whisper features has 384); with more
+    /// and a hidden layer, the linear detector starts from the code's alone, its feature weights
+    /// zero, and Adam fits them with the hidden layer.
+    pub newton_max_features: usize,
 }
 
 impl Default for SealOptions {
@@ -86,6 +91,7 @@ impl Default for SealOptions {
             feature_rows: Vec::new(),
             hidden_units: 0,
             hidden_epochs: 12,
+            newton_max_features: 1024,
         }
     }
 }
@@ -669,7 +675,15 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
     let sealed: Vec<bool> = train.teacher.outer_iter().map(|t| norm(t) < f64::from(SEALED_MM)).collect();
     let positives = sealed.iter().filter(|&&s| s).count();
     anyhow::ensure!(positives > 0, "{}: the teacher seals no frame of the utterances used", corpus.display());
-    let mut det = detector(&train.codes, opts.features.then_some(&train.features), &sealed, opts.ridge)?;
+    // a wide feature vector is left to the hidden layer's training (`newton_max_features`)
+    let wide = opts.hidden_units > 0 && train.features.ncols() > opts.newton_max_features;
+    let mut det = if wide {
+        let mut d = detector(&train.codes, None, &sealed, opts.ridge)?;
+        d.features = vec![0.0; train.features.ncols()];
+        d
+    } else {
+        detector(&train.codes, opts.features.then_some(&train.features), &sealed, opts.ridge)?
+    };
     if opts.hidden_units > 0 {
         anyhow::ensure!(opts.features, "a hidden layer reads the feature rows: fit it with features");
         det = hidden_detector(&train.codes, &train.features, &sealed, &det, opts.hidden_units, opts.hidden_epochs, 7)?;

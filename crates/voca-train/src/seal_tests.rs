@@ -106,3 +106,26 @@ fn a_detector_with_feature_rows_and_a_hidden_layer_travels_in_the_model_file_and
     assert_eq!(VocaWeights::from_onnx_bytes(&bytes).unwrap().seal.as_ref(), Some(&f.layer));
     assert_eq!(VocaModel::from_bytes(&bytes, "hidden.onnx").unwrap().seal(), Some(&f.layer));
 }
+
+#[test]
+fn a_wide_feature_vector_is_fitted_by_the_hidden_layers_training_and_seals() {
+    // past `newton_max_features`, the linear detector starts from the code's alone and Adam
+    // fits its feature weights with the hidden layer (Newton's method is cubic in the inputs)
+    let dir = tempfile::tempdir().unwrap();
+    let (head, w, net) = bilabial_fixture(dir.path());
+    let opts = SealOptions {
+        utterances: 8,
+        held_out: 2,
+        features: true,
+        feature_rows: vec![-1, 0, 1],
+        hidden_units: 4,
+        hidden_epochs: 8,
+        newton_max_features: 0,
+        ..Default::default()
+    };
+    let f = fit(&w, &net, &head, dir.path(), &opts).unwrap();
+    assert_eq!(f.layer.feature_weight.len(), 3 * w.meta.feature_dim);
+    assert!(f.layer.feature_weight.iter().any(|&x| x != 0.0), "the feature weights were trained");
+    f.layer.validate_features(w.meta.feature_dim, w.meta.window_ahead).unwrap();
+    assert!(f.train.sealed_gap_mm[1] < f.train.sealed_gap_mm[0] - 0.1, "vertex gap {:?}", f.train.sealed_gap_mm);
+}

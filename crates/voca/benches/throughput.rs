@@ -160,9 +160,33 @@ fn live(budget: Duration, quick: bool, n: usize) {
         black_box(voca::prosody::analyse(&clip, &voca::prosody::ProsodyConfig::default()));
     });
     row("prosody (energy, YIN pitch, accents), whole", secs, d);
+    let plan = [(1usize, true), (1, false), (10, true), (50, true), (50, false)];
+    streams(&pipeline, &clip, budget, quick, "live", &plan);
+    // the shipped live model itself: its speech gate, seal (a detector on log-mel rows with a
+    // hidden layer), labiodental and emotion layers run beside the network
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/models/voca-live.onnx");
+    match VocaModel::load(&shipped) {
+        Ok(model) => {
+            let pipeline = Pipeline::new(Box::new(LogMel::new(LogMelConfig::live())), model).expect("encoder matches");
+            let d = time(budget, || {
+                black_box(pipeline.run(&clip).unwrap());
+            });
+            row("shipped live model: codes, whole line", secs, d);
+            streams(&pipeline, &clip, budget, quick, "shipped live model", &[(1, true), (50, true)]);
+        }
+        Err(e) => println!("shipped live model: not run ({e})"),
+    }
+}
+
+/// Streams of `pipeline`'s model interleaved on one thread, each pushed `clip` in 20 ms pieces:
+/// CPU per stream, push p99 and slowest, and the end-to-end latency they give, for each
+/// `(streams, prosody)` of `plan`.
+fn streams(pipeline: &Pipeline, clip: &AudioClip, budget: Duration, quick: bool, name: &str, plan: &[(usize, bool)]) {
+    let look = voca::stream::live_lookahead_s(&pipeline.model);
+    let secs = clip.duration();
     let chunk = 320; // 20 ms
     // streams find the prosody as the plugin runs them, and without it for comparison
-    for (streams, prosody) in [(1usize, true), (1, false), (10, true), (50, true), (50, false)] {
+    for &(streams, prosody) in plan {
         if quick && streams > 10 {
             break;
         }
@@ -177,14 +201,14 @@ fn live(budget: Duration, quick: bool, n: usize) {
             for piece in clip.samples.chunks(chunk) {
                 for s in &mut all {
                     let t = Instant::now();
-                    black_box(s.push(&pipeline, piece).unwrap());
+                    black_box(s.push(pipeline, piece).unwrap());
                     if run > 0 {
                         pushes.push(t.elapsed());
                     }
                 }
             }
             for s in &mut all {
-                black_box(s.finish(&pipeline).unwrap());
+                black_box(s.finish(pipeline).unwrap());
             }
             run += 1;
         });
@@ -195,7 +219,7 @@ fn live(budget: Duration, quick: bool, n: usize) {
         let latency = |push: Duration| (f64::from(look) + chunk as f64 / 16_000.0 + push.as_secs_f64()) * 1e3;
         println!(
             "{:<44} {:>8.1} {:>12.2} {:>13.2}%   push p99 {:.2} ms, slowest {:.2} ms of {}; latency ≤ {:.0} ms (p99), {:.0} ms (slowest)",
-            format!("live: {streams} streams{}, 20 ms pushes, per stream", if prosody { "" } else { ", no prosody" }),
+            format!("{name}: {streams} streams{}, 20 ms pushes, per stream", if prosody { "" } else { ", no prosody" }),
             secs,
             d.as_secs_f64() * 1e3 / streams as f64,
             100.0 * share,
