@@ -12,7 +12,7 @@
 //! ([`SpeechReady`], half a second of audio after the first piece) the plugin starts a kira sound
 //! fed from the same pushes, and the face follows its position; the game plays nothing itself.
 //! The log reports how long after the first audio the face was ready. `--live` speaks through the live model
-//! (`bevy_voca::embedded::LIVE_MODEL`: 73 ms behind the sound, pieces of 20 ms; its lips seal
+//! (`bevy_voca::embedded::LIVE_MODEL`: 89 ms behind the sound, pieces of 20 ms; its lips seal
 //! less often than the default model's, see `docs/model.md`). With `--screenshot` no sound is played: the
 //! face is held at `--at` seconds once the stream has reached it, and a PNG is written.
 

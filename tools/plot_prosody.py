@@ -67,7 +67,7 @@ def main():
     ax[2].plot(t, yaw, color="#6aa84f", lw=1, label="turn")
     ax[2].plot(t, roll, color="#a64d79", lw=1, label="tilt")
     # the same line streamed (the example writes these columns too)
-    for key, colour, label in (("nod_stream_300ms", "#1f5fa8", "nod, streamed 0.3 s behind"), ("nod_stream_73ms", "#e69138", "nod, streamed 73 ms behind")):
+    for key, colour, label in (("nod_stream_300ms", "#1f5fa8", "nod, streamed 0.3 s behind"), ("nod_stream_89ms", "#e69138", "nod, streamed 89 ms behind")):
         if rows and key in rows[0]:
             ax[2].plot(t, deg(key), color=colour, lw=1.2, ls="--", label=label)
     ax[2].set_ylabel("head (°)")

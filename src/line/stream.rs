@@ -16,7 +16,7 @@
 //!
 //! The stream finds the voice's stressed syllables as it goes (`voca::prosody::ProsodyStream`),
 //! so a [`crate::ProsodyLife`] head nods on them too: with the Whisper model's 0.3 s look-ahead
-//! where a whole line would, with a live model's 73 ms about 0.2 s after each syllable. The
+//! where a whole line would, with a live model's 89 ms about 0.2 s after each syllable. The
 //! head's first stream sets the speaker's level in its first 0.75 s of speech; its later streams
 //! carry the level over, so they nod from their first syllables.
 //!

@@ -16,7 +16,7 @@ pub const MODEL: &[u8] = include_bytes!("../data/voca-default.onnx");
 pub const MODEL_FILE: &str = "voca-default.onnx";
 
 /// The live model (`assets/models/voca-live.onnx`): the default model's codes distilled into a
-/// network on log-mel features that reads 73 ms ahead, for live speech (f16 weights).
+/// network on log-mel features that reads 89 ms ahead, for live speech (f16 weights).
 pub const LIVE_MODEL: &[u8] = include_bytes!("../data/voca-live.onnx");
 /// The live model's file name.
 pub const LIVE_MODEL_FILE: &str = "voca-live.onnx";

@@ -422,6 +422,19 @@ mod tests {
     use crate::styles::default_styles;
     use crate::voices;
 
+    #[test]
+    fn a_recording_without_phones_or_renderings_reads_as_an_entry() {
+        // what tools/recordings_corpus.py writes for each piece of a recording
+        let json = r#"{"id": "r-vk5qi-00-0", "text": "", "voice": "recording-vk5qi", "engine": "recording",
+            "engine_voice": "", "language": "en", "speaker": "recording-vk5qi", "rate": 1.0, "pitch": 1.0,
+            "split": "train", "duration_s": 8.0, "frames": 480, "audio": "audio/r-vk5qi-00-0.wav",
+            "phones": "phones/r-vk5qi-00-0.tsv", "styles": []}"#;
+        let e: Entry = serde_json::from_str(json).unwrap();
+        assert_eq!((e.engine, e.engine.name(), e.frames), (Engine::Recording, "recording", 480));
+        assert!(e.styles.is_empty());
+        assert_eq!(crate::phones::lookup(Engine::Recording, "m"), None, "a recording has no phone table");
+    }
+
     fn opts(voices: Vec<Voice>, n: usize, seed: u64) -> Options {
         Options {
             out: PathBuf::from("/nonexistent"),

@@ -324,6 +324,9 @@ pub enum Engine {
     Flite,
     /// festival.
     Festival,
+    /// No engine: a recording (audio without phones, such as the real speech a live model is
+    /// distilled on, `tools/recordings_corpus.py`).
+    Recording,
 }
 
 impl Engine {
@@ -333,6 +336,7 @@ impl Engine {
             Engine::Espeak => "espeak",
             Engine::Flite => "flite",
             Engine::Festival => "festival",
+            Engine::Recording => "recording",
         }
     }
 }
@@ -343,6 +347,7 @@ pub fn lookup(engine: Engine, name: &str) -> Option<Mapped> {
         Engine::Espeak => from_espeak_ipa(name),
         Engine::Flite => from_flite(name).map(|p| Mapped::Phones(vec![p])),
         Engine::Festival => from_festival(name).map(|p| Mapped::Phones(vec![p])),
+        Engine::Recording => None,
     }
 }
 

@@ -111,6 +111,7 @@ impl Engines {
             Engine::Espeak => self.espeak.is_some(),
             Engine::Flite => self.flite.is_some(),
             Engine::Festival => self.festival.is_some(),
+            Engine::Recording => false,
         }
     }
 
@@ -164,6 +165,7 @@ impl Engines {
                 let rows = std::fs::read_to_string(&tsv).with_context(|| format!("festival wrote no segments for {text:?}"))?;
                 timing::read_rows(&rows)?
             }
+            Engine::Recording => bail!("{}: a recording has no engine to speak with", voice.id),
         };
         let audio = AudioClip::load(&wav, &AudioOptions::default()).with_context(|| format!("{} audio", voice.id))?;
         Ok((audio, raw))

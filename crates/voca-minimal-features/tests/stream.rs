@@ -54,7 +54,7 @@ fn the_built_in_live_model_answers_a_stream_within_100_ms() {
         &Default::default(),
     )
     .expect("the demo line decodes");
-    // a quarter of a second of audio: the live model has the frames up to 0.25 − 0.073 s
+    // a quarter of a second of audio: the live model has the frames up to 0.25 − 0.089 s
     // (a Whisper model's stream has none before 0.5 s)
     voice.push(&demo.samples[..4_000]);
     let frames = |app: &App| app.world().get::<LineState>(e).map_or(0, LineState::frames);
@@ -68,7 +68,7 @@ fn the_built_in_live_model_answers_a_stream_within_100_ms() {
         }
         std::thread::sleep(std::time::Duration::from_millis(2));
     }
-    let due = ((0.25 - 0.0725) * 60.0f32).floor() as usize;
+    let due = ((0.25 - 0.0892) * 60.0f32).floor() as usize;
     assert!(frames(&app) + 1 >= due, "{} frames after 0.25 s of audio, {due} due", frames(&app));
-    assert!((voice.delay_s() - 0.0725).abs() < 1e-3, "the stream reports its delay: {}", voice.delay_s());
+    assert!((voice.delay_s() - 0.0892).abs() < 1e-3, "the stream reports its delay: {}", voice.delay_s());
 }

@@ -1,7 +1,7 @@
 //! Prints the prosody of a voice line: its accents on stderr, and per 60 fps frame the time,
 //! energy, pitch, speech flag, nod, yaw, roll and brow as tab-separated values on stdout
 //! (what `tools/plot_prosody.py` draws), with the nod of the same line streamed in 20 ms pushes
-//! 0.3 s behind the sound (the Whisper model's stream) and 73 ms behind it (the live model's).
+//! 0.3 s behind the sound (the Whisper model's stream) and 89 ms behind it (the live model's).
 //!
 //! ```text
 //! cargo run --release -p voca-core --example prosody -- assets/voice/demo.wav > demo.prosody.tsv
@@ -45,8 +45,8 @@ fn main() {
         );
         p
     };
-    let (slow, fast) = (streamed(0.3), streamed(0.0725));
-    println!("time_s\tenergy_db\tf0_hz\taperiodicity\tspeech\tnod\tyaw\troll\tbrow\tnod_stream_300ms\tnod_stream_73ms");
+    let (slow, fast) = (streamed(0.3), streamed(0.0892));
+    println!("time_s\tenergy_db\tf0_hz\taperiodicity\tspeech\tnod\tyaw\troll\tbrow\tnod_stream_300ms\tnod_stream_89ms");
     for i in 0..p.frames() {
         let q = p.poses[i];
         let nod = |s: &voca::prosody::Prosody| s.poses.get(i).map_or(0.0, |q| q.nod);

@@ -290,12 +290,12 @@ fn a_live_stream_at_22050_hz_agrees_with_the_whole_line() {
 }
 
 #[test]
-fn the_shipped_live_model_streams_73_ms_behind_the_sound_and_rests_in_silence() {
+fn the_shipped_live_model_streams_89_ms_behind_the_sound_and_rests_in_silence() {
     let model = VocaModel::load(root().join("assets/models/voca-live.onnx")).unwrap();
     assert!(voca::stream::is_live(&model));
-    assert!(model.meta().window_ahead == 3 && model.gate().is_some() && model.seal().is_some(), "{:?}", model.meta());
+    assert!(model.meta().window_ahead == 4 && model.gate().is_some() && model.seal().is_some(), "{:?}", model.meta());
     let look = voca::stream::live_lookahead_s(&model);
-    assert!((look - 0.0725).abs() < 1e-3, "look-ahead {look} s");
+    assert!((look - 0.0892).abs() < 1e-3, "look-ahead {look} s");
     let p = Pipeline::for_model(model).unwrap();
     // the demo line in 20 ms pieces: the whole line's codes
     let clip = demo();

@@ -17,7 +17,7 @@
 //! later has its bump begin no earlier than the first frame not yet final, moving its top after
 //! the syllable by as much as the stream learns of it too late. With 0.3 s of look-ahead (the
 //! Whisper model's stream) the bumps are where a whole line puts them; with the live model's
-//! 73 ms they top about 0.2 s after their syllables. All of it depends on the audio alone, not
+//! 89 ms they top about 0.2 s after their syllables. All of it depends on the audio alone, not
 //! on how it was cut into pushes; and the poses handed out are [`Prosody::from_accents`] of the
 //! stream's accents, frame for frame.
 
