@@ -670,6 +670,13 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
         g0[row] = 0.0;
     }
     let feature_rows = if opts.features { opts.feature_rows.clone() } else { Vec::new() };
+    let width = if opts.features { model.meta().feature_dim * feature_rows.len().max(1) } else { 0 };
+    anyhow::ensure!(
+        opts.hidden_units > 0 || width <= opts.newton_max_features,
+        "a linear detector on {width} feature inputs would be fitted by Newton's method, whose cost is cubic in them \
+         (at most {}): read fewer rows, or give it a hidden layer (--hidden N)",
+        opts.newton_max_features
+    );
     let train = frames(corpus, model, head, &pairs, Split::Train, opts.utterances, &feature_rows)?;
     // the detector
     let sealed: Vec<bool> = train.teacher.outer_iter().map(|t| norm(t) < f64::from(SEALED_MM)).collect();

@@ -123,6 +123,10 @@ fn a_wide_feature_vector_is_fitted_by_the_hidden_layers_training_and_seals() {
         newton_max_features: 0,
         ..Default::default()
     };
+    // without a hidden layer, so wide a linear detector is refused before the corpus is read
+    let linear = SealOptions { hidden_units: 0, ..opts.clone() };
+    let e = fit(&w, &net, &head, dir.path(), &linear).unwrap_err().to_string();
+    assert!(e.contains("Newton") && e.contains("--hidden"), "{e}");
     let f = fit(&w, &net, &head, dir.path(), &opts).unwrap();
     assert_eq!(f.layer.feature_weight.len(), 3 * w.meta.feature_dim);
     assert!(f.layer.feature_weight.iter().any(|&x| x != 0.0), "the feature weights were trained");
