@@ -312,7 +312,7 @@ fn frames(
         let t = z.dim().0.min(r.weights.nrows());
         for i in 0..t {
             codes.extend(z.slice(ndarray::s![i, r.style.min(voca::NUM_STYLES - 1), ..]).iter().map(|&v| f64::from(v)));
-            features.extend(clip.windows.rows_around(i, rows));
+            clip.windows.rows_around_into(i, rows, &mut features);
             let mut g = rest_rows.clone();
             for (k, &w) in r.weights.row(i).iter().enumerate() {
                 for (x, d) in g.iter_mut().zip(&dshape[k]) {
@@ -671,6 +671,7 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
     }
     let feature_rows = if opts.features { opts.feature_rows.clone() } else { Vec::new() };
     let width = if opts.features { model.meta().feature_dim * feature_rows.len().max(1) } else { 0 };
+    anyhow::ensure!(opts.hidden_units == 0 || opts.features, "a hidden layer reads the feature rows: fit it with features");
     anyhow::ensure!(
         opts.hidden_units > 0 || width <= opts.newton_max_features,
         "a linear detector on {width} feature inputs would be fitted by Newton's method, whose cost is cubic in them \
@@ -682,17 +683,16 @@ pub fn fit(weights: &VocaWeights, model: &VocaModel, head: &HeadModel, corpus: &
     let sealed: Vec<bool> = train.teacher.outer_iter().map(|t| norm(t) < f64::from(SEALED_MM)).collect();
     let positives = sealed.iter().filter(|&&s| s).count();
     anyhow::ensure!(positives > 0, "{}: the teacher seals no frame of the utterances used", corpus.display());
-    // a wide feature vector is left to the hidden layer's training (`newton_max_features`)
-    let wide = opts.hidden_units > 0 && train.features.ncols() > opts.newton_max_features;
-    let mut det = if wide {
+    // a wide feature vector is left to the hidden layer's training (`newton_max_features`; one
+    // without a hidden layer was refused above)
+    let mut det = if width > opts.newton_max_features {
         let mut d = detector(&train.codes, None, &sealed, opts.ridge)?;
-        d.features = vec![0.0; train.features.ncols()];
+        d.features = vec![0.0; width];
         d
     } else {
         detector(&train.codes, opts.features.then_some(&train.features), &sealed, opts.ridge)?
     };
     if opts.hidden_units > 0 {
-        anyhow::ensure!(opts.features, "a hidden layer reads the feature rows: fit it with features");
         det = hidden_detector(&train.codes, &train.features, &sealed, &det, opts.hidden_units, opts.hidden_epochs, 7)?;
     }
     // the target: the teacher's mean sealed gap rows, on both paths

@@ -165,17 +165,13 @@ fn live(budget: Duration, quick: bool, n: usize) {
     // the shipped live model itself: its speech gate, seal (a detector on log-mel rows with a
     // hidden layer), labiodental and emotion layers run beside the network
     let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/models/voca-live.onnx");
-    match VocaModel::load(&shipped) {
-        Ok(model) => {
-            let pipeline = Pipeline::new(Box::new(LogMel::new(LogMelConfig::live())), model).expect("encoder matches");
-            let d = time(budget, || {
-                black_box(pipeline.run(&clip).unwrap());
-            });
-            row("shipped live model: codes, whole line", secs, d);
-            streams(&pipeline, &clip, budget, quick, "shipped live model", &[(1, true), (50, true)]);
-        }
-        Err(e) => println!("shipped live model: not run ({e})"),
-    }
+    let model = VocaModel::load(&shipped).unwrap_or_else(|e| panic!("the shipped live model {}: {e}", shipped.display()));
+    let pipeline = Pipeline::new(Box::new(LogMel::new(LogMelConfig::live())), model).expect("encoder matches");
+    let d = time(budget, || {
+        black_box(pipeline.run(&clip).unwrap());
+    });
+    row("shipped live model: codes, whole line", secs, d);
+    streams(&pipeline, &clip, budget, quick, "shipped live model", &[(1, true), (50, true)]);
 }
 
 /// Streams of `pipeline`'s model interleaved on one thread, each pushed `clip` in 20 ms pieces:

@@ -174,13 +174,6 @@ impl HiddenLayer {
     fn logit_of(&self, pre: &[f32]) -> f32 {
         pre.iter().zip(&self.out).map(|(p, o)| o * p.max(0.0)).sum()
     }
-
-    /// The layer's addition to the logit of `code`, given [`HiddenLayer::feature_part`].
-    pub fn logit(&self, code: &[f32], feature_part: &[f32]) -> f32 {
-        let mut pre = feature_part.to_vec();
-        self.add_code_parts(code, CODE_DIM, 1, &mut pre);
-        self.logit_of(&pre)
-    }
 }
 
 impl SealLayer {
