@@ -154,11 +154,12 @@ fn loss(
     cfg: &TrainConfig,
     ahead: usize,
     augment: Option<(&mut SplitMix, f64)>,
+    style_in_convs: bool,
     device: &Device,
 ) -> Tensor<1> {
     let (windows, styles, codes) = gather(data, seqs, cfg.seq_len, ahead, augment);
     let rows = codes.nrows();
-    let pred = net.forward(features_tensor(&windows, device), style_one_hot(&styles, device));
+    let pred = net.forward_with(features_tensor(&windows, device), style_one_hot(&styles, device), style_in_convs);
     let target = Tensor::<2>::from_data(TensorData::new(codes.iter().copied().collect::<Vec<_>>(), [rows, CODE_DIM]), device);
     let mt = metric.clone().transpose();
     let shape = [seqs.len(), cfg.seq_len, CODE_DIM];
@@ -181,6 +182,10 @@ pub struct DistilConfig {
     pub lip_weight: f32,
     /// The student's layer widths.
     pub widths: voca::net::Widths,
+    /// Whether the style enters the convolutions as well as FC 1 (VOCA's design). Without it
+    /// the convolutions' style weights are zero, so all 8 styles share the convolutions' work
+    /// and the codes of all 8 cost little more than one style's.
+    pub style_in_convs: bool,
 }
 
 /// Distils; writes the run to `cfg.out` and returns the student's weights (the teacher's
@@ -212,7 +217,7 @@ pub fn distil(dc: &DistilConfig, cfg: &TrainConfig) -> anyhow::Result<VocaWeight
     let names: Vec<String> =
         dc.corpora.iter().map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()).collect();
     let description = format!(
-        "live VOCA: the network on {} features, its window {} rows ahead, distilled from {} on the synthetic corpora {} ({:.2} h, augmented copies); widths {:?}; {} samples planned, batch {}, lr {}, lip weight {}, gap weight {}",
+        "live VOCA: the network on {} features, its window {} rows ahead, distilled from {} on the synthetic corpora {} ({:.2} h, augmented copies); widths {:?}; {} samples planned, batch {}, lr {}, lip weight {}, gap weight {}; the style {}",
         voca::features::LogMel::LIVE,
         dc.ahead,
         dc.teacher.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
@@ -223,7 +228,8 @@ pub fn distil(dc: &DistilConfig, cfg: &TrainConfig) -> anyhow::Result<VocaWeight
         cfg.batch,
         cfg.lr,
         dc.lip_weight,
-        dc.gap_weight
+        dc.gap_weight,
+        if dc.style_in_convs { "in the convolutions and FC 1" } else { "in FC 1 only" }
     );
     let meta = ModelMeta {
         encoder: voca::features::LogMel::LIVE.into(),
@@ -239,6 +245,9 @@ pub fn distil(dc: &DistilConfig, cfg: &TrainConfig) -> anyhow::Result<VocaWeight
         w.decoder = tw.decoder.clone();
         w.arkit = tw.arkit.clone();
         w.jaw = tw.jaw.clone();
+        if !dc.style_in_convs {
+            w.clear_conv_style();
+        }
         // the input normalisation from the training features
         let mut sum = vec![0.0f64; w.meta.feature_dim];
         let mut sq = vec![0.0f64; w.meta.feature_dim];
@@ -275,14 +284,15 @@ pub fn distil(dc: &DistilConfig, cfg: &TrainConfig) -> anyhow::Result<VocaWeight
         &meta,
         start,
         &train_seqs,
-        |net, seqs, aug, device| loss(net, &data, &m_auto, seqs, cfg, dc.ahead, Some((aug, cfg.augment_prob)), device),
+        |net, seqs, aug, device| loss(net, &data, &m_auto, seqs, cfg, dc.ahead, Some((aug, cfg.augment_prob)), dc.style_in_convs, device),
         |valid| {
             (!val_seqs.is_empty()).then(|| {
                 let mut total = 0.0;
                 let mut n = 0;
                 for chunk in val_seqs.chunks((256 / cfg.seq_len).max(1)) {
-                    total +=
-                        loss(valid, &data, &m_plain, chunk, cfg, dc.ahead, None, &plain).into_scalar::<f32>() as f64 * chunk.len() as f64;
+                    total += loss(valid, &data, &m_plain, chunk, cfg, dc.ahead, None, dc.style_in_convs, &plain).into_scalar::<f32>()
+                        as f64
+                        * chunk.len() as f64;
                     n += chunk.len();
                 }
                 total / n.max(1) as f64

@@ -57,6 +57,7 @@ fn a_student_learns_the_teachers_codes_and_keeps_its_decoders() {
         gap_weight: 10.0,
         lip_weight: 2.0,
         widths,
+        style_in_convs: true,
     };
     let out = dir.path().join("run");
     let cfg = TrainConfig {
@@ -87,4 +88,19 @@ fn a_student_learns_the_teachers_codes_and_keeps_its_decoders() {
     assert!(after < 0.7 * before, "code error {before} at the start, {after} after");
     let losses = std::fs::read_to_string(out.join("losses.csv")).unwrap();
     assert_eq!(losses.lines().count(), 3, "{losses}");
+
+    // with the style in FC 1 only, the convolutions' style weights stay zero through training
+    // (the runtime then shares them between the styles), and the styles still differ
+    let shared = DistilConfig { style_in_convs: false, ..dc };
+    let out = dir.path().join("run-shared");
+    let cfg = TrainConfig { samples: 128 * 20, out: out.clone(), ..cfg };
+    let w = distil(&shared, &cfg).unwrap();
+    assert!(!w.convs_read_style(), "the convolutions' style weights moved");
+    assert_ne!(w.fc1, student_w.fc1);
+    let model = VocaModel::load(out.join("model.onnx")).unwrap();
+    let codes = model.codes(&data.clips[0].clean).unwrap();
+    let spread = (&codes.slice(ndarray::s![.., 0, ..]) - &codes.slice(ndarray::s![.., 3, ..])).iter().fold(0f32, |m, x| m.max(x.abs()));
+    assert!(spread > 1e-4, "the styles give the same codes ({spread})");
+    let after_shared = code_error(&model, &data);
+    assert!(after_shared < 0.8 * before, "code error {before} at the start, {after_shared} after (style in FC 1 only)");
 }

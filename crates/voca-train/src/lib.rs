@@ -212,13 +212,22 @@ impl VocaNet {
     /// The encoder: `features [B, 16, D]` and `style [B, 8]` (one-hot, or any mix) →
     /// `code [B, 50]`.
     pub fn forward(&self, features: Tensor<3>, style: Tensor<2>) -> Tensor<2> {
+        self.forward_with(features, style, true)
+    }
+
+    /// [`VocaNet::forward`], the convolutions given the style (VOCA's design) or not: with
+    /// `style_in_convs` false they read zeros in its place, so their style weights get no
+    /// gradient and, zero from the start, stay zero. The style then acts through FC 1 alone and
+    /// every style shares the convolutions' work (`voca::net` computes them once for all 8).
+    pub fn forward_with(&self, features: Tensor<3>, style: Tensor<2>, style_in_convs: bool) -> Tensor<2> {
         let [b, t, d] = features.dims();
         assert_eq!(t, WINDOW, "windows of {WINDOW} feature frames");
         assert_eq!(d, self.feature_dim(), "feature dimension");
         assert_eq!(style.dims(), [b, NUM_STYLES], "one style vector per window");
         // [B, T, D] → [B, D, T]: batch norm over the D channels
         let x = self.bn.forward(features.swap_dims(1, 2));
-        let tiled = style.clone().unsqueeze_dim::<3>(2).repeat_dim(2, t);
+        let conv_style = if style_in_convs { style.clone() } else { style.zeros_like() };
+        let tiled = conv_style.unsqueeze_dim::<3>(2).repeat_dim(2, t);
         // NCHW with time as height: [B, D+8, T, 1]
         let mut x: Tensor<4> = Tensor::cat(vec![x, tiled], 1).unsqueeze_dim(3);
         for conv in &self.conv {

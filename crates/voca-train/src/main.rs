@@ -531,6 +531,10 @@ enum Command {
         /// units (VOCA's: 32,32,64,64,128).
         #[arg(long, default_value = "32,32,64,64,128", value_parser = parse_widths)]
         widths: voca::net::Widths,
+        /// The style enters FC 1 only, not the convolutions as in VOCA: all 8 styles share the
+        /// convolutions' work, so the codes of all 8 cost little more than one style's.
+        #[arg(long)]
+        style_at_fc1: bool,
         /// Share of training sequences read from the augmented audio.
         #[arg(long, default_value_t = 0.5)]
         augment: f64,
@@ -1179,6 +1183,7 @@ fn main() -> anyhow::Result<()> {
             gap_weight,
             lip_weight,
             widths,
+            style_at_fc1,
             augment,
             val_every,
             checkpoint_minutes,
@@ -1201,7 +1206,16 @@ fn main() -> anyhow::Result<()> {
                 progress: true,
                 ..TrainConfig::default()
             };
-            let dc = voca_train::distil::DistilConfig { teacher, corpora: corpus, head, ahead, gap_weight, lip_weight, widths };
+            let dc = voca_train::distil::DistilConfig {
+                teacher,
+                corpora: corpus,
+                head,
+                ahead,
+                gap_weight,
+                lip_weight,
+                widths,
+                style_in_convs: !style_at_fc1,
+            };
             voca_train::distil::distil(&dc, &cfg)?;
             println!("wrote {}", out.join("model.onnx").display());
         }

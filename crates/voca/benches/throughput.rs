@@ -155,6 +155,14 @@ fn live(budget: Duration, quick: bool, n: usize) {
         }
         None => row("live: features + network → codes, whole line", secs, time(budget, native)),
     }
+    // the same widths with the style in FC 1 only (`voca-train distil --style-at-fc1`): the
+    // convolutions computed once for all 8 styles
+    let shared = Pipeline::new(Box::new(LogMel::new(LogMelConfig::live())), bench_model_shared(n)).expect("encoder matches");
+    let (d, ds) = time_pair(budget, native, || {
+        black_box(shared.run(&clip).unwrap());
+    });
+    row("live: the same, style in the convolutions", secs, d);
+    row("  style in FC 1 only: convolutions shared", secs, ds);
     // what finding the prosody adds, on the same line: whole (a bake) and as a stream
     let d = time(budget, || {
         black_box(voca::prosody::analyse(&clip, &voca::prosody::ProsodyConfig::default()));
@@ -342,6 +350,16 @@ fn bench_model_in(encoder: &str, feature_dim: usize, vertex_count: usize, runtim
     };
     let bytes = VocaWeights::random(meta, 1).to_onnx(Precision::F16).expect("valid network");
     VocaModel::from_bytes_with(&bytes, "bench.onnx", runtime).ok()
+}
+
+/// The live shape's random network with its first convolution's style weights zero: its
+/// convolutions are the same for every style, and run once for all 8.
+fn bench_model_shared(vertex_count: usize) -> VocaModel {
+    let model = bench_model(LogMel::LIVE, 80, vertex_count);
+    let mut w = VocaWeights::random(model.meta().clone(), 1);
+    w.clear_conv_style();
+    let bytes = w.to_onnx(Precision::F16).expect("valid network");
+    VocaModel::from_bytes(&bytes, "bench-shared.onnx").expect("the native path runs every model")
 }
 
 fn row(name: &str, secs: f32, d: Duration) {

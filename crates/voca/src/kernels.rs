@@ -149,6 +149,23 @@ impl Packed {
     }
 }
 
+/// `x[i] = f(x[i])` for every element: compiled for AVX-512 where the processor has it (an
+/// element-wise `f` such as [`exp_neg`] is then vectorised 16 lanes wide instead of 4), else for
+/// the baseline. Either way each element gets the same value: no operation is fused or
+/// reordered.
+pub(crate) fn map_in_place<F: Fn(f32) -> f32>(x: &mut [f32], f: F) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx512() {
+        // SAFETY: the processor has AVX-512F (checked just now).
+        #[allow(unsafe_code)]
+        unsafe {
+            avx512::map_in_place(x, f)
+        };
+        return;
+    }
+    x.iter_mut().for_each(|v| *v = f(*v));
+}
+
 /// Whether the processor has AVX-512F (detected once, at run time).
 fn has_avx512() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -201,6 +218,15 @@ mod avx512 {
                 }
             }
         }
+    }
+
+    /// [`super::map_in_place`] compiled for AVX-512.
+    ///
+    /// # Safety
+    /// The processor has AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn map_in_place<F: Fn(f32) -> f32>(x: &mut [f32], f: F) {
+        x.iter_mut().for_each(|v| *v = f(*v));
     }
 
     /// `R` rows of `c`'s panel columns (the first `cols` of them are real).

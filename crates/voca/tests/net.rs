@@ -220,6 +220,39 @@ fn the_network_computed_directly_equals_tract_on_every_window() {
 }
 
 #[test]
+fn a_network_whose_convolutions_ignore_the_style_shares_them_and_equals_tract() {
+    // a live model's shape distilled with the style in FC 1 only: the first convolution's
+    // style weights zero, so the runtime computes the convolutions once for all 8 styles
+    let head = toy_head();
+    let mut m = meta(80, head.vertex_count());
+    m.widths = voca::net::Widths { conv: [64, 64, 128, 128], fc1: 256 };
+    m.window_ahead = 4;
+    let mut w = VocaWeights::random(m.clone(), 3);
+    assert!(w.convs_read_style());
+    w.clear_conv_style();
+    assert!(!w.convs_read_style());
+    let bytes = w.to_onnx(Precision::F32).unwrap();
+    let native = VocaModel::from_bytes(&bytes, "n.onnx").unwrap();
+    let tract = VocaModel::from_bytes_with(&bytes, "t.onnx", voca::Runtime::Tract).unwrap();
+    for frames in [1usize, 16, 300] {
+        let windows = random_windows(frames, 80, 40 + frames as u64);
+        let a = native.network_codes_range(&windows, 0..frames).unwrap();
+        let b = tract.network_codes_range(&windows, 0..frames).unwrap();
+        let e = max_rel_err(a.as_slice().unwrap(), b.as_slice().unwrap());
+        assert!(e <= 1e-5, "{frames} frames: native and tract differ by {e}");
+        // the style still acts (through FC 1), and one style's codes computed alone are
+        // exactly that style's among all 8
+        let spread = (&a.slice(s![.., 0, ..]) - &a.slice(s![.., 5, ..])).iter().fold(0f32, |m, x| m.max(x.abs()));
+        assert!(spread > 1e-3, "styles 0 and 5 give the same codes ({spread})");
+        for k in [0usize, 5, 7] {
+            let one = native.codes_for_style(&windows, &voca::net::StyleMix::one_hot(k).unwrap()).unwrap();
+            let all = native.codes(&windows).unwrap();
+            assert_eq!(one.slice(s![.., k, ..]), all.slice(s![.., k, ..]), "style {k} alone and among all 8");
+        }
+    }
+}
+
+#[test]
 fn f16_weights_halve_the_file_and_stay_close() {
     let head = toy_head();
     let w = VocaWeights::random(meta(16, head.vertex_count()), 13);

@@ -466,6 +466,27 @@ impl VocaWeights {
         (scale, shift)
     }
 
+    /// Whether the convolutions read the style: false when the first convolution's style
+    /// weights are all zero (a network distilled with the style in FC 1 only), so that every
+    /// style's convolutions compute the same and the runtime computes them once for all 8.
+    pub fn convs_read_style(&self) -> bool {
+        let (d, c1) = (self.meta.feature_dim, &self.conv[0]);
+        let cin = c1.in_channels;
+        (0..c1.out_channels).any(|o| (d..cin).any(|i| (0..3).any(|tap| c1.weight[(o * cin + i) * 3 + tap] != 0.0)))
+    }
+
+    /// Sets the first convolution's style weights to zero: the style then acts through FC 1
+    /// alone ([`VocaWeights::convs_read_style`] is false).
+    pub fn clear_conv_style(&mut self) {
+        let (d, c1) = (self.meta.feature_dim, &mut self.conv[0]);
+        let cin = c1.in_channels;
+        for o in 0..c1.out_channels {
+            for i in d..cin {
+                c1.weight[(o * cin + i) * 3..(o * cin + i + 1) * 3].fill(0.0);
+            }
+        }
+    }
+
     /// The first convolution's style part `[style, position, filters]`: per style and position
     /// (of the 8 after the convolution), its bias plus the style channel's taps that fall inside
     /// the window.

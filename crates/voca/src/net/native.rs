@@ -9,6 +9,12 @@
 //! padding after batch norm (its shift), and a window's own padding row is zero, as in the graph.
 //! The style's part of the first convolution and of FC 1 are per-style tables, as in the graph;
 //! the later convolutions are matrix products over each position's three input rows.
+//!
+//! A network whose convolutions do not read the style (its first convolution's style weights
+//! zero, [`VocaWeights::convs_read_style`]: a live model distilled with the style in FC 1 only)
+//! runs its convolutions and FC 1's product once per window for all the styles asked for; each
+//! style adds its own FC 1 bias, then its tanh and FC 2. Its codes of one style are the same
+//! whether computed alone or beside others.
 
 use ndarray::Array3;
 
@@ -82,6 +88,8 @@ pub(crate) struct NativeNetwork {
     filters1: usize,
     /// `[style, position, filters]`: bias plus the style channel's taps inside the window.
     conv1_table: Vec<f32>,
+    /// The convolutions ignore the style: computed once for every style asked for.
+    shared_convs: bool,
     convs: Vec<Conv>,
     /// FC 1 on the last convolution, `[c4, units]`, and its per-style bias `[style, units]`.
     fc1: Packed,
@@ -129,6 +137,7 @@ impl NativeNetwork {
             outside,
             filters1: o1,
             conv1_table,
+            shared_convs: !w.convs_read_style(),
             convs,
             fc1: Packed::new(&fc1, c4, units),
             fc1_table,
@@ -172,9 +181,11 @@ impl NativeNetwork {
             let v = if row >= r0 as isize && row < r1 as isize { &taps[(row as usize - r0) * 3 * o1..] } else { &self.outside[..] };
             &v[tap * o1..(tap + 1) * o1]
         };
-        // conv 1, each style asked for: [f · ns, l1, o1]
-        let batch = f * ns;
-        let mut x = vec![0.0f32; batch * l1 * o1];
+        // conv 1, each style asked for (one for them all when the convolutions ignore the
+        // style): [f · cs, l1, o1]
+        let conv_styles = if self.shared_convs { &styles[..1] } else { styles };
+        let cs = conv_styles.len();
+        let mut x = vec![0.0f32; f * cs * l1 * o1];
         let mut shared = vec![0.0f32; l1 * o1];
         for (fi, j) in frames.clone().enumerate() {
             let start = window_start(j, self.ahead);
@@ -189,8 +200,8 @@ impl NativeNetwork {
                     }
                 }
             }
-            for (si, &k) in styles.iter().enumerate() {
-                let dst = &mut x[(fi * ns + si) * l1 * o1..(fi * ns + si + 1) * l1 * o1];
+            for (si, &k) in conv_styles.iter().enumerate() {
+                let dst = &mut x[(fi * cs + si) * l1 * o1..(fi * cs + si + 1) * l1 * o1];
                 for ((a, &s), &t) in dst.iter_mut().zip(&shared).zip(&self.conv1_table[k * l1 * o1..(k + 1) * l1 * o1]) {
                     *a = (s + t).max(0.0);
                 }
@@ -198,18 +209,32 @@ impl NativeNetwork {
         }
         let mut len = l1;
         for c in &self.convs {
-            x = c.forward(&x, batch, len);
+            x = c.forward(&x, f * cs, len);
             len = len.div_ceil(2);
         }
         debug_assert_eq!(len * self.convs.last().map_or(o1, |c| c.out), self.c4);
         // FC 1 (tanh) with the style's bias, FC 2
-        let mut h = vec![0.0f32; batch * self.units];
-        for (s, row) in h.chunks_exact_mut(self.units).enumerate() {
-            let k = styles[s % ns];
-            row.copy_from_slice(&self.fc1_table[k * self.units..(k + 1) * self.units]);
+        let (batch, units) = (f * ns, self.units);
+        let mut h = vec![0.0f32; batch * units];
+        if self.shared_convs {
+            // one product per window, each style's bias added to it
+            let mut product = vec![0.0f32; f * units];
+            self.fc1.gemm(f, &x, self.c4, &mut product, units, 0.0);
+            for (s, row) in h.chunks_exact_mut(units).enumerate() {
+                let (fi, k) = (s / ns, styles[s % ns]);
+                let p = &product[fi * units..(fi + 1) * units];
+                for ((v, &a), &b) in row.iter_mut().zip(p).zip(&self.fc1_table[k * units..(k + 1) * units]) {
+                    *v = a + b;
+                }
+            }
+        } else {
+            for (s, row) in h.chunks_exact_mut(units).enumerate() {
+                let k = styles[s % ns];
+                row.copy_from_slice(&self.fc1_table[k * units..(k + 1) * units]);
+            }
+            self.fc1.gemm(batch, &x, self.c4, &mut h, units, 1.0);
         }
-        self.fc1.gemm(batch, &x, self.c4, &mut h, self.units, 1.0);
-        h.iter_mut().for_each(|v| *v = tanh(*v));
+        kernels::map_in_place(&mut h, tanh);
         let fc2 = |codes: &mut [f32]| {
             for row in codes.chunks_exact_mut(CODE_DIM) {
                 row.copy_from_slice(&self.fc2_b);
@@ -236,6 +261,7 @@ pub(crate) fn is_every_style(styles: &[usize]) -> bool {
 }
 
 /// tanh through `e^{-2|x|}` (absolute error about 1e-7).
+#[inline(always)]
 fn tanh(x: f32) -> f32 {
     let e = kernels::exp_neg(-2.0 * x.abs());
     ((1.0 - e) / (1.0 + e)).copysign(x)

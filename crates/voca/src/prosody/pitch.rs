@@ -45,8 +45,9 @@ pub(crate) struct FrameAnalyser {
     corr: Vec<f32>,
     seg: Vec<f32>,
     cmnd: Vec<f32>,
-    /// Running sums of the segment's squares (`span + 1`).
-    prefix: Vec<f64>,
+    /// YIN's difference function and its running sum, per lag (`tau_max + 2`).
+    diff: Vec<f64>,
+    running: Vec<f64>,
     /// The FFTs' scratch space.
     scratch: Vec<Complex<f32>>,
 }
@@ -84,7 +85,8 @@ impl FrameAnalyser {
             ifft,
             seg: vec![0.0; span],
             cmnd: vec![1.0; tau_max + 2],
-            prefix: vec![0.0; span + 1],
+            diff: vec![0.0; tau_max + 2],
+            running: vec![0.0; tau_max + 2],
             scratch,
         }
     }
@@ -110,7 +112,7 @@ impl FrameAnalyser {
         let finite = |x: f32| if x.is_finite() { x } else { 0.0 };
         let e0 = c - (self.energy_len / 2) as isize;
         let sum = match inside(e0, self.energy_len) {
-            Some(s) => s.iter().map(|&x| f64::from(finite(x)).powi(2)).sum::<f64>(),
+            Some(s) => sum_squares(s),
             None => (0..self.energy_len as isize).map(|j| f64::from(at(e0 + j)).powi(2)).sum::<f64>(),
         };
         let power = sum / self.energy_len as f64;
@@ -148,22 +150,24 @@ impl FrameAnalyser {
         if self.ifft.process_with_scratch(&mut self.spec_a, &mut self.corr, &mut self.scratch).is_err() {
             return (0.0, 1.0);
         }
-        // d(τ) = Σ_{j<W} (x_j − x_{j+τ})² from the correlation and running sums of squares
-        let prefix = &mut self.prefix;
-        let mut last = 0.0f64;
-        prefix[0] = last;
-        for (p, &x) in prefix[1..].iter_mut().zip(&self.seg) {
-            last += f64::from(x) * f64::from(x);
-            *p = last;
-        }
-        let e0 = prefix[win];
-        let mut running = 0.0f64;
-        self.cmnd[0] = 1.0;
+        // d(τ) = Σ_{j<W} (x_j − x_{j+τ})² from the correlation and the window's energy at each
+        // lag (slid along the segment), then d(τ) · τ / Σ_{t≤τ} d(t) in a second pass (the
+        // divisions off the running sums' chain)
+        let seg = &self.seg;
+        let e0 = sum_squares(&seg[..win]);
+        let scale = 1.0 / n as f64;
+        let (mut energy, mut running) = (e0, 0.0f64);
         for tau in 1..=tau_max + 1 {
-            let cross = f64::from(self.corr[tau]) / n as f64;
-            let d = (e0 + prefix[tau + win] - prefix[tau] - 2.0 * cross).max(0.0);
+            let (leaving, entering) = (f64::from(seg[tau - 1]), f64::from(seg[tau + win - 1]));
+            energy += entering * entering - leaving * leaving;
+            let d = (e0 + energy - 2.0 * scale * f64::from(self.corr[tau])).max(0.0);
             running += d;
-            self.cmnd[tau] = if running > 1e-12 { (d * tau as f64 / running) as f32 } else { 1.0 };
+            self.diff[tau] = d;
+            self.running[tau] = running;
+        }
+        self.cmnd[0] = 1.0;
+        for (tau, ((c, &d), &r)) in self.cmnd.iter_mut().zip(&self.diff).zip(&self.running).enumerate().take(tau_max + 2).skip(1) {
+            *c = if r > 1e-12 { (d * tau as f64 / r) as f32 } else { 1.0 };
         }
         // the first dip under the threshold, followed to its minimum; else the deepest dip
         let range = self.tau_min..=tau_max;
@@ -181,6 +185,19 @@ impl FrameAnalyser {
         let lag = tau as f32 + shift;
         (self.rate / lag, m.clamp(0.0, 1.0))
     }
+}
+
+/// `Σ x²` of the finite values of `x` (others count as zero), in f64, summed in eight lanes.
+fn sum_squares(x: &[f32]) -> f64 {
+    let sq = |v: f32| if v.is_finite() { f64::from(v) * f64::from(v) } else { 0.0 };
+    let mut lanes = [0.0f64; 8];
+    let mut chunks = x.chunks_exact(8);
+    for c in &mut chunks {
+        for (l, &v) in lanes.iter_mut().zip(c) {
+            *l += sq(v);
+        }
+    }
+    lanes.iter().sum::<f64>() + chunks.remainder().iter().map(|&v| sq(v)).sum::<f64>()
 }
 
 /// The FFT length for a segment of `span` samples: the smallest even length of at least
