@@ -242,6 +242,11 @@ fn a_network_whose_convolutions_ignore_the_style_shares_them_and_equals_tract() 
         assert!(e <= 1e-5, "{frames} frames: native and tract differ by {e}");
         // the style still acts (through FC 1), and one style's codes computed alone are
         // exactly that style's among all 8
+        // a range inside the clip gives those frames' codes of the whole clip, exactly
+        if frames > 4 {
+            let part = native.network_codes_range(&windows, 2..frames - 1).unwrap();
+            assert_eq!(part, a.slice(s![2..frames - 1, .., ..]), "{frames} frames: a range differs from the whole");
+        }
         let spread = (&a.slice(s![.., 0, ..]) - &a.slice(s![.., 5, ..])).iter().fold(0f32, |m, x| m.max(x.abs()));
         assert!(spread > 1e-3, "styles 0 and 5 give the same codes ({spread})");
         for k in [0usize, 5, 7] {

@@ -47,9 +47,22 @@ impl Conv {
         Conv { out: o, inp: n, w: Packed::new(&w, 3 * n, o), bias: c.bias.clone() }
     }
 
+    /// The outputs `[rows, out]` (ReLU applied) of input rows laid out as `[rows, 3 · in]`,
+    /// each a position's three taps side by side.
+    fn apply(&self, cols: &[f32], rows: usize) -> Vec<f32> {
+        let (ci, co) = (self.inp, self.out);
+        let mut y = vec![0.0f32; rows * co];
+        for row in y.chunks_exact_mut(co) {
+            row.copy_from_slice(&self.bias);
+        }
+        self.w.gemm(rows, cols, 3 * ci, &mut y, co, 1.0);
+        y.iter_mut().for_each(|v| *v = v.max(0.0));
+        y
+    }
+
     /// `x [batch, len, in]` → `[batch, ceil(len / 2), out]`, ReLU applied.
     fn forward(&self, x: &[f32], batch: usize, len: usize) -> Vec<f32> {
-        let (ci, co) = (self.inp, self.out);
+        let ci = self.inp;
         let half = len.div_ceil(2);
         let mut cols = vec![0.0f32; batch * half * 3 * ci];
         for b in 0..batch {
@@ -63,14 +76,7 @@ impl Conv {
                 }
             }
         }
-        let rows = batch * half;
-        let mut y = vec![0.0f32; rows * co];
-        for row in y.chunks_exact_mut(co) {
-            row.copy_from_slice(&self.bias);
-        }
-        self.w.gemm(rows, &cols, 3 * ci, &mut y, co, 1.0);
-        y.iter_mut().for_each(|v| *v = v.max(0.0));
-        y
+        self.apply(&cols, batch * half)
     }
 }
 
@@ -152,7 +158,7 @@ impl NativeNetwork {
     /// (indices below 8); the other styles' codes are left zero. The first convolution's feature
     /// part is shared by every style, the later layers run once per window and style asked for.
     pub(crate) fn codes(&self, windows: &FrameWindows, frames: std::ops::Range<usize>, styles: &[usize]) -> Array3<f32> {
-        let (d, o1, l1) = (self.dim, self.filters1, WINDOW / 2);
+        let (d, o1) = (self.dim, self.filters1);
         let n = windows.len() as isize;
         let f = frames.len();
         let mut out = Array3::zeros((f, NUM_STYLES, CODE_DIM));
@@ -181,38 +187,13 @@ impl NativeNetwork {
             let v = if row >= r0 as isize && row < r1 as isize { &taps[(row as usize - r0) * 3 * o1..] } else { &self.outside[..] };
             &v[tap * o1..(tap + 1) * o1]
         };
-        // conv 1, each style asked for (one for them all when the convolutions ignore the
-        // style): [f · cs, l1, o1]
-        let conv_styles = if self.shared_convs { &styles[..1] } else { styles };
-        let cs = conv_styles.len();
-        let mut x = vec![0.0f32; f * cs * l1 * o1];
-        let mut shared = vec![0.0f32; l1 * o1];
-        for (fi, j) in frames.clone().enumerate() {
-            let start = window_start(j, self.ahead);
-            shared.fill(0.0);
-            for p in 0..l1 {
-                let dst = &mut shared[p * o1..(p + 1) * o1];
-                for tap in 0..3 {
-                    if 2 * p + tap < WINDOW {
-                        for (a, b) in dst.iter_mut().zip(tap_row(start + (2 * p + tap) as isize, tap)) {
-                            *a += b;
-                        }
-                    }
-                }
-            }
-            for (si, &k) in conv_styles.iter().enumerate() {
-                let dst = &mut x[(fi * cs + si) * l1 * o1..(fi * cs + si + 1) * l1 * o1];
-                for ((a, &s), &t) in dst.iter_mut().zip(&shared).zip(&self.conv1_table[k * l1 * o1..(k + 1) * l1 * o1]) {
-                    *a = (s + t).max(0.0);
-                }
-            }
-        }
-        let mut len = l1;
-        for c in &self.convs {
-            x = c.forward(&x, f * cs, len);
-            len = len.div_ceil(2);
-        }
-        debug_assert_eq!(len * self.convs.last().map_or(o1, |c| c.out), self.c4);
+        // conv 1 and the later convolutions: [f · cs, c4], cs the styles they run for
+        let (x, cs) = if self.shared_convs {
+            (self.shared_conv_stack(&tap_row, window_start(frames.start, self.ahead), f, styles[0]), 1)
+        } else {
+            (self.conv_stack(&tap_row, frames.clone(), styles), ns)
+        };
+        debug_assert_eq!(x.len(), f * cs * self.c4);
         // FC 1 (tanh) with the style's bias, FC 2
         let (batch, units) = (f * ns, self.units);
         let mut h = vec![0.0f32; batch * units];
@@ -252,6 +233,103 @@ impl NativeNetwork {
             out.slice_mut(ndarray::s![fi, k, ..]).assign(&ndarray::ArrayView1::from(code));
         }
         out
+    }
+}
+
+impl NativeNetwork {
+    /// Conv 1's output at one position from the first convolution's products with the clip's
+    /// rows: `relu(Σ taps + table)` over the position's first `taps` rows from `row`.
+    fn conv1_at<'a>(&self, tap_row: &impl Fn(isize, usize) -> &'a [f32], row: isize, taps: usize, table: &[f32], dst: &mut [f32]) {
+        dst.fill(0.0);
+        for tap in 0..taps {
+            for (a, b) in dst.iter_mut().zip(tap_row(row + tap as isize, tap)) {
+                *a += b;
+            }
+        }
+        for (a, &t) in dst.iter_mut().zip(table) {
+            *a = (*a + t).max(0.0);
+        }
+    }
+
+    /// The convolutions of each window of `frames` and style of `styles`: `[f · ns, c4]`.
+    fn conv_stack<'a>(&self, tap_row: &impl Fn(isize, usize) -> &'a [f32], frames: std::ops::Range<usize>, styles: &[usize]) -> Vec<f32> {
+        let (o1, l1, ns) = (self.filters1, WINDOW / 2, styles.len());
+        let mut x = vec![0.0f32; frames.len() * ns * l1 * o1];
+        let mut shared = vec![0.0f32; l1 * o1];
+        for (fi, j) in frames.clone().enumerate() {
+            // the taps inside the window (the last position has two: then the padding), summed
+            // once for every style
+            let start = window_start(j, self.ahead);
+            shared.fill(0.0);
+            for p in 0..l1 {
+                let dst = &mut shared[p * o1..(p + 1) * o1];
+                for tap in 0..3 {
+                    if 2 * p + tap < WINDOW {
+                        for (a, b) in dst.iter_mut().zip(tap_row(start + (2 * p + tap) as isize, tap)) {
+                            *a += b;
+                        }
+                    }
+                }
+            }
+            for (si, &k) in styles.iter().enumerate() {
+                let dst = &mut x[(fi * ns + si) * l1 * o1..(fi * ns + si + 1) * l1 * o1];
+                for ((a, &s), &t) in dst.iter_mut().zip(&shared).zip(&self.conv1_table[k * l1 * o1..(k + 1) * l1 * o1]) {
+                    *a = (s + t).max(0.0);
+                }
+            }
+        }
+        let mut len = l1;
+        for c in &self.convs {
+            x = c.forward(&x, frames.len() * ns, len);
+            len = len.div_ceil(2);
+        }
+        x
+    }
+
+    /// [`NativeNetwork::conv_stack`] of `f` consecutive windows from the one starting at clip
+    /// row `s0`, when the convolutions ignore the style (as style `k`'s, any style's): `[f, c4]`.
+    ///
+    /// A window's conv 1 positions 0…6 are one function of the clip row they start at, `C1(r)`,
+    /// and its last (beside the padding) `E1(r)`; so its conv 2 positions 0…2 are `C2(s)`,
+    /// `C2(s + 4)`, `C2(s + 8)` of its start `s` and its last `E2(s)`. Neighbouring windows share
+    /// `C1` and `C2`, computed once per row (`f + 12` and `f + 8` of them against `8 f` and `4 f`),
+    /// each exactly as [`NativeNetwork::conv_stack`] computes it.
+    fn shared_conv_stack<'a>(&self, tap_row: &impl Fn(isize, usize) -> &'a [f32], s0: isize, f: usize, k: usize) -> Vec<f32> {
+        let (o1, l1) = (self.filters1, WINDOW / 2);
+        let Some((conv2, rest)) = self.convs.split_first() else { unreachable!("four convolutions") };
+        let table = |p: usize| &self.conv1_table[(k * l1 + p) * o1..(k * l1 + p + 1) * o1];
+        let mut c1 = vec![0.0f32; (f + 12) * o1];
+        for (i, dst) in c1.chunks_exact_mut(o1).enumerate() {
+            self.conv1_at(tap_row, s0 + i as isize, 3, table(0), dst);
+        }
+        // conv 2 on [C1(r), C1(r + 2), C1(r + 4)], and on [C1(s + 12), E1(s + 14), padding]
+        let mut cols = vec![0.0f32; (f + 8) * 3 * o1];
+        for (i, dst) in cols.chunks_exact_mut(3 * o1).enumerate() {
+            for tap in 0..3 {
+                dst[tap * o1..(tap + 1) * o1].copy_from_slice(&c1[(i + 2 * tap) * o1..(i + 2 * tap + 1) * o1]);
+            }
+        }
+        let c2 = conv2.apply(&cols, f + 8);
+        let mut edge = vec![0.0f32; f * 3 * o1];
+        for (i, dst) in edge.chunks_exact_mut(3 * o1).enumerate() {
+            dst[..o1].copy_from_slice(&c1[(i + 12) * o1..(i + 13) * o1]);
+            self.conv1_at(tap_row, s0 + (i + 14) as isize, 2, table(l1 - 1), &mut dst[o1..2 * o1]);
+        }
+        let e2 = conv2.apply(&edge, f);
+        let o2 = conv2.out;
+        let mut x = vec![0.0f32; f * 4 * o2];
+        for (i, dst) in x.chunks_exact_mut(4 * o2).enumerate() {
+            for q in 0..3 {
+                dst[q * o2..(q + 1) * o2].copy_from_slice(&c2[(i + 4 * q) * o2..(i + 4 * q + 1) * o2]);
+            }
+            dst[3 * o2..].copy_from_slice(&e2[i * o2..(i + 1) * o2]);
+        }
+        let mut len = l1.div_ceil(2);
+        for c in rest {
+            x = c.forward(&x, f, len);
+            len = len.div_ceil(2);
+        }
+        x
     }
 }
 

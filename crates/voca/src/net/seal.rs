@@ -17,7 +17,7 @@
 //! `voca.tuck`, fitted by `voca-train fit-tuck`): its rows are the vector from the incisor edge to
 //! a lower-lip vertex ([`SealLayer::centre`]) and its detector fires on the teacher's tuck.
 
-use ndarray::{Array2, Array3, Axis};
+use ndarray::{Array2, Array3};
 use serde::{Deserialize, Serialize};
 
 use super::windows::FrameWindows;
@@ -172,7 +172,16 @@ impl HiddenLayer {
 
     /// Each unit's output summed, from their pre-activations.
     fn logit_of(&self, pre: &[f32]) -> f32 {
-        pre.iter().zip(&self.out).map(|(p, o)| o * p.max(0.0)).sum()
+        let n = pre.len().min(self.out.len());
+        let mut lanes = [0.0f32; 8];
+        let (cp, co) = (pre[..n].chunks_exact(8), self.out[..n].chunks_exact(8));
+        let tail: f32 = cp.remainder().iter().zip(co.remainder()).map(|(p, o)| o * p.max(0.0)).sum();
+        for (p, o) in cp.zip(co) {
+            for k in 0..8 {
+                lanes[k] += o[k] * p[k].max(0.0);
+            }
+        }
+        lanes.iter().sum::<f32>() + tail
     }
 }
 
@@ -309,7 +318,7 @@ impl SealLayer {
     /// [`SealLayer::probability`] from the feature part of the linear detector's logit and the
     /// hidden units' pre-activations, already computed.
     fn probability_with(&self, code: &[f32], feature_logit: f32, hidden_pre: Option<&[f32]>) -> f32 {
-        let mut logit: f32 = code.iter().zip(&self.weight).map(|(z, w)| z * w).sum::<f32>() + self.bias;
+        let mut logit = dot(code, &self.weight) + self.bias;
         logit += feature_logit;
         if let (Some(h), Some(pre)) = (&self.hidden, hidden_pre) {
             logit += h.logit_of(pre);
@@ -324,11 +333,7 @@ impl SealLayer {
 
     /// The gap vectors `[3P]` (mm) of a code.
     pub fn gaps(&self, code: &[f32]) -> Vec<f32> {
-        self.gap
-            .chunks_exact(CODE_DIM)
-            .zip(&self.gap_offset)
-            .map(|(row, o)| row.iter().zip(code).map(|(g, z)| g * z).sum::<f32>() + o)
-            .collect()
+        self.gap.chunks_exact(CODE_DIM).zip(&self.gap_offset).map(|(row, o)| dot(row, code) + o).collect()
     }
 
     /// Seals one code in place, by its own detector's strength (on the code and the frame's
@@ -346,18 +351,19 @@ impl SealLayer {
 
     fn apply_code_with(&self, code: &mut [f32], feature_logit: f32, hidden_pre: Option<&[f32]>, scale: f32) -> f32 {
         let mut s = self.strength(self.probability_with(code, feature_logit, hidden_pre)) * scale.clamp(0.0, 1.0);
-        if s > 0.0
-            && let Some([a, b]) = self.reach_mm
-        {
-            let g = self.gaps(code);
+        if s <= 0.0 {
+            return s;
+        }
+        let g = self.gaps(code);
+        if let Some([a, b]) = self.reach_mm {
             let d = g[..3].iter().map(|x| x * x).sum::<f32>().sqrt();
             s *= ((b - d) / (b - a)).clamp(0.0, 1.0);
         }
         if s > 0.0 {
             let r = self.rows();
-            let err: Vec<f32> = self.gaps(code).iter().zip(&self.target).map(|(g, t)| s * (t - g)).collect();
+            let err: Vec<f32> = g.iter().zip(&self.target).map(|(g, t)| s * (t - g)).collect();
             for (c, row) in code.iter_mut().zip(self.correction.chunks_exact(r)) {
-                *c += row.iter().zip(&err).map(|(k, e)| k * e).sum::<f32>();
+                *c += dot(row, &err);
             }
         }
         s
@@ -397,53 +403,45 @@ impl SealLayer {
             assert_eq!(y.dim(), (t, k), "a strength per code");
         }
         let is_used = |s: usize| styles.is_none_or(|styles| styles.contains(&s));
-        // every frame's feature vector, side by side, and what of the detector they give: the
-        // linear part of the logit, and the hidden units' feature part, shared by the styles
-        let width = self.feature_weight.len();
-        let mut rows = Vec::with_capacity(t * width);
-        if width > 0 {
-            for j in frames {
-                windows.rows_around_into(j, self.feature_offsets(), &mut rows);
-            }
+        if !codes.is_standard_layout() {
+            *codes = codes.as_standard_layout().to_owned();
         }
-        let feature_logits: Vec<f32> =
-            if width == 0 { vec![0.0; t] } else { rows.chunks_exact(width).map(|x| self.feature_logit(x)).collect() };
-        // the hidden units' pre-activations of each style's codes, `[t, units]`, in one product
-        // per style (before any code of the clip is sealed: each reads its own code)
+        let width = self.feature_weight.len();
         let units = self.hidden.as_ref().map_or(0, |h| h.bias.len());
-        let pre: Vec<Option<Vec<f32>>> = match &self.hidden {
-            None => vec![None; k],
-            Some(h) => {
-                let parts = h.feature_parts(&rows, t);
-                let flat = codes.as_standard_layout();
-                let flat = flat.as_slice().expect("standard layout");
-                (0..k)
-                    .map(|s| {
-                        is_used(s).then(|| {
-                            let mut pre = parts.clone();
-                            h.add_code_parts(&flat[s * CODE_DIM..], k * CODE_DIM, t, &mut pre);
-                            pre
-                        })
-                    })
-                    .collect()
-            }
-        };
         let mut strengths = Array2::<f32>::zeros((t, k));
-        for (i, mut frame) in codes.axis_iter_mut(Axis(0)).enumerate() {
-            for (s, mut code) in frame.outer_iter_mut().enumerate() {
-                if !is_used(s) {
-                    continue;
+        // a block of frames at a time (the buffers stay small and warm), style by style; a
+        // frame's values are the same whatever block it is in
+        const BLOCK: usize = 256;
+        let mut rows = Vec::with_capacity(BLOCK.min(t) * width);
+        let mut pre = Vec::with_capacity(BLOCK.min(t) * units);
+        for b0 in (0..t).step_by(BLOCK) {
+            let n = BLOCK.min(t - b0);
+            // the block's feature vectors side by side, and what of the detector they give: the
+            // linear part of the logit, and the hidden units' feature part, shared by the styles
+            rows.clear();
+            if width > 0 {
+                for j in frames.start + b0..frames.start + b0 + n {
+                    windows.rows_around_into(j, self.feature_offsets(), &mut rows);
                 }
-                let scale = yield_to.map_or(1.0, |y| 1.0 - y[[i, s]]);
-                let pre = pre[s].as_ref().map(|p| &p[i * units..(i + 1) * units]);
-                strengths[[i, s]] = if let Some(c) = code.as_slice_mut() {
-                    self.apply_code_with(c, feature_logits[i], pre, scale)
-                } else {
-                    let mut owned = code.to_vec();
-                    let v = self.apply_code_with(&mut owned, feature_logits[i], pre, scale);
-                    code.assign(&ndarray::Array1::from(owned));
-                    v
-                };
+            }
+            let feature_logits: Vec<f32> =
+                if width == 0 { vec![0.0; n] } else { rows.chunks_exact(width).map(|x| self.feature_logit(x)).collect() };
+            let parts = self.hidden.as_ref().map(|h| h.feature_parts(&rows, n));
+            for s in (0..k).filter(|&s| is_used(s)) {
+                // the hidden units' pre-activations of this style's codes, `[n, units]`, in one
+                // product (before any of them is sealed: each reads its own code)
+                let flat = codes.as_slice_mut().expect("standard layout");
+                if let (Some(h), Some(parts)) = (&self.hidden, &parts) {
+                    pre.clear();
+                    pre.extend_from_slice(parts);
+                    h.add_code_parts(&flat[(b0 * k + s) * CODE_DIM..], k * CODE_DIM, n, &mut pre);
+                }
+                for i in 0..n {
+                    let scale = yield_to.map_or(1.0, |y| 1.0 - y[[b0 + i, s]]);
+                    let p = parts.as_ref().map(|_| &pre[i * units..(i + 1) * units]);
+                    let at = ((b0 + i) * k + s) * CODE_DIM;
+                    strengths[[b0 + i, s]] = self.apply_code_with(&mut flat[at..at + CODE_DIM], feature_logits[i], p, scale);
+                }
             }
         }
         strengths
@@ -569,6 +567,44 @@ mod tests {
         let mut bad = l.clone();
         bad.hidden.as_mut().unwrap().out.pop();
         assert!(bad.validate_features(1, 0).unwrap_err().contains("hidden layer"));
+    }
+
+    #[test]
+    fn a_long_clip_is_sealed_as_each_of_its_codes_alone() {
+        // a detector with feature rows and a hidden layer, on 600 frames of 3 styles (blocks of
+        // frames inside apply), from frame 5 of the windows: every code as apply_code gives it
+        let mut seed = 7u64;
+        let mut next = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+        };
+        let (dim, units, t, k) = (3usize, 4usize, 600usize, 3usize);
+        let mut l = layer();
+        l.weight = (0..CODE_DIM).map(|_| next()).collect();
+        l.feature_rows = vec![-1, 0, 2];
+        l.feature_weight = (0..3 * dim).map(|_| next()).collect();
+        let inputs = CODE_DIM + 3 * dim;
+        l.hidden = Some(HiddenLayer::new(
+            (0..units * inputs).map(|_| next()).collect(),
+            (0..units).map(|_| next()).collect(),
+            (0..units).map(|_| next()).collect(),
+        ));
+        l.validate_features(dim, 3).unwrap();
+        let windows = FrameWindows { frames: ndarray::Array2::from_shape_fn((t + 10, dim), |_| next()) };
+        let mut codes = Array3::from_shape_fn((t, k, CODE_DIM), |_| 2.0 * next());
+        let before = codes.clone();
+        let strengths = l.apply(&mut codes, &windows, 5..5 + t, None);
+        let mut fired = 0;
+        for i in 0..t {
+            let features = windows.rows_around(5 + i, &l.feature_rows);
+            for s in 0..k {
+                let mut code = before.slice(ndarray::s![i, s, ..]).to_vec();
+                let strength = l.apply_code(&mut code, &features);
+                assert_eq!((strengths[[i, s]], code.as_slice()), (strength, codes.slice(ndarray::s![i, s, ..]).as_slice().unwrap()));
+                fired += usize::from(strength > 0.0);
+            }
+        }
+        assert!(fired > 0 && fired < t * k, "the detector fires on some codes only ({fired})");
     }
 
     #[test]
