@@ -16,12 +16,15 @@
 //! style adds its own FC 1 bias, then its tanh and FC 2. Its codes of one style are the same
 //! whether computed alone or beside others.
 
-use ndarray::Array3;
+use ndarray::{Array3, ArrayViewMut3};
 
 use super::graph::{ConvLayer, VocaWeights};
 use super::windows::{FrameWindows, window_start};
 use crate::kernels::{self, Packed};
 use crate::{CODE_DIM, NUM_STYLES, WINDOW};
+
+/// Frames a call of [`NativeNetwork::codes`] computes together.
+const BLOCK: usize = 128;
 
 /// A convolution (kernel 3, stride 2, a zero row after the window) as `[3 · in, out]`, row
 /// `tap · in + i`.
@@ -157,15 +160,29 @@ impl NativeNetwork {
     /// The codes `[frames.len(), 8, 50]` of the windows of `frames`, for the styles in `styles`
     /// (indices below 8); the other styles' codes are left zero. The first convolution's feature
     /// part is shared by every style, the later layers run once per window and style asked for.
+    ///
+    /// A long range is computed a block of frames at a time, so that the layers' intermediate
+    /// products stay small and warm in the cache; a frame's code is the same in any block.
     pub(crate) fn codes(&self, windows: &FrameWindows, frames: std::ops::Range<usize>, styles: &[usize]) -> Array3<f32> {
+        let mut out = Array3::zeros((frames.len(), NUM_STYLES, CODE_DIM));
+        if styles.is_empty() {
+            return out;
+        }
+        for b0 in (frames.start..frames.end).step_by(BLOCK) {
+            let b1 = (b0 + BLOCK).min(frames.end);
+            let dst = out.slice_mut(ndarray::s![b0 - frames.start..b1 - frames.start, .., ..]);
+            self.codes_block(windows, b0..b1, styles, dst);
+        }
+        out
+    }
+
+    /// [`NativeNetwork::codes`] of one block of frames, into `out` (`[frames.len(), 8, 50]`,
+    /// zero).
+    fn codes_block(&self, windows: &FrameWindows, frames: std::ops::Range<usize>, styles: &[usize], mut out: ArrayViewMut3<f32>) {
         let (d, o1) = (self.dim, self.filters1);
         let n = windows.len() as isize;
         let f = frames.len();
-        let mut out = Array3::zeros((f, NUM_STYLES, CODE_DIM));
         let ns = styles.len();
-        if f == 0 || ns == 0 {
-            return out;
-        }
         debug_assert!(styles.iter().all(|&k| k < NUM_STYLES), "style index past {NUM_STYLES}: {styles:?}");
         // the clip rows any of these windows reads, batch-normed, times the first convolution
         let first = window_start(frames.start, self.ahead);
@@ -222,9 +239,11 @@ impl NativeNetwork {
             }
             self.fc2.gemm(batch, &h, self.units, codes, CODE_DIM, 1.0);
         };
-        if is_every_style(styles) {
-            fc2(out.as_slice_mut().expect("standard layout"));
-            return out;
+        if is_every_style(styles)
+            && let Some(dst) = out.as_slice_mut()
+        {
+            fc2(dst);
+            return;
         }
         let mut codes = vec![0.0f32; batch * CODE_DIM];
         fc2(&mut codes);
@@ -232,7 +251,6 @@ impl NativeNetwork {
             let (fi, k) = (b / ns, styles[b % ns]);
             out.slice_mut(ndarray::s![fi, k, ..]).assign(&ndarray::ArrayView1::from(code));
         }
-        out
     }
 }
 
