@@ -581,6 +581,10 @@ pub struct NoiseRow {
     pub r_vs_clean: f64,
     /// Openness r of the noisy prediction against the phones.
     pub openness_r: f64,
+    /// The lowest amplitude of a clip, and that clip's name.
+    pub worst_amplitude: (f64, String),
+    /// The lowest r against clean of a clip, and that clip's name.
+    pub worst_r: (f64, String),
 }
 
 fn std(x: &[f32]) -> f64 {
@@ -662,15 +666,23 @@ pub fn noise_rows(p: &Pipeline, head: &HeadModel, real: &[PhonedClip]) -> anyhow
     let mut rows = Vec::new();
     for &level in &NOISE_LEVELS_DB {
         let (mut amp, mut r, mut open) = (0.0, 0.0, 0.0);
+        let (mut worst_amplitude, mut worst_r) = ((f64::INFINITY, String::new()), (f64::INFINITY, String::new()));
         for (i, c) in real.iter().enumerate() {
             let noisy = with_street_noise(&c.audio, level, 0x5717_EE70 + i as u64);
             let nc = curves(head, &displacements(&face, head, &noisy, &StyleMix::default())?)?;
-            amp += std(&nc.gap) / std(&clean[i].gap).max(1e-12);
-            r += pearson(&nc.gap, &clean[i].gap);
+            let (a, rc) = (std(&nc.gap) / std(&clean[i].gap).max(1e-12), pearson(&nc.gap, &clean[i].gap));
+            amp += a;
+            r += rc;
             open += score(&c.name, &c.language, &nc, &c.phones).openness_r;
+            if a < worst_amplitude.0 {
+                worst_amplitude = (a, c.name.clone());
+            }
+            if rc < worst_r.0 {
+                worst_r = (rc, c.name.clone());
+            }
         }
         let n = real.len().max(1) as f64;
-        rows.push(NoiseRow { level_db: level, amplitude: amp / n, r_vs_clean: r / n, openness_r: open / n });
+        rows.push(NoiseRow { level_db: level, amplitude: amp / n, r_vs_clean: r / n, openness_r: open / n, worst_amplitude, worst_r });
     }
     Ok(rows)
 }

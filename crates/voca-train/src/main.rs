@@ -764,9 +764,21 @@ fn eval_command(
     }
     let noise = noise_rows(&pipes[0], &head, &real)?;
     println!("\n## Street-like noise ({}, real speech)\n", reports[0].face);
-    println!("| noise level | amplitude vs clean | r vs clean | openness r |\n|---|---|---|---|");
+    println!(
+        "| noise level | amplitude vs clean | r vs clean | openness r | lowest clip amplitude | lowest clip r |\n|---|---|---|---|---|---|"
+    );
     for n in &noise {
-        println!("| −{:.0} dB | {:.1} % | {:.3} | {:.3} |", n.level_db, 100.0 * n.amplitude, n.r_vs_clean, n.openness_r);
+        println!(
+            "| −{:.0} dB | {:.1} % | {:.3} | {:.3} | {:.1} % ({}) | {:.3} ({}) |",
+            n.level_db,
+            100.0 * n.amplitude,
+            n.r_vs_clean,
+            n.openness_r,
+            100.0 * n.worst_amplitude.0,
+            n.worst_amplitude.1,
+            n.worst_r.0,
+            n.worst_r.1
+        );
     }
     let (per, (lo, hi, mix)) = style_range(&pipes[0], &head, &real)?;
     let names_s = &pipes[0].model.meta().styles;
