@@ -28,6 +28,11 @@ fn meta(dim: usize, vertices: usize) -> ModelMeta {
     }
 }
 
+/// The shipped live model's shape: 80-d features, its widths, a window `ahead` rows ahead.
+fn live_meta(vertices: usize, ahead: usize) -> ModelMeta {
+    ModelMeta { widths: voca::net::Widths { conv: [64, 64, 128, 128], fc1: 256 }, window_ahead: ahead, ..meta(80, vertices) }
+}
+
 /// The paper's network written out by hand in ndarray, one window at a time.
 fn reference_forward(w: &VocaWeights, window: &Array2<f32>, style: &[f32]) -> (Array1<f32>, Array1<f32>, Array1<f32>, Array1<f32>) {
     let d = w.meta.feature_dim;
@@ -196,10 +201,7 @@ fn the_network_computed_directly_equals_tract_on_every_window() {
     // the default network on 384-d features, and a live model's shape on 80-d ones reading
     // 3 rows ahead; clips shorter than a window, at a window, and longer than a batch
     let head = toy_head();
-    let mut live = meta(80, head.vertex_count());
-    live.widths = voca::net::Widths { conv: [64, 64, 128, 128], fc1: 256 };
-    live.window_ahead = 3;
-    for (m, seed) in [(meta(384, head.vertex_count()), 1u64), (live, 2)] {
+    for (m, seed) in [(meta(384, head.vertex_count()), 1u64), (live_meta(head.vertex_count(), 3), 2)] {
         let bytes = VocaWeights::random(m.clone(), seed).to_onnx(Precision::F32).unwrap();
         let native = VocaModel::from_bytes(&bytes, "n.onnx").unwrap();
         let tract = VocaModel::from_bytes_with(&bytes, "t.onnx", voca::Runtime::Tract).unwrap();
@@ -224,10 +226,7 @@ fn a_network_whose_convolutions_ignore_the_style_shares_them_and_equals_tract() 
     // a live model's shape distilled with the style in FC 1 only: the first convolution's
     // style weights zero, so the runtime computes the convolutions once for all 8 styles
     let head = toy_head();
-    let mut m = meta(80, head.vertex_count());
-    m.widths = voca::net::Widths { conv: [64, 64, 128, 128], fc1: 256 };
-    m.window_ahead = 4;
-    let mut w = VocaWeights::random(m.clone(), 3);
+    let mut w = VocaWeights::random(live_meta(head.vertex_count(), 4), 3);
     assert!(w.convs_read_style());
     w.clear_conv_style();
     assert!(!w.convs_read_style());
