@@ -74,3 +74,16 @@ pub fn fuzz_input(target: &str, data: &[u8]) {
         other => panic!("no fuzz target {other}"),
     }
 }
+
+#[cfg(all(test, not(feature = "tract")))]
+mod tests {
+    #[test]
+    fn the_tests_against_tract_are_built() {
+        // tests/net.rs and tests/whisper.rs need the feature (`required-features`): without it
+        // they are not built at all, so a run without it must not pass in CI
+        super::missing(
+            "the `tract` feature: tests/net.rs and tests/whisper.rs, the native network and encoder against tract, \
+             are built only with it (cargo test --features tract)",
+        );
+    }
+}

@@ -222,12 +222,12 @@ fn the_network_computed_directly_equals_tract_on_every_window() {
 }
 
 #[test]
-fn a_network_whose_convolutions_ignore_the_style_shares_them_and_equals_tract() {
-    // a live model's shape distilled with the style in FC 1 only: the first convolution's
-    // style weights zero, so the runtime computes the convolutions once for all 8 styles
+fn a_network_whose_convolutions_ignore_the_style_equals_tract() {
+    // a live model's shape distilled with the style in FC 1 only: the runtime computes the
+    // convolutions once for all 8 styles (exactness within the native path: `net::native`'s
+    // unit test)
     let head = toy_head();
     let mut w = VocaWeights::random(live_meta(head.vertex_count(), 4), 3);
-    assert!(w.convs_read_style());
     w.clear_conv_style();
     assert!(!w.convs_read_style());
     let bytes = w.to_onnx(Precision::F32).unwrap();
@@ -239,20 +239,6 @@ fn a_network_whose_convolutions_ignore_the_style_shares_them_and_equals_tract() 
         let b = tract.network_codes_range(&windows, 0..frames).unwrap();
         let e = max_rel_err(a.as_slice().unwrap(), b.as_slice().unwrap());
         assert!(e <= 1e-5, "{frames} frames: native and tract differ by {e}");
-        // the style still acts (through FC 1), and one style's codes computed alone are
-        // exactly that style's among all 8
-        // a range inside the clip gives those frames' codes of the whole clip, exactly
-        if frames > 4 {
-            let part = native.network_codes_range(&windows, 2..frames - 1).unwrap();
-            assert_eq!(part, a.slice(s![2..frames - 1, .., ..]), "{frames} frames: a range differs from the whole");
-        }
-        let spread = (&a.slice(s![.., 0, ..]) - &a.slice(s![.., 5, ..])).iter().fold(0f32, |m, x| m.max(x.abs()));
-        assert!(spread > 1e-3, "styles 0 and 5 give the same codes ({spread})");
-        for k in [0usize, 5, 7] {
-            let one = native.codes_for_style(&windows, &voca::net::StyleMix::one_hot(k).unwrap()).unwrap();
-            let all = native.codes(&windows).unwrap();
-            assert_eq!(one.slice(s![.., k, ..]), all.slice(s![.., k, ..]), "style {k} alone and among all 8");
-        }
     }
 }
 

@@ -362,3 +362,54 @@ fn tanh(x: f32) -> f32 {
     let e = kernels::exp_neg(-2.0 * x.abs());
     ((1.0 - e) / (1.0 + e)).copysign(x)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::{FrameWindows, ModelMeta, StyleMix, VocaModel, VocaWeights, Widths};
+    use crate::net::onnx::Precision;
+
+    #[test]
+    fn convolutions_that_ignore_the_style_are_shared_and_each_frame_keeps_its_code() {
+        // the live model's shape with its first convolution's style weights cleared (a network
+        // distilled with the style in FC 1 only); the comparison with tract is in tests/net.rs
+        let meta = ModelMeta {
+            encoder: crate::features::LogMel::LIVE.into(),
+            feature_dim: 80,
+            feature_fps: 100.0,
+            vertex_count: 4,
+            styles: (0..8).map(|i| format!("s{i}")).collect(),
+            arkit_names: Vec::new(),
+            has_jaw: false,
+            head: "t".into(),
+            description: String::new(),
+            window_ahead: 4,
+            widths: Widths { conv: [64, 64, 128, 128], fc1: 256 },
+        };
+        let mut w = VocaWeights::random(meta, 3);
+        assert!(w.convs_read_style());
+        w.clear_conv_style();
+        assert!(!w.convs_read_style());
+        let model = VocaModel::from_bytes(&w.to_onnx(Precision::F32).unwrap(), "shared.onnx").unwrap();
+        // more frames than a block of the network, and fewer than a window
+        for frames in [1usize, 16, 300] {
+            let windows = FrameWindows {
+                frames: ndarray::Array2::from_shape_fn((frames, 80), |(r, c)| ((r * 80 + c) as f32 * 0.37 + frames as f32).sin()),
+            };
+            let a = model.network_codes_range(&windows, 0..frames).unwrap();
+            // a range inside the clip gives those frames' codes of the whole clip, exactly
+            if frames > 4 {
+                let part = model.network_codes_range(&windows, 2..frames - 1).unwrap();
+                assert_eq!(part, a.slice(ndarray::s![2..frames - 1, .., ..]), "{frames} frames: a range differs from the whole");
+            }
+            // the style still acts (through FC 1), and one style's codes computed alone are
+            // exactly that style's among all 8
+            let spread = (&a.slice(ndarray::s![.., 0, ..]) - &a.slice(ndarray::s![.., 5, ..])).iter().fold(0f32, |m, x| m.max(x.abs()));
+            assert!(spread > 1e-3, "styles 0 and 5 give the same codes ({spread})");
+            let all = model.codes(&windows).unwrap();
+            for k in [0usize, 5, 7] {
+                let one = model.codes_for_style(&windows, &StyleMix::one_hot(k).unwrap()).unwrap();
+                assert_eq!(one.slice(ndarray::s![.., k, ..]), all.slice(ndarray::s![.., k, ..]), "style {k} alone and among all 8");
+            }
+        }
+    }
+}
