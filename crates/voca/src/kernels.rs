@@ -32,14 +32,20 @@ const ROWS: usize = 8;
 /// `Σ a[i] · b[i]` over the shorter of the two, in eight running sums (so that the compiler
 /// keeps them in one vector register) added at the end.
 pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
+    dot_mapped(a, b, |x| x)
+}
+
+/// `Σ f(a[i]) · b[i]` over the shorter of the two, summed as [`dot`] sums.
+#[inline(always)]
+pub(crate) fn dot_mapped(a: &[f32], b: &[f32], f: impl Fn(f32) -> f32) -> f32 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
     let mut acc = [0.0f32; 8];
     let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let tail: f32 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
+    let tail: f32 = ca.remainder().iter().zip(cb.remainder()).map(|(&x, y)| f(x) * y).sum();
     for (x, y) in ca.zip(cb) {
         for k in 0..8 {
-            acc[k] += x[k] * y[k];
+            acc[k] += f(x[k]) * y[k];
         }
     }
     acc.iter().sum::<f32>() + tail

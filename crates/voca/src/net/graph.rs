@@ -113,6 +113,27 @@ pub struct ModelMeta {
     pub widths: Widths,
 }
 
+#[cfg(test)]
+impl ModelMeta {
+    /// A live model's description for the crate's tests: 80-d frame-local log-mel features, 8
+    /// styles, a head of 4 vertices with no ARKit shapes or jaw.
+    pub(crate) fn live_for_tests(window_ahead: usize, widths: Widths) -> ModelMeta {
+        ModelMeta {
+            encoder: crate::features::LogMel::LIVE.into(),
+            feature_dim: 80,
+            feature_fps: 100.0,
+            vertex_count: 4,
+            styles: (0..8).map(|i| format!("s{i}")).collect(),
+            arkit_names: Vec::new(),
+            has_jaw: false,
+            head: "t".into(),
+            description: String::new(),
+            window_ahead,
+            widths,
+        }
+    }
+}
+
 fn centred_ahead() -> usize {
     super::windows::CENTRED_AHEAD
 }
@@ -470,21 +491,24 @@ impl VocaWeights {
     /// weights are all zero (a network distilled with the style in FC 1 only), so that every
     /// style's convolutions compute the same and the runtime computes them once for all 8.
     pub fn convs_read_style(&self) -> bool {
-        let (d, c1) = (self.meta.feature_dim, &self.conv[0]);
-        let cin = c1.in_channels;
-        (0..c1.out_channels).any(|o| (d..cin).any(|i| (0..3).any(|tap| c1.weight[(o * cin + i) * 3 + tap] != 0.0)))
+        let c1 = &self.conv[0];
+        (0..c1.out_channels).any(|o| c1.weight[self.conv1_style_weights(o)].iter().any(|&x| x != 0.0))
     }
 
     /// Sets the first convolution's style weights to zero: the style then acts through FC 1
     /// alone ([`VocaWeights::convs_read_style`] is false).
     pub fn clear_conv_style(&mut self) {
-        let (d, c1) = (self.meta.feature_dim, &mut self.conv[0]);
-        let cin = c1.in_channels;
-        for o in 0..c1.out_channels {
-            for i in d..cin {
-                c1.weight[(o * cin + i) * 3..(o * cin + i + 1) * 3].fill(0.0);
-            }
+        for o in 0..self.conv[0].out_channels {
+            let at = self.conv1_style_weights(o);
+            self.conv[0].weight[at].fill(0.0);
         }
+    }
+
+    /// Where the first convolution's weights on the style channels lie for output `o`: its
+    /// inputs after the `feature_dim` features, 3 taps each (`[out, in, 3]`).
+    fn conv1_style_weights(&self, o: usize) -> std::ops::Range<usize> {
+        let (d, cin) = (self.meta.feature_dim, self.conv[0].in_channels);
+        (o * cin + d) * 3..(o + 1) * cin * 3
     }
 
     /// The first convolution's style part `[style, position, filters]`: per style and position

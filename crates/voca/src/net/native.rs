@@ -26,6 +26,9 @@ use crate::{CODE_DIM, NUM_STYLES, WINDOW};
 /// Frames a call of [`NativeNetwork::codes`] computes together.
 const BLOCK: usize = 128;
 
+// [`NativeNetwork::shared_conv_stack`]'s row offsets are those of a 16-row window
+const _: () = assert!(WINDOW == 16);
+
 /// A convolution (kernel 3, stride 2, a zero row after the window) as `[3 · in, out]`, row
 /// `tap · in + i`.
 struct Conv {
@@ -159,7 +162,8 @@ impl NativeNetwork {
 
     /// The codes `[frames.len(), 8, 50]` of the windows of `frames`, for the styles in `styles`
     /// (indices below 8); the other styles' codes are left zero. The first convolution's feature
-    /// part is shared by every style, the later layers run once per window and style asked for.
+    /// part is shared by every style, the later layers run once per window and style asked for
+    /// (the convolutions and FC 1's product once per window, when they ignore the style).
     ///
     /// A long range is computed a block of frames at a time, so that the layers' intermediate
     /// products stay small and warm in the cache; a frame's code is the same in any block.
@@ -255,20 +259,6 @@ impl NativeNetwork {
 }
 
 impl NativeNetwork {
-    /// Conv 1's output at one position from the first convolution's products with the clip's
-    /// rows: `relu(Σ taps + table)` over the position's first `taps` rows from `row`.
-    fn conv1_at<'a>(&self, tap_row: &impl Fn(isize, usize) -> &'a [f32], row: isize, taps: usize, table: &[f32], dst: &mut [f32]) {
-        dst.fill(0.0);
-        for tap in 0..taps {
-            for (a, b) in dst.iter_mut().zip(tap_row(row + tap as isize, tap)) {
-                *a += b;
-            }
-        }
-        for (a, &t) in dst.iter_mut().zip(table) {
-            *a = (*a + t).max(0.0);
-        }
-    }
-
     /// The convolutions of each window of `frames` and style of `styles`: `[f · ns, c4]`.
     fn conv_stack<'a>(&self, tap_row: &impl Fn(isize, usize) -> &'a [f32], frames: std::ops::Range<usize>, styles: &[usize]) -> Vec<f32> {
         let (o1, l1, ns) = (self.filters1, WINDOW / 2, styles.len());
@@ -278,16 +268,8 @@ impl NativeNetwork {
             // the taps inside the window (the last position has two: then the padding), summed
             // once for every style
             let start = window_start(j, self.ahead);
-            shared.fill(0.0);
-            for p in 0..l1 {
-                let dst = &mut shared[p * o1..(p + 1) * o1];
-                for tap in 0..3 {
-                    if 2 * p + tap < WINDOW {
-                        for (a, b) in dst.iter_mut().zip(tap_row(start + (2 * p + tap) as isize, tap)) {
-                            *a += b;
-                        }
-                    }
-                }
+            for (p, dst) in shared.chunks_exact_mut(o1).enumerate() {
+                conv1_taps(tap_row, start + 2 * p as isize, (WINDOW - 2 * p).min(3), dst);
             }
             for (si, &k) in styles.iter().enumerate() {
                 let dst = &mut x[(fi * ns + si) * l1 * o1..(fi * ns + si + 1) * l1 * o1];
@@ -312,13 +294,14 @@ impl NativeNetwork {
     /// `C2(s + 4)`, `C2(s + 8)` of its start `s` and its last `E2(s)`. Neighbouring windows share
     /// `C1` and `C2`, computed once per row (`f + 12` and `f + 8` of them against `8 f` and `4 f`),
     /// each exactly as [`NativeNetwork::conv_stack`] computes it.
+    /// (The row offsets 8, 12 and 14 are those of a 16-row window.)
     fn shared_conv_stack<'a>(&self, tap_row: &impl Fn(isize, usize) -> &'a [f32], s0: isize, f: usize, k: usize) -> Vec<f32> {
         let (o1, l1) = (self.filters1, WINDOW / 2);
         let Some((conv2, rest)) = self.convs.split_first() else { unreachable!("four convolutions") };
         let table = |p: usize| &self.conv1_table[(k * l1 + p) * o1..(k * l1 + p + 1) * o1];
         let mut c1 = vec![0.0f32; (f + 12) * o1];
         for (i, dst) in c1.chunks_exact_mut(o1).enumerate() {
-            self.conv1_at(tap_row, s0 + i as isize, 3, table(0), dst);
+            conv1_at(tap_row, s0 + i as isize, 3, table(0), dst);
         }
         // conv 2 on [C1(r), C1(r + 2), C1(r + 4)], and on [C1(s + 12), E1(s + 14), padding]
         let mut cols = vec![0.0f32; (f + 8) * 3 * o1];
@@ -331,7 +314,7 @@ impl NativeNetwork {
         let mut edge = vec![0.0f32; f * 3 * o1];
         for (i, dst) in edge.chunks_exact_mut(3 * o1).enumerate() {
             dst[..o1].copy_from_slice(&c1[(i + 12) * o1..(i + 13) * o1]);
-            self.conv1_at(tap_row, s0 + (i + 14) as isize, 2, table(l1 - 1), &mut dst[o1..2 * o1]);
+            conv1_at(tap_row, s0 + (i + 14) as isize, 2, table(l1 - 1), &mut dst[o1..2 * o1]);
         }
         let e2 = conv2.apply(&edge, f);
         let o2 = conv2.out;
@@ -348,6 +331,26 @@ impl NativeNetwork {
             len = len.div_ceil(2);
         }
         x
+    }
+}
+
+/// Conv 1's output at one position from the first convolution's products with the clip's
+/// rows: `relu(Σ taps + table)` over the position's first `taps` rows from `row`.
+fn conv1_at<'a>(tap_row: &impl Fn(isize, usize) -> &'a [f32], row: isize, taps: usize, table: &[f32], dst: &mut [f32]) {
+    conv1_taps(tap_row, row, taps, dst);
+    for (a, &t) in dst.iter_mut().zip(table) {
+        *a = (*a + t).max(0.0);
+    }
+}
+
+/// The sum of the first convolution's products with `taps` clip rows from `row`, tap 0 on
+/// `row`, tap 1 on the next, …, into `dst`.
+fn conv1_taps<'a>(tap_row: &impl Fn(isize, usize) -> &'a [f32], row: isize, taps: usize, dst: &mut [f32]) {
+    dst.fill(0.0);
+    for tap in 0..taps {
+        for (a, b) in dst.iter_mut().zip(tap_row(row + tap as isize, tap)) {
+            *a += b;
+        }
     }
 }
 
@@ -372,19 +375,7 @@ mod tests {
     fn convolutions_that_ignore_the_style_are_shared_and_each_frame_keeps_its_code() {
         // the live model's shape with its first convolution's style weights cleared (a network
         // distilled with the style in FC 1 only); the comparison with tract is in tests/net.rs
-        let meta = ModelMeta {
-            encoder: crate::features::LogMel::LIVE.into(),
-            feature_dim: 80,
-            feature_fps: 100.0,
-            vertex_count: 4,
-            styles: (0..8).map(|i| format!("s{i}")).collect(),
-            arkit_names: Vec::new(),
-            has_jaw: false,
-            head: "t".into(),
-            description: String::new(),
-            window_ahead: 4,
-            widths: Widths { conv: [64, 64, 128, 128], fc1: 256 },
-        };
+        let meta = ModelMeta::live_for_tests(4, Widths { conv: [64, 64, 128, 128], fc1: 256 });
         let mut w = VocaWeights::random(meta, 3);
         assert!(w.convs_read_style());
         w.clear_conv_style();

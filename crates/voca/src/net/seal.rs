@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use super::windows::FrameWindows;
 use crate::CODE_DIM;
-use crate::kernels::{Packed, dot};
+use crate::kernels::{Packed, dot, dot_mapped};
 
 /// The seal layer a model file may carry (JSON in its `voca.seal` metadata).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -172,16 +172,7 @@ impl HiddenLayer {
 
     /// Each unit's output summed, from their pre-activations.
     fn logit_of(&self, pre: &[f32]) -> f32 {
-        let n = pre.len().min(self.out.len());
-        let mut lanes = [0.0f32; 8];
-        let (cp, co) = (pre[..n].chunks_exact(8), self.out[..n].chunks_exact(8));
-        let tail: f32 = cp.remainder().iter().zip(co.remainder()).map(|(p, o)| o * p.max(0.0)).sum();
-        for (p, o) in cp.zip(co) {
-            for k in 0..8 {
-                lanes[k] += o[k] * p[k].max(0.0);
-            }
-        }
-        lanes.iter().sum::<f32>() + tail
+        dot_mapped(pre, &self.out, |p| p.max(0.0))
     }
 }
 

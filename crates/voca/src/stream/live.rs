@@ -297,22 +297,7 @@ mod tests {
         let mel = LogMel::new(LogMelConfig::live());
         let mut whole = mel.mel_energies(&samples);
         LogMel::log_floor(whole.as_slice_mut().unwrap());
-        let weights = crate::net::VocaWeights::random(
-            crate::net::ModelMeta {
-                encoder: LogMel::LIVE.into(),
-                feature_dim: 80,
-                feature_fps: 100.0,
-                vertex_count: 4,
-                styles: (0..8).map(|i| format!("s{i}")).collect(),
-                arkit_names: Vec::new(),
-                has_jaw: false,
-                head: "t".into(),
-                description: String::new(),
-                window_ahead: 4,
-                widths: crate::net::VOCA_WIDTHS,
-            },
-            3,
-        );
+        let weights = crate::net::VocaWeights::random(crate::net::ModelMeta::live_for_tests(4, crate::net::VOCA_WIDTHS), 3);
         let model = VocaModel::from_bytes(&weights.to_onnx(crate::net::onnx::Precision::F32).unwrap(), "t.onnx").unwrap();
         let mut live = Live::new(&model, SAMPLE_RATE);
         for piece in samples.chunks(333) {
