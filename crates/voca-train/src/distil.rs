@@ -217,7 +217,7 @@ pub fn distil(dc: &DistilConfig, cfg: &TrainConfig) -> anyhow::Result<VocaWeight
     let names: Vec<String> =
         dc.corpora.iter().map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()).collect();
     let description = format!(
-        "live VOCA: the network on {} features, its window {} rows ahead, distilled from {} on the synthetic corpora {} ({:.2} h, augmented copies); widths {:?}; {} samples planned, batch {}, lr {}, lip weight {}, gap weight {}; the style {}",
+        "live VOCA: the network on {} features, its window {} rows ahead, distilled from {} on the synthetic corpora {} ({:.2} h, augmented copies); widths {:?}; {} samples planned, batch {}, lr {}, lip weight {}, gap weight {}; the style {}{}",
         voca::features::LogMel::LIVE,
         dc.ahead,
         dc.teacher.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
@@ -226,10 +226,14 @@ pub fn distil(dc: &DistilConfig, cfg: &TrainConfig) -> anyhow::Result<VocaWeight
         dc.widths,
         cfg.samples,
         cfg.batch,
-        cfg.lr,
+        match cfg.lr_final {
+            Some(end) => format!("{} decayed to {end} (cosine)", cfg.lr),
+            None => cfg.lr.to_string(),
+        },
         dc.lip_weight,
         dc.gap_weight,
-        if dc.style_in_convs { "in the convolutions and FC 1" } else { "in FC 1 only" }
+        if dc.style_in_convs { "in the convolutions and FC 1" } else { "in FC 1 only" },
+        cfg.init.as_ref().and_then(|p| p.file_name()).map(|n| format!("; fine-tuned from {}", n.to_string_lossy())).unwrap_or_default()
     );
     let meta = ModelMeta {
         encoder: voca::features::LogMel::LIVE.into(),
@@ -268,6 +272,12 @@ pub fn distil(dc: &DistilConfig, cfg: &TrainConfig) -> anyhow::Result<VocaWeight
         }
         Ok(w)
     })?;
+    // a network fine-tuned from a file whose convolutions read the style gets them cleared, as
+    // a fresh one does (training keeps them at zero)
+    let mut start = start;
+    if !dc.style_in_convs {
+        start.weights.clear_conv_style();
+    }
     let metric_arr = code_metric(&tw, &head, dc.lip_weight, dc.gap_weight)?;
     let metric_of = |device: &Device| {
         Tensor::<2>::from_data(TensorData::new(metric_arr.iter().copied().collect::<Vec<_>>(), [CODE_DIM, CODE_DIM]), device)

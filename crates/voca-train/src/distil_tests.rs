@@ -103,4 +103,23 @@ fn a_student_learns_the_teachers_codes_and_keeps_its_decoders() {
     assert!(spread > 1e-4, "the styles give the same codes ({spread})");
     let after_shared = code_error(&model, &data);
     assert!(after_shared < 0.8 * before, "code error {before} at the start, {after_shared} after (style in FC 1 only)");
+
+    // fine-tuning starts from a file's network: from the first student (whose convolutions
+    // read the style) with the style in FC 1 only, its convolutions' style weights are cleared;
+    // at a vanishing learning rate the rest stays the file's
+    let tuned_out = dir.path().join("run-tuned");
+    let cfg = TrainConfig {
+        samples: 128 * 4,
+        lr: 1e-9,
+        lr_final: Some(1e-12),
+        init: Some(out.parent().unwrap().join("run").join("model.onnx")),
+        out: tuned_out,
+        ..cfg
+    };
+    let tuned = distil(&shared, &cfg).unwrap();
+    assert!(!tuned.convs_read_style(), "the file's convolution style weights were kept");
+    let moved = tuned.fc1.weight.iter().zip(&student_w.fc1.weight).fold(0f32, |m, (a, b)| m.max((a - b).abs()));
+    assert!(moved < 1e-4, "FC 1 moved by {moved} from the file's");
+    let moved = tuned.conv[3].weight.iter().zip(&student_w.conv[3].weight).fold(0f32, |m, (a, b)| m.max((a - b).abs()));
+    assert!(moved < 1e-4, "the last convolution moved by {moved} from the file's");
 }

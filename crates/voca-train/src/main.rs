@@ -269,6 +269,9 @@ enum Command {
         /// Adam learning rate.
         #[arg(long, default_value_t = 1e-4)]
         lr: f64,
+        /// Decay the learning rate to this by the end of the budget (a cosine; default: constant).
+        #[arg(long)]
+        lr_final: Option<f64>,
         /// Weight of the velocity term.
         #[arg(long, default_value_t = voca_train::VELOCITY_WEIGHT)]
         velocity_weight: f32,
@@ -518,6 +521,13 @@ enum Command {
         /// Learning rate (Adam).
         #[arg(long, default_value_t = 1e-3)]
         lr: f64,
+        /// Decay the learning rate to this by the end of the budget (a cosine; default: constant).
+        #[arg(long)]
+        lr_final: Option<f64>,
+        /// Start from this live model's network instead of fresh weights (its widths, window
+        /// and style placement must be the run's).
+        #[arg(long)]
+        init: Option<PathBuf>,
         /// Velocity term weight.
         #[arg(long, default_value_t = 10.0)]
         velocity_weight: f32,
@@ -852,6 +862,7 @@ fn main() -> anyhow::Result<()> {
             batch,
             seq_len,
             lr,
+            lr_final,
             velocity_weight,
             val_every,
             val_max,
@@ -870,6 +881,7 @@ fn main() -> anyhow::Result<()> {
                 batch: batch.unwrap_or(64),
                 seq_len,
                 lr,
+                lr_final,
                 samples: samples.unwrap_or(1_000_000),
                 val_every: val_every.unwrap_or(20_000),
                 val_max_sequences: val_max,
@@ -1191,6 +1203,8 @@ fn main() -> anyhow::Result<()> {
             batch,
             seq_len,
             lr,
+            lr_final,
+            init,
             velocity_weight,
             gap_weight,
             lip_weight,
@@ -1206,6 +1220,7 @@ fn main() -> anyhow::Result<()> {
                 batch,
                 seq_len,
                 lr,
+                lr_final,
                 samples,
                 val_every,
                 val_max_sequences: 4000,
@@ -1216,6 +1231,7 @@ fn main() -> anyhow::Result<()> {
                 resume,
                 augment_prob: augment,
                 progress: true,
+                init,
                 ..TrainConfig::default()
             };
             let dc = voca_train::distil::DistilConfig {

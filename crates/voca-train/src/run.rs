@@ -186,6 +186,9 @@ pub struct TrainConfig {
     pub seq_len: usize,
     /// Adam learning rate.
     pub lr: f64,
+    /// The learning rate at the end of the budget, reached by a cosine decay from `lr` (`None`:
+    /// `lr` throughout).
+    pub lr_final: Option<f64>,
     /// Training budget in frames (samples) seen.
     pub samples: u64,
     /// Validate every this many samples.
@@ -225,12 +228,27 @@ pub struct TrainConfig {
     pub init: Option<PathBuf>,
 }
 
+impl TrainConfig {
+    /// The learning rate after `samples` of the budget: `lr`, or the cosine decay from it to
+    /// `lr_final` over the budget (`lr_final` from the budget's end on).
+    pub fn lr_at(&self, samples: u64) -> f64 {
+        match self.lr_final {
+            None => self.lr,
+            Some(end) => {
+                let t = (samples as f64 / self.samples.max(1) as f64).min(1.0);
+                end + 0.5 * (self.lr - end) * (1.0 + (std::f64::consts::PI * t).cos())
+            }
+        }
+    }
+}
+
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
             batch: 64,
             seq_len: 2,
             lr: 1e-4,
+            lr_final: None,
             samples: 100_000,
             val_every: 10_000,
             val_max_sequences: 4096,
@@ -331,7 +349,7 @@ pub fn run(
         let value = loss.clone().into_scalar::<f32>() as f64;
         ensure!(value.is_finite(), "the loss diverged at {} samples", state.samples);
         let grads = GradientsParams::from_grads(loss.backward(), &net);
-        net = optim.step(cfg.lr, net, grads);
+        net = optim.step(cfg.lr_at(state.samples), net, grads);
         state.pending_loss.0 += value;
         state.pending_loss.1 += 1;
         let n = (seqs.len() * cfg.seq_len) as u64;
@@ -460,6 +478,9 @@ pub struct ConfigSummary {
     pub seq_len: usize,
     /// Adam's learning rate.
     pub lr: f64,
+    /// The learning rate the cosine decay ends at (none: constant).
+    #[serde(default)]
+    pub lr_final: Option<f64>,
     /// Budget in samples.
     pub samples: u64,
     /// Validation interval in samples.
@@ -488,6 +509,7 @@ impl From<&TrainConfig> for ConfigSummary {
             batch: c.batch,
             seq_len: c.seq_len,
             lr: c.lr,
+            lr_final: c.lr_final,
             samples: c.samples,
             val_every: c.val_every,
             velocity_weight: c.velocity_weight,

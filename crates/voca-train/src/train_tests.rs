@@ -151,3 +151,15 @@ fn the_closure_term_weighs_the_gap_error_on_sealed_teacher_frames_only() {
     assert!(expected > 0.0);
     assert!(((with - plain) as f64 - expected).abs() <= 1e-3 * expected, "closure term {} against {expected}", with - plain);
 }
+
+#[test]
+fn the_learning_rate_decays_along_a_cosine_to_its_final_value() {
+    let cfg = TrainConfig { lr: 1e-3, lr_final: Some(1e-5), samples: 1000, ..TrainConfig::default() };
+    assert_eq!(cfg.lr_at(0), 1e-3);
+    assert!((cfg.lr_at(500) - (1e-3 + 1e-5) / 2.0).abs() < 1e-12);
+    assert!((cfg.lr_at(1000) - 1e-5).abs() < 1e-15 && cfg.lr_at(5000) == cfg.lr_at(1000));
+    let rates: Vec<f64> = (0..=10).map(|k| cfg.lr_at(k * 100)).collect();
+    assert!(rates.windows(2).all(|w| w[1] < w[0]), "{rates:?}");
+    let constant = TrainConfig { lr_final: None, ..cfg };
+    assert!((0..=10).all(|k| constant.lr_at(k * 100) == 1e-3));
+}
