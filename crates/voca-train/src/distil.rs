@@ -226,10 +226,7 @@ pub fn distil(dc: &DistilConfig, cfg: &TrainConfig) -> anyhow::Result<VocaWeight
         dc.widths,
         cfg.samples,
         cfg.batch,
-        match cfg.lr_final {
-            Some(end) => format!("{} decayed to {end} (cosine)", cfg.lr),
-            None => cfg.lr.to_string(),
-        },
+        cfg.lr_text(),
         dc.lip_weight,
         dc.gap_weight,
         if dc.style_in_convs { "in the convolutions and FC 1" } else { "in FC 1 only" },

@@ -229,6 +229,15 @@ pub struct TrainConfig {
 }
 
 impl TrainConfig {
+    /// The learning rate as a model's description gives it: `0.001`, or `0.001 decayed to
+    /// 0.00001 (cosine)`.
+    pub fn lr_text(&self) -> String {
+        match self.lr_final {
+            Some(end) => format!("{} decayed to {end} (cosine)", self.lr),
+            None => self.lr.to_string(),
+        }
+    }
+
     /// The learning rate after `samples` of the budget: `lr`, or the cosine decay from it to
     /// `lr_final` over the budget (`lr_final` from the budget's end on).
     pub fn lr_at(&self, samples: u64) -> f64 {

@@ -306,7 +306,7 @@ pub fn train(ds: &Dataset, head: &HeadModel, targets: &Targets, cfg: &TrainConfi
         ds.encoder,
         cfg.samples,
         cfg.batch,
-        cfg.lr,
+        cfg.lr_text(),
         cfg.lip_weight,
         cfg.gap_weight,
         cfg.closure_weight,

@@ -160,6 +160,8 @@ fn the_learning_rate_decays_along_a_cosine_to_its_final_value() {
     assert!((cfg.lr_at(1000) - 1e-5).abs() < 1e-15 && cfg.lr_at(5000) == cfg.lr_at(1000));
     let rates: Vec<f64> = (0..=10).map(|k| cfg.lr_at(k * 100)).collect();
     assert!(rates.windows(2).all(|w| w[1] < w[0]), "{rates:?}");
+    assert_eq!(cfg.lr_text(), "0.001 decayed to 0.00001 (cosine)");
     let constant = TrainConfig { lr_final: None, ..cfg };
     assert!((0..=10).all(|k| constant.lr_at(k * 100) == 1e-3));
+    assert_eq!(constant.lr_text(), "0.001");
 }

@@ -419,7 +419,12 @@ pub fn train(data: &VocaSetData, cfg: &TrainConfig, vcfg: &VocaSetConfig) -> any
     let what = format!("VOCASET layout at {} ({})", data.set.dir().display(), data.set.index.source);
     let description = format!(
         "VOCA trained on the {what} under {}; {} speech features (not DeepSpeech); {} samples, batch {} frames, lr {}, velocity weight {}",
-        data.protocol.name, data.encoder, cfg.samples, cfg.batch, cfg.lr, cfg.velocity_weight
+        data.protocol.name,
+        data.encoder,
+        cfg.samples,
+        cfg.batch,
+        cfg.lr_text(),
+        cfg.velocity_weight
     );
     let meta = data.meta(&description);
     let start = run::start(cfg, &meta, || {
