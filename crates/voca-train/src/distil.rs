@@ -214,13 +214,13 @@ pub fn distil(dc: &DistilConfig, cfg: &TrainConfig) -> anyhow::Result<VocaWeight
             t0.elapsed().as_secs_f64()
         ),
     );
-    let names: Vec<String> =
-        dc.corpora.iter().map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()).collect();
+    let file_name = |p: &std::path::Path| p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let names: Vec<String> = dc.corpora.iter().map(|p| file_name(p)).collect();
     let description = format!(
         "live VOCA: the network on {} features, its window {} rows ahead, distilled from {} on the synthetic corpora {} ({:.2} h, augmented copies); widths {:?}; {} samples planned, batch {}, lr {}, lip weight {}, gap weight {}; the style {}{}",
         voca::features::LogMel::LIVE,
         dc.ahead,
-        dc.teacher.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+        file_name(&dc.teacher),
         names.join(", "),
         data.hours.0,
         dc.widths,
@@ -230,7 +230,7 @@ pub fn distil(dc: &DistilConfig, cfg: &TrainConfig) -> anyhow::Result<VocaWeight
         dc.lip_weight,
         dc.gap_weight,
         if dc.style_in_convs { "in the convolutions and FC 1" } else { "in FC 1 only" },
-        cfg.init.as_ref().and_then(|p| p.file_name()).map(|n| format!("; fine-tuned from {}", n.to_string_lossy())).unwrap_or_default()
+        cfg.init.as_deref().map(|p| format!("; fine-tuned from {}", file_name(p))).unwrap_or_default()
     );
     let meta = ModelMeta {
         encoder: voca::features::LogMel::LIVE.into(),
@@ -241,14 +241,11 @@ pub fn distil(dc: &DistilConfig, cfg: &TrainConfig) -> anyhow::Result<VocaWeight
         description,
         ..tw.meta.clone()
     };
-    let start = run::start(cfg, &meta, || {
+    let mut start = run::start(cfg, &meta, || {
         let mut w = VocaWeights::init(meta.clone(), cfg.seed);
         w.decoder = tw.decoder.clone();
         w.arkit = tw.arkit.clone();
         w.jaw = tw.jaw.clone();
-        if !dc.style_in_convs {
-            w.clear_conv_style();
-        }
         // the input normalisation from the training features
         let mut sum = vec![0.0f64; w.meta.feature_dim];
         let mut sq = vec![0.0f64; w.meta.feature_dim];
@@ -269,9 +266,9 @@ pub fn distil(dc: &DistilConfig, cfg: &TrainConfig) -> anyhow::Result<VocaWeight
         }
         Ok(w)
     })?;
-    // a network fine-tuned from a file whose convolutions read the style gets them cleared, as
-    // a fresh one does (training keeps them at zero)
-    let mut start = start;
+    // with the style in FC 1 only, the convolutions' style weights start at zero, whether the
+    // network is fresh or fine-tuned from a file whose convolutions read the style (training
+    // keeps them there)
     if !dc.style_in_convs {
         start.weights.clear_conv_style();
     }
